@@ -125,10 +125,10 @@ class ArrayContainer:
             bad &= np.isfinite(d)
             if bad.any():
                 i = int(np.argmax(bad))
+                order = "increasing" if self.strictly_increasing else "non-decreasing"
                 raise ValidationError(
-                    f"{name}.{self.time_field}: time goes from {float(t[i])!r} to {float(t[i + 1])!r} at row"
-                    f" {i + 1}; expected {'increasing' if self.strictly_increasing else 'non-decreasing'}"
-                    " time"
+                    f"{name}.{self.time_field}: time goes from {float(t[i])!r} to"
+                    f" {float(t[i + 1])!r} at row {i + 1}; expected {order} time"
                 )
         self._validate_extra()
 

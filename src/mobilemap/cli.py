@@ -1,0 +1,131 @@
+"""The ``mobilemap`` command line: subcommands that only call the Python API.
+
+Errors end with one readable line on stderr and a non-zero exit code, never a traceback:
+2 for a file that is missing or unreadable or a bad argument, 1 for any other mobilemap error.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from mobilemap import __version__
+from mobilemap.errors import MobilemapError
+
+app = typer.Typer(
+    name="mobilemap",
+    help="Post-processing for mobile laser mapping with low-cost sensors.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+EXIT_USAGE = 2
+EXIT_ERROR = 1
+
+
+def _fail(message: str, code: int) -> None:
+    _print_error(message)
+    raise typer.Exit(code)
+
+
+def _check_readable(path: Path) -> None:
+    if not path.exists():
+        _fail(f"{path}: no such file", EXIT_USAGE)
+    if path.is_dir():
+        _fail(f"{path}: is a directory, expected a file", EXIT_USAGE)
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as exc:
+        _fail(f"{path}: cannot be read ({exc.strerror})", EXIT_USAGE)
+
+
+def _fmt_time(t: float | None) -> str:
+    return "-" if t is None or not math.isfinite(t) else f"{t:.3f}"
+
+
+@app.command()
+def inspect(
+    files: Annotated[list[Path], typer.Argument(help="Files to inspect.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Stop at the first bad record (on_error=raise).")
+    ] = False,
+) -> None:
+    """Detect each file's format, read it and summarise records, rejections, times and gaps."""
+    from mobilemap.inspect import inspect_file
+
+    for f in files:
+        _check_readable(f)
+    summaries = []
+    for f in files:
+        try:
+            summaries.append(inspect_file(f, on_error="raise" if strict else "skip"))
+        except MobilemapError as exc:
+            _fail(str(exc), EXIT_ERROR)
+    if as_json:
+        doc: dict[str, Any] = {"files": [s.to_dict() for s in summaries]}
+        sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
+        return
+    table = Table(title="mobilemap inspect")
+    for col in ("file", "format", "records", "rejected", "time span", "rate", "gaps", "fix types"):
+        table.add_column(col)
+    for s in summaries:
+        d = s.to_dict()
+        rej = ", ".join(f"{k} {v}" for k, v in sorted(d["rejected_by_reason"].items()))
+        span = f"{_fmt_time(d['t_start'])} .. {_fmt_time(d['t_end'])}"
+        if d["t_start"] is not None:
+            span += f" ({d['time_scale']})"
+        else:
+            span = "-"
+        rate = "-" if d["rate_hz"] is None else f"{d['rate_hz']:.2f} Hz"
+        gaps = "-" if not d["gaps"] else f"{d['gaps']} (max {d['longest_gap_s']:.1f} s)"
+        fixes = ", ".join(f"{k} {v}" for k, v in d["fix_types"].items()) or "-"
+        table.add_row(
+            d["path"],
+            d["format"],
+            str(d["records"]),
+            f"{d['rejected']}" + (f" ({rej})" if rej else ""),
+            span,
+            rate,
+            gaps,
+            fixes,
+        )
+    Console().print(table)
+
+
+@app.command()
+def version() -> None:
+    """Print the version."""
+    typer.echo(__version__)
+
+
+def main() -> None:
+    """Entry point: run the app, turning any escaped error into one line and an exit code."""
+    try:
+        app()  # standalone: usage errors print one line and exit 2
+    except MobilemapError as exc:
+        _print_error(str(exc))
+        sys.exit(EXIT_ERROR)
+    except OSError as exc:
+        _print_error(str(exc))
+        sys.exit(EXIT_USAGE)
+    except Exception as exc:  # noqa: BLE001 - the CLI contract: never a traceback
+        _print_error(f"internal error: {type(exc).__name__}: {exc} (please report it)")
+        sys.exit(EXIT_ERROR)
+
+
+def _print_error(message: str) -> None:
+    sys.stderr.write(f"mobilemap: error: {' '.join(message.split())}\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,299 @@
+"""Summaries of raw and exchange files: format, records, rejections, time span, rate, gaps.
+
+This is the engine of ``mobilemap inspect``; it only calls the readers of :mod:`mobilemap.io`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mobilemap.io.detect import detect_format
+from mobilemap.io.report import OnError, ReadReport
+from mobilemap.records import FixQuality
+
+#: A gap is an interval longer than this many times the median sampling interval.
+GAP_FACTOR = 3.0
+
+
+@dataclass
+class FileSummary:
+    """What ``mobilemap inspect`` prints for one file (times in the file's own time scale)."""
+
+    path: str
+    format: str
+    report: ReadReport
+    times: np.ndarray | None = None
+    time_scale: str = "gps"
+    fix_types: dict[str, int] = field(default_factory=dict)
+    details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def t_start(self) -> float | None:
+        t = self._finite_times()
+        return float(t[0]) if t.size else None
+
+    @property
+    def t_end(self) -> float | None:
+        t = self._finite_times()
+        return float(t[-1]) if t.size else None
+
+    def _finite_times(self) -> np.ndarray:
+        if self.times is None:
+            return np.zeros(0)
+        t = np.asarray(self.times, dtype=float)
+        return np.sort(t[np.isfinite(t)])
+
+    @property
+    def rate_hz(self) -> float | None:
+        t = self._finite_times()
+        if t.size < 2:
+            return None
+        dt = np.diff(np.unique(t))
+        return float(1.0 / np.median(dt)) if dt.size else None
+
+    def gaps(self) -> list[tuple[float, float]]:
+        """Intervals between consecutive epochs longer than GAP_FACTOR median intervals."""
+        t = np.unique(self._finite_times())
+        if t.size < 3:
+            return []
+        dt = np.diff(t)
+        limit = GAP_FACTOR * float(np.median(dt))
+        idx = np.flatnonzero(dt > limit)
+        return [(float(t[i]), float(t[i + 1])) for i in idx]
+
+    def to_dict(self) -> dict[str, Any]:
+        gaps = self.gaps()
+        return {
+            "path": self.path,
+            "format": self.format,
+            "records": self.report.records,
+            "rejected": self.report.rejected,
+            "rejected_by_reason": dict(self.report.rejected_by_reason),
+            "bytes_skipped": self.report.bytes_skipped,
+            "t_start": self.t_start,
+            "t_end": self.t_end,
+            "time_scale": self.time_scale,
+            "rate_hz": self.rate_hz,
+            "gaps": len(gaps),
+            "longest_gap_s": max((b - a for a, b in gaps), default=0.0),
+            "fix_types": self.fix_types,
+            "by_type": dict(self.report.by_type),
+            **self.details,
+        }
+
+
+def _quality_counts(q: np.ndarray) -> dict[str, int]:
+    values, counts = np.unique(np.asarray(q, dtype=int), return_counts=True)
+    out = {}
+    for v, c in zip(values, counts, strict=True):
+        try:
+            name = FixQuality(int(v)).name.lower()
+        except ValueError:
+            name = f"quality_{int(v)}"
+        out[name] = int(c)
+    return out
+
+
+def _time_scale(report: ReadReport) -> str:
+    return str(report.extra.get("time_scale", "gps"))
+
+
+def _gnss(reader: Callable[..., Any]) -> Callable[[Path, OnError], FileSummary]:
+    def run(path: Path, on_error: OnError) -> FileSummary:
+        res = reader(path, on_error=on_error)
+        fixes = res.data
+        return FileSummary(
+            str(path),
+            res.report.format,
+            res.report,
+            times=fixes.t_gps_s,
+            time_scale=_time_scale(res.report),
+            fix_types=_quality_counts(fixes.quality),
+        )
+
+    return run
+
+
+def _inspect_nmea(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.nmea import read_nmea
+
+    return _gnss(read_nmea)(path, on_error)
+
+
+def _inspect_ubx(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.ubx import read_ubx
+
+    return _gnss(read_ubx)(path, on_error)
+
+
+def _inspect_rtklib_pos(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.rtklib import read_rtklib_pos
+
+    return _gnss(read_rtklib_pos)(path, on_error)
+
+
+def _inspect_ahrs440(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.ahrs440 import read_ahrs440
+
+    res = read_ahrs440(path, on_error=on_error)
+    return FileSummary(
+        str(path),
+        "ahrs440",
+        res.report,
+        times=res.data.solution.t_gps_s,
+        time_scale=_time_scale(res.report),
+    )
+
+
+def _inspect_gx(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.gx import read_gx
+
+    res = read_gx(path, on_error=on_error)
+    shots = res.data.shots
+    return FileSummary(
+        str(path),
+        "gx",
+        res.report,
+        details={
+            "columns": len(res.data.columns),
+            "zero_shots": int(np.count_nonzero(shots.range_m == 0)),
+        },
+    )
+
+
+def _inspect_pcap(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.pcap import read_scanner_capture
+
+    res = read_scanner_capture(path, on_error=on_error)
+    cap = res.data
+    t = np.asarray(cap.announcements["t_pc_s"], dtype=float) if len(cap.announcements) else None
+    return FileSummary(
+        str(path),
+        res.report.format,
+        res.report,
+        times=t,
+        time_scale="computer_clock",
+        details={
+            "announcements": len(cap.announcements),
+            "files": len(cap.files),
+            "incomplete_files": sum(1 for f in cap.files if not f.complete),
+        },
+    )
+
+
+def _inspect_sbet(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.sbet import read_sbet
+
+    res = read_sbet(path, on_error=on_error)
+    return FileSummary(
+        str(path), "sbet", res.report, times=res.data.trajectory.t_gps_s, time_scale="gps_tow"
+    )
+
+
+def _inspect_las(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.las import read_las
+
+    res = read_las(path, on_error=on_error)
+    cloud = res.data
+    details: dict[str, Any] = {"crs": bool(cloud.crs_wkt)}
+    if len(cloud):
+        details["bounds_min"] = [float(v) for v in cloud.xyz_m.min(axis=0)]
+        details["bounds_max"] = [float(v) for v in cloud.xyz_m.max(axis=0)]
+    return FileSummary(
+        str(path),
+        res.report.format,
+        res.report,
+        times=cloud.t_gps_s,
+        time_scale=_time_scale(res.report),
+        details=details,
+    )
+
+
+def _inspect_ply(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.ply import read_ply
+
+    res = read_ply(path, on_error=on_error)
+    return FileSummary(str(path), "ply", res.report)
+
+
+def _inspect_trajectory_csv(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.trajectory_csv import read_trajectory_csv
+
+    res = read_trajectory_csv(path, on_error=on_error)
+    return FileSummary(str(path), "trajectory-csv", res.report, times=res.data.t_gps_s)
+
+
+def _inspect_rtklib_tag(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.rtklib import read_rtklib_tag
+
+    res = read_rtklib_tag(path, on_error=on_error)
+    return FileSummary(str(path), "rtklib-tag", res.report, times=res.data.t_gps_s)
+
+
+def _inspect_rtklib_imu(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.rtklib import read_imu_csv_rtklib
+
+    tag = path.with_name(path.name + ".tag")
+    res = read_imu_csv_rtklib(path, tag if tag.exists() else None, on_error=on_error)
+    return FileSummary(
+        str(path),
+        "rtklib-imu-csv",
+        res.report,
+        times=res.data.t_gps_s,
+        time_scale=_time_scale(res.report),
+    )
+
+
+_INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
+    "nmea": _inspect_nmea,
+    "ubx": _inspect_ubx,
+    "rtklib-pos": _inspect_rtklib_pos,
+    "rtklib-tag": _inspect_rtklib_tag,
+    "rtklib-imu-csv": _inspect_rtklib_imu,
+    "ahrs440": _inspect_ahrs440,
+    "gx": _inspect_gx,
+    "pcap": _inspect_pcap,
+    "pcapng": _inspect_pcap,
+    "sbet": _inspect_sbet,
+    "las": _inspect_las,
+    "laz": _inspect_las,
+    "ply": _inspect_ply,
+    "trajectory-csv": _inspect_trajectory_csv,
+}
+
+
+def inspect_file(
+    path: str | Path, *, on_error: OnError = "skip", fmt: str | None = None
+) -> FileSummary:
+    """Read ``path`` with the reader of its format and summarise it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    on_error : {"skip", "warn", "raise"}
+        Reader policy; ``"skip"`` (default) counts bad records instead of stopping.
+    fmt : str, optional
+        Force a format instead of detecting it.
+
+    Raises
+    ------
+    FormatNotSupported
+        When the format is not recognised or has no reader.
+    OSError
+        When the file cannot be read.
+    """
+    from mobilemap.errors import FormatNotSupported
+
+    path = Path(path)
+    fmt = fmt or detect_format(path)
+    try:
+        inspector = _INSPECTORS[fmt]
+    except KeyError:
+        raise FormatNotSupported(f"{path}: no inspector for format {fmt!r}") from None
+    return inspector(path, on_error)
