@@ -1,0 +1,403 @@
+"""LAS / LAZ point clouds, read and written with laspy (+ lazrs for LAZ).
+
+Written files follow the cloud contract of DESIGN.md section 7: LAS 1.4, point format 6 (or
+above), CRS as WKT, ``gps_time`` as *adjusted standard GPS time* (GPS seconds - 1e9, global
+encoding bit set), ``intensity``, ``classification``, and the extra bytes of
+:data:`CLOUD_EXTRA_BYTES`: ``sigma_x, sigma_y, sigma_z`` (m, square roots of the covariance
+diagonal), ``cov_xy, cov_xz, cov_yz`` (m^2), ``sigma_3d`` (m), all float32, ``shot_id`` and
+``column_id`` (uint32), ``zero_neighbour`` (uint8).
+
+Coordinates are stored as int32 with a scale and offset per axis. The default scale is 0.0001 m
+(0.1 mm, well below any mobile-mapping uncertainty); the offset is the centre of the data
+rounded to 1 m. When the data span more than the int32 range at that scale (+/- 214 km from the
+offset) the scale grows by powers of ten until it fits.
+
+Reading, ``gps_time`` becomes GPS seconds: plus 1e9 when the global encoding says adjusted
+standard time, or when values exceed a week (files that forget the bit); otherwise it is GPS
+seconds of week, kept as is unless ``week`` is given. ``report.extra["gps_time"]`` says which.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import laspy
+import numpy as np
+
+from mobilemap.errors import FormatNotSupported, ParseError, ValidationError
+from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.records import Cloud
+
+#: Extra bytes of a mobilemap cloud: name -> numpy type.
+CLOUD_EXTRA_BYTES: dict[str, str] = {
+    "shot_id": "u4",
+    "column_id": "u4",
+    "sigma_x": "f4",
+    "sigma_y": "f4",
+    "sigma_z": "f4",
+    "cov_xy": "f4",
+    "cov_xz": "f4",
+    "cov_yz": "f4",
+    "sigma_3d": "f4",
+    "zero_neighbour": "u1",
+}
+DEFAULT_SCALE_M = 1e-4
+ADJUSTED_GPS_OFFSET_S = 1e9
+_SECONDS_PER_WEEK = 604800.0
+_INT32_MAX = 2**31 - 1
+
+
+def _crs_from_geokeys(header: laspy.LasHeader) -> Any:
+    """CRS of GeoTIFF keys that laspy cannot resolve: user-defined UTM on WGS84 (1.2 files)."""
+    import pyproj
+
+    keys: dict[int, int] = {}
+    citation = ""
+    semi_major = inv_f = None
+    for v in header.vlrs:
+        if hasattr(v, "geo_keys"):
+            keys = {int(k.id): int(k.value_offset) for k in v.geo_keys}
+        elif hasattr(v, "doubles") and len(v.doubles) >= 2:
+            semi_major, inv_f = float(v.doubles[0].value), float(v.doubles[1].value)
+        elif hasattr(v, "strings") and v.strings:
+            citation = str(v.strings[0]).split("|")[0]
+    wgs84 = semi_major == 6378137.0 and inv_f is not None and abs(inv_f - 298.257223563) < 1e-6
+    proj = keys.get(3074)  # ProjectionGeoKey: 16001-16060 UTM north, 16101-16160 south
+    if proj is not None and (wgs84 or keys.get(2048) == 4326):
+        if 16001 <= proj <= 16060:
+            return pyproj.CRS.from_epsg(32600 + proj - 16000)
+        if 16101 <= proj <= 16160:
+            return pyproj.CRS.from_epsg(32700 + proj - 16100)
+    if citation:
+        try:
+            return pyproj.CRS.from_user_input(citation)
+        except pyproj.exceptions.CRSError:
+            return None
+    return None
+
+
+def _header_crs_wkt(header: laspy.LasHeader, report: ReadReport) -> str:
+    try:
+        crs = header.parse_crs()
+        source = "header"
+    except Exception as exc:  # laspy raises several types on odd keys
+        report.extra["crs_error"] = str(exc)
+        crs = None
+    if crs is None:
+        crs = _crs_from_geokeys(header)
+        source = "geokeys"
+    report.extra["crs_source"] = source if crs is not None else "none"
+    return "" if crs is None else str(crs.to_wkt())
+
+
+def _gps_time_kind(header: laspy.LasHeader, gps: np.ndarray) -> str:
+    if header.global_encoding.gps_time_type == laspy.header.GpsTimeType.STANDARD:
+        return "adjusted_standard"
+    finite = gps[np.isfinite(gps)]
+    if finite.size and float(np.max(finite)) >= _SECONDS_PER_WEEK:
+        return "adjusted_standard_inferred"
+    return "week_seconds"
+
+
+def _to_gps(gps: np.ndarray, kind: str, week: int | None) -> np.ndarray:
+    if kind.startswith("adjusted_standard"):
+        return gps + ADJUSTED_GPS_OFFSET_S
+    return gps if week is None else gps + week * _SECONDS_PER_WEEK
+
+
+def _points2cloud(
+    pts: Any, names: set[str], crs_wkt: str, gps_kind: str | None, week: int | None
+) -> Cloud:
+    n = len(pts)
+    xyz = np.column_stack([np.asarray(pts.x), np.asarray(pts.y), np.asarray(pts.z)])
+    t: Any = None
+    if "gps_time" in names and gps_kind is not None:
+        t = _to_gps(np.asarray(pts.gps_time, dtype=np.float64), gps_kind, week)
+    cov6: Any = None
+    if {"sigma_x", "sigma_y", "sigma_z"} <= names:
+        sx, sy, sz = (
+            np.asarray(pts[k], dtype=np.float64) for k in ("sigma_x", "sigma_y", "sigma_z")
+        )
+        off = [
+            np.asarray(pts[k], dtype=np.float64) if k in names else np.full(n, np.nan)
+            for k in ("cov_xy", "cov_xz", "cov_yz")
+        ]
+        cov6 = np.column_stack([sx**2, sy**2, sz**2, *off])
+
+    def opt(k: str) -> Any:
+        return np.asarray(pts[k]) if k in names else None
+
+    return Cloud(
+        xyz_m=xyz,
+        t_gps_s=t,
+        shot_id=opt("shot_id"),
+        column_id=opt("column_id"),
+        intensity=opt("intensity"),
+        cov6_m2=cov6,
+        sigma_3d_m=opt("sigma_3d"),
+        zero_neighbour=opt("zero_neighbour"),
+        classification=opt("classification"),
+        crs_wkt=crs_wkt,
+    )
+
+
+def _open_reader(path: Path) -> Any:
+    try:
+        return laspy.open(path)
+    except laspy.errors.LaspyException as exc:
+        raise ParseError(f"not a readable LAS/LAZ file ({exc})", source=path, offset=0) from exc
+
+
+def iter_las_chunks(
+    path: str | Path, chunk_size: int, *, week: int | None = None
+) -> Iterator[Cloud]:
+    """Yield the points of a LAS/LAZ file as Clouds of at most ``chunk_size`` points."""
+    if chunk_size <= 0:
+        raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+    path = Path(path)
+    report = ReadReport(source=str(path), format="las")
+    with _open_reader(path) as reader:
+        header = reader.header
+        names = set(header.point_format.dimension_names)
+        wkt = _header_crs_wkt(header, report)
+        kind: str | None = None
+        for pts in reader.chunk_iterator(chunk_size):
+            if kind is None and "gps_time" in names:
+                kind = _gps_time_kind(header, np.asarray(pts.gps_time))
+            yield _points2cloud(pts, names, wkt, kind, week)
+
+
+def read_las(
+    path: str | Path,
+    *,
+    chunk_size: int | None = None,
+    week: int | None = None,
+    on_error: OnError = "raise",
+) -> ReadResult[Cloud]:
+    """Read a LAS or LAZ file.
+
+    Parameters
+    ----------
+    path : path
+    chunk_size : int, optional
+        Decode this many points at a time (bounded memory for the decoding of big LAZ files).
+    week : int, optional
+        Full GPS week for files whose ``gps_time`` is seconds of week.
+    on_error : {"raise", "warn", "skip"}
+        Policy for a point count in the header that the file does not hold (``"truncated"``).
+
+    Returns
+    -------
+    ReadResult of Cloud
+        ``report.extra``: ``version``, ``point_format``, ``gps_time`` (how it was interpreted),
+        ``crs_source``, ``extra_dimensions`` (every extra byte dimension name of the file).
+    """
+    on_error = check_on_error(on_error)
+    path = Path(path)
+    report = ReadReport(source=str(path), format="las", on_error=on_error)
+    with _open_reader(path) as reader:
+        header = reader.header
+        names = set(header.point_format.dimension_names)
+        wkt = _header_crs_wkt(header, report)
+        expected = int(header.point_count)
+        step = chunk_size or max(expected, 1)
+        parts: list[Cloud] = []
+        kind: str | None = None
+        got = 0
+        try:
+            for pts in reader.chunk_iterator(step):
+                if kind is None and "gps_time" in names:
+                    kind = _gps_time_kind(header, np.asarray(pts.gps_time))
+                parts.append(_points2cloud(pts, names, wkt, kind, week))
+                got += len(pts)
+        except (laspy.errors.LaspyException, ValueError, OSError) as exc:
+            report.reject(
+                "truncated",
+                ParseError(f"read {got} of {expected} points ({exc})", source=path),
+            )
+        if got < expected and not report.rejected:
+            report.reject("truncated", ParseError(f"read {got} of {expected} points", source=path))
+    cloud = Cloud.concatenate(parts) if parts else Cloud.empty(crs_wkt=wkt)
+    report.accept("point", len(cloud))
+    report.bytes_read = path.stat().st_size
+    report.extra.update(
+        version=str(header.version),
+        point_format=int(header.point_format.id),
+        gps_time=kind or "none",
+        extra_dimensions=list(header.point_format.extra_dimension_names),
+    )
+    return ReadResult(cloud, report)
+
+
+def _choose_scale_offset(xyz: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    if len(xyz) == 0:
+        return np.full(3, scale), np.zeros(3)
+    lo, hi = np.nanmin(xyz, axis=0), np.nanmax(xyz, axis=0)
+    offsets = np.round((lo + hi) / 2.0)
+    scales = np.full(3, scale)
+    for i in range(3):
+        half = max(abs(hi[i] - offsets[i]), abs(lo[i] - offsets[i]))
+        while half / scales[i] > _INT32_MAX * 0.999:
+            scales[i] *= 10.0
+    return scales, offsets
+
+
+class LasChunkWriter:
+    """Write a cloud to LAS/LAZ chunk by chunk (clouds that do not fit in memory).
+
+    Parameters
+    ----------
+    path : path
+        ``.laz`` writes compressed (unless ``laz`` says otherwise).
+    crs_wkt : str
+        Output CRS as WKT (empty: none written).
+    scales, offsets : array_like of shape (3,), optional
+        Coordinate quantisation; when omitted, chosen from the first chunk (see the module
+        docstring). Give them when later chunks lie far from the first one.
+    point_format : int
+        6 or above.
+    laz : bool, optional
+        Compress; default from the suffix.
+
+    Examples
+    --------
+    >>> with LasChunkWriter("cloud.laz", crs_wkt=wkt) as w:  # doctest: +SKIP
+    ...     for part in parts:
+    ...         w.write(part)
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        crs_wkt: str = "",
+        scales: Any = None,
+        offsets: Any = None,
+        point_format: int = 6,
+        laz: bool | None = None,
+        default_scale_m: float = DEFAULT_SCALE_M,
+    ) -> None:
+        if point_format < 6:
+            raise FormatNotSupported(
+                f"point format {point_format}: mobilemap writes LAS 1.4 point formats 6-10"
+            )
+        self.path = Path(path)
+        self.crs_wkt = crs_wkt
+        self.laz = self.path.suffix.lower() == ".laz" if laz is None else laz
+        self.point_format = point_format
+        self.default_scale_m = default_scale_m
+        self.scales = None if scales is None else np.asarray(scales, np.float64)
+        self.offsets = None if offsets is None else np.asarray(offsets, np.float64)
+        self._writer: Any = None
+        self._header: laspy.LasHeader | None = None
+        self.points_written = 0
+
+    def _open(self, first: Cloud) -> None:
+        import pyproj
+
+        scales, offsets = _choose_scale_offset(first.xyz_m, self.default_scale_m)
+        header = laspy.LasHeader(point_format=self.point_format, version="1.4")
+        header.add_extra_dims(
+            [laspy.ExtraBytesParams(name=k, type=np.dtype(t)) for k, t in CLOUD_EXTRA_BYTES.items()]
+        )
+        header.scales = scales if self.scales is None else self.scales
+        header.offsets = offsets if self.offsets is None else self.offsets
+        header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
+        if self.crs_wkt:
+            header.add_crs(pyproj.CRS.from_wkt(self.crs_wkt), keep_compatibility=False)
+        self._header = header
+        self._writer = laspy.open(self.path, mode="w", header=header, do_compress=self.laz)
+
+    def write(self, cloud: Cloud) -> None:
+        """Append the points of ``cloud``."""
+        if self._writer is None:
+            self._open(cloud)
+        assert self._header is not None
+        h = self._header
+        n = len(cloud)
+        q = np.round((cloud.xyz_m - h.offsets) / h.scales)
+        if n and (not np.all(np.isfinite(q)) or np.abs(q).max() > _INT32_MAX):
+            raise ValidationError(
+                f"{self.path}: coordinates out of the int32 range for scales {h.scales} and"
+                f" offsets {h.offsets}; give scales/offsets that cover the whole cloud"
+            )
+        rec = laspy.ScaleAwarePointRecord.zeros(n, header=h)
+        rec.X, rec.Y, rec.Z = (
+            q[:, 0].astype(np.int32),
+            q[:, 1].astype(np.int32),
+            q[:, 2].astype(np.int32),
+        )
+        rec.gps_time = cloud.t_gps_s - ADJUSTED_GPS_OFFSET_S
+        rec.intensity = cloud.intensity
+        rec.classification = cloud.classification
+        cov = cloud.cov6_m2
+        with np.errstate(invalid="ignore"):
+            sig = np.sqrt(cov[:, :3])
+        rec["sigma_x"], rec["sigma_y"], rec["sigma_z"] = (
+            sig[:, i].astype(np.float32) for i in range(3)
+        )
+        rec["cov_xy"], rec["cov_xz"], rec["cov_yz"] = (
+            cov[:, i].astype(np.float32) for i in range(3, 6)
+        )
+        rec["sigma_3d"] = cloud.sigma_3d_m.astype(np.float32)
+        rec["shot_id"] = cloud.shot_id
+        rec["column_id"] = cloud.column_id
+        rec["zero_neighbour"] = cloud.zero_neighbour
+        self._writer.write_points(rec)
+        self.points_written += n
+
+    def close(self) -> None:
+        if self._writer is None:
+            self._open(Cloud.empty(crs_wkt=self.crs_wkt))
+        self._writer.close()
+
+    def __enter__(self) -> LasChunkWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def write_las(
+    path: str | Path,
+    cloud: Cloud,
+    *,
+    crs_wkt: str | None = None,
+    laz: bool | None = None,
+    point_format: int = 6,
+    scales: Any = None,
+    offsets: Any = None,
+) -> None:
+    """Write a cloud as LAS 1.4 / LAZ (see the module docstring for the layout).
+
+    Parameters
+    ----------
+    crs_wkt : str, optional
+        Output CRS; default ``cloud.crs_wkt``.
+    laz : bool, optional
+        Compress; default from the suffix (``.laz``).
+    point_format : int
+        6 (default) or above.
+    scales, offsets : array_like of shape (3,), optional
+        Default: 0.0001 m and the data centre rounded to 1 m.
+    """
+    with LasChunkWriter(
+        path,
+        crs_wkt=cloud.crs_wkt if crs_wkt is None else crs_wkt,
+        scales=scales,
+        offsets=offsets,
+        point_format=point_format,
+        laz=laz,
+    ) as w:
+        w.write(cloud)
+
+
+__all__ = ["CLOUD_EXTRA_BYTES", "LasChunkWriter", "iter_las_chunks", "read_las", "write_las"]

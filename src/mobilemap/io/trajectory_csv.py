@@ -1,0 +1,159 @@
+"""Trajectory CSV, the contract of DESIGN.md section 7.
+
+One header line, then one row per epoch, comma separated, columns exactly
+:data:`TRAJECTORY_COLUMNS`: GPS time, WGS84 latitude/longitude (deg) and ellipsoidal height,
+NED velocity, roll/pitch/yaw (deg, yaw in [-180, 180)) and the one-sigma of the NED position
+and of the angles. Unknown values (no velocity, no covariance: e.g. a truth trajectory) are
+empty fields.
+
+Digits: time 6 decimals (1 us), latitude/longitude 10 decimals of a degree (~0.01 mm),
+height 4 decimals (0.1 mm), velocity 5 decimals, angles 8 decimals of a degree, sigmas 6
+significant digits. The file holds no correlations: reading gives diagonal covariances (0 off
+the diagonal when the sigmas are known, NaN everywhere when a sigma is empty).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mobilemap.errors import ParseError
+from mobilemap.io.csvtable import read_csv_table
+from mobilemap.io.report import OnError, ReadResult
+from mobilemap.records import Trajectory
+
+TRAJECTORY_COLUMNS: tuple[str, ...] = (
+    "t_gps_s",
+    "lat_deg",
+    "lon_deg",
+    "h_m",
+    "vn_mps",
+    "ve_mps",
+    "vd_mps",
+    "roll_deg",
+    "pitch_deg",
+    "yaw_deg",
+    "sd_n_m",
+    "sd_e_m",
+    "sd_d_m",
+    "sd_roll_deg",
+    "sd_pitch_deg",
+    "sd_yaw_deg",
+)
+_FORMATS = (
+    "%.6f",
+    "%.10f",
+    "%.10f",
+    "%.4f",
+    "%.5f",
+    "%.5f",
+    "%.5f",
+    "%.8f",
+    "%.8f",
+    "%.8f",
+    "%.6g",
+    "%.6g",
+    "%.6g",
+    "%.6g",
+    "%.6g",
+    "%.6g",
+)
+
+
+def _yaw_deg(yaw_rad: np.ndarray) -> np.ndarray:
+    deg = np.round(np.rad2deg(yaw_rad), 8)
+    deg = np.mod(deg + 180.0, 360.0) - 180.0
+    # rounding may land exactly on +180: fold it to -180
+    return np.where(np.round(deg, 8) >= 180.0, deg - 360.0, deg)
+
+
+def _diag_sd(cov: np.ndarray) -> np.ndarray:
+    d = np.diagonal(cov, axis1=1, axis2=2)
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(d)
+
+
+def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
+    """Write a trajectory as the trajectory CSV of DESIGN.md section 7."""
+    rpy_deg = np.rad2deg(traj.rpy_rad)
+    cols = [
+        traj.t_gps_s,
+        np.rad2deg(traj.lat_rad),
+        np.rad2deg(traj.lon_rad),
+        traj.h_m,
+        *traj.vel_ned_mps.T,
+        rpy_deg[:, 0],
+        rpy_deg[:, 1],
+        _yaw_deg(traj.rpy_rad[:, 2]),
+        *_diag_sd(traj.cov_pos_ned_m2).T,
+        *np.rad2deg(_diag_sd(traj.cov_rpy_rad2)).T,
+    ]
+    text_cols = []
+    for fmt, c in zip(_FORMATS, cols, strict=True):
+        c = np.asarray(c, dtype=np.float64)
+        s = np.char.mod(fmt, c)
+        text_cols.append(np.where(np.isfinite(c), s, ""))
+    lines = [",".join(TRAJECTORY_COLUMNS)]
+    if len(traj):
+        lines.extend(",".join(row) for row in zip(*text_cols, strict=True))
+    Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
+
+
+def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Trajectory]:
+    """Read a trajectory CSV (DESIGN.md section 7).
+
+    Raises
+    ------
+    ParseError
+        The header lacks one of :data:`TRAJECTORY_COLUMNS` (extra columns are allowed and
+        listed in ``report.extra["extra_columns"]``).
+    """
+    path = Path(path)
+    with open(path, encoding="utf-8") as fh:
+        first = fh.readline().strip().lstrip("\ufeff")
+    names = [c.strip() for c in first.split(",")]
+    missing = [c for c in TRAJECTORY_COLUMNS if c not in names]
+    if missing:
+        raise ParseError(
+            f"header {first!r} lacks columns {missing}; expected {','.join(TRAJECTORY_COLUMNS)}",
+            source=path,
+            line=1,
+        )
+    res = read_csv_table(
+        path,
+        {c: c for c in TRAJECTORY_COLUMNS},
+        delimiter=",",
+        comment=None,
+        header=True,
+        on_error=on_error,
+    )
+    d, report = res.data, res.report
+    report.format = "trajectory-csv"
+    report.extra["extra_columns"] = [c for c in names if c not in TRAJECTORY_COLUMNS]
+    n = len(d["t_gps_s"])
+
+    def cov(keys: tuple[str, str, str], to_si: float) -> np.ndarray:
+        sd = np.column_stack([d[k] for k in keys]) * to_si
+        out = np.zeros((n, 3, 3))
+        idx = np.arange(3)
+        out[:, idx, idx] = sd**2
+        out[~np.all(np.isfinite(sd), axis=1)] = np.nan
+        return out
+
+    deg = np.pi / 180.0
+    traj = Trajectory(
+        t_gps_s=d["t_gps_s"],
+        lat_rad=np.deg2rad(d["lat_deg"]),
+        lon_rad=np.deg2rad(d["lon_deg"]),
+        h_m=d["h_m"],
+        vel_ned_mps=np.column_stack([d["vn_mps"], d["ve_mps"], d["vd_mps"]]),
+        rpy_rad=np.deg2rad(np.column_stack([d["roll_deg"], d["pitch_deg"], d["yaw_deg"]])),
+        cov_pos_ned_m2=cov(("sd_n_m", "sd_e_m", "sd_d_m"), 1.0),
+        cov_rpy_rad2=cov(("sd_roll_deg", "sd_pitch_deg", "sd_yaw_deg"), deg),
+        method=path.stem.removeprefix("trajectory-") if path.stem.startswith("trajectory-") else "",
+    )
+    return ReadResult(traj, report)
+
+
+__all__ = ["TRAJECTORY_COLUMNS", "read_trajectory_csv", "write_trajectory_csv"]
