@@ -48,8 +48,14 @@ def _check_readable(path: Path) -> None:
         _fail(f"{path}: cannot be read ({exc.strerror})", EXIT_USAGE)
 
 
-def _fmt_time(t: float | None) -> str:
-    return "-" if t is None or not math.isfinite(t) else f"{t:.3f}"
+def _fmt_time(t: float | None, scale: str = "") -> str:
+    if t is None or not math.isfinite(t):
+        return "-"
+    if scale == "gps" and t > 1e8:  # full GPS seconds: show the UTC date a person reads
+        from mobilemap.timebase import gps2datetime
+
+        return gps2datetime(t).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3] + " UTC"
+    return f"{t:.3f}"
 
 
 @app.command()
@@ -66,31 +72,41 @@ def inspect(
     for f in files:
         _check_readable(f)
     summaries = []
+    failures: list[dict[str, str]] = []
     for f in files:
         try:
             summaries.append(inspect_file(f, on_error="raise" if strict else "skip"))
         except MobilemapError as exc:
-            _fail(str(exc), EXIT_ERROR)
+            # one file's bad content must not hide the others: report it and go on
+            _print_error(str(exc))
+            failures.append({"path": str(f), "error": " ".join(str(exc).split())})
     if as_json:
-        doc: dict[str, Any] = {"files": [s.to_dict() for s in summaries]}
+        doc: dict[str, Any] = {"files": [s.to_dict() for s in summaries], "errors": failures}
         sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
-        return
+    else:
+        _print_table(summaries)
+    if failures:
+        raise typer.Exit(EXIT_ERROR)
+
+
+def _print_table(summaries: list[Any]) -> None:
     table = Table(title="mobilemap inspect")
     for col in ("file", "format", "records", "rejected", "time span", "rate", "gaps", "fix types"):
         table.add_column(col)
     for s in summaries:
         d = s.to_dict()
         rej = ", ".join(f"{k} {v}" for k, v in sorted(d["rejected_by_reason"].items()))
-        span = f"{_fmt_time(d['t_start'])} .. {_fmt_time(d['t_end'])}"
-        if d["t_start"] is not None:
-            span += f" ({d['time_scale']})"
-        else:
+        scale = d["time_scale"]
+        span = f"{_fmt_time(d['t_start'], scale)} .. {_fmt_time(d['t_end'], scale)}"
+        if d["t_start"] is None:
             span = "-"
+        elif scale != "gps" or d["t_start"] < 1e8:
+            span += f" ({scale})"
         rate = "-" if d["rate_hz"] is None else f"{d['rate_hz']:.2f} Hz"
         gaps = "-" if not d["gaps"] else f"{d['gaps']} (max {d['longest_gap_s']:.1f} s)"
         fixes = ", ".join(f"{k} {v}" for k, v in d["fix_types"].items()) or "-"
         table.add_row(
-            d["path"],
+            Path(d["path"]).name,
             d["format"],
             str(d["records"]),
             f"{d['rejected']}" + (f" ({rej})" if rej else ""),
@@ -99,7 +115,8 @@ def inspect(
             gaps,
             fixes,
         )
-    Console().print(table)
+    # a pipe gets the whole table, not one squeezed to 80 columns
+    Console(width=None if sys.stdout.isatty() else 200).print(table)
 
 
 @app.command()

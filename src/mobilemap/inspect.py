@@ -31,6 +31,8 @@ class FileSummary:
     time_scale: str = "gps"
     fix_types: dict[str, int] = field(default_factory=dict)
     details: dict[str, Any] = field(default_factory=dict)
+    #: Whether the times are the epochs of a sampled series (rate and gaps make sense).
+    series: bool = True
 
     @property
     def t_start(self) -> float | None:
@@ -51,7 +53,7 @@ class FileSummary:
     @property
     def rate_hz(self) -> float | None:
         t = self._finite_times()
-        if t.size < 2:
+        if t.size < 2 or not self.series:
             return None
         dt = np.diff(np.unique(t))
         return float(1.0 / np.median(dt)) if dt.size else None
@@ -59,7 +61,7 @@ class FileSummary:
     def gaps(self) -> list[tuple[float, float]]:
         """Intervals between consecutive epochs longer than GAP_FACTOR median intervals."""
         t = np.unique(self._finite_times())
-        if t.size < 3:
+        if t.size < 3 or not self.series:
             return []
         dt = np.diff(t)
         limit = GAP_FACTOR * float(np.median(dt))
@@ -211,6 +213,7 @@ def _inspect_las(path: Path, on_error: OnError) -> FileSummary:
         times=cloud.t_gps_s,
         time_scale=_time_scale(res.report),
         details=details,
+        series=False,
     )
 
 
@@ -232,7 +235,26 @@ def _inspect_rtklib_tag(path: Path, on_error: OnError) -> FileSummary:
     from mobilemap.io.rtklib import read_rtklib_tag
 
     res = read_rtklib_tag(path, on_error=on_error)
-    return FileSummary(str(path), "rtklib-tag", res.report, times=res.data.t_gps_s)
+    return FileSummary(
+        str(path), "rtklib-tag", res.report, times=res.data.times_gps_s(), series=False
+    )
+
+
+def _inspect_calibration(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.io.calibration_toml import read_calibration_toml
+
+    cal = read_calibration_toml(path)
+    report = ReadReport(source=str(path), format="calibration-toml", on_error=on_error)
+    report.accept("calibration")
+    return FileSummary(
+        str(path),
+        "calibration-toml",
+        report,
+        details={
+            "boresight_deg": [float(np.degrees(a)) for a in cal.boresight_rad],
+            "lever_arm_m": list(cal.lever_arm_m),
+        },
+    )
 
 
 def _inspect_rtklib_imu(path: Path, on_error: OnError) -> FileSummary:
@@ -264,6 +286,7 @@ _INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
     "laz": _inspect_las,
     "ply": _inspect_ply,
     "trajectory-csv": _inspect_trajectory_csv,
+    "calibration-toml": _inspect_calibration,
 }
 
 

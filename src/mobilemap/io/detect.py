@@ -77,9 +77,14 @@ def detect_format(path: str | Path) -> str:
         return "shots-npz"
     if name.endswith(".toml"):
         text = head.decode("utf-8", "replace")
-        if "[boresight]" in text or "[lever_arm]" in text:
+        if "[boresight]" in text and "omega_deg" in text:
             return "calibration-toml"
-        return "project-toml"
+        if "[project]" in text or "[sensors]" in text:
+            return "project-toml"
+        raise FormatNotSupported(
+            f"{path}: a TOML file that is neither a mobilemap calibration ([boresight] with"
+            " omega_deg, DESIGN.md section 7) nor a project file"
+        )
     text_head = head[:4096]
     if text_head.startswith(b"%") and b"RTKLIB" in text_head[:2000] or name.endswith(".pos"):
         return "rtklib-pos"
@@ -129,7 +134,11 @@ def _looks_like_rtklib_imu(text: bytes) -> bool:
     lines = [ln for ln in text.splitlines()[:5] if ln.strip()]
     if not lines:
         return False
-    try:
-        return all(len([float(v) for v in ln.split(b",")]) == 7 for ln in lines[:-1] or lines)
-    except ValueError:
-        return False
+    # the first line may be cut mid-record: a majority of 7-number lines is enough
+    good = 0
+    for ln in lines:
+        try:
+            good += len([float(v) for v in ln.split(b",")]) == 7
+        except ValueError:
+            pass
+    return good >= max(1, (len(lines) + 1) // 2)

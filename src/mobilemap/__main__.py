@@ -1,0 +1,5 @@
+"""``python -m mobilemap`` runs the command line."""
+
+from mobilemap.cli import main
+
+main()
