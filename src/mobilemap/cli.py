@@ -65,6 +65,10 @@ def inspect(
     strict: Annotated[
         bool, typer.Option("--strict", help="Stop at the first bad record (on_error=raise).")
     ] = False,
+    week: Annotated[
+        int | None,
+        typer.Option(help="GPS week for files that only carry the time of week (UBX, AHRS440)."),
+    ] = None,
 ) -> None:
     """Detect each file's format, read it and summarise records, rejections, times and gaps."""
     from mobilemap.inspect import inspect_file
@@ -75,7 +79,7 @@ def inspect(
     failures: list[dict[str, str]] = []
     for f in files:
         try:
-            summaries.append(inspect_file(f, on_error="raise" if strict else "skip"))
+            summaries.append(inspect_file(f, on_error="raise" if strict else "skip", week=week))
         except MobilemapError as exc:
             # one file's bad content must not hide the others: report it and go on
             _print_error(str(exc))
@@ -117,6 +121,71 @@ def _print_table(summaries: list[Any]) -> None:
         )
     # a pipe gets the whole table, not one squeezed to 80 columns
     Console(width=None if sys.stdout.isatty() else 200).print(table)
+
+
+class _Progress:
+    """A rich progress bar fed by the API's ``progress(stage, fraction)`` callbacks."""
+
+    def __init__(self, title: str, enabled: bool = True) -> None:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._enabled = enabled
+        self._bar = Progress(
+            TextColumn(f"{title} [bold]{{task.fields[stage]}}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>3.0f}%"),
+            TimeElapsedColumn(),
+            console=Console(stderr=True),
+            transient=False,
+        )
+        self._task = self._bar.add_task(title, total=1.0, stage="")
+
+    def __enter__(self) -> _Progress:
+        if self._enabled:
+            self._bar.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._enabled:
+            self._bar.stop()
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        self._bar.update(self._task, completed=min(max(fraction, 0.0), 1.0), stage=stage)
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Argument(help="Project folder to write.")],
+    scenario: Annotated[
+        str, typer.Option(help="boulevard | trailer | calibration (thesis case studies, 7.4).")
+    ] = "boulevard",
+    seed: Annotated[int, typer.Option(help="Seed of every random draw.")] = 0,
+    duration: Annotated[
+        float | None, typer.Option(help="Duration in seconds, static periods included.")
+    ] = None,
+    plot: Annotated[bool, typer.Option("--plot", help="Also write truth/overview.png.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Simulate a whole survey with ground truth and write its project folder."""
+    from mobilemap.sim.project import simulate_project
+
+    if out.exists() and not out.is_dir():
+        _fail(f"{out}: exists and is not a folder", EXIT_USAGE)
+    with _Progress("simulate", enabled=not as_json) as progress:
+        summary = simulate_project(
+            out, scenario=scenario, seed=seed, duration_s=duration, plot=plot, progress=progress
+        )
+    if as_json:
+        sys.stdout.write(json.dumps(summary.to_dict(), indent=2, default=float) + "\n")
+        return
+    c = summary.counts
+    typer.echo(
+        f"simulated {summary.scenario} survey, seed {summary.seed}, {summary.duration_s:.0f} s"
+        f" -> {summary.out_dir}"
+    )
+    typer.echo("  " + ", ".join(f"{k} {v}" for k, v in c.items()))
+    for role, path in summary.files.items():
+        typer.echo(f"  {role:<18} {path}")
 
 
 @app.command()

@@ -6,6 +6,7 @@ This is the engine of ``mobilemap inspect``; it only calls the readers of :mod:`
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,9 +106,9 @@ def _time_scale(report: ReadReport) -> str:
     return str(report.extra.get("time_scale", "gps"))
 
 
-def _gnss(reader: Callable[..., Any]) -> Callable[[Path, OnError], FileSummary]:
+def _gnss(reader: Callable[..., Any], **kw: Any) -> Callable[[Path, OnError], FileSummary]:
     def run(path: Path, on_error: OnError) -> FileSummary:
-        res = reader(path, on_error=on_error)
+        res = reader(path, on_error=on_error, **kw)
         fixes = res.data
         return FileSummary(
             str(path),
@@ -130,7 +131,7 @@ def _inspect_nmea(path: Path, on_error: OnError) -> FileSummary:
 def _inspect_ubx(path: Path, on_error: OnError) -> FileSummary:
     from mobilemap.io.ubx import read_ubx
 
-    return _gnss(read_ubx)(path, on_error)
+    return _gnss(read_ubx, week=_WEEK.get())(path, on_error)
 
 
 def _inspect_rtklib_pos(path: Path, on_error: OnError) -> FileSummary:
@@ -142,7 +143,7 @@ def _inspect_rtklib_pos(path: Path, on_error: OnError) -> FileSummary:
 def _inspect_ahrs440(path: Path, on_error: OnError) -> FileSummary:
     from mobilemap.io.ahrs440 import read_ahrs440
 
-    res = read_ahrs440(path, on_error=on_error)
+    res = read_ahrs440(path, on_error=on_error, week=_WEEK.get())
     return FileSummary(
         str(path),
         "ahrs440",
@@ -191,9 +192,14 @@ def _inspect_pcap(path: Path, on_error: OnError) -> FileSummary:
 def _inspect_sbet(path: Path, on_error: OnError) -> FileSummary:
     from mobilemap.io.sbet import read_sbet
 
-    res = read_sbet(path, on_error=on_error)
+    week = _WEEK.get()
+    res = read_sbet(path, on_error=on_error, week=week)
     return FileSummary(
-        str(path), "sbet", res.report, times=res.data.trajectory.t_gps_s, time_scale="gps_tow"
+        str(path),
+        "sbet",
+        res.report,
+        times=res.data.trajectory.t_gps_s,
+        time_scale="gps_tow" if week is None else "gps",
     )
 
 
@@ -271,6 +277,9 @@ def _inspect_rtklib_imu(path: Path, on_error: OnError) -> FileSummary:
     )
 
 
+#: GPS week for formats that only carry the time of week (set by inspect_file).
+_WEEK: ContextVar[int | None] = ContextVar("week", default=None)
+
 _INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
     "nmea": _inspect_nmea,
     "ubx": _inspect_ubx,
@@ -291,7 +300,11 @@ _INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
 
 
 def inspect_file(
-    path: str | Path, *, on_error: OnError = "skip", fmt: str | None = None
+    path: str | Path,
+    *,
+    on_error: OnError = "skip",
+    fmt: str | None = None,
+    week: int | None = None,
 ) -> FileSummary:
     """Read ``path`` with the reader of its format and summarise it.
 
@@ -303,6 +316,9 @@ def inspect_file(
         Reader policy; ``"skip"`` (default) counts bad records instead of stopping.
     fmt : str, optional
         Force a format instead of detecting it.
+    week : int, optional
+        GPS week for formats that carry only the time of week (UBX without NAV-PVT, AHRS440,
+        SBET); without it their times stay seconds of week.
 
     Raises
     ------
@@ -319,4 +335,8 @@ def inspect_file(
         inspector = _INSPECTORS[fmt]
     except KeyError:
         raise FormatNotSupported(f"{path}: no inspector for format {fmt!r}") from None
-    return inspector(path, on_error)
+    token = _WEEK.set(week)
+    try:
+        return inspector(path, on_error)
+    finally:
+        _WEEK.reset(token)
