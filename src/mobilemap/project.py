@@ -1,0 +1,215 @@
+"""The project file ``project.toml``: what a survey folder holds and how to process it.
+
+A survey is a folder (DESIGN.md section 7) with ``project.toml``, ``raw/`` (logs as recorded),
+``products/`` (written by mobilemap) and, for simulated surveys, ``truth/``. Paths in the file
+are relative to the folder. Layout::
+
+    version = 1
+    name = "boulevard"
+    gps_week = 1580                 # GPS week of the survey start (full week number)
+    leap_seconds = 15               # GPS - UTC during the survey, s
+
+    [crs]
+    output = "EPSG:2154"            # any CRS pyproj knows (here Lambert-93)
+    height = "ellipsoidal"          # "ellipsoidal" (WGS84) or "orthometric"
+
+    [raw]                           # every key optional; a missing sensor is simply absent
+    rtk = "raw/rtk.nmea"
+    hs = "raw/hs.ubx"
+    ahrs = "raw/ahrs.bin"
+    ahrs_arrival = "raw/ahrs_arrival.csv"
+    scanner = "raw/scanner.pcap"
+    targets = "raw/targets.csv"
+    ahrs_runs = ["raw/ahrs_static_01.bin", ...]
+
+    [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0
+    [sensors.hs]    model = "u-blox EVK-5", format = "ubx", rate_hz = 4.0
+    [sensors.ahrs]  model = "Crossbow AHRS440", format = "ahrs440", packet = "A1", rate_hz = 20.0,
+                    baud = 38400
+    [sensors.scanner] model = "Trimble GX", format = "pcap", shot_rate_hz = 2000.0,
+                    v_step_deg = 0.1, h_step_deg = -0.005, shots_per_column = 600,
+                    columns_per_file = 2
+
+    [calibration]
+    source = "file"                 # "file" (a calibration TOML) or "targets" (compute, 7.4)
+    path = "truth/calibration.toml"
+
+    [options]                       # free table for the pipeline's stage options
+
+    [simulation]                    # only in simulated projects
+    scenario = "boulevard"
+    seed = 0
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from mobilemap.errors import ConfigError
+
+__all__ = [
+    "AhrsSensor",
+    "CalibrationSource",
+    "CrsConfig",
+    "GnssSensor",
+    "ProjectConfig",
+    "RawFiles",
+    "ScannerSensor",
+    "Sensors",
+    "SimulationInfo",
+    "load_project",
+    "save_project",
+]
+
+PROJECT_FILE = "project.toml"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class CrsConfig(_Model):
+    """Output coordinate system: ``output`` any CRS string pyproj accepts."""
+
+    output: str = "EPSG:2154"
+    height: Literal["ellipsoidal", "orthometric"] = "ellipsoidal"
+
+    @field_validator("output")
+    @classmethod
+    def _known_crs(cls, v: str) -> str:
+        import pyproj
+
+        try:
+            pyproj.CRS.from_user_input(v)
+        except pyproj.exceptions.CRSError as exc:
+            raise ValueError(f"CRS {v!r} unknown to pyproj ({exc})") from None
+        return v
+
+
+class RawFiles(_Model):
+    """Raw logs, relative to the project folder; absent sensors are omitted."""
+
+    rtk: str | None = None
+    hs: str | None = None
+    ahrs: str | None = None
+    ahrs_arrival: str | None = None
+    scanner: str | None = None
+    targets: str | None = None
+    ahrs_runs: list[str] = Field(default_factory=list)
+
+
+class GnssSensor(_Model):
+    model: str = ""
+    format: Literal["nmea", "ubx", "rtklib", "csv"] = "nmea"
+    rate_hz: float = Field(10.0, gt=0)
+
+
+class AhrsSensor(_Model):
+    model: str = "Crossbow AHRS440"
+    format: Literal["ahrs440", "csv"] = "ahrs440"
+    packet: Literal["A1", "N1"] = "A1"
+    rate_hz: float = Field(20.0, gt=0)
+    baud: int = Field(38400, gt=0)
+
+
+class ScannerSensor(_Model):
+    model: str = "Trimble GX"
+    format: Literal["pcap", "pcapng", "gx"] = "pcap"
+    shot_rate_hz: float = Field(2000.0, gt=0)
+    v_step_deg: float = Field(0.1, gt=0)
+    h_step_deg: float = -0.005
+    shots_per_column: int = Field(600, gt=0)
+    columns_per_file: int = Field(2, gt=0)
+
+
+class Sensors(_Model):
+    rtk: GnssSensor | None = None
+    hs: GnssSensor | None = None
+    ahrs: AhrsSensor | None = None
+    scanner: ScannerSensor | None = None
+
+
+class CalibrationSource(_Model):
+    """Where the calibration comes from: a calibration TOML, or computed from targets (7.4)."""
+
+    source: Literal["file", "targets"] = "file"
+    path: str | None = None
+
+
+class SimulationInfo(_Model):
+    scenario: str
+    seed: int
+
+
+class ProjectConfig(_Model):
+    """The content of ``project.toml`` (see the module docstring)."""
+
+    version: Literal[1] = 1
+    name: str = ""
+    gps_week: int = Field(ge=0)
+    leap_seconds: int = Field(18, ge=0)
+    crs: CrsConfig = Field(default_factory=CrsConfig)
+    raw: RawFiles = Field(default_factory=RawFiles)
+    sensors: Sensors = Field(default_factory=Sensors)
+    calibration: CalibrationSource = Field(default_factory=CalibrationSource)
+    options: dict[str, Any] = Field(default_factory=dict)
+    simulation: SimulationInfo | None = None
+
+    def resolve(self, relative: str, root: str | Path) -> Path:
+        """A path of the file resolved against the project folder ``root``."""
+        p = Path(relative)
+        return p if p.is_absolute() else Path(root) / p
+
+
+def _drop_none(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {k: _drop_none(v) for k, v in d.items() if v is not None}
+    if isinstance(d, list):
+        return [_drop_none(v) for v in d]
+    return d
+
+
+def save_project(cfg: ProjectConfig, path: str | Path) -> Path:
+    """Write ``cfg`` as TOML to ``path`` (a file, or a folder: then ``path/project.toml``)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / PROJECT_FILE
+    doc = _drop_none(cfg.model_dump(mode="python"))
+    p.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    return p
+
+
+def load_project(path: str | Path) -> ProjectConfig:
+    """Read and validate a project file (``path`` a file, or a folder holding ``project.toml``).
+
+    Raises
+    ------
+    ConfigError
+        Missing file, invalid TOML, or content that breaks the schema (each problem with its
+        key path).
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / PROJECT_FILE
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such project file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: cannot be read ({exc})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from None
+    try:
+        return ProjectConfig.model_validate(doc)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(x) for x in e['loc']) or '(top)'}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"{p}: invalid project file: {problems}") from None
