@@ -55,7 +55,7 @@ def test_trajectory_csv_header_and_round_trip(tmp_path: Path) -> None:
     yaw_col = np.array([float(r.split(",")[9]) for r in lines[1:]])
     assert np.all((yaw_col >= -180.0) & (yaw_col < 180.0))
     assert lines[2].split(",")[9] == "-180.00000000"
-    assert len(lines[1].split(",")[1].split(".")[1]) == 10
+    assert len(lines[1].split(",")[1].split(".")[1]) == 12
     res = read_trajectory_csv(p)
     back = res.data
     assert back.method == "rts" and res.report.records == 40

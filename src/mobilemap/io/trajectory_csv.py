@@ -41,11 +41,12 @@ TRAJECTORY_COLUMNS: tuple[str, ...] = (
     "sd_pitch_deg",
     "sd_yaw_deg",
 )
+# lat/lon to 1e-12 deg (0.1 um) and h to 1 um, so a truth trajectory keeps 1e-6 m
 _FORMATS = (
     "%.6f",
-    "%.10f",
-    "%.10f",
-    "%.4f",
+    "%.12f",
+    "%.12f",
+    "%.6f",
     "%.5f",
     "%.5f",
     "%.5f",
