@@ -1,0 +1,691 @@
+"""NMEA 0183 reader and writer (thesis annex A): GGA, VTG, RMC, GST and ZDA sentences.
+
+Sentences read (any two-letter talker: GP, GN, GL, GA, BD, IN, ...):
+
+=====  ===================================================================================
+GGA    UTC time, latitude, longitude, fix quality (0-8 -> :class:`~mobilemap.records.FixQuality`),
+       satellites used, HDOP, altitude above mean sea level, geoid separation. One output row
+       per GGA. ``h_m = altitude + separation`` (ellipsoidal), ``undulation_m = separation``;
+       an empty separation is read as 0 (the receivers that leave it empty report an
+       ellipsoidal altitude), leaves ``undulation_m`` NaN and is counted in
+       ``report.extra["geoid_separation_missing"]``.
+VTG    true course over ground and speed (km/h field, else knots) -> ``vel_ned_mps`` north and
+       east; the down component is NaN. VTG has no time field: it belongs to the epoch of the
+       last timed sentence before it (receivers emit it after RMC or GGA), or to the first
+       epoch when it comes before any.
+RMC    UTC time and date; speed and course (used for the velocity when the epoch has no VTG
+       and the status is A, valid).
+GST    ``sd_n_m`` = standard deviation of latitude error, ``sd_e_m`` = of longitude error,
+       ``sd_d_m`` = of altitude error.
+ZDA    UTC time and date.
+=====  ===================================================================================
+
+Epochs. Sentences with the same UTC time of day, consecutive in the stream, form one epoch
+(with VTG as above); each epoch that has a GGA gives one row of
+:class:`~mobilemap.records.GnssFixes`. The date of an epoch is that of its RMC or ZDA, else it
+is carried from the nearest dated epoch (forward, or backward for epochs before the first
+dated one), adding (subtracting) a day where the time of day steps back (forward) by more
+than 12 h: a midnight crossing. With no RMC/ZDA the ``date`` argument is the date of the first
+epoch. With no date at all, under ``on_error="raise"`` a :class:`~mobilemap.errors.ConfigError`
+is raised; under ``"skip"``/``"warn"`` ``t_gps_s`` holds UTC seconds since 00:00 of the first
+epoch's day (beyond 86400 after a midnight) and ``report.extra["time_scale"]`` is
+``"utc_seconds_of_day"`` (otherwise ``"gps"``). UTC is converted to GPS time with
+:mod:`mobilemap.timebase` (leap seconds).
+
+Problems and how they are reported (reason in ``report.rejected_by_reason``):
+``checksum`` (``*hh`` missing or not the XOR of the characters between ``$`` and ``*``),
+``malformed`` (unparseable address or fields in a sentence we read), ``truncated`` (a sentence
+cut by the end of the data or by binary bytes), ``garbage`` (one per run of bytes that are
+neither NMEA nor UBX), ``duplicate`` (a second sentence of one type in one epoch; the first is
+kept), ``time_order`` (an epoch earlier than the previous row). Valid sentences of other types
+are counted in ``report.extra["ignored_by_type"]``, UBX frames in a mixed stream in
+``extra["ubx_frames_ignored"]`` (damaged ones in ``extra["ubx_frames_damaged"]``), blank bytes
+between sentences in ``extra["blank_bytes"]``; none of these is a rejection.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import math
+import re
+from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+import pynmea2
+
+from mobilemap import timebase
+from mobilemap.errors import ChecksumError, ConfigError, ParseError, TruncatedRecordError
+from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.ubx import read_source, scan_frames
+from mobilemap.records import GnssFixes
+
+__all__ = ["iter_nmea_sentences", "nmea_checksum", "read_nmea", "write_nmea"]
+
+USED_TYPES = ("GGA", "VTG", "RMC", "GST", "ZDA")
+_TIMED = ("GGA", "RMC", "GST", "ZDA")
+_KNOT_MPS = 1852.0 / 3600.0
+_KMH_MPS = 1.0 / 3.6
+_HALF_DAY = 43200.0
+_ADDRESS = re.compile(r"[A-Z0-9]{2,10}\Z")
+_HEX2 = re.compile(r"[0-9A-Fa-f]{2}\Z")
+_TIME = re.compile(r"(\d{2})(\d{2})(\d{2}(?:\.\d*)?)\Z")
+_NUM = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)\Z")
+
+
+def nmea_checksum(body: str) -> int:
+    """XOR of the characters of a sentence between ``$`` and ``*``."""
+    c = 0
+    for b in body.encode("ascii"):
+        c ^= b
+    return c
+
+
+def iter_nmea_sentences(
+    source: str | Path | bytes | BinaryIO,
+) -> Iterator[tuple[int, int, str]]:
+    """The complete NMEA sentences of a stream (NMEA, or mixed with UBX), checksums unchecked.
+
+    Yields
+    ------
+    (line_no, byte_offset, raw) : (int, int, str)
+        1-based line number, byte offset of the ``$``, and the sentence without its line
+        terminator.
+    """
+    for fr in scan_frames(read_source(source)):
+        if fr.kind == "nmea":
+            yield fr.line, fr.offset, fr.raw.rstrip(b"\r\n").decode("ascii")
+
+
+# --- field conversion --------------------------------------------------------------------------
+
+
+class _Bad(ValueError):
+    """A field that does not hold what its sentence type says."""
+
+
+def _num(s: str, what: str) -> float:
+    if s == "":
+        return math.nan
+    if not _NUM.match(s):
+        raise _Bad(f"{what} {s!r} is not a number")
+    return float(s)
+
+
+def _int(s: str, what: str) -> int | None:
+    if s == "":
+        return None
+    if not s.isdigit():
+        raise _Bad(f"{what} {s!r} is not an integer")
+    return int(s)
+
+
+def _tod(s: str) -> float | None:
+    """hhmmss.ss -> seconds of day (None for an empty field)."""
+    if s == "":
+        return None
+    m = _TIME.match(s)
+    if not m:
+        raise _Bad(f"time {s!r} is not hhmmss.ss")
+    hh, mm, ss = int(m[1]), int(m[2]), float(m[3])
+    if hh > 23 or mm > 59 or ss >= 61.0:
+        raise _Bad(f"time {s!r} out of range")
+    return hh * 3600 + mm * 60 + ss
+
+
+def _angle(value: str, hemi: str, deg_digits: int, what: str) -> float:
+    """(d)ddmm.mmmm + N/S/E/W -> radians (NaN when empty)."""
+    if value == "" and hemi == "":
+        return math.nan
+    if hemi not in ("NS" if deg_digits == 2 else "EW") or len(value) < deg_digits + 2:
+        raise _Bad(f"{what} {value!r},{hemi!r} is not {'d' * deg_digits}mm.mmm,hemisphere")
+    deg = _int(value[:deg_digits], what)
+    minutes = _num(value[deg_digits:], what)
+    if deg is None or not (0.0 <= minutes < 60.0):
+        raise _Bad(f"{what} {value!r}: minutes out of range")
+    x = math.radians(deg + minutes / 60.0)
+    return -x if hemi in "SW" else x
+
+
+def _date_ddmmyy(s: str) -> _dt.date | None:
+    if s == "":
+        return None
+    if len(s) != 6 or not s.isdigit():
+        raise _Bad(f"date {s!r} is not ddmmyy")
+    yy = int(s[4:])
+    try:
+        # NMEA two-digit years: 80-99 -> 19xx (GPS starts 1980), 00-79 -> 20xx.
+        return _dt.date(1900 + yy if yy >= 80 else 2000 + yy, int(s[2:4]), int(s[:2]))
+    except ValueError as exc:
+        raise _Bad(f"date {s!r}: {exc}") from None
+
+
+# --- reading -----------------------------------------------------------------------------------
+
+
+@dataclass
+class _Epoch:
+    tod: float | None
+    line: int
+    offset: int
+    date: _dt.date | None = None
+    fields: dict[str, Any] = field(default_factory=dict)
+    lines: dict[str, int] = field(default_factory=dict)
+
+
+def _get(msg: pynmea2.NMEASentence, name: str) -> str:
+    """Raw text of a named field (pynmea2's attribute access swallows conversion errors)."""
+    i = type(msg).name_to_idx[name]
+    return msg.data[i].strip() if i < len(msg.data) else ""
+
+
+def _decode(kind: str, msg: pynmea2.NMEASentence) -> tuple[float | None, dict[str, Any]]:
+    """(time of day or None, fields) of one sentence; raises _Bad."""
+    g = lambda n: _get(msg, n)  # noqa: E731
+    if kind == "GGA":
+        q = _int(g("gps_qual"), "fix quality")
+        if q is not None and q > 8:
+            raise _Bad(f"fix quality {q}, expected 0-8")
+        alt, sep = _num(g("altitude"), "altitude"), _num(g("geo_sep"), "geoid separation")
+        return _tod(g("timestamp")), {
+            "lat": _angle(g("lat"), g("lat_dir"), 2, "latitude"),
+            "lon": _angle(g("lon"), g("lon_dir"), 3, "longitude"),
+            "q": 0 if q is None else q,
+            "ns": _int(g("num_sats"), "satellites") or 0,
+            "hdop": _num(g("horizontal_dil"), "HDOP"),
+            "alt": alt,
+            "sep": sep,
+        }
+    if kind == "VTG":
+        kmh = _num(g("spd_over_grnd_kmph"), "speed km/h")
+        kts = _num(g("spd_over_grnd_kts"), "speed knots")
+        speed = kmh * _KMH_MPS if math.isfinite(kmh) else kts * _KNOT_MPS
+        return None, {"speed": speed, "course": _num(g("true_track"), "course")}
+    if kind == "RMC":
+        return _tod(g("timestamp")), {
+            "date": _date_ddmmyy(g("datestamp")),
+            "valid": g("status") == "A",
+            "speed": _num(g("spd_over_grnd"), "speed") * _KNOT_MPS,
+            "course": _num(g("true_course"), "course"),
+        }
+    if kind == "GST":
+        return _tod(g("timestamp")), {
+            "sdn": _num(g("std_dev_latitude"), "latitude sigma"),
+            "sde": _num(g("std_dev_longitude"), "longitude sigma"),
+            "sdd": _num(g("std_dev_altitude"), "altitude sigma"),
+        }
+    # ZDA
+    d, mo, y = _int(g("day"), "day"), _int(g("month"), "month"), _int(g("year"), "year")
+    date = None
+    if d is not None and mo is not None and y is not None:
+        try:
+            date = _dt.date(y, mo, d)
+        except ValueError as exc:
+            raise _Bad(f"date {y}-{mo}-{d}: {exc}") from None
+    return _tod(g("timestamp")), {"date": date}
+
+
+def _velocity(speed: float, course_deg: float) -> tuple[float, float, float]:
+    if speed == 0.0 and not math.isfinite(course_deg):
+        return (0.0, 0.0, math.nan)  # receivers leave the course empty when standing still
+    c = math.radians(course_deg)
+    return (speed * math.cos(c), speed * math.sin(c), math.nan)
+
+
+def read_nmea(
+    source: str | Path | bytes | BinaryIO,
+    *,
+    on_error: OnError = "raise",
+    date: _dt.date | None = None,
+) -> ReadResult[GnssFixes]:
+    """Read GNSS fixes from NMEA 0183 sentences (a text log, or a stream mixed with UBX).
+
+    See the module docstring for the sentences, fields, epochs, dates and the reasons of
+    rejection.
+
+    Parameters
+    ----------
+    source : path, bytes or binary file
+    on_error : {"raise", "warn", "skip"}
+    date : datetime.date, optional
+        UTC date of the first epoch, used when no RMC or ZDA gives one.
+
+    Returns
+    -------
+    ReadResult of GnssFixes
+        One row per GGA epoch; ``report.by_type`` counts the sentences read by type
+        (``"GGA"``...), ``report.extra["talkers"]`` by talker.
+
+    Raises
+    ------
+    ChecksumError, TruncatedRecordError, ParseError
+        Under ``on_error="raise"``, the first problem met, with its line and byte offset.
+    ConfigError
+        Under ``"raise"``, GGA epochs but no date (no RMC/ZDA and ``date`` is None).
+    """
+    pol = check_on_error(on_error)
+    name = source_name(source)
+    data = read_source(source)
+    report = ReadReport(source=name, format="nmea", on_error=pol)
+    ignored: Counter[str] = Counter()
+    talkers: Counter[str] = Counter()
+    extra: Counter[str] = Counter()
+    epochs: list[_Epoch] = []
+    pending: list[tuple[str, dict[str, Any], int, int]] = []  # untimed before any epoch
+    skipped = 0
+
+    def reject(reason: str, exc: ParseError, nbytes: int) -> None:
+        nonlocal skipped
+        skipped += nbytes
+        report.reject(reason, exc)
+
+    for fr in scan_frames(data):
+        k = fr.kind
+        where: dict[str, Any] = {"source": name, "offset": fr.offset, "line": fr.line}
+        if k in ("ubx", "ubx_checksum"):
+            extra["ubx_frames_ignored" if k == "ubx" else "ubx_frames_damaged"] += 1
+            continue
+        if k == "ubx_truncated":
+            extra["ubx_frames_damaged"] += 1
+            continue
+        if k == "blank":
+            skipped += len(fr.raw)
+            extra["blank_bytes"] += len(fr.raw)
+            continue
+        if k == "garbage":
+            reject(
+                "garbage",
+                ParseError(
+                    f"{len(fr.raw)} bytes that are neither an NMEA sentence nor a UBX frame"
+                    f" (starting {fr.raw[:16]!r})",
+                    **where,
+                ),
+                len(fr.raw),
+            )
+            continue
+        text = fr.raw.rstrip(b"\r\n").decode("ascii")
+        if k == "nmea_truncated":
+            reject(
+                "truncated",
+                TruncatedRecordError(
+                    f"NMEA sentence cut short: {text[:40]!r} has no '*hh' checksum and line end",
+                    **where,
+                ),
+                len(fr.raw),
+            )
+            continue
+        star = text.rfind("*")
+        if star < 0 or not _HEX2.match(text[star + 1 :]):
+            reject(
+                "checksum",
+                ChecksumError(f"NMEA sentence without a '*hh' checksum: {text[:40]!r}", **where),
+                len(fr.raw),
+            )
+            continue
+        got, want = int(text[star + 1 :], 16), nmea_checksum(text[1:star])
+        if got != want:
+            reject(
+                "checksum",
+                ChecksumError(
+                    f"NMEA checksum {got:02X} in {text[:40]!r}, expected {want:02X}", **where
+                ),
+                len(fr.raw),
+            )
+            continue
+        address = text[1:star].split(",", 1)[0]
+        if not _ADDRESS.match(address):
+            reject(
+                "malformed",
+                ParseError(f"NMEA address {address!r} is not a talker and type", **where),
+                len(fr.raw),
+            )
+            continue
+        kind = address if address.startswith("P") else address[2:]
+        if kind not in USED_TYPES:
+            ignored[kind] += 1
+            continue
+        try:
+            msg = pynmea2.parse(text, check=False)
+            tod, vals = _decode(kind, msg)
+        except (_Bad, pynmea2.ParseError, ValueError, KeyError, IndexError) as exc:
+            reject("malformed", ParseError(f"{kind} {text[:60]!r}: {exc}", **where), len(fr.raw))
+            continue
+        if tod is None and kind in _TIMED:
+            extra[f"{kind.lower()}_without_time"] += 1  # valid sentence, no epoch to place it in
+            report.accept(kind)
+            talkers[address[:2]] += 1
+            continue
+        # Place it in an epoch.
+        if tod is None:
+            if not epochs:
+                pending.append((kind, vals, fr.line, fr.offset))
+                report.accept(kind)
+                talkers[address[:2]] += 1
+                continue
+            ep = epochs[-1]
+        elif epochs and epochs[-1].tod == tod:
+            ep = epochs[-1]
+        else:
+            ep = _Epoch(tod, fr.line, fr.offset)
+            epochs.append(ep)
+            for pk, pv, pl, _po in pending:
+                ep.fields[pk] = pv
+                ep.lines[pk] = pl
+            pending.clear()
+        if kind in ep.fields:
+            reject(
+                "duplicate",
+                ParseError(
+                    f"second {kind} in the epoch of line {ep.line} (the one on line"
+                    f" {ep.lines[kind]} is kept)",
+                    **where,
+                ),
+                len(fr.raw),
+            )
+            continue
+        ep.fields[kind] = vals
+        ep.lines[kind] = fr.line
+        if kind in ("RMC", "ZDA") and vals["date"] is not None:
+            ep.date = vals["date"]
+        report.accept(kind)
+        talkers[address[:2]] += 1
+    if pending:
+        extra["vtg_without_epoch"] += len(pending)
+
+    report.bytes_read = len(data)
+    report.bytes_skipped = skipped
+    report.extra["ignored_by_type"] = dict(ignored)
+    report.extra["talkers"] = dict(talkers)
+    for key in ("ubx_frames_ignored", "ubx_frames_damaged", "blank_bytes"):
+        report.extra[key] = extra.pop(key, 0)
+    report.extra.update(extra)
+
+    fixes = _epochs2fixes(epochs, report, name, date, pol)
+    return ReadResult(fixes, report)
+
+
+def _assign_dates(epochs: list[_Epoch], first_date: _dt.date | None) -> list[_dt.date] | None:
+    """A UTC date for every epoch (see the module docstring), or None if none is known."""
+    n = len(epochs)
+    if n == 0:
+        return []
+    dated = [i for i, e in enumerate(epochs) if e.date is not None]
+    if not dated and first_date is None:
+        return None
+    out: list[_dt.date | None] = [e.date for e in epochs]
+    if not dated:
+        out[0] = first_date
+        dated = [0]
+    one = _dt.timedelta(days=1)
+    i0 = dated[0]
+    for i in range(i0 - 1, -1, -1):  # backward from the first dated epoch
+        prev = out[i + 1]
+        assert prev is not None
+        out[i] = prev - one if _tod_of(epochs[i]) - _tod_of(epochs[i + 1]) > _HALF_DAY else prev
+    for i in range(i0 + 1, n):
+        if out[i] is None:
+            prev = out[i - 1]
+            assert prev is not None
+            step = _tod_of(epochs[i]) - _tod_of(epochs[i - 1])
+            out[i] = prev + one if step < -_HALF_DAY else prev
+    return [d for d in out if d is not None]
+
+
+def _tod_of(e: _Epoch) -> float:
+    assert e.tod is not None
+    return e.tod
+
+
+def _epochs2fixes(
+    epochs: list[_Epoch], report: ReadReport, name: str, date: _dt.date | None, pol: OnError
+) -> GnssFixes:
+    gga_epochs = [e for e in epochs if "GGA" in e.fields]
+    report.extra["epochs_without_gga"] = len(epochs) - len(gga_epochs)
+    dates = _assign_dates(epochs, date)
+    if dates is None:
+        if gga_epochs and pol == "raise":
+            raise ConfigError(
+                f"{name}: no RMC or ZDA sentence gives the date; pass date= (or"
+                " on_error='skip' to keep UTC seconds of day)"
+            )
+        report.extra["time_scale"] = "utc_seconds_of_day"
+        # Seconds since 00:00 of the first epoch's day, a day added at each midnight.
+        tod = np.array([_tod_of(e) for e in epochs], dtype=np.float64)
+        day = np.concatenate([[0], np.cumsum(np.diff(tod) < -_HALF_DAY)]) if tod.size else tod
+        t_all = tod + timebase.SECONDS_PER_DAY * day
+    else:
+        report.extra["time_scale"] = "gps"
+        t_all = np.array(
+            [float(timebase.utc_tod2gps(d, _tod_of(e))) for d, e in zip(dates, epochs, strict=True)]
+        )
+    rows: list[dict[str, Any]] = []
+    last = -math.inf
+    missing_sep = 0
+    for e, t in zip(epochs, t_all.tolist(), strict=True):
+        gga = e.fields.get("GGA")
+        if gga is None:
+            continue
+        if t < last:
+            report.reject(
+                "time_order",
+                ParseError(
+                    f"GGA epoch at {t:.3f} s after one at {last:.3f} s; expected"
+                    " non-decreasing time",
+                    source=name,
+                    line=e.lines["GGA"],
+                ),
+            )
+            continue
+        last = t
+        sep = gga["sep"]
+        if not math.isfinite(sep) and math.isfinite(gga["alt"]):
+            missing_sep += 1
+        vel = (math.nan, math.nan, math.nan)
+        vtg, rmc = e.fields.get("VTG"), e.fields.get("RMC")
+        if vtg is not None and math.isfinite(vtg["speed"]):
+            vel = _velocity(vtg["speed"], vtg["course"])
+        elif rmc is not None and rmc["valid"] and math.isfinite(rmc["speed"]):
+            vel = _velocity(rmc["speed"], rmc["course"])
+        gst = e.fields.get("GST", {})
+        rows.append(
+            {
+                "t": t,
+                "lat": gga["lat"],
+                "lon": gga["lon"],
+                "h": gga["alt"] + (sep if math.isfinite(sep) else 0.0),
+                "und": sep,
+                "q": gga["q"],
+                "ns": gga["ns"],
+                "hdop": gga["hdop"],
+                "sdn": gst.get("sdn", math.nan),
+                "sde": gst.get("sde", math.nan),
+                "sdd": gst.get("sdd", math.nan),
+                "vel": vel,
+            }
+        )
+    report.extra["geoid_separation_missing"] = missing_sep
+    if not rows:
+        return GnssFixes.empty(source=name)
+
+    def col(k: str, dtype: Any = np.float64) -> np.ndarray:
+        return np.array([r[k] for r in rows], dtype=dtype)
+
+    return GnssFixes(
+        t_gps_s=col("t"),
+        lat_rad=col("lat"),
+        lon_rad=col("lon"),
+        h_m=col("h"),
+        quality=col("q", np.int8),
+        n_sats=np.clip(col("ns", np.int64), 0, np.iinfo(np.int16).max).astype(np.int16),
+        hdop=col("hdop", np.float32),
+        sd_n_m=col("sdn"),
+        sd_e_m=col("sde"),
+        sd_d_m=col("sdd"),
+        vel_ned_mps=np.array([r["vel"] for r in rows], dtype=np.float64).reshape(-1, 3),
+        undulation_m=col("und"),
+        source=name,
+    )
+
+
+# --- writing -----------------------------------------------------------------------------------
+
+WRITABLE_SENTENCES = ("GGA", "GST", "VTG", "ZDA", "RMC")
+
+#: Default decimals: minutes of lat/lon, seconds of the time, heights, sigmas, speeds (km/h
+#: and knots), course (deg), HDOP.
+DEFAULT_DECIMALS: dict[str, int] = {
+    "minutes": 8,
+    "time": 3,
+    "height": 4,
+    "sigma": 4,
+    "speed": 4,
+    "course": 4,
+    "hdop": 2,
+}
+
+
+def _fmt(x: float, nd: int) -> str:
+    return "" if not math.isfinite(x) else f"{x:.{nd}f}"
+
+
+def _fmt_angle(rad: float, deg_digits: int, nd: int) -> tuple[str, str]:
+    if not math.isfinite(rad):
+        return "", ""
+    hemi = ("N" if rad >= 0 else "S") if deg_digits == 2 else ("E" if rad >= 0 else "W")
+    # Round in minutes first so that 59.999999999 becomes the next degree.
+    total = round(abs(math.degrees(rad)) * 60.0, nd)
+    deg = int(total // 60)
+    minutes = total - deg * 60
+    return f"{deg:0{deg_digits}d}{minutes:0{3 + nd if nd else 2}.{nd}f}", hemi
+
+
+def write_nmea(
+    dest: str | Path | BinaryIO,
+    fixes: GnssFixes,
+    *,
+    sentences: Sequence[str] = ("GGA", "GST", "VTG", "ZDA"),
+    talker: str = "GP",
+    decimals: Mapping[str, int] | None = None,
+) -> int:
+    """Write GNSS fixes as NMEA 0183 sentences (built by pynmea2, with checksums), CR LF ended.
+
+    Parameters
+    ----------
+    dest : path or binary file
+    fixes : GnssFixes
+        ``t_gps_s`` GPS seconds (converted to UTC with the leap seconds of
+        :mod:`mobilemap.timebase`).
+    sentences : sequence of str
+        Any of :data:`WRITABLE_SENTENCES`, written in this order for each row. GGA carries the
+        position; ZDA or RMC the date (without one of them the file reads back only with
+        ``read_nmea(date=...)``). GST is written when the row has a finite sigma, VTG when it
+        has finite north and east velocity.
+    talker : str
+        Two-letter talker id.
+    decimals : mapping, optional
+        Overrides of :data:`DEFAULT_DECIMALS`.
+
+    Returns
+    -------
+    int
+        Bytes written.
+
+    Notes
+    -----
+    Round trip: ``read_nmea`` gives back every value quantised to the decimals written: time
+    (UTC) to ``10**-time`` s, lat/lon to ``10**-minutes`` arc-minutes, ``h_m`` and
+    ``undulation_m`` to ``10**-height`` m (the altitude written is ``h - N``), sigmas, HDOP;
+    the velocity is written as speed and course (its down component is lost, and north/east
+    come back from the quantised polar form). A row with a NaN undulation is written with an
+    empty separation field and reads back as such.
+    """
+    if len(talker) != 2 or not talker.isalnum() or not talker.isupper():
+        raise ConfigError(f"write_nmea: talker must be two upper-case letters, got {talker!r}")
+    bad = [s for s in sentences if s not in WRITABLE_SENTENCES]
+    if bad:
+        raise ConfigError(f"write_nmea: cannot write {bad}; expected some of {WRITABLE_SENTENCES}")
+    nd = dict(DEFAULT_DECIMALS)
+    if decimals:
+        unknown = set(decimals) - set(nd)
+        if unknown:
+            raise ConfigError(f"write_nmea: unknown decimals keys {sorted(unknown)}")
+        nd.update({k: int(v) for k, v in decimals.items()})
+    t = np.asarray(fixes.t_gps_s, dtype=np.float64)
+    if t.size and not np.all(np.isfinite(t)):
+        raise ConfigError("write_nmea: non-finite t_gps_s")
+    # UTC, quantised once in integer units of the time resolution so that a rounding up to
+    # 24:00:00 moves to the next day.
+    unit = 10 ** nd["time"]
+    utc_units = np.round(np.asarray(timebase.gps2unix(t), dtype=np.float64) * unit).astype(np.int64)
+    day_units = 86400 * unit
+    out = io.StringIO()
+    for i in range(len(fixes)):
+        day, rem = divmod(int(utc_units[i]), day_units)
+        date = _dt.date(1970, 1, 1) + _dt.timedelta(days=day)
+        sec_whole, frac = divmod(rem, unit)
+        hh, mmss = divmod(sec_whole, 3600)
+        mm, ss = divmod(mmss, 60)
+        hms = f"{hh:02d}{mm:02d}{ss:02d}" + (f".{frac:0{nd['time']}d}" if nd["time"] else "")
+        for s in sentences:
+            fields = _sentence_fields(s, fixes, i, hms, date, nd)
+            if fields is not None:
+                msg = pynmea2.TalkerSentence.sentence_types[s](talker, s, fields)
+                out.write(msg.render(checksum=True, dollar=True, newline=False) + "\r\n")
+    blob = out.getvalue().encode("ascii")
+    if isinstance(dest, str | Path):
+        Path(dest).write_bytes(blob)
+    else:
+        dest.write(blob)
+    return len(blob)
+
+
+def _speed_course(vn: float, ve: float, nd: Mapping[str, int]) -> tuple[float, float]:
+    speed = math.hypot(vn, ve)
+    course = math.degrees(math.atan2(ve, vn)) % 360.0
+    if round(course, nd["course"]) >= 360.0:
+        course = 0.0
+    return speed, course
+
+
+def _sentence_fields(
+    s: str, f: GnssFixes, i: int, hms: str, date: _dt.date, nd: Mapping[str, int]
+) -> tuple[str, ...] | None:
+    lat, lat_h = _fmt_angle(float(f.lat_rad[i]), 2, nd["minutes"])
+    lon, lon_h = _fmt_angle(float(f.lon_rad[i]), 3, nd["minutes"])
+    vn, ve = float(f.vel_ned_mps[i, 0]), float(f.vel_ned_mps[i, 1])
+    if s == "GGA":
+        und = float(f.undulation_m[i])
+        h = float(f.h_m[i])
+        alt = h - und if math.isfinite(und) else h
+        return (
+            hms, lat, lat_h, lon, lon_h, str(int(f.quality[i])), f"{int(f.n_sats[i]):02d}",
+            _fmt(float(f.hdop[i]), nd["hdop"]), _fmt(alt, nd["height"]), "M",
+            _fmt(und, nd["height"]), "M", "", "",
+        )  # fmt: skip
+    if s == "GST":
+        sig = [float(f.sd_n_m[i]), float(f.sd_e_m[i]), float(f.sd_d_m[i])]
+        if not any(math.isfinite(x) for x in sig):
+            return None
+        return (hms, "", "", "", "", *(_fmt(x, nd["sigma"]) for x in sig))
+    if s == "VTG":
+        if not (math.isfinite(vn) and math.isfinite(ve)):
+            return None
+        speed, course = _speed_course(vn, ve, nd)
+        return (
+            _fmt(course, nd["course"]), "T", "", "M", _fmt(speed / _KNOT_MPS, nd["speed"]), "N",
+            _fmt(speed / _KMH_MPS, nd["speed"]), "K", "A",
+        )  # fmt: skip
+    if s == "ZDA":
+        return (hms, f"{date.day:02d}", f"{date.month:02d}", f"{date.year:04d}", "00", "00")
+    # RMC
+    ok = math.isfinite(vn) and math.isfinite(ve)
+    speed, course = _speed_course(vn, ve, nd) if ok else (math.nan, math.nan)
+    status = "A" if int(f.quality[i]) > 0 else "V"
+    return (
+        hms, status, lat, lat_h, lon, lon_h, _fmt(speed / _KNOT_MPS, nd["speed"]),
+        _fmt(course, nd["course"]), date.strftime("%d%m%y"), "", "", "A",
+    )  # fmt: skip
