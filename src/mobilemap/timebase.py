@@ -565,7 +565,8 @@ def _wls_line(x: Float, y: Float, w: Float) -> tuple[float, float, float, Float,
     dx = x - xref
     sw, swxx = float(np.sum(wn)), float(np.sum(wn * dx * dx))
     a = float(np.sum(wn * y) / sw)
-    b = float(np.sum(wn * dx * y) / swxx)
+    # centre y too: with a large clock offset, sum(dx) rounding times y swamps the slope
+    b = float(np.sum(wn * dx * (y - a)) / swxx)
     # Centred design: A^T W A is diagonal.
     ata_inv = np.array([[1.0 / sw, 0.0], [0.0, 1.0 / swxx]])
     dof = x.size - 2
