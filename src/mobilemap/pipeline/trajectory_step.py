@@ -1,0 +1,118 @@
+"""Pipeline step "trajectory": project folder -> products/trajectory-<method>.csv and .npz.
+
+Reads ``project.toml`` (when present; otherwise the default layout ``raw/rtk.nmea``,
+``raw/hs.ubx``, ``raw/ahrs.bin``), the calibration file for the antenna lever arm, runs one of
+the trajectory methods and writes the trajectory CSV (DESIGN.md section 7) and its ``.npz``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from mobilemap.errors import ConfigError
+from mobilemap.records import GnssFixes, Trajectory
+
+__all__ = ["METHODS", "run_trajectory"]
+
+Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
+METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
+
+
+def _read_gnss(path: Path, fmt: str, week: int) -> GnssFixes:
+    if fmt == "ubx" or path.suffix.lower() == ".ubx":
+        from mobilemap.io.ubx import read_ubx
+
+        return read_ubx(path, week=week, on_error="warn").data
+    from mobilemap.io.nmea import read_nmea
+
+    return read_nmea(path, on_error="warn").data
+
+
+def run_trajectory(
+    project_dir: str | Path,
+    *,
+    method: Method = "ekf-rts",
+    options: dict[str, Any] | None = None,
+) -> tuple[Trajectory, Path]:
+    """Compute the trajectory of a project and write ``products/trajectory-<method>.csv/.npz``.
+
+    Parameters
+    ----------
+    project_dir : path of the survey folder
+    method : "ahrs", "polynomial", "ekf" or "ekf-rts"
+    options : overrides of :class:`mobilemap.trajectory.ekf.EkfConfig` fields (ekf methods),
+        merged over the project's ``[options.trajectory]`` table.
+
+    Returns
+    -------
+    (Trajectory, path of the CSV written)
+
+    Raises
+    ------
+    ConfigError
+        Unknown method or a missing raw file.
+    """
+    from mobilemap.io.ahrs440 import read_ahrs440
+    from mobilemap.io.calibration_toml import read_calibration_toml
+    from mobilemap.io.trajectory_csv import write_trajectory_csv
+    from mobilemap.trajectory.ahrs import ahrs_trajectory
+    from mobilemap.trajectory.ekf import EkfConfig, ekf_trajectory
+    from mobilemap.trajectory.polynomial import polynomial_trajectory
+
+    if method not in METHODS:
+        raise ConfigError(f"trajectory method {method!r}, expected one of {', '.join(METHODS)}")
+    root = Path(project_dir)
+    rtk_rel, hs_rel, ahrs_rel = "raw/rtk.nmea", "raw/hs.ubx", "raw/ahrs.bin"
+    rtk_fmt, week, opts = "nmea", None, {}
+    calib_path: Path | None = root / "products" / "calibration.toml"
+    if (root / "project.toml").exists():
+        from mobilemap.project import load_project
+
+        cfg = load_project(root / "project.toml")
+        rtk_rel = cfg.raw.rtk or rtk_rel
+        hs_rel = cfg.raw.hs or hs_rel
+        ahrs_rel = cfg.raw.ahrs or ahrs_rel
+        if cfg.sensors.rtk is not None:
+            rtk_fmt = cfg.sensors.rtk.format
+        week = cfg.gps_week
+        opts = dict(cfg.options.get("trajectory", {}))
+        if cfg.calibration.path and not (calib_path and calib_path.exists()):
+            calib_path = cfg.resolve(cfg.calibration.path, root)
+    opts.update(options or {})
+    rtk_path = root / rtk_rel
+    if not rtk_path.exists():
+        raise ConfigError(f"{rtk_path}: RTK GNSS log not found, expected by method {method}")
+    ahrs_path = root / ahrs_rel
+    if not ahrs_path.exists():
+        raise ConfigError(f"{ahrs_path}: AHRS log not found, expected by method {method}")
+    gnss = _read_gnss(rtk_path, rtk_fmt, week or 0)
+    ahrs_data = read_ahrs440(ahrs_path, week=week, on_error="warn").data
+    lever: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    if calib_path is not None and calib_path.exists():
+        lever = read_calibration_toml(calib_path).antenna_lever_arm_m
+    aiding = None
+    hs_path = root / hs_rel
+    if hs_path.exists():
+        aiding = _read_gnss(hs_path, "ubx", week or 0).t_gps_s
+    if method == "ahrs":
+        traj = ahrs_trajectory(
+            gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever, aiding_t_gps_s=aiding
+        )
+    elif method == "polynomial":
+        traj = polynomial_trajectory(gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever)
+    else:
+        ekf_cfg = EkfConfig(antenna_lever_arm_b_m=lever, **opts)
+        traj = ekf_trajectory(
+            gnss,
+            ahrs_data.imu,
+            ahrs=ahrs_data.solution,
+            config=ekf_cfg,
+            smooth=(method == "ekf-rts"),
+        )
+    out = root / "products"
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / f"trajectory-{method}.csv"
+    write_trajectory_csv(csv_path, traj)
+    traj.save(out / f"trajectory-{method}.npz")
+    return traj, csv_path
