@@ -188,6 +188,122 @@ def simulate(
         typer.echo(f"  {role:<18} {path}")
 
 
+def _project_dir(project: Path) -> Path:
+    if not project.exists():
+        _fail(f"{project}: no such project folder", EXIT_USAGE)
+    if not project.is_dir():
+        _fail(f"{project}: is not a folder, expected a project folder", EXIT_USAGE)
+    if not (project / "project.toml").exists():
+        _fail(f"{project}: no project.toml in this folder", EXIT_USAGE)
+    return project
+
+
+_ON_ERROR_HELP = "raise (stop at the first bad record), warn, or skip (count and go on)."
+
+
+@app.command()
+def sync(
+    project: Annotated[Path, typer.Argument(help="Project folder.")],
+    latency: Annotated[
+        float | None,
+        typer.Option(help="Scanner transfer latency, s (default: the calibration's, 7.5.2)."),
+    ] = None,
+    on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
+    plot: Annotated[bool, typer.Option("--plot", help="Also write products/sync.png.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Give every laser shot a GPS time and write products/shots.npz (thesis 7.5)."""
+    from mobilemap.io.report import check_on_error
+    from mobilemap.pipeline.sync_step import run_sync
+
+    _project_dir(project)
+    try:
+        policy = check_on_error(on_error)
+    except ValueError as exc:
+        _fail(str(exc), EXIT_USAGE)
+    result = run_sync(project, latency_s=latency, on_error=policy, plot=plot)
+    if as_json:
+        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+        return
+    typer.echo("\n".join(result.summary_lines()))
+
+
+@app.command()
+def trajectory(
+    project: Annotated[Path, typer.Argument(help="Project folder.")],
+    method: Annotated[
+        str, typer.Option(help="ahrs | polynomial | ekf | ekf-rts (thesis 8.1, 9.4.1, 13.1).")
+    ] = "ekf-rts",
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Compute the trajectory with its covariance; write products/trajectory-<method>.csv."""
+    from mobilemap.pipeline.trajectory_step import run_trajectory
+
+    methods = ("ahrs", "polynomial", "ekf", "ekf-rts")
+    if method not in methods:
+        _fail(f"--method {method!r}: expected one of {', '.join(methods)}", EXIT_USAGE)
+    _project_dir(project)
+    with _Progress("trajectory", enabled=not as_json) as progress:
+        progress(method, 0.0)
+        traj, path = run_trajectory(project, method=method)  # type: ignore[arg-type]
+        progress(method, 1.0)
+    doc: dict[str, Any] = {
+        "method": method,
+        "epochs": len(traj),
+        "t_start": float(traj.t_gps_s[0]) if len(traj) else None,
+        "t_end": float(traj.t_gps_s[-1]) if len(traj) else None,
+        "csv": str(path),
+    }
+    truth = project / "truth" / "trajectory.npz"
+    if truth.exists():
+        doc["errors"] = _trajectory_errors(traj, truth)
+    if as_json:
+        sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
+        return
+    typer.echo(f"trajectory {method}: {doc['epochs']} epochs -> {path}")
+    if "errors" in doc:
+        _print_error_table(doc["errors"], title=f"{method} against truth")
+
+
+def _trajectory_errors(traj: Any, truth_npz: Path) -> dict[str, dict[str, float]]:
+    """RMS errors against a simulated project's truth (the Motion saved by the simulator)."""
+    from mobilemap.records import Trajectory
+    from mobilemap.sim.motion import Motion
+    from mobilemap.trajectory.evaluate import compare_trajectories
+
+    m = Motion.load(truth_npz)
+    truth = Trajectory(
+        t_gps_s=m.t_gps_s,
+        lat_rad=m.lat_rad,
+        lon_rad=m.lon_rad,
+        h_m=m.h_m,
+        vel_ned_mps=m.vel_ned_mps,
+        rpy_rad=m.rpy_rad,
+        method="truth",
+    )
+    intervals: list[tuple[float, float]] = []
+    clocks = truth_npz.with_name("clocks.toml")
+    if clocks.exists():
+        import tomllib
+
+        gnss = tomllib.loads(clocks.read_text()).get("gnss", {})
+        intervals = [(float(a), float(b)) for a, b in gnss.get("outages_gps_s", [])]
+    return compare_trajectories(traj, truth, intervals=intervals)
+
+
+def _print_error_table(errors: dict[str, dict[str, float]], title: str) -> None:
+    keys = [k for k in next(iter(errors.values()), {}) if k != "n"]
+    table = Table(title=title)
+    table.add_column("epochs")
+    table.add_column("n")
+    for k in keys:
+        table.add_column(k)
+    for part, stats in errors.items():
+        cells = [f"{stats.get(k, float('nan')):.4g}" for k in keys]
+        table.add_row(part, str(int(stats.get("n", 0))), *cells)
+    Console(width=None if sys.stdout.isatty() else 200).print(table)
+
+
 @app.command()
 def version() -> None:
     """Print the version."""
