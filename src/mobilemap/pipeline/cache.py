@@ -1,0 +1,95 @@
+"""Stage cache: a product is rebuilt only when the hash of its inputs and settings changes.
+
+The manifest ``products/cache.json`` maps each stage to the key it was built with and the files
+it wrote. A stage is fresh when its key is unchanged and every file it wrote still exists with the
+size recorded. Keys hash file contents (SHA-256, streamed), so touching a file does not invalidate
+a stage but editing one does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+MANIFEST = "cache.json"
+_CHUNK = 1 << 20
+
+
+def file_digest(path: str | Path) -> str:
+    """SHA-256 of a file's content (hex)."""
+    h = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        while block := fh.read(_CHUNK):
+            h.update(block)
+    return h.hexdigest()
+
+
+def stage_key(
+    stage: str,
+    *,
+    files: Iterable[str | Path] = (),
+    settings: Mapping[str, Any] | None = None,
+    upstream: Iterable[str] = (),
+) -> str:
+    """The key of a stage: its name, its input files' contents, its settings, upstream keys.
+
+    Missing input files hash as absent, so creating one later invalidates the stage.
+    """
+    h = hashlib.sha256(stage.encode())
+    for f in sorted(str(p) for p in files):
+        p = Path(f)
+        h.update(p.name.encode())
+        h.update(file_digest(p).encode() if p.exists() else b"<absent>")
+    h.update(json.dumps(settings or {}, sort_keys=True, default=str).encode())
+    for u in upstream:
+        h.update(u.encode())
+    return h.hexdigest()
+
+
+@dataclass
+class StageCache:
+    """Read and update the manifest of a project's ``products/`` folder."""
+
+    products: Path
+
+    def _load(self) -> dict[str, Any]:
+        p = self.products / MANIFEST
+        if not p.exists():
+            return {}
+        try:
+            doc = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError):
+            return {}  # a damaged manifest only costs a rebuild
+        return doc if isinstance(doc, dict) else {}
+
+    def fresh(self, stage: str, key: str) -> bool:
+        entry = self._load().get(stage)
+        if not entry or entry.get("key") != key:
+            return False
+        for name, size in entry.get("outputs", {}).items():
+            p = self.products.parent / name
+            if not p.exists() or p.stat().st_size != size:
+                return False
+        return True
+
+    def record(self, stage: str, key: str, outputs: Iterable[str | Path]) -> None:
+        doc = self._load()
+        root = self.products.parent
+        outs = {}
+        for o in outputs:
+            p = Path(o)
+            rel = p.relative_to(root) if p.is_absolute() else p
+            outs[str(rel)] = (root / rel).stat().st_size
+        doc[stage] = {"key": key, "outputs": outs}
+        self.products.mkdir(parents=True, exist_ok=True)
+        tmp = self.products / (MANIFEST + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2, sort_keys=True))
+        tmp.replace(self.products / MANIFEST)
+
+    def key_of(self, stage: str) -> str | None:
+        entry = self._load().get(stage)
+        return None if not entry else str(entry.get("key"))
