@@ -1,7 +1,8 @@
 """Throughput of the AHRS440 reader on a >= 100 MB file of packets with a few damaged ones.
 
 Prints ``ahrs440_read <MB/s> MB/s`` and ``ahrs440_peak_mem <MB> MB`` (peak traced Python/numpy
-allocations during the read, measured with tracemalloc in a second pass).
+allocations during the read, measured with tracemalloc in a second pass; the reader memory-maps
+the file, so the file itself is in the page cache and not in this figure).
 """
 
 from __future__ import annotations

@@ -387,3 +387,83 @@ def test_corrupted_streams(edits, cut):
         read_ahrs440(data)
     except MobilemapError:
         pass
+
+
+# --- compiled decoder against the declarative tables ----------------------------------------------
+
+
+def test_decoder_matches_table_frombuffer_decoding(tmp_path):
+    # the numba kernel's plan is generated from the tables: check it against FieldTable.decode
+    rng = np.random.default_rng(7)
+    a1 = [rng.integers(-(2**15), 2**15, 13).tolist() for _ in range(6)]
+    n1 = [rng.integers(-(2**15), 2**15, 12).tolist() for _ in range(6)]
+    pay = []
+    for i in range(12):
+        t = 1000 * (i + 1)
+        if i % 2:
+            p = struct.pack(">13hIH", *a1[i // 2], t, int(rng.integers(0, 2**16)))
+        else:
+            lon, lat = (int(v) for v in rng.integers(-(2**31), 2**31, 2))
+            p = struct.pack(">12hiihhI", *n1[i // 2], lon, lat, 77, 5, t)
+        pay.append((b"A1" if i % 2 else b"N1", p))
+    data = b"".join(packet(t, p) for t, p in pay)
+    (tmp_path / "m.bin").write_bytes(data)
+    res = read_ahrs440(tmp_path / "m.bin")
+    d = res.data
+    assert d.packet_type.tolist() == [t.decode() for t, _ in pay]
+    for i, (t, p) in enumerate(pay):
+        table = A1 if t == b"A1" else N1
+        ref = table.decode(p)
+        yaw = "yawAngleMag" if t == b"A1" else "yawAngleTrue"
+        for k, f in enumerate(("rollAngle", "pitchAngle", yaw)):
+            assert d.solution.rpy_rad[i, k] == ref[f][0]
+        for k, ax in enumerate("xyz"):
+            assert d.imu.gyro_radps[i, k] == ref[f"{ax}RateCorrected"][0]
+            # the reader folds g -> m/s^2 into the scale: raw * (scale * G0)
+            raw = int(table.frombuffer(p)[f"{ax}Accel"][0])
+            assert d.imu.accel_mps2[i, k] == raw * (table[f"{ax}Accel"].scale * G0)
+        assert d.imu.temp_c[i] == ref["xRateTemp"][0]
+        assert d.tow_s[i] == ref["timeITOW"][0] / 1000.0
+        if t == b"A1":
+            assert d.imu.mag_gauss[i].tolist() == [ref[f"{a}Mag"][0] for a in "xyz"]
+            assert d.solution.status[i] == ref["BITstatus"][0]
+            assert np.isnan(d.solution.vel_ned_mps[i]).all() and np.isnan(d.solution.lat_rad[i])
+        else:
+            assert d.solution.vel_ned_mps[i].tolist() == [ref[f"{a}Vel"][0] for a in "ned"]
+            assert d.solution.lat_rad[i] == ref["latitudeGPS"][0]
+            assert d.solution.lon_rad[i] == ref["longitudeGPS"][0]
+            assert d.solution.h_m[i] == ref["altitudeGPS"][0]
+            assert np.isnan(d.imu.mag_gauss[i]).all() and d.solution.status[i] == 0
+    # the same bytes given directly read the same as the (memory-mapped) file
+    same = read_ahrs440(data).data
+    for a, b in ((d.solution.rpy_rad, same.solution.rpy_rad), (d.tow_s, same.tow_s)):
+        assert np.array_equal(a, b)
+
+
+def test_columns_no_packet_carries_are_constant_read_only(tmp_path):
+    sol, imu = sample(5)
+    data = write_ahrs440(None, sol, imu, packet="A1")
+    d = read_ahrs440(data).data
+    for arr in (d.solution.vel_ned_mps, d.solution.lat_rad, d.solution.h_m, d.packet_type):
+        assert not arr.flags.writeable and arr.shape[0] == 5
+    assert np.isnan(d.solution.vel_ned_mps).all() and d.packet_type.tolist() == ["A1"] * 5
+    assert d.imu.mag_gauss.flags.writeable and np.isfinite(d.imu.mag_gauss).all()
+    # rejected rows: the constant columns follow the kept length
+    data += packet(b"A1", a1_payload(10))  # goes back in time
+    r = read_ahrs440(data, on_error="skip")
+    assert len(r.data) == 5 and r.data.solution.lon_rad.shape == (5,)
+    (tmp_path / "empty.bin").write_bytes(b"")
+    assert len(read_ahrs440(tmp_path / "empty.bin").data) == 0
+
+
+def test_int_layout_of_tables():
+    from mobilemap.io.binlayout import BinField, FieldTable
+
+    lay = A1.int_layout()
+    assert lay["offset"][-1] == 30 and lay["nbytes"].tolist()[-3:] == [2, 4, 2]
+    assert lay["signed"].tolist()[-3:] == [True, False, False] and lay["big_endian"].all()
+    assert np.isnan(lay["scale"][-1]) and lay["scale"][0] == 2 * np.pi / 2**16
+    little = FieldTable("t", (BinField("a", "<i4"), BinField("b", "u1")))
+    assert little.int_layout()["big_endian"].tolist() == [False, False]
+    with pytest.raises(ValueError, match="not a scalar integer"):
+        FieldTable("t", (BinField("f", ">f4"),)).int_layout()

@@ -43,14 +43,23 @@ Conversions and rules (all documented choices of this module):
 
 Reading (vectorised, no per-packet Python)
 ------------------------------------------
+A file is memory-mapped, not copied.
+
 1. every ``0x55 0x55`` pair is a candidate packet start (overlapping pairs included);
 2. for every candidate whose header and claimed length fit in the file, the CRC is checked (a numba
    kernel over all candidates at once);
 3. CRC-valid candidates are taken greedily in file order, each one skipping the candidates inside
    it. A candidate whose CRC fails consumes nothing: the scan resumes at the next candidate after
    its first byte, so a false preamble in garbage never swallows the valid packet that follows;
-4. all payloads of one type are gathered into one contiguous array and decoded with one
-   ``np.frombuffer`` on the type's structured dtype.
+4. one numba pass decodes every accepted packet, whatever its type, straight from the buffer into
+   the preallocated output arrays, in file order. The kernel is generic: its field offsets, sizes,
+   byte orders, signs, scales and destinations are arrays generated at import from the tables
+   (:meth:`~mobilemap.io.binlayout.FieldTable.int_layout` and the field -> output map), so the
+   tables stay the single declaration of the layout. Outputs that no packet type of the file
+   fills (velocity and position of an A1-only file, the magnetic field of an N1-only one, and
+   ``packet_type`` when there is a single type) are read-only constant views, not arrays;
+5. one more pass converts and checks the times (end-of-week unwrapping, as
+   :func:`mobilemap.timebase.unwrap_tow`).
 
 Rejection reasons counted in the report: ``"checksum"`` (a preamble between packets whose CRC
 fails), ``"truncated"`` (a packet cut by the end of the file), ``"garbage"`` (one per run of bytes
@@ -63,6 +72,8 @@ of the file is either in an accepted packet or counted in ``report.bytes_skipped
 
 from __future__ import annotations
 
+import mmap
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -71,10 +82,10 @@ import numpy as np
 from numba import njit
 
 from mobilemap.errors import ChecksumError, ParseError, TruncatedRecordError, ValidationError
-from mobilemap.io.binlayout import BinField, FieldTable, find_all, gather, report_events
+from mobilemap.io.binlayout import BinField, FieldTable, find_all, report_events
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
 from mobilemap.records import AhrsSolution, ImuSamples
-from mobilemap.timebase import gps2week_tow, unwrap_tow, week_tow2gps
+from mobilemap.timebase import gps2week_tow, week_tow2gps
 
 __all__ = [
     "A1",
@@ -320,7 +331,280 @@ def _scan(
         hs[nh] = covered
         hl[nh] = size - covered
         nh += 1
-    return status, hs[:nh], hl[:nh]
+    return status, hs[:nh].copy(), hl[:nh].copy()  # copies: free the (N + 1) work arrays
+
+
+# --- decoding plan, generated from the tables ------------------------------------------------
+
+#: Float output arrays of the reader, and their number of columns.
+_FLOAT_OUT: dict[str, int] = {
+    "rpy": 3,
+    "gyro": 3,
+    "accel": 3,
+    "mag": 3,
+    "vel": 3,
+    "lat": 1,
+    "lon": 1,
+    "h": 1,
+    "temp": 1,
+}
+#: Integer output arrays (raw counts), one column each.
+_INT_OUT = ("tow_ms", "status")
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """:data:`PACKET_TABLES` and :data:`_TARGETS` flattened into arrays for :func:`_decode`.
+
+    Fields of type ``t`` are rows ``first[t]:first[t + 1]`` of the field arrays; ``pos`` counts
+    from the packet's preamble. Outputs that a type does not fill (velocity for A1, the magnetic
+    field for N1) are the fill rows ``fill_first[t]:fill_first[t + 1]``: NaN for float outputs,
+    0 for integer ones.
+    """
+
+    first: np.ndarray
+    pos: np.ndarray
+    nbytes: np.ndarray
+    signed: np.ndarray
+    big: np.ndarray
+    is_int: np.ndarray
+    dst: np.ndarray
+    col: np.ndarray
+    scale: np.ndarray
+    fill_first: np.ndarray
+    fill_int: np.ndarray
+    fill_dst: np.ndarray
+    fill_col: np.ndarray
+    #: per type, the float outputs its fields write
+    writes: tuple[frozenset[str], ...]
+
+    def ints(self) -> tuple[np.ndarray, ...]:
+        """The integer arrays as int64, in the order :func:`_decode` unpacks them."""
+        return tuple(
+            np.asarray(a, dtype=np.int64)
+            for a in (
+                self.first, self.pos, self.nbytes, self.signed, self.big, self.is_int, self.dst,
+                self.col, self.fill_first, self.fill_int, self.fill_dst, self.fill_col,
+            )
+        )  # fmt: skip
+
+
+def _make_plan(tables: dict[str, FieldTable]) -> _Plan:
+    float_names = list(_FLOAT_OUT)
+    cols: dict[str, list[Any]] = {
+        k: [] for k in ("pos", "nbytes", "signed", "big", "is_int", "dst", "col", "scale")
+    }
+    fills: dict[str, list[int]] = {"int": [], "dst": [], "col": []}
+    first, fill_first = [0], [0]
+    writes: list[frozenset[str]] = []
+    for table in tables.values():
+        lay = table.int_layout()
+        filled: set[tuple[str, int]] = set()
+        for k, f in enumerate(table.fields):
+            target, col, factor = _TARGETS[f.name]
+            is_int = target in _INT_OUT
+            if is_int and (f.scale is not None or factor != 1.0):
+                raise ValueError(f"{table.name}.{f.name}: integer output {target} needs raw")
+            cols["pos"].append(5 + int(lay["offset"][k]))
+            cols["nbytes"].append(int(lay["nbytes"][k]))
+            cols["signed"].append(bool(lay["signed"][k]))
+            cols["big"].append(bool(lay["big_endian"][k]))
+            cols["is_int"].append(is_int)
+            cols["dst"].append(_INT_OUT.index(target) if is_int else float_names.index(target))
+            cols["col"].append(0 if col is None else col)
+            # the same product as ``raw * scale * factor`` of the reference decoding
+            cols["scale"].append((1.0 if f.scale is None else f.scale) * factor)
+            filled.add((target, 0 if col is None else col))
+        for name in float_names:
+            for c in range(_FLOAT_OUT[name]):
+                if (name, c) not in filled:
+                    fills["int"].append(0)
+                    fills["dst"].append(float_names.index(name))
+                    fills["col"].append(c)
+        for i, name in enumerate(_INT_OUT):
+            if (name, 0) not in filled:
+                fills["int"].append(1)
+                fills["dst"].append(i)
+                fills["col"].append(0)
+        first.append(len(cols["pos"]))
+        fill_first.append(len(fills["dst"]))
+        writes.append(frozenset(t for t, _ in filled if t in _FLOAT_OUT))
+    i64 = np.int64
+    return _Plan(
+        first=np.array(first, dtype=i64),
+        pos=np.array(cols["pos"], dtype=i64),
+        nbytes=np.array(cols["nbytes"], dtype=i64),
+        signed=np.array(cols["signed"], dtype=np.bool_),
+        big=np.array(cols["big"], dtype=np.bool_),
+        is_int=np.array(cols["is_int"], dtype=np.bool_),
+        dst=np.array(cols["dst"], dtype=i64),
+        col=np.array(cols["col"], dtype=i64),
+        scale=np.array(cols["scale"], dtype=np.float64),
+        fill_first=np.array(fill_first, dtype=i64),
+        fill_int=np.array(fills["int"], dtype=np.bool_),
+        fill_dst=np.array(fills["dst"], dtype=i64),
+        fill_col=np.array(fills["col"], dtype=i64),
+        writes=tuple(writes),
+    )
+
+
+_PLAN = _make_plan(PACKET_TABLES)
+_PLAN_INTS = _PLAN.ints()
+assert len(PACKET_TABLES) < 128  # type index is int8
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _put(
+    d: int,
+    i: int,
+    c: int,
+    x: float,
+    rpy: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    mag: np.ndarray,
+    vel: np.ndarray,
+    lat: np.ndarray,
+    lon: np.ndarray,
+    h: np.ndarray,
+    temp: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``out[d][i, c] = x`` over the float outputs, in :data:`_FLOAT_OUT` order (a branch chain:
+    indexing a tuple of arrays at run time costs reference counting on every access)."""
+    if d == 0:
+        rpy[i, c] = x
+    elif d == 1:
+        gyro[i, c] = x
+    elif d == 2:
+        accel[i, c] = x
+    elif d == 3:
+        mag[i, c] = x
+    elif d == 4:
+        vel[i, c] = x
+    elif d == 5:
+        lat[i, c] = x
+    elif d == 6:
+        lon[i, c] = x
+    elif d == 7:
+        h[i, c] = x
+    else:
+        temp[i, c] = x
+
+
+@njit(cache=True, nogil=True)
+def _decode(
+    buf: np.ndarray,
+    start: np.ndarray,
+    tix: np.ndarray,
+    iplan: tuple[np.ndarray, ...],
+    scale: np.ndarray,
+    active: np.ndarray,
+    rpy: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    mag: np.ndarray,
+    vel: np.ndarray,
+    lat: np.ndarray,
+    lon: np.ndarray,
+    h: np.ndarray,
+    temp: np.ndarray,
+    tow_ms: np.ndarray,
+    status: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Decode packet ``i`` (preamble at ``start[i]``, type index ``tix[i]``) into row ``i``.
+
+    ``iplan`` holds the :class:`_Plan` integer arrays (:meth:`_Plan.ints`), ``scale`` its
+    scales. Float outputs are (N, C) arrays in :data:`_FLOAT_OUT` order (one-column ones
+    reshaped); one with ``active`` False is not written (no packet of the file fills it).
+    Integer outputs follow :data:`_INT_OUT`. One pass over the buffer, fields straight into
+    the outputs.
+    """
+    first, pos, nbytes, signed, big, is_int, dst, col, fill_first, fill_int, fill_dst, fill_col = (
+        iplan
+    )
+    for i in range(start.size):
+        p = start[i]
+        t = np.int64(tix[i])
+        for k in range(first[t], first[t + 1]):
+            o = p + pos[k]
+            nb = nbytes[k]
+            v = np.int64(0)
+            if big[k]:
+                for b in range(nb):
+                    v = (v << 8) | np.int64(buf[o + b])
+            else:
+                for b in range(nb - 1, -1, -1):
+                    v = (v << 8) | np.int64(buf[o + b])
+            if signed[k]:
+                sh = 64 - 8 * nb  # sign extension without a branch (signs are unpredictable)
+                v = (v << sh) >> sh
+            if is_int[k]:
+                if dst[k] == 0:
+                    tow_ms[i] = v
+                else:
+                    status[i] = v
+            else:
+                x = np.float64(v) * scale[k]
+                _put(dst[k], i, col[k], x, rpy, gyro, accel, mag, vel, lat, lon, h, temp)
+        for k in range(fill_first[t], fill_first[t + 1]):
+            d = fill_dst[k]
+            if fill_int[k]:
+                if d == 0:
+                    tow_ms[i] = 0
+                else:
+                    status[i] = 0
+            elif active[d]:
+                _put(d, i, fill_col[k], np.nan, rpy, gyro, accel, mag, vel, lat, lon, h, temp)
+
+
+@njit(cache=True, nogil=True)
+def _times(tow_ms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Time of week, unwrapped relative time and time checks of the decoded packets.
+
+    Exactly :func:`mobilemap.timebase.unwrap_tow` over the packets with a valid time of week
+    (the identity when every time is valid and non-decreasing), fused in one pass.
+
+    Returns
+    -------
+    tow_s : float64 (N,), ``tow_ms / 1000``
+    t_rel : float64 (N,), s since the start of the first valid packet's week (0 for bad times)
+    flag : uint8 (N,), 0 valid, 1 ``bad_time`` (tow >= one week), 2 ``time_order`` (before the
+        latest earlier valid time)
+    """
+    n = tow_ms.size
+    week_ms = 604_800_000
+    tow_s = np.empty(n)
+    t_rel = np.empty(n)
+    flag = np.zeros(n, dtype=np.uint8)
+    nbad = 0
+    monotone = True
+    for i in range(n):
+        tow_s[i] = tow_ms[i] / 1000.0
+        if tow_ms[i] >= week_ms:
+            flag[i] = 1
+            nbad += 1
+        if i and tow_s[i] < tow_s[i - 1]:
+            monotone = False
+    if nbad == 0 and monotone:
+        t_rel[:] = tow_s
+        return tow_s, t_rel, flag  # no wrap, no packet late
+    k = np.int64(0)
+    prev = -1
+    runmax = -np.inf
+    for i in range(n):
+        if flag[i]:
+            t_rel[i] = 0.0
+            continue
+        if prev >= 0:
+            k -= np.int64(np.rint((tow_s[i] - tow_s[prev]) / 604800.0))
+        t = tow_s[i] + np.float64(k * 604800)
+        t_rel[i] = t
+        if prev >= 0 and t < runmax:
+            flag[i] = 2
+        if t > runmax:
+            runmax = t
+        prev = i
+    return tow_s, t_rel, flag
 
 
 # --- data --------------------------------------------------------------------------------------
@@ -344,6 +628,10 @@ class Ahrs440Data:
         The packets' GPS time of week, s (as stored, not unwrapped).
     byte_offset : ndarray of int64, shape (N,)
         Offset of each packet's preamble in the source.
+
+    Columns that no packet of the source carries (all NaN, e.g. ``solution.vel_ned_mps`` of an
+    A1-only file) and ``packet_type`` of a single-type file are read-only constant views
+    (``np.broadcast_to``): copy them before writing into them.
     """
 
     solution: AhrsSolution
@@ -357,10 +645,21 @@ class Ahrs440Data:
 
 
 def _load(source: str | Path | bytes | bytearray | memoryview) -> tuple[np.ndarray, str]:
+    """The bytes of ``source`` as a uint8 array: a view of bytes given, a read-only memory map of
+    a file (no copy of the file in memory; the map closes when the array is freed)."""
     if isinstance(source, bytes | bytearray | memoryview):
         return np.frombuffer(source, dtype=np.uint8), "<bytes>"
     path = Path(source)
-    return np.fromfile(path, dtype=np.uint8), str(path)
+    with path.open("rb") as fh:
+        if os.fstat(fh.fileno()).st_size == 0:
+            return np.zeros(0, dtype=np.uint8), str(path)
+        mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    return np.frombuffer(mm, dtype=np.uint8), str(path)
+
+
+def _const(value: Any, shape: tuple[int, ...], dtype: Any = np.float64) -> np.ndarray:
+    """A read-only array of ``shape`` holding ``value`` everywhere, without its memory."""
+    return np.broadcast_to(np.array(value, dtype=dtype), shape)
 
 
 def _type_code(t: str) -> int:
@@ -397,7 +696,7 @@ def read_ahrs440(
     Parameters
     ----------
     source : path or bytes
-        A file, or its content.
+        A file (memory-mapped, not copied), or its content.
     on_error : {"raise", "warn", "skip"}
         Policy for rejected packets and garbage (see the module docstring for the reasons).
     week : int, optional
@@ -428,132 +727,110 @@ def read_ahrs440(
     # candidates, then one sequential pass: CRC, framing, garbage runs
     cand = find_all(buf, PREAMBLE)
     status, g_start, g_len = _scan(buf, cand, CRC_TABLE, CRC_TABLE16)
-    framed = np.flatnonzero(status == _ST_FRAMED)
-    fs = cand[framed]
-    gap = np.flatnonzero(status >= _ST_CHECKSUM)
-    hdr_ok = cand[gap] + 5 <= size
+    fs = cand[status == _ST_FRAMED]
+    failed = status >= _ST_CHECKSUM
+    fail_off, fail_st = cand[failed], status[failed]
+    del cand, status, failed
+    ftype = (buf[fs + 2].astype(np.uint16) << 8) | buf[fs + 3]
+    flen = buf[fs + 4]
+    hdr_ok = fail_off + 5 <= size
 
     def length_at(off: int) -> int:
         return int(buf[off + 4])
 
     # framed packets: known type and length -> accepted
-    ftype = (buf[fs + 2].astype(np.int64) << 8) | buf[fs + 3]
-    flen = buf[fs + 4].astype(np.int64)
+    names = list(PACKET_TABLES)
+    is_type = [ftype == _type_code(t) for t in names]
     known = np.zeros(fs.size, dtype=bool)
     bad_len = np.zeros(fs.size, dtype=bool)
-    for t, table in PACKET_TABLES.items():
-        is_t = ftype == _type_code(t)
-        known |= is_t & (flen == table.size)
-        bad_len |= is_t & (flen != table.size)
+    for is_t, table in zip(is_type, PACKET_TABLES.values(), strict=True):
+        len_ok = flen == table.size
+        known |= is_t & len_ok
+        bad_len |= is_t & ~len_ok
     unknown = ~known & ~bad_len
     if unknown.any():
         codes, counts = np.unique(ftype[unknown], return_counts=True)
         report.extra["unknown_types"] = {
             _type_name(int(c)): int(n) for c, n in zip(codes, counts, strict=True)
         }
+    all_known = bool(known.all())
+    acc: Any = slice(None) if all_known else np.flatnonzero(known)
+    a_off = fs[acc]  # a view when every framed packet is accepted (the normal case)
+    n = int(a_off.size)
+    # type index of every accepted packet, in PACKET_TABLES order
+    tix = np.zeros(n, dtype=np.int8)
+    present: list[int] = []
+    for ti, is_t in enumerate(is_type):
+        sel = is_t[acc]
+        cnt = int(np.count_nonzero(sel))
+        if cnt:
+            present.append(ti)
+            if ti:
+                tix[sel] = ti
+    # what the messages need; the per-packet work arrays are freed before the outputs exist
+    unknown_i = np.flatnonzero(unknown)
+    bad_len_i = np.flatnonzero(bad_len)
+    unknown_code, bad_len_code = ftype[unknown_i], ftype[bad_len_i]
+    del is_type, is_t, sel, len_ok, ftype, flen, known, bad_len, unknown
 
-    acc = np.flatnonzero(known)
-    a_off, a_type = fs[acc], ftype[acc]
-    n = acc.size
-    out: dict[str, np.ndarray] = {
-        "rpy": np.empty((n, 3)),  # every table fills these three
-        "gyro": np.empty((n, 3)),
-        "accel": np.empty((n, 3)),
-        "mag": np.full((n, 3), np.nan),
-        "vel": np.full((n, 3), np.nan),
-        "lat": np.full(n, np.nan),
-        "lon": np.full(n, np.nan),
-        "h": np.full(n, np.nan),
-        "temp": np.full(n, np.nan),
-        "tow_ms": np.zeros(n, dtype=np.int64),
-        "status": np.zeros(n, dtype=np.uint16),
-    }
-    # Decode each type into a contiguous block of rows (rows grouped by type), then put the rows
-    # back in file order with one row gather per array: much faster than column scatters.
-    type_names = np.array(list(PACKET_TABLES), dtype="<U2")
-    tcode = np.zeros(n, dtype=np.int64)
-    order_parts: list[np.ndarray] = []
-    a = 0
-    for ti, (t, table) in enumerate(PACKET_TABLES.items()):
-        is_t = a_type == _type_code(t)
-        m = int(np.count_nonzero(is_t))
-        if not m:
-            continue
-        sel = np.flatnonzero(is_t) if m < n else np.arange(n)
-        order_parts.append(sel)
-        b = a + m
-        if ti:
-            tcode[a:b] = ti
-        rec = table.frombuffer(gather(buf, (a_off[sel] if m < n else a_off) + 5, table.size))
-        for f in table.fields:
-            target, col, factor = _TARGETS[f.name]
-            dest = out[target][a:b] if col is None else out[target][a:b, col]
-            if f.scale is None and factor == 1.0:
-                dest[...] = rec[f.name]
-            else:
-                np.multiply(rec[f.name], (1.0 if f.scale is None else f.scale) * factor, out=dest)
-        if t == "N1" and zero_position_is_missing:
-            nopos = np.flatnonzero(
-                (rec["latitudeGPS"] == 0) & (rec["longitudeGPS"] == 0) & (rec["altitudeGPS"] == 0)
-            )
-            for key in ("lat", "lon", "h"):
-                out[key][a + nopos] = np.nan
-        a = b
-    if len(order_parts) > 1:
-        inv = np.empty(n, dtype=np.int64)
-        inv[np.concatenate(order_parts)] = np.arange(n)
-        for key in out:
-            out[key] = out[key][inv]
-        tcode = tcode[inv]
-    ptype = type_names[tcode]
+    # decode every accepted packet straight from the buffer into the outputs. Outputs that no
+    # type present fills (velocity of an A1-only file) are constant NaN views, not arrays.
+    informative = set().union(*(_PLAN.writes[ti] for ti in present))
+    fout = [np.empty((n, c) if k in informative else (0, c)) for k, c in _FLOAT_OUT.items()]
+    tow_ms = np.empty(n, dtype=np.int64)
+    status = np.empty(n, dtype=np.uint16)
+    active = np.array([k in informative for k in _FLOAT_OUT], dtype=np.bool_)
+    rpy, gyro, accel, mag, vel, lat, lon, h, temp = fout
+    _decode(
+        buf, a_off, tix, _PLAN_INTS, _PLAN.scale, active,
+        rpy, gyro, accel, mag, vel, lat, lon, h, temp, tow_ms, status,
+    )  # fmt: skip
+    del rpy, gyro, accel, mag, vel, lat, lon, h, temp
+    out: dict[str, np.ndarray] = {}
+    for (k, c), arr in zip(_FLOAT_OUT.items(), fout, strict=True):
+        out[k] = (
+            (arr if c > 1 else arr.reshape(n))
+            if k in informative
+            else _const(np.nan, (n, c) if c > 1 else (n,))
+        )
+    del fout
+    if "N1" in PACKET_TABLES and names.index("N1") in present and zero_position_is_missing:
+        nopos = (out["lat"] == 0) & (out["lon"] == 0) & (out["h"] == 0)
+        if len(present) > 1:
+            nopos &= tix == names.index("N1")
+        for key in ("lat", "lon", "h"):
+            out[key][nopos] = np.nan
+        del nopos
 
     # time checks
-    bad_time = out["tow_ms"] >= _WEEK_MS
-    ok_t = ~bad_time
-    tow_s = out["tow_ms"] / 1000.0
-    if bad_time.any():
-        t_rel = np.zeros(n)
-        t_rel[ok_t] = unwrap_tow(tow_s[ok_t])
-    elif n < 2 or bool(np.all(tow_s[1:] >= tow_s[:-1])):
-        t_rel = tow_s.copy()  # no end-of-week wrap: unwrapping is the identity
-    else:
-        t_rel = np.asarray(unwrap_tow(tow_s), dtype=np.float64)
-    late = np.zeros(n, dtype=bool)
-    if n > 1 and not bad_time.any():
-        # common case: time never goes back, no running maximum needed
-        if not bool(np.all(t_rel[1:] >= t_rel[:-1])):
-            runmax = np.maximum.accumulate(t_rel)
-            late[1:] = t_rel[1:] < runmax[:-1]
-    elif n - int(np.count_nonzero(bad_time)) > 1:
-        tt = t_rel[ok_t]
-        runmax = np.maximum.accumulate(tt)
-        lo = np.zeros(tt.size, dtype=bool)
-        lo[1:] = tt[1:] < runmax[:-1]
-        late[np.flatnonzero(ok_t)[lo]] = True
-    keep = ok_t & ~late
+    tow_s, t_rel, tflag = _times(tow_ms)
+    bad_time = np.flatnonzero(tflag == 1)
+    late = np.flatnonzero(tflag == 2)
+    bad_tow_ms = tow_ms[bad_time]  # for the messages; the full array is no longer needed
+    del tow_ms
 
     # report every rejection in file order
     ev_off = np.concatenate(
-        [cand[gap], g_start, fs[unknown], fs[bad_len], a_off[bad_time], a_off[late]]
+        [fail_off, g_start, fs[unknown_i], fs[bad_len_i], a_off[bad_time], a_off[late]]
     )
     ev_reason = np.concatenate(
         [
-            np.where(status[gap] == _ST_CHECKSUM, _R["checksum"], _R["truncated"]),
+            np.where(fail_st == _ST_CHECKSUM, _R["checksum"], _R["truncated"]),
             np.full(g_start.size, _R["garbage"]),
-            np.full(int(unknown.sum()), _R["unknown_type"]),
-            np.full(int(bad_len.sum()), _R["bad_length"]),
-            np.full(int(bad_time.sum()), _R["bad_time"]),
-            np.full(int(late.sum()), _R["time_order"]),
+            np.full(unknown_i.size, _R["unknown_type"]),
+            np.full(bad_len_i.size, _R["bad_length"]),
+            np.full(bad_time.size, _R["bad_time"]),
+            np.full(late.size, _R["time_order"]),
         ]
     ).astype(np.int64)
     ev_aux = np.concatenate(
         [
-            np.arange(gap.size),
+            np.arange(fail_off.size),
             g_len,
-            np.flatnonzero(unknown),
-            np.flatnonzero(bad_len),
-            np.flatnonzero(bad_time),
-            np.flatnonzero(late),
+            np.arange(unknown_i.size),
+            np.arange(bad_len_i.size),
+            np.arange(bad_time.size),
+            late,
         ]
     ).astype(np.int64)
 
@@ -584,7 +861,7 @@ def read_ahrs440(
                 offset=off,
             )
         if reason == "unknown_type":
-            tname = _type_name(int(ftype[aux]))
+            tname = _type_name(int(unknown_code[aux]))
             return ParseError(
                 f"packet type {tname!r} (valid CRC, {length_at(off)}-byte payload) has no"
                 f" table; known types: {', '.join(PACKET_TABLES)}",
@@ -592,7 +869,7 @@ def read_ahrs440(
                 offset=off,
             )
         if reason == "bad_length":
-            tname = _type_name(int(ftype[aux]))
+            tname = _type_name(int(bad_len_code[aux]))
             return ParseError(
                 f"packet {tname} with a {length_at(off)}-byte payload, expected"
                 f" {PACKET_TABLES[tname].size} bytes",
@@ -601,12 +878,12 @@ def read_ahrs440(
             )
         if reason == "bad_time":
             return ParseError(
-                f"timeITOW {int(out['tow_ms'][aux])} ms, expected less than one week"
-                f" ({_WEEK_MS} ms)",
+                f"timeITOW {int(bad_tow_ms[aux])} ms, expected less than one week ({_WEEK_MS} ms)",
                 source=name,
                 offset=off,
             )
-        earlier = float(np.max(t_rel[:aux][ok_t[:aux]]))
+        ok_before = tflag[:aux] != 1
+        earlier = float(np.max(t_rel[:aux][ok_before]))
         return ParseError(
             f"packet time {t_rel[aux]:.3f} s precedes an earlier packet's {earlier:.3f} s"
             " (seconds from the first week); expected non-decreasing time",
@@ -617,43 +894,60 @@ def read_ahrs440(
     report_events(report, ev_off, ev_reason, _REASONS, make_error)
 
     # accepted rows
-    everything = bool(keep.all())
-    ks: Any = slice(None) if everything else np.flatnonzero(keep)
+    everything = bad_time.size == 0 and late.size == 0
+    keep = None if everything else np.flatnonzero(tflag == 0)
+    n_keep = n if keep is None else int(keep.size)
 
     def rows(a: np.ndarray) -> np.ndarray:
-        return a if everything else a[ks]
+        if keep is None:
+            return a
+        if a.strides and a.strides[0] == 0:  # a constant view stays one
+            return _const(a.flat[0] if a.size else np.nan, (n_keep, *a.shape[1:]), a.dtype)
+        return a[keep]
 
-    ptype = rows(ptype)
-    for t in PACKET_TABLES:
-        cnt = int(np.count_nonzero(ptype == t))
-        if cnt:
-            report.accept(t, cnt)
-    report.bytes_skipped = size - int(np.sum(FRAMING + rows(flen[acc])))
-    t_rel = rows(t_rel)
+    tix = rows(tix)
+    if len(present) == 1:
+        only = names[present[0]]
+        ptype = _const(np.str_(only), (n_keep,), np.dtype("<U2"))
+        report.accept(only, n_keep)
+        used = n_keep * (FRAMING + PACKET_TABLES[only].size)
+    else:
+        type_names = np.array(names, dtype="<U2")
+        ptype = type_names[tix]
+        used = 0
+        for ti in present:
+            cnt = int(np.count_nonzero(tix == ti))
+            if cnt:
+                report.accept(names[ti], cnt)
+                used += cnt * (FRAMING + PACKET_TABLES[names[ti]].size)
+    del tix
+    report.bytes_skipped = size - used
+    t_gps = rows(t_rel)
     if week is None:
-        t_gps = t_rel
         report.extra["time_scale"] = "gps_tow"
     else:
-        t_gps = np.asarray(week_tow2gps(week, t_rel), dtype=np.float64)
+        # week_tow2gps(week, t) is ``week * 604800.0 + t``: the same sum, in place
+        np.add(t_gps, float(week_tow2gps(week, 0.0)), out=t_gps)
         report.extra["time_scale"] = "gps"
-    all_n1 = bool(ptype.size) and bool(np.all(ptype == "N1"))
+    all_n1 = bool(n_keep) and len(present) == 1 and names[present[0]] == "N1"
     solution = AhrsSolution(
         t_gps_s=t_gps,
-        rpy_rad=rows(out["rpy"]),
-        vel_ned_mps=rows(out["vel"]),
-        lat_rad=rows(out["lat"]),
-        lon_rad=rows(out["lon"]),
-        h_m=rows(out["h"]),
-        status=rows(out["status"]),
+        rpy_rad=rows(out.pop("rpy")),
+        vel_ned_mps=rows(out.pop("vel")),
+        lat_rad=rows(out.pop("lat")),
+        lon_rad=rows(out.pop("lon")),
+        h_m=rows(out.pop("h")),
+        status=rows(status),
         yaw_is_true=all_n1,
         source=name,
     )
+    del status
     imu = ImuSamples(
         t_gps_s=t_gps,
-        gyro_radps=rows(out["gyro"]),
-        accel_mps2=rows(out["accel"]),
-        mag_gauss=rows(out["mag"]),
-        temp_c=rows(out["temp"]),
+        gyro_radps=rows(out.pop("gyro")),
+        accel_mps2=rows(out.pop("accel")),
+        mag_gauss=rows(out.pop("mag")),
+        temp_c=rows(out.pop("temp")),
         source=name,
     )
     data = Ahrs440Data(

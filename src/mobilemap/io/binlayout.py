@@ -176,6 +176,44 @@ class FieldTable:
         )
         return FieldTable(self.name, fields, self.itemsize)
 
+    def int_layout(self) -> dict[str, np.ndarray]:
+        """The table as columns of numbers, for a compiled decoder reading fields from raw bytes.
+
+        A numba kernel cannot take a structured dtype; it takes these arrays instead, so the
+        kernel stays generic and the layout stays declared once, in the table.
+
+        Returns
+        -------
+        dict of str to ndarray, each of shape (F,), in field order
+            ``offset`` (int64, bytes from the record start), ``nbytes`` (int64: 1, 2, 4 or 8),
+            ``signed`` (bool), ``big_endian`` (bool), ``scale`` (float64, NaN for raw fields).
+
+        Raises
+        ------
+        ValueError
+            When a field is not a scalar integer (8-byte fields must be signed).
+        """
+        for f in self.fields:
+            dt = f.np_dtype
+            if f.shape or dt.kind not in "iu" or dt.itemsize not in (1, 2, 4, 8):
+                raise ValueError(
+                    f"table {self.name}: field {f.name!r} ({f.code}{f.shape or ''}) is not a"
+                    " scalar integer of 1, 2, 4 or 8 bytes"
+                )
+            if dt.itemsize == 8 and dt.kind == "u":
+                raise ValueError(f"table {self.name}: field {f.name!r}: u8 is not supported")
+        dts = [f.np_dtype for f in self.fields]
+        return {
+            "offset": np.array(self._offsets, dtype=np.int64),
+            "nbytes": np.array([d.itemsize for d in dts], dtype=np.int64),
+            "signed": np.array([d.kind == "i" for d in dts], dtype=bool),
+            # dtype.str spells the byte order explicitly ("<i2", ">i2", "|u1")
+            "big_endian": np.array([d.str[0] == ">" for d in dts], dtype=bool),
+            "scale": np.array(
+                [np.nan if f.scale is None else f.scale for f in self.fields], dtype=np.float64
+            ),
+        }
+
     def describe(self) -> str:
         """A Markdown table of the layout (offset, name, type, scale, unit, description)."""
         lines = [
