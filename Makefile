@@ -2,7 +2,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv install test lint demo bench clean
+.PHONY: install venv-test test lint demo bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -22,8 +22,13 @@ lint: venv-test
 test: lint
 	$(BIN)/pytest -q
 
+# simulate the boulevard survey, run the whole pipeline, evaluate it against the truth
+demo: install
+	$(BIN)/mobilemap demo --out demo
+
 bench: install
 	$(BIN)/python benchmarks/io_bench.py
+	$(BIN)/python benchmarks/bench_sim.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -305,6 +305,128 @@ def _print_error_table(errors: dict[str, dict[str, float]], title: str) -> None:
 
 
 @app.command()
+def run(
+    project: Annotated[Path, typer.Argument(help="Project folder.")],
+    method: Annotated[
+        str | None,
+        typer.Option(help="Trajectory method (default: the project's, else ekf-rts)."),
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Rebuild every stage.")] = False,
+    on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
+    shares: Annotated[
+        bool, typer.Option("--shares", help="Also compute each error source's share.")
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz."""
+    from mobilemap.io.report import check_on_error
+    from mobilemap.pipeline.run import METHODS, run_project
+
+    _project_dir(project)
+    if method is not None and method not in METHODS:
+        _fail(f"--method {method!r}: expected one of {', '.join(METHODS)}", EXIT_USAGE)
+    try:
+        policy = check_on_error(on_error)
+    except ValueError as exc:
+        _fail(str(exc), EXIT_USAGE)
+    with _Progress("run", enabled=not as_json) as progress:
+        result = run_project(
+            project,
+            method=method,  # type: ignore[arg-type]
+            force=force,
+            on_error=policy,
+            shares=shares,
+            progress=progress,
+        )
+    if as_json:
+        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+        return
+    for st in result.stages:
+        what = "cached" if st.cached else f"{st.elapsed_s:6.1f} s"
+        typer.echo(f"{st.stage:<13} {what:>8}  {st.summary}")
+    typer.echo(f"cloud: {result.cloud_path}")
+
+
+@app.command()
+def evaluate(
+    project: Annotated[Path, typer.Argument(help="Simulated project folder (with truth/).")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
+) -> None:
+    """Compare every product of a simulated project with its truth."""
+    from mobilemap.pipeline.evaluate_step import evaluate_project
+
+    _project_dir(project)
+    doc = evaluate_project(project)
+    if as_json:
+        sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
+        return
+    _print_evaluation(doc)
+
+
+def _print_evaluation(doc: dict[str, Any]) -> None:
+    cal = doc.get("calibration")
+    if cal:
+        typer.echo(
+            f"calibration: boresight rms {cal['boresight']['rms_deg']:.4f} deg, lever arm rms"
+            f" {cal['lever_arm']['rms_mm']:.2f} mm"
+        )
+    st = doc.get("shot_times")
+    if st:
+        typer.echo(
+            f"shot times: {st['n_joined']}/{st['n_truth']} shots joined"
+            f" ({'bijection' if st['bijection'] else 'NOT a bijection'}), rms {st['rms_ms']:.3f}"
+            f" ms, max {st['max_abs_ms']:.3f} ms, error/sd rms {st['normalised_rms']:.2f}"
+        )
+    for method, errs in doc.get("trajectories", {}).items():
+        _print_error_table(errs, title=f"trajectory {method} against truth")
+    cl = doc.get("cloud")
+    if cl:
+        table = Table(title="cloud against truth (joined on shot_id)")
+        cols = ("n", "rmse_3d_m", "p50_3d_m", "p95_3d_m", "mean_mahalanobis2", "coverage_95")
+        table.add_column("range")
+        for c in cols:
+            table.add_column(c)
+        rows = [("all", cl["all"]), *cl.get("bands", {}).items()]
+        for label, b in rows:
+            cells = [
+                "-" if b.get(c) is None else (f"{b[c]:.4g}" if c != "n" else str(b[c]))
+                for c in cols
+            ]
+            table.add_row(label, *cells)
+        Console(width=None if sys.stdout.isatty() else 200).print(table)
+        typer.echo(
+            "(an honest uncertainty gives mean_mahalanobis2 near 3 and coverage_95 near 0.95)"
+        )
+    if doc.get("missing"):
+        typer.echo("not evaluated (missing): " + ", ".join(doc["missing"]))
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for the simulated project.")] = Path("demo"),
+    seed: Annotated[int, typer.Option(help="Seed of the simulation.")] = 0,
+    duration: Annotated[float, typer.Option(help="Survey duration, s.")] = 240.0,
+) -> None:
+    """Simulate the boulevard survey, run the pipeline and evaluate it against the truth."""
+    from mobilemap.pipeline.evaluate_step import evaluate_project
+    from mobilemap.pipeline.run import run_project
+    from mobilemap.sim.project import simulate_project
+
+    with _Progress("demo: simulate") as progress:
+        simulate_project(out, "boulevard", seed=seed, duration_s=duration, progress=progress)
+    with _Progress("demo: run") as progress:
+        result = run_project(out, progress=progress)
+    for st in result.stages:
+        typer.echo(f"{st.stage:<13} {st.elapsed_s:6.1f} s  {st.summary}")
+    doc = evaluate_project(out)
+    summary = out / "products" / "evaluation.json"
+    summary.write_text(json.dumps(doc, indent=2, default=float) + "\n")
+    _print_evaluation(doc)
+    typer.echo(f"cloud:   {result.cloud_path}")
+    typer.echo(f"summary: {summary}")
+
+
+@app.command()
 def version() -> None:
     """Print the version."""
     typer.echo(__version__)
