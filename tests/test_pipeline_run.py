@@ -64,7 +64,7 @@ def test_run_products_and_cache(project):
 
     # a georeferencing option changes only the last stage
     cfg = tomllib.loads((project / "project.toml").read_text())
-    cfg.setdefault("options", {})["georeference"] = {"note": "changed"}
+    cfg.setdefault("options", {}).setdefault("georeference", {})["range_sd_per_m"] = 8e-5
     (project / "project.toml").write_text(tomli_w.dumps(cfg))
     third = run_project(project, method="ekf-rts")
     assert [s.cached for s in third.stages] == [True, True, True, False]

@@ -219,6 +219,8 @@ def run_project(
         upstream=[key_cal, key_sync, key_traj],
     )
 
+    scanner_errors = _scanner_errors(geo_opts)
+
     def build_geo() -> str:
         shots = ScanShots.load(shots_out)
         traj = Trajectory.load(traj_npz)
@@ -229,6 +231,7 @@ def run_project(
             cal,
             crs=cfg.crs.output,
             height=cfg.crs.height,
+            scanner_errors=scanner_errors,
             shares=shares,
             progress=lambda s, f: step("georeference", 0.9 * f),
         )
@@ -237,6 +240,23 @@ def run_project(
 
     stage("georeference", key_geo, [cloud_out], build_geo)
     return result
+
+
+_SCANNER_KEYS = ("range_sd_const_m", "range_sd_per_m", "h_angle_sd_rad", "v_angle_sd_rad")
+
+
+def _scanner_errors(opts: dict[str, Any]) -> Any:
+    """The scanner error model of ``[options.georeference]`` (thesis defaults when absent)."""
+    from mobilemap.georef import ScannerErrorModel
+
+    given = {k: float(opts[k]) for k in _SCANNER_KEYS if k in opts}
+    unknown = set(opts) - set(_SCANNER_KEYS)
+    if unknown:
+        raise ConfigError(
+            f"project.toml [options.georeference]: unknown keys {sorted(unknown)};"
+            f" expected some of {list(_SCANNER_KEYS)}"
+        )
+    return ScannerErrorModel(**given) if given else None
 
 
 def _log(products: Path, run: StageRun) -> None:
