@@ -202,6 +202,44 @@ _ON_ERROR_HELP = "raise (stop at the first bad record), warn, or skip (count and
 
 
 @app.command()
+def calibrate(
+    project: Annotated[Path, typer.Argument(help="Project folder of a calibration set-up (7.4).")],
+    weighting: Annotated[
+        str,
+        typer.Option(help="AHRS run weights: inverse_variance, or inverse_sd as table 7.1."),
+    ] = "inverse_variance",
+    target_sd: Annotated[
+        float | None, typer.Option("--target-sd-m", help="Target noise, m (default: the file's).")
+    ] = None,
+    antenna_lever_arm: Annotated[
+        tuple[float, float, float] | None,
+        typer.Option(help="GNSS antenna lever arm in the body frame, m (x y z)."),
+    ] = None,
+    plot: Annotated[bool, typer.Option("--plot", help="Also write calibration.png.")] = False,
+    write: Annotated[bool, typer.Option(help="Write products/calibration.toml.")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Boresight and lever arm with their uncertainty; write products/calibration.toml."""
+    from mobilemap.pipeline.calibrate_step import run_calibration
+
+    if weighting not in ("inverse_variance", "inverse_sd"):
+        _fail(f"--weighting {weighting!r}: expected inverse_variance or inverse_sd", EXIT_USAGE)
+    _project_dir(project)
+    result = run_calibration(
+        project,
+        weighting=weighting,  # type: ignore[arg-type]
+        target_sd_m=target_sd,
+        antenna_lever_arm_m=None if antenna_lever_arm is None else list(antenna_lever_arm),
+        plot=plot,
+        write=write,
+    )
+    if as_json:
+        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+        return
+    typer.echo("\n".join(result.summary_lines()))
+
+
+@app.command()
 def sync(
     project: Annotated[Path, typer.Argument(help="Project folder.")],
     latency: Annotated[
