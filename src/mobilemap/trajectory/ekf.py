@@ -65,7 +65,8 @@ __all__ = [
 ]
 
 GE = slice(15, 18)  # correlated GNSS position error states
-N_STATES = 18
+MB = 18  # heading bias of the magnetometer (hard/soft iron, declination, tilt errors)
+N_STATES = 19
 
 _DEG = np.pi / 180.0
 _MG = 9.80665e-3
@@ -74,6 +75,16 @@ _MG = 9.80665e-3
 @dataclass(frozen=True, kw_only=True)
 class EkfConfig:
     """Settings of the GNSS/INS filter (defaults: Crossbow AHRS440 specifications, thesis 9.4.1.1).
+
+    The defaults are the "data sheet" of the sensors, the same figures as the simulator's
+    models (:class:`mobilemap.sim.imu.ImuConfig`, :class:`mobilemap.sim.gnss.RtkConfig`): gyro
+    in-run drift driven by 0.0055 deg/s/sqrt(s) with 100 s correlation, i.e. a steady-state sd of
+    0.0055 sqrt(100 / 2) = 0.039 deg/s (0.04 with the temperature term); accelerometer drift
+    0.015 mg/sqrt(s) over 300 s, 0.18 mg steady state, 0.5 mg with the warm-up term; turn-on
+    accelerometer bias uniform in +/-8.5 mg, sd 8.5 / sqrt(3) = 4.9 mg; gyro scale factor
+    uniform in +/-1 %, sd 0.6 %; RTK sigmas per quality (fixed 1.5/2.5 cm, float 20/30 cm,
+    single 1.8/3 m), 70 % of the variance Gauss-Markov with 2/10/30 s correlation times. With
+    another unit, set these from its data sheet.
 
     Attributes
     ----------
@@ -85,12 +96,19 @@ class EkfConfig:
     init_accel_bias_sd_mg : a priori sd of the accelerometer turn-on bias.
     init_gyro_bias_sd_dps : a priori sd of the gyro bias after the static estimate (or of the
         turn-on bias when there is no static period).
+    gyro_scale_sd, gyro_scale_corr_s : gyro scale factor error (not a state): the attitude
+        noise gains ``(sd |omega|)^2 corr_s`` per second, a random walk that grows like the
+        constant-scale error over a turn lasting ``corr_s``.
     antenna_lever_arm_b_m : GNSS antenna phase centre in the body frame, m.
-    gnss_sd_scale : factor applied to the receiver's sigmas (receivers' GST are optimistic).
+    gnss_sd_scale : factor applied to the receiver's sigmas (receivers' GST are optimistic by
+        some 20 %: 1.25 = 1 / 0.8, the simulator's ``RtkConfig.gst_factor``).
     gnss_correlated_fraction : share of the GNSS position error variance that is time-correlated.
     gnss_tau_s : correlation time per fix quality, s.
     default_sd_m : (horizontal, vertical) sigma per quality when a fix carries none.
     use_gnss_velocity, vel_sd_default_mps, vel_sd_vertical_factor : GNSS velocity updates.
+    nhc, nhc_sd_mps, nhc_min_speed_mps, nhc_interval_s : non-holonomic constraint of a wheeled
+        platform while moving: the body-frame lateral and vertical velocities are zero up to
+        ``nhc_sd_mps`` (vibration, crab); makes the heading observable on straight lines.
     zupt, zupt_window_s, zupt_sd_mps, zupt_gyro_factor, zupt_accel_factor : zero-velocity
         updates; a window is stationary when its rate and acceleration sds are below these
         factors times the noise floor measured on the data (the quietest windows).
@@ -100,7 +118,14 @@ class EkfConfig:
     init_heading_rad : heading to start from when neither source is available.
     course_min_speed_mps : speed above which the GNSS course gives the heading.
     mag_aid, mag_aid_after_s, mag_heading_sd_deg, mag_norm_gate, mag_dip_gate_deg : Mag/IMU
-        heading aid of 9.4.1.2 (after this many seconds without GNSS, field gates).
+        heading aid of 9.4.1.2: after ``mag_aid_after_s`` without GNSS (the thesis uses 5 s;
+        0 = always, which with the bias state below is consistent), white sd of one smoothed
+        heading, field gates.
+    mag_interval_s : time between two magnetic heading updates (the smoothed headings of
+        neighbouring epochs share their errors).
+    mag_bias_sd_deg, mag_bias_per_turn_deg, mag_bias_rw_dpsqrts : the magnetic heading bias
+        state (uncalibrated hard/soft iron: 5-10 deg, declination, tilt): a priori sd, sd of its
+        change per radian turned (the hard-iron error depends on the heading), random walk.
     mag_smooth_s : moving-average window of the magnetic heading (10.1.2: 5 x the AHRS rate).
     use_ahrs_attitude, ahrs_sd_rpy_deg : AHRS solution as attitude observation and its sigma.
     gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
@@ -110,14 +135,16 @@ class EkfConfig:
 
     gyro_arw_dpsh: float = 4.5
     accel_vrw_mpssqrth: float = 1.0
-    gyro_bias_sd_dps: float = 0.03
+    gyro_bias_sd_dps: float = 0.04
     gyro_bias_tau_s: float = 100.0
-    accel_bias_sd_mg: float = 2.0
+    accel_bias_sd_mg: float = 0.5
     accel_bias_tau_s: float = 300.0
-    init_accel_bias_sd_mg: float = 5.0
+    init_accel_bias_sd_mg: float = 4.9
     init_gyro_bias_sd_dps: float = 0.02
+    gyro_scale_sd: float = 0.006
+    gyro_scale_corr_s: float = 10.0
     antenna_lever_arm_b_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gnss_sd_scale: float = 1.0
+    gnss_sd_scale: float = 1.25
     gnss_correlated_fraction: float = 0.7
     gnss_tau_s: dict[int, float] = field(
         default_factory=lambda: {
@@ -129,15 +156,19 @@ class EkfConfig:
     )
     default_sd_m: dict[int, tuple[float, float]] = field(
         default_factory=lambda: {
-            int(FixQuality.RTK_FIXED): (0.02, 0.04),
-            int(FixQuality.RTK_FLOAT): (0.3, 0.5),
+            int(FixQuality.RTK_FIXED): (0.015, 0.025),
+            int(FixQuality.RTK_FLOAT): (0.2, 0.3),
             int(FixQuality.DGPS): (1.0, 2.0),
-            int(FixQuality.SINGLE): (3.0, 5.0),
+            int(FixQuality.SINGLE): (1.8, 3.0),
         }
     )
     use_gnss_velocity: bool = True
-    vel_sd_default_mps: float = 0.05
+    vel_sd_default_mps: float = 0.03
     vel_sd_vertical_factor: float = 1.7
+    nhc: bool = True
+    nhc_sd_mps: float = 0.05
+    nhc_min_speed_mps: float = 0.2
+    nhc_interval_s: float = 0.1
     zupt: bool = True
     zupt_window_s: float = 1.0
     zupt_sd_mps: float = 0.01
@@ -149,14 +180,18 @@ class EkfConfig:
     init_heading_rad: float = 0.0
     course_min_speed_mps: float = 0.3
     mag_aid: bool = True
-    mag_aid_after_s: float = 5.0
-    mag_heading_sd_deg: float = 5.0
+    mag_aid_after_s: float = 0.0
+    mag_heading_sd_deg: float = 1.5
+    mag_interval_s: float = 2.0
+    mag_bias_sd_deg: float = 8.5
+    mag_bias_per_turn_deg: float = 8.5
+    mag_bias_rw_dpsqrts: float = 0.02
     mag_norm_gate: float = 0.05
     mag_dip_gate_deg: float = 3.0
     mag_smooth_s: float = 5.0
     use_ahrs_attitude: bool = False
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
-    gate_chi2: float = 50.0
+    gate_chi2: float = 30.0
     restart_after_s: float = 30.0
     output_rate_hz: float = 20.0
 
@@ -194,6 +229,8 @@ class ForwardPass:
     reset : (K,) bool, the filter was re-initialised at this epoch (no smoothing across it)
     is_output : (K,) bool, epoch requested as output
     n_updates : dict, number of updates of each kind and rejected fixes
+    bias_est : (K, 7) nominal accelerometer bias (m/s^2), gyro bias (rad/s) and magnetic
+        heading bias (rad) after the epoch's updates
     """
 
     t_gps_s: np.ndarray
@@ -209,6 +246,7 @@ class ForwardPass:
     reset: np.ndarray
     is_output: np.ndarray
     n_updates: dict[str, int]
+    bias_est: np.ndarray
 
     def to_trajectory(self, method: str = "ekf") -> Trajectory:
         """The a posteriori solution at the output epochs."""
@@ -393,6 +431,14 @@ def _yaw_row(r: np.ndarray) -> np.ndarray:
     return np.array([-r[0, 0] * r[2, 0] / d, -r[1, 0] * r[2, 0] / d, 1.0])
 
 
+def _interp_row(t: np.ndarray, a: np.ndarray, tq: float) -> np.ndarray:
+    """Row of ``a`` (N, 3) linearly interpolated at ``tq`` (clamped to the ends)."""
+    j = int(np.clip(np.searchsorted(t, tq), 1, t.size - 1))
+    w = float(np.clip((tq - t[j - 1]) / (t[j] - t[j - 1]), 0.0, 1.0))
+    out: np.ndarray = (1.0 - w) * a[j - 1] + w * a[j]
+    return out
+
+
 def _vee(a: np.ndarray) -> np.ndarray:
     return 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
 
@@ -413,6 +459,8 @@ class _Filter:
         self.tau_ge = 2.0
         self.sd_ge = np.zeros(3)
         self.ge = np.zeros(3)  # estimate of the correlated GNSS error (nominal of states 15-17)
+        self.mb = 0.0  # estimate of the magnetic heading bias (nominal of state 18)
+        self.omega_b = np.zeros(3)  # low-passed body rate over the last epoch interval
         self.counts = {
             "gnss_pos": 0,
             "gnss_vel": 0,
@@ -422,6 +470,7 @@ class _Filter:
             "rejected": 0,
             "restarts": 0,
             "heading_resets": 0,
+            "nhc": 0,
         }
 
     # -- prediction
@@ -433,6 +482,10 @@ class _Filter:
         q[BA] = 2.0 * (c.accel_bias_sd_mg * _MG) ** 2 / c.accel_bias_tau_s
         q[BG] = 2.0 * (c.gyro_bias_sd_dps * _DEG) ** 2 / c.gyro_bias_tau_s
         q[GE] = 2.0 * self.sd_ge**2 / self.tau_ge
+        q[ATT] += (c.gyro_scale_sd * np.abs(self.omega_b)) ** 2 * c.gyro_scale_corr_s
+        q[MB] = (c.mag_bias_rw_dpsqrts * _DEG) ** 2 + (c.mag_bias_per_turn_deg * _DEG) ** 2 * abs(
+            float(self.omega_b[2])
+        )
         return q
 
     def transition(self, f_b: np.ndarray, dt: float, terms: EarthTerms) -> np.ndarray:
@@ -483,6 +536,7 @@ class _Filter:
         self.ba = self.ba - dx[BA]
         self.bg = self.bg - dx[BG]
         self.ge = self.ge - dx[GE]
+        self.mb = self.mb - float(dx[MB])
         self.dx_epoch = self.dx_epoch + dx
 
 
@@ -581,9 +635,13 @@ def ekf_forward(
             mags[sl], np.full(nsl, roll0), np.full(nsl, pitch0), cfg.mag_declination_rad
         )
         yaw0 = float(np.angle(np.mean(np.exp(1j * psi_m))))  # circular mean
-        yaw_sd = 10.0 * _DEG
+        # the compass error is the bias state's (uncalibrated iron): yaw error = -bias error
+        yaw_sd = np.hypot(cfg.mag_bias_sd_deg * _DEG, cfg.mag_heading_sd_deg * _DEG)
+        yaw_from_mag = True
     else:
         yaw0, yaw_sd = cfg.init_heading_rad, np.pi / 2
+        yaw_from_mag = False
+    # with a magnetic start the GNSS course only resets the heading when it contradicts it
     heading_from_course = cfg.heading_source == "gnss" or (cfg.heading_source == "auto")
     r0 = frames.rpy2dcm(np.array([roll0, pitch0, yaw0]))
     lat0, lon0, h0 = float(g.lat_rad[0]), float(g.lon_rad[0]), float(g.h_m[0])
@@ -601,12 +659,30 @@ def ekf_forward(
         bg0 = imu.gyro_radps[sl].mean(axis=0) - w_ie_b
     p0 = np.zeros(N_STATES)
     p0[POS] = np.maximum(sd_fix[0], 0.01) ** 2 + 0.05**2
-    p0[VEL] = 0.05**2 if static else 1.0
-    tilt_sd = (0.3 if static else 3.0) * _DEG
-    p0[ATT] = [tilt_sd**2, tilt_sd**2, yaw_sd**2]
+    p0[VEL] = 0.01**2 if static else 1.0
+    p0[ATT] = [(3.0 * _DEG) ** 2, (3.0 * _DEG) ** 2, yaw_sd**2]
     p0[BA] = (cfg.init_accel_bias_sd_mg * _MG) ** 2
     p0[BG] = (cfg.init_gyro_bias_sd_dps * _DEG) ** 2 if static else (0.1 * _DEG) ** 2
-    flt = _Filter(cfg, nav, np.diag(p0), np.zeros(3), bg0)
+    p0[MB] = (cfg.mag_bias_sd_deg * _DEG) ** 2
+    p_init = np.diag(p0)
+    if static:
+        # levelling makes R_hat f_meas vertical: the tilt error is the accelerometer bias
+        # error seen in n, psi_N = (R dba)_E / g, psi_E = -(R dba)_N / g (plus the noise of the
+        # mean, negligible over seconds)
+        g0 = float(frames.gravity_ned(lat0, h0))
+        a_t = np.zeros((3, 3))
+        a_t[0] = r0[1] / g0
+        a_t[1] = -r0[0] / g0
+        p_ba = p_init[BA, BA]
+        p_init[ATT, ATT] = a_t @ p_ba @ a_t.T
+        p_init[8, 8] = yaw_sd**2
+        p_init[ATT, BA] = a_t @ p_ba
+        p_init[BA, ATT] = (a_t @ p_ba).T
+        p_init[6, 6] += (0.02 * _DEG) ** 2
+        p_init[7, 7] += (0.02 * _DEG) ** 2
+    if yaw_from_mag:
+        p_init[8, MB] = p_init[MB, 8] = -p0[MB]
+    flt = _Filter(cfg, nav, p_init, np.zeros(3), bg0)
     heading_done = not heading_from_course
 
     # --- reference field for the magnetic gates ---------------------------------------------------
@@ -616,8 +692,8 @@ def ekf_forward(
         mag_ref_dip = float(np.arctan2(m_n[2], np.hypot(m_n[0], m_n[1])))
     else:
         mag_ref_dip = np.nan
-    mag_offset = 0.0  # learnt (yaw - magnetic heading) while GNSS is good
-    mag_offset_w = 0.0
+    last_mag_t = -np.inf
+    last_nhc_t = -np.inf
 
     # --- epochs ----------------------------------------------------------------------------------
     t0, t_end = float(t_imu[i_start]), float(t_imu[-1])
@@ -662,6 +738,7 @@ def ekf_forward(
     rec_pp = np.empty((k_ev, N_STATES, N_STATES))
     rec_phi = np.empty((k_ev, N_STATES, N_STATES))
     rec_reset = np.zeros(k_ev, dtype=bool)
+    rec_bias = np.zeros((k_ev, 7))
 
     phi_acc = np.eye(N_STATES)
     last_fix_t = float(fix_t[0])
@@ -677,9 +754,24 @@ def ekf_forward(
     acc_lp = np.stack(
         [np.convolve(acc[:, k], np.ones(w_lp) / w_lp, mode="same") for k in range(3)], axis=-1
     )
-    gyro_lp = np.stack(
-        [np.convolve(gyro[:, k], np.ones(w_lp) / w_lp, mode="same") for k in range(3)], axis=-1
+    lever_norm = float(np.linalg.norm(lever))
+    # body vibration angles: integrated rate minus its centred 1 s moving average (a turn or
+    # a bias, linear in time, averages to itself and leaves nothing)
+    theta = np.cumsum(gyro * dt_imu, axis=0)
+    w_v = max(int(round(1.0 / dt_imu)), 1)
+    vib_b = theta - np.stack(
+        [
+            np.convolve(
+                np.pad(theta[:, k], (w_v // 2, w_v - 1 - w_v // 2), mode="edge"),
+                np.ones(w_v) / w_v,
+                mode="valid",
+            )
+            for k in range(3)
+        ],
+        axis=-1,
     )
+    # sd of one gyro sample (white rate noise at the inertial rate), for the lever-arm velocity
+    sd_rate_sample = cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(dt_imu)
     t_prev_ep = tc
     eye = np.eye(N_STATES)
     for e in range(k_ev):
@@ -715,6 +807,11 @@ def ekf_forward(
                 f_model = flt.nav.r_b_n.T @ np.array([0.0, 0.0, -terms.g_mps2])
             else:
                 f_model = acc_lp[j_f] - flt.ba
+            # mean rate over the interval (attitude change / dt): drives the scale-factor and
+            # magnetic-bias noise
+            i_a = min(int(np.searchsorted(t_imu, t_prev_ep)), len(imu) - 1)
+            i_b = max(min(int(np.searchsorted(t_imu, te)), len(imu)), i_a + 1)
+            flt.omega_b = gyro[i_a:i_b].mean(axis=0) - flt.bg
             phi = flt.transition(f_model, dt_ep, terms)
             flt.p = phi @ flt.p @ phi.T + np.diag(flt.q_matrix() * dt_ep)
             phi_acc = phi
@@ -762,8 +859,17 @@ def ekf_forward(
             else:
                 reject_run += 1
                 if outage > cfg.restart_after_s or reject_run >= 20:
-                    _restart(flt, meas, cl, sd, g, fi)
-                    rec_reset[e] = True
+                    # the free-inertial error outgrew the model: widen position and velocity
+                    # by process noise sized on the innovation (recorded as part of this
+                    # epoch's prediction, so the smoother still bridges the outage), then
+                    # take the fix
+                    inflate = np.zeros(N_STATES)
+                    inflate[POS] = 4.0 * y**2 + sd**2
+                    inflate[VEL] = (2.0 * np.abs(y) / max(outage, 1.0)) ** 2 + 0.01
+                    flt.p = flt.p + np.diag(inflate)
+                    rec_pm[e] = flt.p
+                    flt.update(y, h, r, "gnss_pos", gate=False)
+                    flt.counts["restarts"] += 1
                     reject_run = 0
             # velocity
             vel = g.vel_ned_mps[fi]
@@ -774,8 +880,9 @@ def ekf_forward(
                     else (cfg.vel_sd_default_mps)
                 )
                 s_v *= cfg.gnss_sd_scale
-                # low-passed rate (zero at rest): single noisy samples would fake attitude info
-                w_b = np.zeros(3) if stationary[i_now] else gyro_lp[i_now] - flt.bg
+                # the instantaneous rate (vibration makes omega x a reach dm/s): interpolated
+                # at the fix; its sample noise enters R below
+                w_b = _interp_row(t_imu, gyro, te) - flt.bg
                 wl = np.cross(w_b, lever)
                 nav = flt.nav
                 yv = nav.vel_ned_mps + nav.r_b_n @ wl - vel
@@ -784,6 +891,7 @@ def ekf_forward(
                 hv[:, ATT] = -frames.skew(nav.r_b_n @ wl)
                 hv[:, BG] = nav.r_b_n @ frames.skew(lever)
                 rv = np.diag([s_v**2, s_v**2, (cfg.vel_sd_vertical_factor * s_v) ** 2])
+                rv += np.eye(3) * (sd_rate_sample * lever_norm) ** 2
                 flt.update(yv, hv, rv, "gnss_vel")
                 # heading from the course at the first motion
                 speed = float(np.hypot(vel[0], vel[1]))
@@ -791,8 +899,14 @@ def ekf_forward(
                     course = float(np.arctan2(vel[1], vel[0]))
                     yaw = float(frames.dcm2rpy(flt.nav.r_b_n)[2])
                     dyaw = float(frames.wrap_angle(course - yaw))
-                    flt.nav.r_b_n = _rotate_yaw(flt.nav.r_b_n, dyaw)
                     sd_c = np.hypot(s_v / speed, 3.0 * _DEG)
+                    if yaw_from_mag and abs(dyaw) < 4.0 * np.hypot(np.sqrt(flt.p[8, 8]), sd_c):
+                        # the compass start agrees: the filter refines it (NHC, GNSS), and the
+                        # smoother carries the result back to the static start
+                        heading_done = True
+                        dyaw = 0.0
+                if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
+                    flt.nav.r_b_n = _rotate_yaw(flt.nav.r_b_n, dyaw)
                     flt.p[8, :] = 0.0
                     flt.p[:, 8] = 0.0
                     flt.p[8, 8] = sd_c**2
@@ -811,6 +925,23 @@ def ekf_forward(
             flt.update(
                 flt.nav.vel_ned_mps.copy(), hz, np.eye(3) * cfg.zupt_sd_mps**2, "zupt", gate=False
             )
+        # --- non-holonomic constraint: no lateral / vertical body velocity while rolling
+        if (
+            cfg.nhc
+            and moving_now
+            and te - last_nhc_t >= cfg.nhc_interval_s - 1e-6
+            and float(np.linalg.norm(flt.nav.vel_ned_mps)) > cfg.nhc_min_speed_mps
+        ):
+            # constrain the vibration-free body axes: projecting the velocity on the vibrating
+            # axes would shorten it by v (1 - cos(vibration)) at every update, a systematic
+            # deceleration (rectification) that builds up metres in an outage
+            r_nb = (flt.nav.r_b_n @ exp_so3(-vib_b[i_now])).T
+            v_b = r_nb @ flt.nav.vel_ned_mps
+            hn = np.zeros((2, N_STATES))
+            hn[:, VEL] = r_nb[1:]
+            hn[:, ATT] = (r_nb @ frames.skew(flt.nav.vel_ned_mps))[1:]
+            flt.update(v_b[1:], hn, np.eye(2) * cfg.nhc_sd_mps**2, "nhc")
+            last_nhc_t = te
         # --- AHRS attitude observation
         if cfg.use_ahrs_attitude and ahrs_idx[e] >= 0:
             r_m = ahrs_dcm[int(ahrs_idx[e])]
@@ -828,22 +959,26 @@ def ekf_forward(
             dip_ok = abs(dip - mag_ref_dip) < cfg.mag_dip_gate_deg * _DEG
             psi_mag = float(mag_heading(mag_s[i_now], rpy[0], rpy[1], cfg.mag_declination_rad)[0])
             gnss_gap = float(te - last_fix_t)
-            if norm_ok and dip_ok:
-                if gnss_gap < 1.0 and heading_done and moving_now:
-                    # learn the constant heading offset of the compass while GNSS is good
-                    d = float(frames.wrap_angle(rpy[2] - psi_mag))
-                    mag_offset_w += 1.0
-                    mag_offset += (d - mag_offset) / mag_offset_w
-                elif gnss_gap > cfg.mag_aid_after_s and heading_done:
-                    y_m = float(frames.wrap_angle(rpy[2] - (psi_mag + mag_offset)))
-                    hm = np.zeros((1, N_STATES))
-                    hm[0, ATT] = _yaw_row(flt.nav.r_b_n)
-                    flt.update(
-                        np.array([y_m]),
-                        hm,
-                        np.array([[(cfg.mag_heading_sd_deg * _DEG) ** 2]]),
-                        "mag",
-                    )
+            if (
+                norm_ok
+                and dip_ok
+                and (heading_done or yaw_from_mag)
+                and gnss_gap >= cfg.mag_aid_after_s
+                and te - last_mag_t >= cfg.mag_interval_s - 1e-6
+            ):
+                # psi_mag = yaw + b_mag + noise: the bias state takes the iron/declination
+                # error, learnt whenever the heading is observable (motion with GNSS)
+                y_m = float(frames.wrap_angle(rpy[2] + flt.mb - psi_mag))
+                hm = np.zeros((1, N_STATES))
+                hm[0, ATT] = _yaw_row(flt.nav.r_b_n)
+                hm[0, MB] = 1.0
+                flt.update(
+                    np.array([y_m]),
+                    hm,
+                    np.array([[(cfg.mag_heading_sd_deg * _DEG) ** 2]]),
+                    "mag",
+                )
+                last_mag_t = te
         # --- record
         nav = flt.nav
         rec_lat[e], rec_lon[e], rec_h[e] = nav.lat_rad, nav.lon_rad, nav.h_m
@@ -851,6 +986,7 @@ def ekf_forward(
         rec_r[e] = nav.r_b_n
         rec_dx[e] = flt.dx_epoch
         rec_pp[e] = flt.p
+        rec_bias[e, :3], rec_bias[e, 3:6], rec_bias[e, 6] = flt.ba, flt.bg, flt.mb
     return ForwardPass(
         t_gps_s=ev_t,
         lat_rad=rec_lat,
@@ -865,31 +1001,8 @@ def ekf_forward(
         reset=rec_reset,
         is_output=is_out,
         n_updates=dict(flt.counts),
+        bias_est=rec_bias,
     )
-
-
-def _restart(
-    flt: _Filter, meas: np.ndarray, cl: np.ndarray, sd: np.ndarray, g: GnssFixes, fi: int
-) -> None:
-    """Re-initialise position (and velocity) from a fix after a long outage."""
-    nav = flt.nav
-    terms = earth_terms(nav)
-    d = meas - cl  # navigation centre offset from the nominal, NED
-    nav.lat_rad += d[0] / (terms.m_m + nav.h_m)
-    nav.lon_rad += d[1] / ((terms.n_m + nav.h_m) * np.cos(nav.lat_rad))
-    nav.h_m -= d[2]
-    vel = g.vel_ned_mps[fi]
-    if np.all(np.isfinite(vel)):
-        nav.vel_ned_mps = vel.astype(float).copy()
-    for blk, var in ((POS, sd**2 + 0.01), (VEL, np.full(3, 0.25))):
-        flt.p[blk, :] = 0.0
-        flt.p[:, blk] = 0.0
-        flt.p[blk, blk] = np.diag(var)
-    flt.p[GE, :] = 0.0
-    flt.p[:, GE] = 0.0
-    flt.p[GE, GE] = np.diag(flt.cfg.gnss_correlated_fraction * sd**2)
-    flt.ge = np.zeros(3)
-    flt.counts["restarts"] += 1
 
 
 def ekf_trajectory(

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mobilemap.trajectory.ekf import ForwardPass
-from mobilemap.trajectory.mechanization import ATT, VEL, NavState, earth_terms, exp_so3
+from mobilemap.trajectory.ekf import MB, ForwardPass
+from mobilemap.trajectory.mechanization import ATT, BA, BG, VEL, NavState, earth_terms, exp_so3
 
 __all__ = ["rts_smooth"]
 
@@ -47,6 +47,7 @@ def rts_smooth(fwd: ForwardPass) -> ForwardPass:
     r = fwd.r_b_n.copy()
     ps = fwd.p_post.copy()
     ds_all = np.zeros_like(fwd.dx)
+    bias = fwd.bias_est.copy()
     n = fwd.dx.shape[1]
     ds = np.zeros(n)
     for k in range(k_n - 2, -1, -1):
@@ -70,6 +71,8 @@ def rts_smooth(fwd: ForwardPass) -> ForwardPass:
         h[k] += ds[2]
         vel[k] = vel[k] - ds[VEL]
         r[k] = exp_so3(-ds[ATT]) @ r[k]
+        bias[k, :6] -= ds[BA.start : BG.stop]
+        bias[k, 6] -= ds[MB]
     return ForwardPass(
         t_gps_s=fwd.t_gps_s,
         lat_rad=lat,
@@ -84,4 +87,5 @@ def rts_smooth(fwd: ForwardPass) -> ForwardPass:
         reset=fwd.reset,
         is_output=fwd.is_output,
         n_updates=fwd.n_updates,
+        bias_est=bias,
     )

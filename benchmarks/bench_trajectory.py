@@ -1,0 +1,135 @@
+"""Trajectory methods on simulated boulevard surveys with RTK outages (thesis 10.1, 13.1).
+
+For each seed: a boulevard survey, one RTK outage of 20-90 s (drawn per seed) in the moving
+part, the raw AHRS440 sensors at 100 Hz, the embedded AHRS solution and the high-sensitivity
+receiver; then the ``ahrs``, ``polynomial`` and ``ekf-rts`` methods. Prints a table of
+horizontal/vertical position RMSE and roll/pitch/yaw RMSE against the truth, inside and outside
+the outages, per method (pooled over the seeds), the smoothed NEES per degree of freedom
+(moving and static epochs separately), and lines ``<name> <value> <unit>``.
+
+Run: ``python benchmarks/bench_trajectory.py [n_seeds] [duration_s]`` (default 10 seeds, 300 s).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from mobilemap.records import Trajectory
+from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
+from mobilemap.trajectory import ekf, evaluate
+from mobilemap.trajectory.ahrs import ahrs_trajectory
+from mobilemap.trajectory.polynomial import polynomial_trajectory
+from mobilemap.trajectory.rts import rts_smooth
+
+LEVER = np.array([-0.2, 0.0, -1.1])
+METHODS = ("ahrs", "polynomial", "ekf-rts")
+
+
+def run_seed(seed: int, duration_s: float = 300.0) -> dict[str, object]:
+    """Simulate one survey and run every method; per-epoch errors and masks."""
+    sc = scenario.get_scenario("boulevard", duration_s=duration_s)
+    rng = np.random.default_rng(seed)
+    m = platform.build_motion(sc, rng)
+    mov_t = m.t_gps_s[m.moving]
+    length = float(rng.uniform(20.0, 90.0))
+    length = min(length, 0.5 * float(mov_t[-1] - mov_t[0]))
+    start = float(rng.uniform(mov_t[0] + 10.0, max(mov_t[-1] - length - 10.0, mov_t[0] + 10.0)))
+    outage = (start, start + length)
+    masked = evaluate.outage_mask(m.t_gps_s, [outage])
+    rtk = gnss.simulate_rtk(m, rng, masked=masked, antenna_lever_arm_b_m=LEVER)
+    hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
+    raw = imu.simulate_imu(m, rng, rate_hz=100.0)
+    ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
+    truth = Trajectory(
+        t_gps_s=m.t_gps_s,
+        lat_rad=m.lat_rad,
+        lon_rad=m.lon_rad,
+        h_m=m.h_m,
+        rpy_rad=m.rpy_rad,
+        vel_ned_mps=m.vel_ned_mps,
+    )
+    lever = tuple(float(v) for v in LEVER)
+    cfg = ekf.EkfConfig(antenna_lever_arm_b_m=lever, gnss_sd_scale=1.25)  # 1 / gst_factor
+    fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, config=cfg)
+    trajs = {
+        "ahrs": ahrs_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever),
+        "polynomial": polynomial_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever),
+        "ekf-rts": rts_smooth(fwd).to_trajectory("ekf-rts"),
+    }
+    errs = {k: evaluate.errors_vs_truth(v, truth) for k, v in trajs.items()}
+    e = errs["ekf-rts"]
+    moving = np.interp(e.t_gps_s, m.t_gps_s, m.moving.astype(float)) > 0.5
+    return {"errors": errs, "outage": outage, "moving": moving}
+
+
+def _rmse(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
+
+
+def pooled_table(results: list[dict[str, object]]) -> dict[str, dict[str, dict[str, float]]]:
+    """Pooled RMSE per method and zone ("inside", "outside" the outages), NEES of ekf-rts."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for name in METHODS:
+        zones: dict[str, list[np.ndarray]] = {"inside": [], "outside": []}
+        for r in results:
+            e = r["errors"][name]  # type: ignore[index]
+            ins = evaluate.outage_mask(e.t_gps_s, [r["outage"]])  # type: ignore[list-item]
+            stack = np.column_stack([e.pos_ned_m, np.degrees(e.rpy_rad)])
+            zones["inside"].append(stack[ins])
+            zones["outside"].append(stack[~ins])
+        out[name] = {}
+        for z, parts in zones.items():
+            a = np.concatenate(parts)
+            out[name][z] = {
+                "rmse_h_m": _rmse(np.hypot(a[:, 0], a[:, 1])),
+                "rmse_v_m": _rmse(a[:, 2]),
+                "rmse_roll_deg": _rmse(a[:, 3]),
+                "rmse_pitch_deg": _rmse(a[:, 4]),
+                "rmse_yaw_deg": _rmse(a[:, 5]),
+            }
+    nees: dict[str, dict[str, float]] = {}
+    for zone in ("moving", "static"):
+        np_, na_ = [], []
+        for r in results:
+            e = r["errors"]["ekf-rts"]  # type: ignore[index]
+            sel = r["moving"] if zone == "moving" else ~r["moving"]  # type: ignore[operator]
+            np_.append(e.nees_pos[sel])
+            na_.append(e.nees_att[sel])
+        nees[zone] = {
+            "nees_pos": float(np.nanmean(np.concatenate(np_)) / 3.0),
+            "nees_att": float(np.nanmean(np.concatenate(na_)) / 3.0),
+        }
+    out["ekf-rts-nees"] = nees
+    return out
+
+
+def main(n_seeds: int = 10, duration_s: float = 300.0) -> None:
+    t0 = time.perf_counter()
+    results = [run_seed(s, duration_s) for s in range(n_seeds)]
+    tab = pooled_table(results)
+    cols = ("h m", "v m", "roll d", "pitch d", "yaw d")
+    print(f"{'method':<11} {'zone':<8} " + " ".join(f"{c:>8}" for c in cols))
+    for name in METHODS:
+        for z in ("inside", "outside"):
+            s = tab[name][z]
+            print(
+                f"{name:<11} {z:<8} {s['rmse_h_m']:8.3f} {s['rmse_v_m']:8.3f} "
+                f"{s['rmse_roll_deg']:8.3f} {s['rmse_pitch_deg']:8.3f} {s['rmse_yaw_deg']:8.3f}"
+            )
+    for name in METHODS:
+        for z in ("inside", "outside"):
+            for k, v in tab[name][z].items():
+                unit = k.rsplit("_", 1)[1]
+                print(f"traj_{name}_{z}_{k[: -len(unit) - 1]} {v:.4f} {unit}")
+    for zone, d in tab["ekf-rts-nees"].items():
+        for k, v in d.items():
+            print(f"traj_ekf-rts_{zone}_{k} {v:.3f} per_dof")
+    print(f"traj_bench_wall {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    main(int(args[0]) if args else 10, float(args[1]) if len(args) > 1 else 300.0)
