@@ -1,6 +1,7 @@
 """Benchmark: simulate a 10-minute boulevard survey (target: under 60 s on one core, under 500 MB).
 
-Prints one line per figure: ``<name> <value> <unit>``.
+Prints one line per figure: ``<name> <value> <unit>``: the wall-clock time, the size of the
+project folder written (photos and reference data included) and the peak resident memory.
 """
 
 from __future__ import annotations
@@ -20,11 +21,13 @@ def run(duration_s: float = 600.0) -> list[tuple[str, float, str]]:
         t0 = time.perf_counter()
         simulate_project(Path(tmp) / "sim", "boulevard", seed=0, duration_s=duration_s)
         dt = time.perf_counter() - t0
+        size = sum(p.stat().st_size for p in (Path(tmp) / "sim").rglob("*") if p.is_file())
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
     minutes = round(duration_s / 60.0)
     return [
         (f"sim_boulevard_{minutes}min_time", dt, "s"),
-        (f"sim_boulevard_{minutes}min_size", peak_kb / 1024.0, "MB"),
+        (f"sim_boulevard_{minutes}min_size", size / 2**20, "MB"),
+        (f"sim_boulevard_{minutes}min_peak_mem", peak_kb / 1024.0, "MB"),
     ]
 
 

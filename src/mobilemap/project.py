@@ -21,6 +21,9 @@ are relative to the folder. Layout::
     scanner = "raw/scanner.pcap"
     targets = "raw/targets.csv"
     ahrs_runs = ["raw/ahrs_static_01.bin", ...]
+    photos = "raw/photos"           # folder of the photos (IMG_0001.png ...)
+    photo_times = "raw/photos/times.csv"  # file, t_pc_s: laptop-clock file time of each photo
+    camera = "raw/camera.toml"      # interior orientation ([interior], mobilemap.sim.camera)
 
     [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0
     [sensors.hs]    model = "u-blox EVK-5", format = "ubx", rate_hz = 4.0
@@ -29,12 +32,20 @@ are relative to the folder. Layout::
     [sensors.scanner] model = "Trimble GX", format = "pcap", shot_rate_hz = 2000.0,
                     v_step_deg = 0.1, h_step_deg = -0.005, shots_per_column = 600,
                     columns_per_file = 2
+    [sensors.camera] model = "Canon EOS 5D, 28 mm", interval_s = 5.0, width_px = 546,
+                    height_px = 364
 
     [calibration]
     source = "file"                 # "file" (a calibration TOML) or "targets" (compute, 7.4)
     path = "truth/calibration.toml"
 
     [options]                       # free table for the pipeline's stage options
+
+    [reference]                     # optional reference data for assessment (9.2, 10)
+    tls = "reference/tls.laz"       # static terrestrial laser cloud
+    als = "reference/als.laz"       # airborne lidar cloud
+    plan = "reference/plan.geojson" # 2D building footprints (GeoJSON Polygons, output CRS)
+    plan_dxf = "reference/plan.dxf" # the same as R12 DXF
 
     [simulation]                    # only in simulated projects
     scenario = "boulevard"
@@ -55,10 +66,12 @@ from mobilemap.errors import ConfigError
 __all__ = [
     "AhrsSensor",
     "CalibrationSource",
+    "CameraSensor",
     "CrsConfig",
     "GnssSensor",
     "ProjectConfig",
     "RawFiles",
+    "ReferenceFiles",
     "ScannerSensor",
     "Sensors",
     "SimulationInfo",
@@ -101,6 +114,9 @@ class RawFiles(_Model):
     scanner: str | None = None
     targets: str | None = None
     ahrs_runs: list[str] = Field(default_factory=list)
+    photos: str | None = None
+    photo_times: str | None = None
+    camera: str | None = None
 
 
 class GnssSensor(_Model):
@@ -127,11 +143,28 @@ class ScannerSensor(_Model):
     columns_per_file: int = Field(2, gt=0)
 
 
+class CameraSensor(_Model):
+    model: str = "Canon EOS 5D, 28 mm"
+    interval_s: float = Field(5.0, gt=0)
+    width_px: int = Field(546, gt=0)
+    height_px: int = Field(364, gt=0)
+
+
 class Sensors(_Model):
     rtk: GnssSensor | None = None
     hs: GnssSensor | None = None
     ahrs: AhrsSensor | None = None
     scanner: ScannerSensor | None = None
+    camera: CameraSensor | None = None
+
+
+class ReferenceFiles(_Model):
+    """Reference data for assessment, relative to the project folder; each key optional."""
+
+    tls: str | None = None
+    als: str | None = None
+    plan: str | None = None
+    plan_dxf: str | None = None
 
 
 class CalibrationSource(_Model):
@@ -158,6 +191,7 @@ class ProjectConfig(_Model):
     sensors: Sensors = Field(default_factory=Sensors)
     calibration: CalibrationSource = Field(default_factory=CalibrationSource)
     options: dict[str, Any] = Field(default_factory=dict)
+    reference: ReferenceFiles | None = None
     simulation: SimulationInfo | None = None
 
     def resolve(self, relative: str, root: str | Path) -> Path:

@@ -28,6 +28,22 @@ Files written (mobile scenarios ``boulevard`` and ``trailer``)::
                                  per file, pauses, announcement times
     truth/sky.npz                t_gps_s, masked, masked_hs per motion sample
     truth/scene.npz              the scene's rectangles, spheres and mask zones (for plots)
+    raw/photos/IMG_0001.png ...  photos every CameraConfig.interval_s while moving
+                                 (mobilemap.sim.camera), raw/photos/times.csv: file, t_pc_s
+                                 (laptop-clock file time, truncated to the ms)
+    raw/camera.toml              the "known" interior orientation (with small errors)
+    truth/camera.toml            the true interior orientation
+    truth/photos.csv             file, t_gps_s, projection centre (output CRS and geodetic),
+                                 attitude R_c^n (omega/phi/kappa and its 9 elements)
+    reference/tls.laz            static TLS cloud of the facades (mobilemap.sim.reference)
+    reference/als.laz            airborne-lidar cloud of the roofs and ground
+    reference/plan.geojson       building footprints (GeoJSON Polygons in the output CRS)
+    reference/plan.dxf           the same as R12 DXF
+
+The true camera boresight and lever arm are in truth/calibration.toml's [camera_boresight]
+and [camera_lever_arm]. The camera and the reference data are drawn from their own streams, so
+the other files do not depend on whether they are simulated (``Scenario.camera`` and
+``Scenario.reference`` set to None switch them off).
 
 Calibration scenario: ``raw/rtk.nmea``, ``raw/hs.ubx``, ``raw/ahrs_static_NN.bin`` (one per
 static AHRS run, the AHRS re-initialised between runs as in 7.4), ``raw/targets.csv``
@@ -41,7 +57,7 @@ from __future__ import annotations
 import gzip
 import io
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,11 +66,11 @@ import tomli_w
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
-from mobilemap.records import Calibration, Trajectory
+from mobilemap.records import Calibration, ScanShots, Trajectory
 from mobilemap.sim.clocks import LaptopClock, draw_clock, quantise_us
 from mobilemap.sim.motion import Motion
 from mobilemap.sim.platform import build_motion, make_track, t0_gps_s
-from mobilemap.sim.scanner import ScanSim, simulate_scanner
+from mobilemap.sim.scanner import ScanFile, ScanSim, simulate_scanner
 from mobilemap.sim.scenario import Scenario, get_scenario
 from mobilemap.sim.scene import Scene, build_scene
 
@@ -75,6 +91,8 @@ _STREAMS = (
     "arrival",
     "capture",
     "targets",
+    "camera",
+    "reference",
 )
 
 ProgressFn = Callable[[str, float], None]
@@ -174,6 +192,24 @@ def _sky(scene: Scene, motion: Motion, lever: np.ndarray) -> tuple[np.ndarray, n
     return masked[near], hs[near]
 
 
+def _trim_heap() -> None:
+    """Give the heap's free memory back to the operating system (glibc only; else nothing).
+
+    glibc keeps freed blocks of the heap (its mmap threshold grows after big numpy arrays are
+    freed, so later arrays of that size land in the heap): without a trim between stages the
+    resident size, hence the peak, holds every earlier stage's garbage.
+    """
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _toml(path: Path, doc: dict[str, Any]) -> None:
     path.write_text(tomli_w.dumps(doc), encoding="utf-8")
 
@@ -186,8 +222,14 @@ def _savez(path: Path, **arrays: np.ndarray) -> None:
         for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
+            a = np.ascontiguousarray(arr)
             with zf.open(info, "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
+                # what np.lib.format.write_array writes, fed in 4 MB slices instead of its
+                # 16 MB buffer plus a copy of it (the big truth arrays peak the memory)
+                np.lib.format.write_array_header_1_0(f, np.lib.format.header_data_from_array_1_0(a))
+                flat = a.reshape(-1).view(np.uint8) if a.size else np.zeros(0, np.uint8)
+                for i in range(0, flat.size, 1 << 22):
+                    f.write(flat[i : i + (1 << 22)].data)
 
 
 def _gz_bytes(text: bytes) -> bytes:
@@ -212,7 +254,7 @@ def _write_shots_csv(path: Path, scan: ScanSim, motion: Motion, crs: str) -> Non
     """truth/shots.csv.gz, streamed in blocks (bounded memory), byte-reproducible gzip."""
     zero = scan.is_zero
     n = len(scan)
-    step = 50_000
+    step = 20_000
     with (
         path.open("wb") as raw,
         gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=3) as gz,
@@ -284,9 +326,34 @@ def _write_arrival(
     return t_pc
 
 
+@dataclass(frozen=True, eq=False)
+class _ScanLink:
+    """What the capture and clocks.toml need of a ScanSim (the big truth arrays dropped)."""
+
+    recorded: ScanShots | None  # None once the capture is written
+    files: list[ScanFile]
+    col_start_gps_s: np.ndarray
+    first_shot_gps_s: float
+    latency_base_s: float
+    shots_per_column: int
+    pauses_gps_s: np.ndarray
+
+    @classmethod
+    def of(cls, scan: ScanSim) -> _ScanLink:
+        return cls(
+            recorded=scan.recorded,
+            files=scan.files,
+            col_start_gps_s=scan.t_gps_s[:: scan.shots_per_column].copy(),
+            first_shot_gps_s=float(scan.t_gps_s[0]),
+            latency_base_s=scan.latency_base_s,
+            shots_per_column=scan.shots_per_column,
+            pauses_gps_s=scan.pauses_gps_s,
+        )
+
+
 def _write_capture(
     path: Path,
-    scan: ScanSim,
+    scan: _ScanLink,
     clock: LaptopClock,
     scenario: Scenario,
     rng: np.random.Generator,
@@ -303,10 +370,11 @@ def _write_capture(
     # the transfer starts a few ms after the announcement (the laptop opens the data connection)
     t_xfer_pc = quantise_us(t_ann_pc + 0.002 + rng.exponential(0.001, t_ann.size))
     rec = scan.recorded
-    n_v = scan.shots_per_column
-    col_start = scan.t_gps_s[::n_v]
+    if rec is None:
+        raise ValueError("the recorded shots were already released")
+    col_start = scan.col_start_gps_s
     link = ScannerLinkWriter(path, fmt="pcap", rng_seed=int(rng.integers(0, 2**31)))
-    link.login(float(clock.gps2pc(np.array([scan.t_gps_s[0] - 2.0]))[0]))
+    link.login(float(clock.gps2pc(np.array([scan.first_shot_gps_s - 2.0]))[0]))
     for j, f in enumerate(scan.files):
         sl = slice(f.first_shot, f.first_shot + f.n_shots)
         dts = [
@@ -370,6 +438,13 @@ def simulate_project(
     motion = build_motion(sc, rng["motion"], track=track)
     scene = build_scene(sc, track, rng["scene"])
     cal = draw_calibration(sc, rng["calibration"])
+    if sc.kind != "static" and sc.camera is not None:
+        from mobilemap.sim.camera import draw_camera_calibration
+
+        # the camera's stream: one child for its mounting, one for the photos
+        r_cam_cal, r_cam = rng["camera"].spawn(2)
+        cal = draw_camera_calibration(cal, sc.camera, r_cam_cal)
+        rng["camera"] = r_cam
     clock = draw_clock(sc.clock, t0_gps_s(sc), rng["clock"])
     if sc.kind == "static":
         summary = _simulate_static(out, sc, seed, motion, scene, cal, clock, rng, step)
@@ -405,14 +480,23 @@ def _sensors_gnss(
     return rtk, hs
 
 
-def _project_config(sc: Scenario, seed: int, raw: dict[str, Any], cal_path: str, n_v: int) -> Any:
+def _project_config(
+    sc: Scenario,
+    seed: int,
+    raw: dict[str, Any],
+    cal_path: str,
+    n_v: int,
+    reference: dict[str, str] | None = None,
+) -> Any:
     from mobilemap.project import (
         AhrsSensor,
         CalibrationSource,
+        CameraSensor,
         CrsConfig,
         GnssSensor,
         ProjectConfig,
         RawFiles,
+        ReferenceFiles,
         ScannerSensor,
         Sensors,
         SimulationInfo,
@@ -440,6 +524,14 @@ def _project_config(sc: Scenario, seed: int, raw: dict[str, Any], cal_path: str,
         )
         if "scanner" in has
         else None,
+        camera=CameraSensor(
+            model=sc.camera.model,
+            interval_s=sc.camera.interval_s,
+            width_px=sc.camera.full_width_px // sc.camera.reduction,
+            height_px=sc.camera.full_height_px // sc.camera.reduction,
+        )
+        if "photos" in has and sc.camera is not None
+        else None,
     )
     return ProjectConfig(
         name=sc.name,
@@ -451,6 +543,7 @@ def _project_config(sc: Scenario, seed: int, raw: dict[str, Any], cal_path: str,
         calibration=CalibrationSource(
             source="targets" if sc.kind == "static" else "file", path=cal_path
         ),
+        reference=ReferenceFiles(**reference) if reference else None,
         simulation=SimulationInfo(scenario=sc.name, seed=int(seed)),
     )
 
@@ -525,11 +618,11 @@ def _simulate_mobile(
         files["ahrs_arrival"], ahrs_bytes, ahrs.solution.t_gps_s, clock, sc, rng["arrival"]
     )
     step("scanner", 0.3)
+    del imu
+    _trim_heap()
     scan = simulate_scanner(sc, motion, scene, cal, rng["scanner"])
-    files["scanner"] = out / "raw" / "scanner.pcap"
-    cap = _write_capture(files["scanner"], scan, clock, sc, rng["capture"], step)
-    step("truth", 0.8)
-    _write_common_truth(out, sc, motion, scene, cal, files)
+    # the truth of the shots first, then drop its big arrays before the capture is built
+    step("truth", 0.5)
     files["truth_shots"] = out / "truth" / "shots.csv.gz"
     _write_shots_csv(files["truth_shots"], scan, motion, sc.output_crs)
     rec = scan.recorded
@@ -552,8 +645,46 @@ def _simulate_mobile(
         material=scan.material,
         hit_ned_m=scan.hit_ned_m,
     )
+    n_shots, n_zero = len(scan), int(scan.is_zero.sum())
+    link = _ScanLink.of(scan)
+    del scan, rec
+    _trim_heap()
+    step("scanner link", 0.6)
+    files["scanner"] = out / "raw" / "scanner.pcap"
+    cap = _write_capture(files["scanner"], link, clock, sc, rng["capture"], step)
+    link = replace(link, recorded=None)  # free the recorded shots
+    _trim_heap()
+    step("truth", 0.8)
+    _write_common_truth(out, sc, motion, scene, cal, files)
     files["truth_sky"] = out / "truth" / "sky.npz"
     _savez(files["truth_sky"], t_gps_s=motion.t_gps_s, masked=masked, masked_hs=masked_hs)
+    cam_counts: dict[str, int] = {}
+    if sc.camera is not None:
+        from mobilemap.sim.camera import write_photos
+
+        step("camera", 0.85)
+        ph = write_photos(
+            out, sc.camera, motion, scene, cal, clock, sc.output_crs, rng["camera"], step
+        )
+        files.update(ph["files"])
+        cam_counts["photos"] = len(ph["names"])
+        del ph
+        _trim_heap()
+    if sc.reference is not None:
+        from mobilemap.sim.reference import write_reference
+
+        step("reference", 0.95)
+        ref = write_reference(
+            out,
+            sc.reference,
+            scene,
+            motion,
+            sc.output_crs,
+            rng["reference"],
+            nav_height_m=sc.motion.nav_height_m,
+        )
+        files.update({f"reference_{k}": v for k, v in ref["files"].items()})
+        cam_counts.update(ref["counts"])
     outages = _runs(masked, motion.t_gps_s)
     files["truth_clocks"] = out / "truth" / "clocks.toml"
     _toml(
@@ -572,43 +703,51 @@ def _simulate_mobile(
                 // max(len(ahrs.solution), 1),
             },
             "scanner": {
-                "latency_base_s": scan.latency_base_s,
-                "shots_per_column": scan.shots_per_column,
+                "latency_base_s": link.latency_base_s,
+                "shots_per_column": link.shots_per_column,
                 "shot_rate_hz": sc.scanner.shot_rate_hz,
                 "turn_time_s": sc.scanner.turn_time_s
                 if sc.scanner.turn_time_s is not None
                 else 1.0 / sc.scanner.shot_rate_hz,
-                "first_shot_gps_s": float(scan.t_gps_s[0]),
-                "file_name": [f.name for f in scan.files],
-                "latency_s": [f.latency_s for f in scan.files],
-                "t_last_shot_gps_s": [f.t_last_shot_gps_s for f in scan.files],
+                "first_shot_gps_s": link.first_shot_gps_s,
+                "file_name": [f.name for f in link.files],
+                "latency_s": [f.latency_s for f in link.files],
+                "t_last_shot_gps_s": [f.t_last_shot_gps_s for f in link.files],
                 "t_announce_pc_s": cap["t_announce_pc_s"].tolist(),
                 "t_transfer_pc_s": cap["t_transfer_pc_s"].tolist(),
-                "pauses_gps_s": scan.pauses_gps_s.tolist(),
+                "pauses_gps_s": link.pauses_gps_s.tolist(),
             },
             "gnss": {"outages_gps_s": outages.tolist()},
         },
     )
     raw: dict[str, Any] = {
-        k: str(files[k].relative_to(out))
-        for k in ("rtk", "hs", "ahrs", "ahrs_arrival", "scanner")
+        k: files[k].relative_to(out).as_posix()
+        for k in ("rtk", "hs", "ahrs", "ahrs_arrival", "scanner", "photos", "photo_times", "camera")
         if k in files
+    }
+    reference = {
+        k: files[f"reference_{k}"].relative_to(out).as_posix()
+        for k in ("tls", "als", "plan", "plan_dxf")
+        if f"reference_{k}" in files
     }
     from mobilemap.project import save_project
 
     files["project"] = save_project(
-        _project_config(sc, seed, dict(raw), "truth/calibration.toml", scan.shots_per_column),
+        _project_config(
+            sc, seed, dict(raw), "truth/calibration.toml", link.shots_per_column, reference
+        ),
         out / "project.toml",
     )
     counts = {
-        "shots": len(scan),
-        "zero_shots": int(scan.is_zero.sum()),
-        "scan_files": len(scan.files),
-        "pauses": int(scan.pauses_gps_s.shape[0]),
+        "shots": n_shots,
+        "zero_shots": n_zero,
+        "scan_files": len(link.files),
+        "pauses": int(link.pauses_gps_s.shape[0]),
         "rtk_fixes": len(rtk.fixes),
         "hs_fixes": len(hs.fixes) if sc.with_hs else 0,
         "ahrs_packets": len(ahrs.solution),
         "masked_samples": int(masked.sum()),
+        **cam_counts,
     }
     return SimSummary(
         out_dir=out,

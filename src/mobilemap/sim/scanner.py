@@ -33,7 +33,7 @@ from mobilemap.sim.scene import _KIND, GLASS, REFLECTIVITY, Scene
 
 __all__ = ["ScanFile", "ScanSim", "range_sd_m", "scan_schedule", "simulate_scanner", "true_pose"]
 
-_CHUNK = 200_000  # shots per vectorised block (bounds the memory of the 3x3 arrays)
+_CHUNK = 50_000  # shots per vectorised block (bounds the memory of the 3x3 arrays)
 
 
 def true_pose(motion: Motion, t_gps_s: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -237,6 +237,7 @@ def simulate_scanner(
         mat[sl] = hits.material
         cos_inc[sl] = hits.cos_incidence
         hit[sl] = np.where(ok[:, None], o + rr[:, None] * d, np.nan)
+    del uni, i_in  # bound the peak memory: the per-shot temporaries go as soon as unused
     # glass: mostly no return, sometimes a random echo from inside the room
     is_glass = (mat >= 0) & (_KIND[np.maximum(mat, 0)] == GLASS)
     u_g = rng.random(n)
@@ -261,16 +262,18 @@ def simulate_scanner(
             hit[ss] = o + r_true[ss, None] * d
         hit[zero] = np.nan
     xyz_true = u_s * r_true[:, None]
+    del u_s, is_glass, echo, lost, u_g
     # recorded measurement: noise on range and angles, x y z from the noisy spherical values
     r_rec = np.where(zero, 0.0, r_true + rng.standard_normal(n) * range_sd_m(cfg, r_true))
     r_rec = np.where(zero, 0.0, np.maximum(r_rec, 0.01))
     h_rec = frames.wrap_angle(h_true + rng.standard_normal(n) * cfg.angle_noise_rad)
     v_rec = v_true + rng.standard_normal(n) * cfg.angle_noise_rad
     xyz_rec = frames.spherical2scanner(r_rec, h_rec, v_rec)
-    # the GX record holds float32: keep exactly what the file will hold
-    xyz_rec, h_rec, v_rec, r_rec = (
-        np.asarray(a, dtype=np.float32).astype(np.float64) for a in (xyz_rec, h_rec, v_rec, r_rec)
-    )
+    # the GX record holds float32: keep exactly what the file will hold (one array at a time)
+    xyz_rec = xyz_rec.astype(np.float32).astype(np.float64)
+    h_rec = np.asarray(h_rec, dtype=np.float32).astype(np.float64)
+    v_rec = np.asarray(v_rec, dtype=np.float32).astype(np.float64)
+    r_rec = np.asarray(r_rec, dtype=np.float32).astype(np.float64)
     refl = REFLECTIVITY[np.maximum(mat, 0)]
     inten = 255.0 * refl * (0.35 + 0.65 * cos_inc) / (1.0 + (r_true / 80.0) ** 2)
     inten = np.where(zero, 0, np.clip(np.round(inten), 1, 255)).astype(np.uint8)
@@ -279,7 +282,7 @@ def simulate_scanner(
     lat_base = float(rng.uniform(*cfg.latency_s))
     lat_file = np.clip(lat_base + rng.standard_normal(n_pair) * cfg.latency_jitter_s, 0.002, None)
     file_index = (col_id // 2).astype(np.uint32)
-    del uni, u_s, cos_inc, refl
+    del cos_inc, refl
     files = [
         ScanFile(
             index=j,

@@ -23,8 +23,10 @@ from mobilemap.errors import ConfigError
 
 __all__ = [
     "CalibrationTruth",
+    "CameraConfig",
     "ClockConfig",
     "MotionConfig",
+    "ReferenceConfig",
     "Scenario",
     "ScannerConfig",
     "SceneConfig",
@@ -177,6 +179,79 @@ class CalibrationTruth:
 
 
 @dataclass(frozen=True, kw_only=True)
+class CameraConfig:
+    """The camera (thesis 11.1): a Canon EOS 5D with a 28 mm lens (see :mod:`mobilemap.sim.camera`).
+
+    Images are rendered at the full sensor resolution divided by ``reduction`` (8: 546 x 364
+    pixels; the thesis used 2496 x 1664, ``reduction`` 1.75 is not an integer, use 2 for a
+    close size). The nominal mounting looks to the right of the body (like the scanner),
+    tilted up by 15 deg: ``R_c^b = Rx(75 deg) Rz(180 deg)`` (eq. 7.5 convention, camera frame of
+    eq. 11.4), with a drawn misalignment of a few tenths of a degree.
+    """
+
+    model: str = "Canon EOS 5D, 28 mm"
+    sensor_width_mm: float = 35.8
+    sensor_height_mm: float = 23.9
+    full_width_px: int = 4368
+    full_height_px: int = 2912
+    reduction: int = 8
+    focal_mm: float = 28.0
+    #: Radial distortion of the true lens (k1 mm^-2, k2 mm^-4: about -1 % at the corners).
+    k1_per_mm2: float = -3.0e-5
+    k2_per_mm4: float = 2.0e-8
+    #: True principal point offset from the image centre, one sigma per axis, mm.
+    principal_point_sd_mm: float = 0.05
+    #: Error of the "known" interior orientation: focal and principal point (mm, one sigma) and
+    #: relative error of k1, k2.
+    io_error_sd_mm: float = 0.01
+    distortion_rel_error: float = 0.05
+    #: A photo every interval_s while the platform moves, s.
+    interval_s: float = 5.0
+    #: Delay from the exposure to the file's creation time, s (11.2: none measurable).
+    file_delay_s: float = 0.0
+    boresight_nominal_deg: tuple[float, float, float] = (75.0, 0.0, 180.0)
+    misalign_sd_deg: float = 0.3
+    lever_arm_nominal_m: tuple[float, float, float] = (0.30, 0.25, -0.80)
+    lever_arm_sd_m: float = 0.05
+    #: Uncertainties written with the truth.
+    sd_boresight_deg: float = 0.01
+    sd_lever_arm_m: float = 0.001
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceConfig:
+    """Reference data for assessment (thesis 9.2, 10.1.3, 10.2.2; :mod:`mobilemap.sim.reference`).
+
+    - Static TLS cloud of the facades (10.2.2: "precision a priori of the order of a
+      centimetre"): the facade, gable, balcony, roof, arcade, curb and trunk surfaces near the
+      travelled track sampled on a grid of ``tls_spacing_m``, kept where a station on the street
+      (every ``tls_station_spacing_m``, ``tls_station_height_m`` above the road) sees them,
+      Gaussian noise ``tls_sd_m`` per axis.
+    - Airborne lidar (10.1.3: about 1.3 pts/m^2): first returns of near-vertical rays (off-nadir
+      up to ``als_half_angle_deg``) at random positions over the track's surroundings (within
+      ``als_margin_m`` of the travelled track); noise ``als_sd_z_m`` vertical and ``als_sd_xy_m``
+      horizontal. Typical ALS noise is 3-15 cm vertical; 5 cm keeps a plane fit on a roof
+      near the thesis' 1.9-3.1 cm residuals (table 10.1) while staying clearly noisier than
+      the TLS.
+    - Building footprints (9.2.1: a 1/1000 CAD plan): one polygon per building, each vertex
+      displaced by ``plan_sd_m`` per axis.
+    """
+
+    tls_spacing_m: float = 0.10
+    tls_sd_m: float = 0.01
+    tls_station_spacing_m: float = 15.0
+    tls_station_height_m: float = 1.8
+    tls_max_range_m: float = 80.0
+    als_density_per_m2: float = 1.3
+    als_sd_z_m: float = 0.05
+    als_sd_xy_m: float = 0.03
+    als_altitude_m: float = 800.0
+    als_half_angle_deg: float = 20.0
+    als_margin_m: float = 50.0
+    plan_sd_m: float = 0.02
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
     """Everything that defines a simulated survey except the seed."""
 
@@ -195,6 +270,9 @@ class Scenario:
     scene: SceneConfig = field(default_factory=SceneConfig)
     clock: ClockConfig = field(default_factory=ClockConfig)
     calibration: CalibrationTruth = field(default_factory=CalibrationTruth)
+    #: The camera and the reference data (mobile scenarios; None: not simulated).
+    camera: CameraConfig | None = field(default_factory=CameraConfig)
+    reference: ReferenceConfig | None = field(default_factory=ReferenceConfig)
     #: Sensor rates, Hz.
     motion_rate_hz: float = 100.0
     rtk_rate_hz: float = 10.0
