@@ -19,6 +19,7 @@ seconds of week, kept as is unless ``week`` is given. ``report.extra["gps_time"]
 
 from __future__ import annotations
 
+import datetime as _dt
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -261,6 +262,8 @@ class LasChunkWriter:
         6 or above.
     laz : bool, optional
         Compress; default from the suffix.
+    creation_date : datetime.date, optional
+        Header creation date; default today (laspy's).
 
     Examples
     --------
@@ -279,6 +282,7 @@ class LasChunkWriter:
         point_format: int = 6,
         laz: bool | None = None,
         default_scale_m: float = DEFAULT_SCALE_M,
+        creation_date: _dt.date | None = None,
     ) -> None:
         if point_format < 6:
             raise FormatNotSupported(
@@ -291,6 +295,7 @@ class LasChunkWriter:
         self.default_scale_m = default_scale_m
         self.scales = None if scales is None else np.asarray(scales, np.float64)
         self.offsets = None if offsets is None else np.asarray(offsets, np.float64)
+        self.creation_date = creation_date
         self._writer: Any = None
         self._header: laspy.LasHeader | None = None
         self.points_written = 0
@@ -306,6 +311,8 @@ class LasChunkWriter:
         header.scales = scales if self.scales is None else self.scales
         header.offsets = offsets if self.offsets is None else self.offsets
         header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
+        if self.creation_date is not None:  # reproducible files (laspy stamps today otherwise)
+            header.creation_date = self.creation_date
         if self.crs_wkt:
             header.add_crs(pyproj.CRS.from_wkt(self.crs_wkt), keep_compatibility=False)
         self._header = header
@@ -375,6 +382,7 @@ def write_las(
     point_format: int = 6,
     scales: Any = None,
     offsets: Any = None,
+    creation_date: _dt.date | None = None,
 ) -> None:
     """Write a cloud as LAS 1.4 / LAZ (see the module docstring for the layout).
 
@@ -388,6 +396,8 @@ def write_las(
         6 (default) or above.
     scales, offsets : array_like of shape (3,), optional
         Default: 0.0001 m and the data centre rounded to 1 m.
+    creation_date : datetime.date, optional
+        Header creation date; default today.
     """
     with LasChunkWriter(
         path,
@@ -396,6 +406,7 @@ def write_las(
         offsets=offsets,
         point_format=point_format,
         laz=laz,
+        creation_date=creation_date,
     ) as w:
         w.write(cloud)
 

@@ -333,10 +333,15 @@ def _write_cloud(
     """Write point batches as LAZ (bounded memory), one quantisation for the file (offsets:
     ``centre_ned_m`` in the output CRS rounded to 1 m, 0.1 mm scale). Returns the count."""
     from mobilemap.io.las import LasChunkWriter
+    from mobilemap.timebase import gps2datetime
 
     offsets = np.round(_ned2crs(motion, np.asarray(centre_ned_m, dtype=float)[None, :], crs)[0])
     n_all = 0
-    with LasChunkWriter(path, crs_wkt=wkt, scales=np.full(3, 1e-4), offsets=offsets) as w:
+    # the survey's date, not today's: same seed, same bytes
+    survey_date = gps2datetime(float(motion.t_gps_s[0])).date()
+    with LasChunkWriter(
+        path, crs_wkt=wkt, scales=np.full(3, 1e-4), offsets=offsets, creation_date=survey_date
+    ) as w:
         for pts in parts:
             xyz = pts["xyz_ned_m"]
             n = xyz.shape[0]
