@@ -23,7 +23,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.errors import EstimationError
-from mobilemap.records import AhrsSolution, GnssFixes, ImuSamples, Trajectory
+from mobilemap.records import AhrsSolution, FixQuality, GnssFixes, ImuSamples, Trajectory
 from mobilemap.trajectory.ahrs import AhrsModel, _fix_var, ahrs_attitude_cov
 
 __all__ = [
@@ -255,11 +255,33 @@ def polynomial_trajectory(
     bridge_gap_s: float = 10.0,
     model: AhrsModel | None = None,
     vel_sd_mps: float = 0.1,
+    hs: GnssFixes | None = None,
+    hs_min_gap_s: float = 1.0,
+    hs_window_s: float = 60.0,
+    max_piece_s: float | None = None,
+    fuse_dr_heading: bool = True,
+    dr_window_s: float = 1.0,
 ) -> Trajectory:
     """Method "polynomial": C1 multi-polynomial fit of the GNSS track at the AHRS epochs.
 
-    GNSS gaps longer than ``bridge_gap_s`` are first filled with positions integrated from the
-    AHRS velocities (eq. 8.13) when the AHRS solution carries them. Attitude is the AHRS's.
+    The thesis' chain (8.1):
+
+    1. with a high-sensitivity track ``hs``, every gap of the RTK fixed/float fixes longer than
+       ``hs_min_gap_s`` is filled with HS fixes registered onto the RTK track by a rigid
+       transform fitted on the pairs within ``hs_window_s`` of the gap (8.1.2, eq. 8.14,
+       :func:`mobilemap.trajectory.registration.fill_rtk_gaps`); their weights come from the
+       registration's covariance;
+    2. the remaining gaps longer than ``bridge_gap_s`` are bridged with positions integrated
+       from the AHRS velocities (eq. 8.13) when the AHRS solution carries them;
+    3. the track is cut by eq. 8.7 (and, when ``max_piece_s`` is given, at least that often,
+       so a cubic can follow the curves: an option beyond the thesis) and fitted by
+       C1-continuous polynomials (eq. 8.8-8.12);
+    4. the AHRS heading is fused with the dead-reckoning heading of the fitted track
+       (eq. 8.15-8.17, :mod:`mobilemap.trajectory.heading`) when ``fuse_dr_heading``; roll and
+       pitch are the AHRS's.
+
+    Position covariance: the a priori variance of the observations, interpolated to the
+    epoch, scaled by the a posteriori variance factor of the piece the epoch is in (at least 1).
 
     Raises
     ------
@@ -267,8 +289,19 @@ def polynomial_trajectory(
         Too few valid fixes.
     """
     mdl = model or AhrsModel()
+    if hs is not None and len(hs):
+        from mobilemap.trajectory.registration import fill_rtk_gaps
+
+        fill = fill_rtk_gaps(gnss, hs, min_gap_s=hs_min_gap_s, window_s=hs_window_s)
+        gnss, filled = fill.fixes, fill.filled
+    else:
+        filled = np.zeros(len(gnss), dtype=bool)
     ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.h_m) & (gnss.quality != 0)
     g = gnss.select(ok)
+    # fixes that can pin a velocity bridge: RTK fixed/float and registered HS fixes
+    ref = np.isin(g.quality, [int(FixQuality.RTK_FIXED), int(FixQuality.RTK_FLOAT)]) | filled[ok]
+    if ref.sum() < 2:
+        ref = np.ones(len(g), dtype=bool)
     if len(g) < 2 * (degree + 1):
         raise EstimationError(f"polynomial method: {len(g)} valid fixes, too few")
     inside = (ahrs.t_gps_s >= g.t_gps_s[0]) & (ahrs.t_gps_s <= g.t_gps_s[-1])
@@ -278,19 +311,31 @@ def polynomial_trajectory(
     var = _fix_var(g)
     t = g.t_gps_s
     # bridge long gaps with AHRS velocities (8.1.1.3.3)
-    tt, pp, vv = [t], [ned], [var]
     has_vel = bool(np.all(np.isfinite(a.vel_ned_mps)))
+    keep = np.ones(t.size, dtype=bool)
+    tb_, pb_, vb_ = [], [], []
     if has_vel:
-        for k in np.flatnonzero(np.diff(t) > bridge_gap_s):
-            sel = (a.t_gps_s > t[k]) & (a.t_gps_s < t[k + 1])
+        # gaps between pinning fixes; the low-precision fixes inside (RTK single, which
+        # delimit the outage, 8.1.1.3.3) are replaced by the bridge
+        ir = np.flatnonzero(ref)
+        for j in np.flatnonzero(np.diff(t[ir]) > bridge_gap_s):
+            k0, k1 = ir[j], ir[j + 1]
+            sel = (a.t_gps_s > t[k0]) & (a.t_gps_s < t[k1])
             if sel.sum() < 2:
                 continue
-            tq = np.concatenate([[t[k]], a.t_gps_s[sel], [t[k + 1]]])
+            tq = np.concatenate([[t[k0]], a.t_gps_s[sel], [t[k1]]])
             vq = np.vstack([np.interp(tq, a.t_gps_s, a.vel_ned_mps[:, c]) for c in range(3)]).T
-            pb, vb = bridge_gap(tq, vq, np.full(tq.size, vel_sd_mps**2), ned[k], ned[k + 1])
-            tt.append(tq[1:-1])
-            pp.append(pb[1:-1])
-            vv.append(np.repeat(vb[1:-1, None], 3, axis=1) + var[k][None, :])
+            pb, _ = bridge_gap(tq, vq, np.full(tq.size, vel_sd_mps**2), ned[k0], ned[k1])
+            # the AHRS velocity error is correlated over the gap (it is a filter output):
+            # sd of the closed bridge ~ vel_sd * 2 tau (T - tau) / T, zero at the ends
+            tau = tq - tq[0]
+            span = tq[-1] - tq[0]
+            vb = (vel_sd_mps * 2.0 * tau * (span - tau) / span) ** 2
+            keep[k0 + 1 : k1] = False
+            tb_.append(tq[1:-1])
+            pb_.append(pb[1:-1])
+            vb_.append(vb[1:-1, None] + 0.5 * (var[k0] + var[k1])[None, :])
+    tt, pp, vv = [t[keep], *tb_], [ned[keep], *pb_], [var[keep], *vb_]
     t_all = np.concatenate(tt)
     order = np.argsort(t_all, kind="stable")
     t_all = t_all[order]
@@ -299,10 +344,18 @@ def polynomial_trajectory(
     v_h = np.sqrt(0.5 * (v_all[:, 0] + v_all[:, 1]))
     brk = split_track(p_all[:, :2], v_h, split_threshold_m)
     # pieces need enough points for their coefficients
-    tb = [t_all[brk[0]]]
-    for b in brk[1:-1]:
-        if np.sum((t_all > tb[-1]) & (t_all <= t_all[b])) > 2 * (degree + 1):
-            tb.append(t_all[b])
+    cand = [t_all[b] for b in brk[1:-1]]
+    if max_piece_s is not None and max_piece_s > 0:
+        # a cubic follows a curve only over a short span: add regular breaks
+        edges = np.concatenate([[t_all[0]], np.sort(cand), [t_all[-1]]])
+        for e0, e1 in zip(edges[:-1], edges[1:], strict=True):
+            k = int(np.ceil((e1 - e0) / max_piece_s))
+            cand.extend(list(e0 + (e1 - e0) * np.arange(1, k) / k))
+    tb = [t_all[0]]
+    for b in np.sort(np.asarray(cand, dtype=float)):
+        # pieces need enough points for their coefficients
+        if np.sum((t_all > tb[-1]) & (t_all <= b)) > 2 * (degree + 1):
+            tb.append(float(b))
     tb.append(t_all[-1] + 1e-9)
     tb_arr = np.asarray(tb)
     pos = np.zeros((a.t_gps_s.size, 3))
@@ -311,24 +364,43 @@ def polynomial_trajectory(
         w = 1.0 / v_all[:, c]
         coef, tbb, s0 = fit_multi_polynomial(t_all, p_all[:, c], w, tb_arr, degree)
         pos[:, c] = _eval_multi(coef, tbb, a.t_gps_s)
-        # position variance from the fit: sigma0^2 times the interpolated a priori variance
+        # position variance from the fit: the piece's a posteriori variance factor (at
+        # least 1) times the interpolated a priori variance of the observations
         resid = p_all[:, c] - _eval_multi(coef, tbb, t_all)
-        local = np.interp(a.t_gps_s, t_all, np.maximum(v_all[:, c], resid**2))
-        var_out[:, c] = max(s0, 1.0) ** 2 * local
+        pc = np.clip(np.searchsorted(tbb, t_all, side="right") - 1, 0, tbb.size - 2)
+        num = np.bincount(pc, weights=w * resid**2, minlength=tbb.size - 1)
+        cnt = np.bincount(pc, minlength=tbb.size - 1)
+        dof_p = np.maximum(cnt - (degree + 1) + 2.0, 1.0)  # C0+C1 give back 2 per break
+        s0_p = np.sqrt(np.where(cnt > 0, num / dof_p, s0**2))
+        pq = np.clip(np.searchsorted(tbb, a.t_gps_s, side="right") - 1, 0, tbb.size - 2)
+        local = np.interp(a.t_gps_s, t_all, v_all[:, c])
+        var_out[:, c] = np.maximum(s0_p[pq], 1.0) ** 2 * local
     r = frames.rpy2dcm(a.rpy_rad)
     pos = pos - r @ np.asarray(antenna_lever_arm_b_m, dtype=float)
     lat, lon, h = frames.ned2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], lat0, lon0, h0)
     cov_pos = np.zeros((pos.shape[0], 3, 3))
     idx = np.arange(3)
     cov_pos[:, idx, idx] = var_out
+    rpy = a.rpy_rad.copy()
+    cov_rpy = ahrs_attitude_cov(a.t_gps_s, g.t_gps_s, mdl)
+    if fuse_dr_heading:
+        from mobilemap.trajectory.heading import dr_heading, fuse_heading
+
+        # the fit's errors 1 s apart are strongly correlated (pieces of up to max_piece_s)
+        dr = dr_heading(
+            a.t_gps_s, pos[:, :2], cov_pos[:, :2, :2], window_s=dr_window_s, end_correlation=0.95
+        )
+        yaw, sd_yaw, _ = fuse_heading(rpy[:, 2], np.sqrt(cov_rpy[:, 2, 2]), dr)
+        rpy[:, 2] = yaw
+        cov_rpy[:, 2, 2] = sd_yaw**2
     return Trajectory(
         t_gps_s=a.t_gps_s,
         lat_rad=lat,
         lon_rad=lon,
         h_m=h,
-        rpy_rad=a.rpy_rad,
+        rpy_rad=rpy,
         vel_ned_mps=a.vel_ned_mps if has_vel else None,  # type: ignore[arg-type]
         cov_pos_ned_m2=cov_pos,
-        cov_rpy_rad2=ahrs_attitude_cov(a.t_gps_s, g.t_gps_s, mdl),
+        cov_rpy_rad2=cov_rpy,
         method="polynomial",
     )
