@@ -123,9 +123,22 @@ def test_latency_and_antenna_from_options(station: Path, tmp_path: Path) -> None
     assert res.sources["target_sd"] == "default"
 
 
-def test_missing_antenna_lever_arm_is_named(station: Path) -> None:
+def test_missing_antenna_lever_arm_is_named(station: Path, tmp_path: Path) -> None:
+    import tomllib
+
+    import tomli_w
+
+    root = _copy(station, tmp_path / "p")
+    cfg = tomllib.loads((root / "project.toml").read_text())
+    cfg.get("options", {}).pop("calibration", None)  # the simulator's tacheometer measurement
+    (root / "project.toml").write_text(tomli_w.dumps(cfg))
     with pytest.raises(ConfigError, match="antenna lever arm is unknown"):
-        run_calibration(station, write=False)
+        run_calibration(root, write=False)
+
+
+def test_antenna_lever_arm_from_the_project(station: Path) -> None:
+    res = run_calibration(station, write=False)
+    assert res.sources["antenna_lever_arm"] == "options.calibration"
 
 
 def _edit_targets(root: Path, rows: list[str]) -> None:

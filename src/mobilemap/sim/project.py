@@ -93,6 +93,7 @@ _STREAMS = (
     "targets",
     "camera",
     "reference",
+    "survey_calibration",
 )
 
 ProgressFn = Callable[[str, float], None]
@@ -158,6 +159,59 @@ def draw_calibration(scenario: Scenario, rng: np.random.Generator) -> Calibratio
         scanner_latency_s=float(np.mean(scenario.scanner.latency_s)),
         sd_scanner_latency_s=0.0,
     )
+
+
+#: One-sigma error of the scanner latency measured on the bench (7.5.4), s.
+SD_LATENCY_S = 0.001
+#: One-sigma error of the AHRS logger delay the project declares, s.
+SD_LOGGER_DELAY_S = 0.0005
+
+
+def survey_calibration(
+    truth: Calibration, latency_base_s: float, rng: np.random.Generator
+) -> Calibration:
+    """The calibration the surveyor brings to the survey: the truth plus errors at its sigmas.
+
+    A real survey uses the calibration of a previous campaign (7.4), whose errors are those its
+    sigmas state; drawing them here keeps the pipeline honest (it never sees the truth).
+    """
+    sd_b = np.asarray(truth.sd_boresight_rad)
+    sd_l = np.asarray(truth.sd_lever_arm_m)
+    sd_a = np.asarray(truth.sd_antenna_lever_arm_m)
+    return Calibration(
+        boresight_rad=tuple(np.asarray(truth.boresight_rad) + rng.normal(0.0, 1.0, 3) * sd_b),
+        sd_boresight_rad=truth.sd_boresight_rad,
+        lever_arm_m=tuple(np.asarray(truth.lever_arm_m) + rng.normal(0.0, 1.0, 3) * sd_l),
+        sd_lever_arm_m=truth.sd_lever_arm_m,
+        antenna_lever_arm_m=tuple(
+            np.asarray(truth.antenna_lever_arm_m) + rng.normal(0.0, 1.0, 3) * sd_a
+        ),
+        sd_antenna_lever_arm_m=truth.sd_antenna_lever_arm_m,
+        scanner_latency_s=float(latency_base_s + rng.normal(0.0, SD_LATENCY_S)),
+        sd_scanner_latency_s=SD_LATENCY_S,
+        camera_boresight_rad=truth.camera_boresight_rad,
+        sd_camera_boresight_rad=truth.sd_camera_boresight_rad,
+        camera_lever_arm_m=truth.camera_lever_arm_m,
+        sd_camera_lever_arm_m=truth.sd_camera_lever_arm_m,
+    )
+
+
+def _stage_options(sc: Scenario) -> dict[str, Any]:
+    """What the instruments' data sheets tell the pipeline: the simulated error models."""
+    s = sc.scanner
+    per_m = (s.range_noise_m_at_100 - s.range_noise_floor_m) / 100.0
+    return {
+        "sync": {
+            "ahrs_logger_delay_s": sc.clock.ahrs_delay_s,
+            "sd_ahrs_logger_delay_s": SD_LOGGER_DELAY_S,
+        },
+        "georeference": {
+            "range_sd_const_m": s.range_noise_floor_m,
+            "range_sd_per_m": per_m,
+            "h_angle_sd_rad": s.angle_noise_rad,
+            "v_angle_sd_rad": s.angle_noise_rad,
+        },
+    }
 
 
 def to_output_crs(
@@ -487,6 +541,7 @@ def _project_config(
     cal_path: str,
     n_v: int,
     reference: dict[str, str] | None = None,
+    options: dict[str, Any] | None = None,
 ) -> Any:
     from mobilemap.project import (
         AhrsSensor,
@@ -543,6 +598,7 @@ def _project_config(
         calibration=CalibrationSource(
             source="targets" if sc.kind == "static" else "file", path=cal_path
         ),
+        options=options or {},
         reference=ReferenceFiles(**reference) if reference else None,
         simulation=SimulationInfo(scenario=sc.name, seed=int(seed)),
     )
@@ -730,11 +786,24 @@ def _simulate_mobile(
         for k in ("tls", "als", "plan", "plan_dxf")
         if f"reference_{k}" in files
     }
+    from mobilemap.io.calibration_toml import write_calibration_toml
     from mobilemap.project import save_project
 
+    files["calibration"] = out / "raw" / "calibration.toml"
+    write_calibration_toml(
+        files["calibration"],
+        survey_calibration(cal, link.latency_base_s, rng["survey_calibration"]),
+        comment="calibration measured before the survey (simulated: truth + errors at its sigmas)",
+    )
     files["project"] = save_project(
         _project_config(
-            sc, seed, dict(raw), "truth/calibration.toml", link.shots_per_column, reference
+            sc,
+            seed,
+            dict(raw),
+            "raw/calibration.toml",
+            link.shots_per_column,
+            reference,
+            options=_stage_options(sc),
         ),
         out / "project.toml",
     )
@@ -853,8 +922,19 @@ def _simulate_static(
     }
     from mobilemap.project import save_project
 
+    # the antenna lever arm measured by tacheometer (7.7.1): truth + 1 mm
+    r_ant = rng["survey_calibration"]
+    sd_ant = 0.001
+    ant = np.asarray(cal.antenna_lever_arm_m) + r_ant.normal(0.0, sd_ant, 3)
+    options = {
+        "calibration": {
+            "antenna_lever_arm_m": [float(v) for v in ant],
+            "sd_antenna_lever_arm_m": [sd_ant] * 3,
+        }
+    }
     files["project"] = save_project(
-        _project_config(sc, seed, raw, "raw/targets.csv", 1), out / "project.toml"
+        _project_config(sc, seed, raw, "raw/targets.csv", 1, options=options),
+        out / "project.toml",
     )
     counts = {
         "rtk_fixes": len(rtk.fixes),

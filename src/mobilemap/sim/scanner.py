@@ -62,9 +62,10 @@ def true_pose(motion: Motion, t_gps_s: np.ndarray) -> tuple[np.ndarray, ...]:
 
 def range_sd_m(cfg: ScannerConfig, range_m: np.ndarray) -> np.ndarray:
     """Range noise (one sigma), m, of the configured model at ``range_m``."""
+    # a + b * range (thesis 6.6), the form the georeferencing error model takes
     r = np.asarray(range_m, dtype=float)
-    sd = cfg.range_noise_m_at_100 * (np.maximum(r, 0.0) / 100.0) ** cfg.range_noise_exponent
-    return np.maximum(sd, cfg.range_noise_floor_m)
+    grow = cfg.range_noise_m_at_100 - cfg.range_noise_floor_m
+    return cfg.range_noise_floor_m + grow * (np.maximum(r, 0.0) / 100.0) ** cfg.range_noise_exponent
 
 
 @dataclass(frozen=True, eq=False)

@@ -92,8 +92,8 @@ class ScannerConfig:
     #: Time of the horizontal rotation between two columns, s (None: one shot period, the
     #: assumption of thesis 7.5.2).
     turn_time_s: float | None = None
-    #: Range noise: sd = range_noise_m_at_100 * (range / 100 m) ** range_noise_exponent, floored
-    #: at range_noise_floor_m (12 mm at 100 m, thesis 7.1).
+    #: Range noise: sd = floor + (at_100 - floor) * (range / 100 m) ** exponent, i.e. a + b * range
+    #: for exponent 1 (2 mm + 0.1 mm/m: 12 mm at 100 m, thesis 7.1).
     range_noise_m_at_100: float = 0.012
     range_noise_exponent: float = 1.0
     range_noise_floor_m: float = 0.002
