@@ -304,29 +304,12 @@ def trajectory(
 
 
 def _trajectory_errors(traj: Any, truth_npz: Path) -> dict[str, dict[str, float]]:
-    """RMS errors against a simulated project's truth (the Motion saved by the simulator)."""
-    from mobilemap.records import Trajectory
-    from mobilemap.sim.motion import Motion
+    """RMS errors against a simulated project's truth, inside and outside its GNSS outages."""
+    from mobilemap.pipeline.evaluate_step import truth_outages, truth_trajectory
     from mobilemap.trajectory.evaluate import compare_trajectories
 
-    m = Motion.load(truth_npz)
-    truth = Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        vel_ned_mps=m.vel_ned_mps,
-        rpy_rad=m.rpy_rad,
-        method="truth",
-    )
-    intervals: list[tuple[float, float]] = []
-    clocks = truth_npz.with_name("clocks.toml")
-    if clocks.exists():
-        import tomllib
-
-        gnss = tomllib.loads(clocks.read_text()).get("gnss", {})
-        intervals = [(float(a), float(b)) for a, b in gnss.get("outages_gps_s", [])]
-    return compare_trajectories(traj, truth, intervals=intervals)
+    truth = truth_trajectory(truth_npz)
+    return compare_trajectories(traj, truth, intervals=truth_outages(truth_npz.parent))
 
 
 def _print_error_table(errors: dict[str, dict[str, float]], title: str) -> None:

@@ -21,7 +21,7 @@ from mobilemap.records import ScanShots, Trajectory
 from mobilemap.sim.motion import Motion
 from mobilemap.trajectory.evaluate import compare_trajectories
 
-__all__ = ["evaluate_project", "read_truth_shots"]
+__all__ = ["evaluate_project", "read_truth_shots", "truth_outages", "truth_trajectory"]
 
 
 def read_truth_shots(path: str | Path) -> dict[str, np.ndarray]:
@@ -41,21 +41,14 @@ def read_truth_shots(path: str | Path) -> dict[str, np.ndarray]:
     }
 
 
-def _truth_trajectory(path: Path) -> Trajectory:
-    m = Motion.load(path)
-    return Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        vel_ned_mps=m.vel_ned_mps,
-        rpy_rad=m.rpy_rad,
-        method="truth",
-    )
+def truth_trajectory(path: str | Path) -> Trajectory:
+    """The true trajectory of a simulated project (``truth/trajectory.npz``)."""
+    return Motion.load(path).to_trajectory()
 
 
-def _outages(truth: Path) -> list[tuple[float, float]]:
-    clocks = truth / "clocks.toml"
+def truth_outages(truth: str | Path) -> list[tuple[float, float]]:
+    """GNSS outage spans (GPS s) of a simulated project's ``truth/`` folder, if recorded."""
+    clocks = Path(truth) / "clocks.toml"
     if not clocks.exists():
         return []
     gnss = tomllib.loads(clocks.read_text()).get("gnss", {})
@@ -110,8 +103,8 @@ def evaluate_project(project_dir: str | Path) -> dict[str, Any]:
     traj_t = truth / "trajectory.npz"
     out["trajectories"] = {}
     if traj_t.exists():
-        truth_traj = _truth_trajectory(traj_t)
-        outages = _outages(truth)
+        truth_traj = truth_trajectory(traj_t)
+        outages = truth_outages(truth)
         for f in sorted(products.glob("trajectory-*.npz")):
             method = f.stem.removeprefix("trajectory-")
             est = Trajectory.load(f)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mobilemap.records import ArrayContainer, column
+from mobilemap.records import ArrayContainer, Trajectory, column
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -45,3 +45,15 @@ class Motion(ArrayContainer):
     lat0_rad: float = 0.0
     lon0_rad: float = 0.0
     h0_m: float = 0.0
+
+    def to_trajectory(self, method: str = "truth") -> Trajectory:
+        """The motion as a :class:`~mobilemap.records.Trajectory` (no covariance: it is exact)."""
+        return Trajectory(
+            t_gps_s=self.t_gps_s,
+            lat_rad=self.lat_rad,
+            lon_rad=self.lon_rad,
+            h_m=self.h_m,
+            vel_ned_mps=self.vel_ned_mps,
+            rpy_rad=self.rpy_rad,
+            method=method,
+        )
