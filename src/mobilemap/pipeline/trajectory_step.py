@@ -34,6 +34,7 @@ def run_trajectory(
     *,
     method: Method = "ekf-rts",
     options: dict[str, Any] | None = None,
+    plot: bool = False,
 ) -> tuple[Trajectory, Path]:
     """Compute the trajectory of a project and write ``products/trajectory-<method>.csv/.npz``.
 
@@ -43,6 +44,10 @@ def run_trajectory(
     method : "ahrs", "polynomial", "ekf" or "ekf-rts"
     options : overrides of :class:`mobilemap.trajectory.ekf.EkfConfig` fields (ekf methods),
         merged over the project's ``[options.trajectory]`` table.
+    plot : bool
+        Also write ``products/trajectory-<method>.png``
+        (:func:`mobilemap.trajectory.plot.plot_trajectory_comparison`) with the RTK fixes and,
+        in a simulated project, the truth and its GNSS outages.
 
     Returns
     -------
@@ -115,4 +120,39 @@ def run_trajectory(
     csv_path = out / f"trajectory-{method}.csv"
     write_trajectory_csv(csv_path, traj)
     traj.save(out / f"trajectory-{method}.npz")
+    if plot:
+        _plot_trajectory(root, method, traj, gnss, out / f"trajectory-{method}.png")
     return traj, csv_path
+
+
+def _plot_trajectory(
+    root: Path, method: str, traj: Trajectory, gnss: GnssFixes, path_png: Path
+) -> Path:
+    """The comparison figure of one method, against ``truth/`` when the project has one."""
+    from mobilemap.trajectory.plot import plot_trajectory_comparison
+
+    truth: Trajectory | None = None
+    outages: list[tuple[float, float]] = []
+    truth_npz = root / "truth" / "trajectory.npz"
+    if truth_npz.exists():
+        from mobilemap.sim.motion import Motion
+
+        m = Motion.load(truth_npz)
+        truth = Trajectory(
+            t_gps_s=m.t_gps_s,
+            lat_rad=m.lat_rad,
+            lon_rad=m.lon_rad,
+            h_m=m.h_m,
+            vel_ned_mps=m.vel_ned_mps,
+            rpy_rad=m.rpy_rad,
+            method="truth",
+        )
+    clocks = root / "truth" / "clocks.toml"
+    if clocks.exists():
+        import tomllib
+
+        sect = tomllib.loads(clocks.read_text()).get("gnss", {})
+        outages = [(float(a), float(b)) for a, b in sect.get("outages_gps_s", [])]
+    return plot_trajectory_comparison(
+        {method: traj}, truth, outages=outages, gnss=gnss, path_png=path_png
+    )
