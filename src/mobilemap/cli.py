@@ -272,6 +272,9 @@ def trajectory(
     method: Annotated[
         str, typer.Option(help="ahrs | polynomial | ekf | ekf-rts (thesis 8.1, 9.4.1, 13.1).")
     ] = "ekf-rts",
+    plot: Annotated[
+        bool, typer.Option("--plot", help="Also write products/trajectory-<method>.png.")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Compute the trajectory with its covariance; write products/trajectory-<method>.csv."""
@@ -283,7 +286,7 @@ def trajectory(
     _project_dir(project)
     with _Progress("trajectory", enabled=not as_json) as progress:
         progress(method, 0.0)
-        traj, path = run_trajectory(project, method=method)  # type: ignore[arg-type]
+        traj, path = run_trajectory(project, method=method, plot=plot)  # type: ignore[arg-type]
         progress(method, 1.0)
     doc: dict[str, Any] = {
         "method": method,

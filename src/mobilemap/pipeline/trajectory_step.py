@@ -129,30 +129,12 @@ def _plot_trajectory(
     root: Path, method: str, traj: Trajectory, gnss: GnssFixes, path_png: Path
 ) -> Path:
     """The comparison figure of one method, against ``truth/`` when the project has one."""
+    from mobilemap.pipeline.evaluate_step import truth_outages, truth_trajectory
     from mobilemap.trajectory.plot import plot_trajectory_comparison
 
-    truth: Trajectory | None = None
-    outages: list[tuple[float, float]] = []
     truth_npz = root / "truth" / "trajectory.npz"
-    if truth_npz.exists():
-        from mobilemap.sim.motion import Motion
-
-        m = Motion.load(truth_npz)
-        truth = Trajectory(
-            t_gps_s=m.t_gps_s,
-            lat_rad=m.lat_rad,
-            lon_rad=m.lon_rad,
-            h_m=m.h_m,
-            vel_ned_mps=m.vel_ned_mps,
-            rpy_rad=m.rpy_rad,
-            method="truth",
-        )
-    clocks = root / "truth" / "clocks.toml"
-    if clocks.exists():
-        import tomllib
-
-        sect = tomllib.loads(clocks.read_text()).get("gnss", {})
-        outages = [(float(a), float(b)) for a, b in sect.get("outages_gps_s", [])]
+    truth = truth_trajectory(truth_npz) if truth_npz.exists() else None
+    outages = truth_outages(root / "truth")
     return plot_trajectory_comparison(
         {method: traj}, truth, outages=outages, gnss=gnss, path_png=path_png
     )
