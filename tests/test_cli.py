@@ -9,9 +9,7 @@ from pathlib import Path
 
 import pytest
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata"
-if not REAL.exists():  # checkout placed elsewhere: fall back to the shared folder
-    REAL = Path("/work/shared/realdata")
+from realdata import REAL
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:

@@ -18,8 +18,8 @@ from mobilemap.io.las import (
     write_las,
 )
 from mobilemap.records import Cloud
+from realdata import REAL
 
-REAL = Path("/work/shared/realdata")
 needs_real = pytest.mark.skipif(not REAL.exists(), reason="realdata not available")
 UTM11 = pyproj.CRS.from_epsg(32611).to_wkt()
 

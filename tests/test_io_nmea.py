@@ -7,7 +7,6 @@ import io
 import math
 import re
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,8 +23,8 @@ from mobilemap.errors import (
 )
 from mobilemap.io.nmea import iter_nmea_sentences, read_nmea, write_nmea
 from mobilemap.records import FixQuality, GnssFixes
+from realdata import REAL
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 PYUBX2 = REAL / "ublox-pyubx2"
 CAPTURES = sorted(PYUBX2.glob("*")) if PYUBX2.is_dir() else []
 needs_real = pytest.mark.skipif(not CAPTURES, reason="realdata/ublox-pyubx2 not available")

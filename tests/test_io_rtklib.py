@@ -11,10 +11,8 @@ import pytest
 from mobilemap.errors import FormatNotSupported, ParseError
 from mobilemap.io.rtklib import read_imu_csv_rtklib, read_rtklib_pos, read_rtklib_tag
 from mobilemap.records import FixQuality
+from realdata import REAL
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata"
-if not REAL.exists():
-    REAL = Path("/work/shared/realdata")
 DRIVE = REAL / "gnss-imu-drive"
 WALK = REAL / "gnss-imu-walk"
 needs_real = pytest.mark.skipif(not DRIVE.exists(), reason="realdata not available")

@@ -11,8 +11,9 @@ from mobilemap import frames
 from mobilemap.errors import ParseError
 from mobilemap.io.sbet import SBET_DTYPE, read_sbet, write_sbet
 from mobilemap.records import Trajectory
+from realdata import REAL
 
-SBET = Path("/work/shared/realdata/leeward/sbet.out")
+SBET = REAL / "leeward" / "sbet.out"
 needs_real = pytest.mark.skipif(not SBET.exists(), reason="realdata not available")
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,8 +28,8 @@ from mobilemap.io.ubx import (
     write_ubx,
 )
 from mobilemap.records import FixQuality, GnssFixes
+from realdata import REAL
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 PYUBX2 = REAL / "ublox-pyubx2"
 CAPTURES = sorted(PYUBX2.glob("*")) if PYUBX2.is_dir() else []
 needs_real = pytest.mark.skipif(not CAPTURES, reason="realdata/ublox-pyubx2 not available")
