@@ -2,10 +2,12 @@
 
 For each seed: a boulevard survey, one RTK outage of 20-90 s (drawn per seed) in the moving
 part, the raw AHRS440 sensors at 100 Hz, the embedded AHRS solution and the high-sensitivity
-receiver; then the ``ahrs``, ``polynomial`` and ``ekf-rts`` methods. Prints a table of
+receiver; then the ``ahrs``, ``polynomial`` and ``ekf-rts`` methods (the EKF aided by the
+high-sensitivity velocities, as the pipeline does with ``raw/hs.ubx``). Prints a per-seed table
+(outage length, horizontal RMSE inside/outside per method, NEES of ekf-rts), a table of
 horizontal/vertical position RMSE and roll/pitch/yaw RMSE against the truth, inside and outside
 the outages, per method (pooled over the seeds), the smoothed NEES per degree of freedom
-(moving and static epochs separately), and lines ``<name> <value> <unit>``.
+(whole run, moving and static epochs separately), and lines ``<name> <value> <unit>``.
 
 Run: ``python benchmarks/bench_trajectory.py [n_seeds] [duration_s]`` (default 10 seeds, 300 s).
 """
@@ -51,9 +53,9 @@ def run_seed(seed: int, duration_s: float = 300.0) -> dict[str, object]:
         rpy_rad=m.rpy_rad,
         vel_ned_mps=m.vel_ned_mps,
     )
-    lever = tuple(float(v) for v in LEVER)
+    lever = (float(LEVER[0]), float(LEVER[1]), float(LEVER[2]))
     cfg = ekf.EkfConfig(antenna_lever_arm_b_m=lever, gnss_sd_scale=1.25)  # 1 / gst_factor
-    fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, config=cfg)
+    fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, hs=hs.fixes, config=cfg)
     trajs = {
         "ahrs": ahrs_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever),
         "polynomial": polynomial_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever),
@@ -91,11 +93,12 @@ def pooled_table(results: list[dict[str, object]]) -> dict[str, dict[str, dict[s
                 "rmse_yaw_deg": _rmse(a[:, 5]),
             }
     nees: dict[str, dict[str, float]] = {}
-    for zone in ("moving", "static"):
+    for zone in ("all", "moving", "static"):
         np_, na_ = [], []
         for r in results:
             e = r["errors"]["ekf-rts"]  # type: ignore[index]
-            sel = r["moving"] if zone == "moving" else ~r["moving"]  # type: ignore[operator]
+            mov = np.asarray(r["moving"])
+            sel = np.ones_like(mov) if zone == "all" else (mov if zone == "moving" else ~mov)
             np_.append(e.nees_pos[sel])
             na_.append(e.nees_att[sel])
         nees[zone] = {
@@ -106,10 +109,38 @@ def pooled_table(results: list[dict[str, object]]) -> dict[str, dict[str, dict[s
     return out
 
 
+def seed_row(r: dict[str, object]) -> dict[str, float]:
+    """Outage length, horizontal RMSE inside/outside per method and NEES/dof of one seed."""
+    o = r["outage"]
+    row: dict[str, float] = {"outage_s": float(o[1] - o[0])}  # type: ignore[index]
+    for name in METHODS:
+        e = r["errors"][name]  # type: ignore[index]
+        ins = evaluate.outage_mask(e.t_gps_s, [o])  # type: ignore[list-item]
+        h = np.hypot(e.pos_ned_m[:, 0], e.pos_ned_m[:, 1])
+        row[f"{name}_in"], row[f"{name}_out"] = _rmse(h[ins]), _rmse(h[~ins])
+    e = r["errors"]["ekf-rts"]  # type: ignore[index]
+    row["nees_pos"] = float(np.nanmean(e.nees_pos) / 3.0)
+    row["nees_att"] = float(np.nanmean(e.nees_att) / 3.0)
+    return row
+
+
 def main(n_seeds: int = 10, duration_s: float = 300.0) -> None:
     t0 = time.perf_counter()
     results = [run_seed(s, duration_s) for s in range(n_seeds)]
     tab = pooled_table(results)
+    print("horizontal RMSE (m) inside / outside the outage per seed; ekf-rts NEES per dof")
+    print(
+        f"{'seed':>4} {'outage s':>8} "
+        + " ".join(f"{n + ' in':>14} {n + ' out':>14}" for n in METHODS)
+        + f" {'nees pos':>8} {'nees att':>8}"
+    )
+    for i_seed, r in enumerate(results):
+        row = seed_row(r)
+        print(
+            f"{i_seed:>4} {row['outage_s']:8.1f} "
+            + " ".join(f"{row[n + '_in']:14.3f} {row[n + '_out']:14.3f}" for n in METHODS)
+            + f" {row['nees_pos']:8.2f} {row['nees_att']:8.2f}"
+        )
     cols = ("h m", "v m", "roll d", "pitch d", "yaw d")
     print(f"{'method':<11} {'zone':<8} " + " ".join(f"{c:>8}" for c in cols))
     for name in METHODS:
@@ -120,13 +151,17 @@ def main(n_seeds: int = 10, duration_s: float = 300.0) -> None:
                 f"{s['rmse_roll_deg']:8.3f} {s['rmse_pitch_deg']:8.3f} {s['rmse_yaw_deg']:8.3f}"
             )
     for name in METHODS:
+        key = name.replace("-", "_")
         for z in ("inside", "outside"):
             for k, v in tab[name][z].items():
-                unit = k.rsplit("_", 1)[1]
-                print(f"traj_{name}_{z}_{k[: -len(unit) - 1]} {v:.4f} {unit}")
+                # "rmse_h_m" -> traj_<method>_h_rmse_<zone> <value> m
+                _, comp, unit = k.split("_")
+                print(f"traj_{key}_{comp}_rmse_{z} {v:.4f} {unit}")
+    ratio = tab["polynomial"]["inside"]["rmse_h_m"] / tab["ekf-rts"]["inside"]["rmse_h_m"]
+    print(f"traj_polynomial_over_ekf_rts_h_rmse_inside {ratio:.2f} ratio")
     for zone, d in tab["ekf-rts-nees"].items():
         for k, v in d.items():
-            print(f"traj_ekf-rts_{zone}_{k} {v:.3f} per_dof")
+            print(f"traj_ekf_rts_{k}_{zone} {v:.3f} per_dof")
     print(f"traj_bench_wall {time.perf_counter() - t0:.1f} s")
 
 

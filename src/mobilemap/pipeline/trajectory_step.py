@@ -97,9 +97,11 @@ def run_trajectory(
     if calib_path is not None and calib_path.exists():
         lever = read_calibration_toml(calib_path).antenna_lever_arm_m
     aiding = None
+    hs_fixes = None
     hs_path = root / hs_rel
     if hs_path.exists():
-        aiding = _read_gnss(hs_path, "ubx", week or 0).t_gps_s
+        hs_fixes = _read_gnss(hs_path, "ubx", week or 0)
+        aiding = hs_fixes.t_gps_s
     if method == "ahrs":
         traj = ahrs_trajectory(
             gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever, aiding_t_gps_s=aiding
@@ -112,6 +114,7 @@ def run_trajectory(
             gnss,
             ahrs_data.imu,
             ahrs=ahrs_data.solution,
+            hs=hs_fixes,
             config=ekf_cfg,
             smooth=(method == "ekf-rts"),
         )

@@ -21,8 +21,17 @@ than 5 s and an undisturbed field (norm and dip within gates of the values seen 
 
 Initialisation from the static period: levelling from the mean specific force, gyro bias from
 the mean rate, heading from the tilt-compensated magnetometer, then reset from the GNSS course
-once moving (``heading_source="auto"``). After a long outage, when the first fixes fail the
-innovation gate, position and velocity are restarted from GNSS.
+once moving (``heading_source="auto"``).
+
+RTK outages (thesis 8.1.2): free inertial navigation with this IMU drifts by 100 m and more in
+a minute (a gyro in-run drift of 0.0055 deg/s/sqrt(s) tilts the platform by about a degree,
+i.e. 0.17 m/s^2 of horizontal acceleration error); the non-holonomic constraint bounds the
+cross-track and vertical errors but not the along-track one. The velocities of the
+high-sensitivity receiver (``hs``, sAcc 0.05-0.1 m/s, rarely interrupted) are therefore
+observed while RTK is absent: they bound the velocity error, and the smoother closes the
+outage between the RTK fixes at both ends. Should the first fixes after an outage still fail
+the gate, the position and velocity covariances are inflated (recorded as process noise of
+that epoch, so that the smoother stays consistent) and the fix is taken.
 
 The forward pass keeps, at every filter epoch, the corrected nominal state, the correction
 applied, the a priori and a posteriori covariances and the transition matrix since the previous
@@ -94,6 +103,11 @@ class EkfConfig:
         bias (eq. 9.2). The sd also absorbs the unmodelled scale-factor and temperature terms.
     accel_bias_sd_mg, accel_bias_tau_s : the same for the accelerometers.
     init_accel_bias_sd_mg : a priori sd of the accelerometer turn-on bias.
+    accel_bias_constant : the accelerometer bias state is a random constant (the turn-on bias)
+        plus a random walk with the in-run drift's driving noise ``2 sd^2 / tau``, instead of a
+        Gauss-Markov process: the prior of a turn-on bias must not decay. On a straight survey
+        the roll/pitch - bias pairs are unobservable, and a decaying prior would make the
+        filter claim a tilt accuracy it does not have.
     init_gyro_bias_sd_dps : a priori sd of the gyro bias after the static estimate (or of the
         turn-on bias when there is no static period).
     gyro_scale_sd, gyro_scale_corr_s : gyro scale factor error (not a state): the attitude
@@ -127,9 +141,16 @@ class EkfConfig:
         state (uncalibrated hard/soft iron: 5-10 deg, declination, tilt): a priori sd, sd of its
         change per radian turned (the hard-iron error depends on the heading), random walk.
     mag_smooth_s : moving-average window of the magnetic heading (10.1.2: 5 x the AHRS rate).
+    hs_vel, hs_vel_interval_s, hs_vel_sd_scale, hs_after_s : velocity of the high-sensitivity
+        receiver (thesis 8.1.2) as a measurement whenever the RTK position is older than
+        ``hs_after_s``: one fix every ``hs_vel_interval_s`` (its error is correlated over some
+        seconds, so denser fixes would be averaged as if independent), weighted by its sAcc times
+        ``hs_vel_sd_scale``. It bounds the velocity error, hence the free-inertial drift, in
+        RTK outages; the position of that receiver (metre-level bias) is not used.
     use_ahrs_attitude, ahrs_sd_rpy_deg : AHRS solution as attitude observation and its sigma.
     gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
-    restart_after_s : outage length after which a failing fix restarts position and velocity.
+    restart_after_s : outage length after which a fix failing the gate inflates the position and
+        velocity covariances (process noise sized on the innovation) and is taken.
     output_rate_hz : output epochs when no AHRS epochs are given.
     """
 
@@ -140,6 +161,7 @@ class EkfConfig:
     accel_bias_sd_mg: float = 0.5
     accel_bias_tau_s: float = 300.0
     init_accel_bias_sd_mg: float = 4.9
+    accel_bias_constant: bool = True
     init_gyro_bias_sd_dps: float = 0.02
     gyro_scale_sd: float = 0.006
     gyro_scale_corr_s: float = 10.0
@@ -166,7 +188,7 @@ class EkfConfig:
     vel_sd_default_mps: float = 0.03
     vel_sd_vertical_factor: float = 1.7
     nhc: bool = True
-    nhc_sd_mps: float = 0.05
+    nhc_sd_mps: float = 0.02
     nhc_min_speed_mps: float = 0.2
     nhc_interval_s: float = 0.1
     zupt: bool = True
@@ -189,6 +211,10 @@ class EkfConfig:
     mag_norm_gate: float = 0.05
     mag_dip_gate_deg: float = 3.0
     mag_smooth_s: float = 5.0
+    hs_vel: bool = True
+    hs_vel_interval_s: float = 1.0
+    hs_vel_sd_scale: float = 1.0
+    hs_after_s: float = 0.5
     use_ahrs_attitude: bool = False
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
     gate_chi2: float = 30.0
@@ -460,7 +486,7 @@ class _Filter:
         self.sd_ge = np.zeros(3)
         self.ge = np.zeros(3)  # estimate of the correlated GNSS error (nominal of states 15-17)
         self.mb = 0.0  # estimate of the magnetic heading bias (nominal of state 18)
-        self.omega_b = np.zeros(3)  # low-passed body rate over the last epoch interval
+        self.omega_b = np.zeros(3)  # body rate low-passed over 1 s
         self.counts = {
             "gnss_pos": 0,
             "gnss_vel": 0,
@@ -471,6 +497,7 @@ class _Filter:
             "restarts": 0,
             "heading_resets": 0,
             "nhc": 0,
+            "hs_vel": 0,
         }
 
     # -- prediction
@@ -494,7 +521,7 @@ class _Filter:
         big_f[:15, :15] = error_dynamics(
             self.nav,
             f_b,
-            tau_accel_s=c.accel_bias_tau_s,
+            tau_accel_s=np.inf if c.accel_bias_constant else c.accel_bias_tau_s,
             tau_gyro_s=c.gyro_bias_tau_s,
             terms=terms,
         )
@@ -523,6 +550,27 @@ class _Filter:
         self.apply(dx)
         self.counts[kind] += 1
         return True
+
+    def vel_update(
+        self, vel: np.ndarray, sd_mps: float, gyro_b: np.ndarray, sd_rate: float, kind: str
+    ) -> bool:
+        """Update with a GNSS antenna velocity ``v_ant = v + R (omega x a)``, NED, m/s.
+
+        ``gyro_b`` is the raw rate at the fix (vibration makes ``omega x a`` reach dm/s); the
+        noise of one rate sample, ``sd_rate`` (rad/s), enters R through the lever arm.
+        """
+        lever = self.lever
+        wl = np.cross(gyro_b - self.bg, lever)
+        nav = self.nav
+        yv = nav.vel_ned_mps + nav.r_b_n @ wl - vel
+        hv = np.zeros((3, N_STATES))
+        hv[:, VEL] = np.eye(3)
+        hv[:, ATT] = -frames.skew(nav.r_b_n @ wl)
+        hv[:, BG] = nav.r_b_n @ frames.skew(lever)
+        vf = self.cfg.vel_sd_vertical_factor
+        rv = np.diag([sd_mps**2, sd_mps**2, (vf * sd_mps) ** 2])
+        rv += np.eye(3) * (sd_rate * float(np.linalg.norm(lever))) ** 2
+        return self.update(yv, hv, rv, kind)
 
     def apply(self, dx: np.ndarray) -> None:
         """Feed the estimated errors back into the nominal state (closed loop, fig. 5.2)."""
@@ -562,6 +610,7 @@ def ekf_forward(
     imu: ImuSamples,
     *,
     ahrs: AhrsSolution | None = None,
+    hs: GnssFixes | None = None,
     output_times_s: np.ndarray | None = None,
     config: EkfConfig | None = None,
 ) -> ForwardPass:
@@ -576,6 +625,9 @@ def ekf_forward(
     ahrs : AhrsSolution, optional
         AHRS solution: its epochs are the output epochs (unless ``output_times_s`` is given)
         and, with ``config.use_ahrs_attitude``, its attitude is observed.
+    hs : GnssFixes, optional
+        Fixes of the high-sensitivity receiver (``raw/hs.ubx``): their velocities (``sd_vel_mps``
+        = sAcc) aid the filter while RTK is absent (``config.hs_vel``).
     output_times_s : (M,) s, optional
         Output epochs (default: the AHRS epochs, else a grid at ``config.output_rate_hz``).
     config : EkfConfig
@@ -705,12 +757,29 @@ def ekf_forward(
     out_t = np.asarray(output_times_s, dtype=float)
     out_t = out_t[(out_t >= t0) & (out_t <= t_end)]
     fix_t = g.t_gps_s
-    ev_t = np.union1d(out_t, fix_t)
+    hs_t = np.zeros(0)
+    if hs is not None and cfg.hs_vel and len(hs) > 0:
+        ok_hs = np.all(np.isfinite(hs.vel_ned_mps), axis=1) & (hs.t_gps_s >= t0)
+        ok_hs &= (hs.t_gps_s <= t_end) & (hs.quality != int(FixQuality.INVALID))
+        hs_all = hs.select(ok_hs)
+        keep_hs = np.zeros(len(hs_all), dtype=bool)
+        t_last = -np.inf
+        for k, tk in enumerate(hs_all.t_gps_s):
+            if tk - t_last >= cfg.hs_vel_interval_s - 1e-3:
+                keep_hs[k] = True
+                t_last = float(tk)
+        hs_sel = hs_all.select(keep_hs)
+        hs_t = hs_sel.t_gps_s
+    ev_t = np.union1d(np.union1d(out_t, fix_t), hs_t)
     ev_t = ev_t[ev_t >= t0]
     is_out = np.isin(ev_t, out_t)
     fix_idx = np.full(ev_t.size, -1)
     pos_in = np.searchsorted(ev_t, fix_t)
     fix_idx[pos_in[pos_in < ev_t.size]] = np.arange(fix_t.size)[pos_in < ev_t.size]
+    hs_idx = np.full(ev_t.size, -1)
+    if hs_t.size:
+        pos_hs = np.searchsorted(ev_t, hs_t)
+        hs_idx[pos_hs[pos_hs < ev_t.size]] = np.arange(hs_t.size)[pos_hs < ev_t.size]
     # AHRS attitude at the epochs (observation and/or nothing)
     ahrs_idx = np.full(ev_t.size, -1)
     if ahrs is not None and cfg.use_ahrs_attitude and len(ahrs) > 0:
@@ -754,7 +823,10 @@ def ekf_forward(
     acc_lp = np.stack(
         [np.convolve(acc[:, k], np.ones(w_lp) / w_lp, mode="same") for k in range(3)], axis=-1
     )
-    lever_norm = float(np.linalg.norm(lever))
+    rate_lp = np.stack(
+        [np.convolve(gyro[:, k], np.ones(w_lp * 2) / (w_lp * 2), mode="same") for k in range(3)],
+        axis=-1,
+    )
     # body vibration angles: integrated rate minus its centred 1 s moving average (a turn or
     # a bias, linear in time, averages to itself and leaves nothing)
     theta = np.cumsum(gyro * dt_imu, axis=0)
@@ -807,11 +879,10 @@ def ekf_forward(
                 f_model = flt.nav.r_b_n.T @ np.array([0.0, 0.0, -terms.g_mps2])
             else:
                 f_model = acc_lp[j_f] - flt.ba
-            # mean rate over the interval (attitude change / dt): drives the scale-factor and
-            # magnetic-bias noise
-            i_a = min(int(np.searchsorted(t_imu, t_prev_ep)), len(imu) - 1)
-            i_b = max(min(int(np.searchsorted(t_imu, te)), len(imu)), i_a + 1)
-            flt.omega_b = gyro[i_a:i_b].mean(axis=0) - flt.bg
+            # rate averaged over 1 s: drives the scale-factor and magnetic-bias noise. The
+            # vibration (degrees at 1-4 Hz, rates of several deg/s) averages out: a scale error
+            # on an oscillating rate gives a bounded oscillating angle, not a random walk
+            flt.omega_b = rate_lp[j_f] - flt.bg
             phi = flt.transition(f_model, dt_ep, terms)
             flt.p = phi @ flt.p @ phi.T + np.diag(flt.q_matrix() * dt_ep)
             phi_acc = phi
@@ -880,19 +951,7 @@ def ekf_forward(
                     else (cfg.vel_sd_default_mps)
                 )
                 s_v *= cfg.gnss_sd_scale
-                # the instantaneous rate (vibration makes omega x a reach dm/s): interpolated
-                # at the fix; its sample noise enters R below
-                w_b = _interp_row(t_imu, gyro, te) - flt.bg
-                wl = np.cross(w_b, lever)
-                nav = flt.nav
-                yv = nav.vel_ned_mps + nav.r_b_n @ wl - vel
-                hv = np.zeros((3, N_STATES))
-                hv[:, VEL] = np.eye(3)
-                hv[:, ATT] = -frames.skew(nav.r_b_n @ wl)
-                hv[:, BG] = nav.r_b_n @ frames.skew(lever)
-                rv = np.diag([s_v**2, s_v**2, (cfg.vel_sd_vertical_factor * s_v) ** 2])
-                rv += np.eye(3) * (sd_rate_sample * lever_norm) ** 2
-                flt.update(yv, hv, rv, "gnss_vel")
+                flt.vel_update(vel, s_v, _interp_row(t_imu, gyro, te), sd_rate_sample, "gnss_vel")
                 # heading from the course at the first motion
                 speed = float(np.hypot(vel[0], vel[1]))
                 if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
@@ -915,6 +974,22 @@ def ekf_forward(
                     flt.counts["heading_resets"] += 1
             last_fix_t = float(te)
             last_quality = q_fix
+        # --- velocity of the high-sensitivity receiver while RTK is absent (8.1.2)
+        hi = int(hs_idx[e])
+        if hi >= 0:
+            vel_hs = hs_sel.vel_ned_mps[hi]
+            if te - last_fix_t > cfg.hs_after_s:
+                s_hs = float(hs_sel.sd_vel_mps[hi])
+                if not (np.isfinite(s_hs) and s_hs > 0):
+                    s_hs = 0.1
+                flt.vel_update(
+                    vel_hs,
+                    s_hs * cfg.hs_vel_sd_scale,
+                    _interp_row(t_imu, gyro, te),
+                    sd_rate_sample,
+                    "hs_vel",
+                )
+                last_speed = float(np.linalg.norm(vel_hs))
         # --- zero-velocity update
         if fi >= 0 and np.all(np.isfinite(g.vel_ned_mps[fi])):
             last_speed = float(np.linalg.norm(g.vel_ned_mps[fi]))
@@ -1010,6 +1085,7 @@ def ekf_trajectory(
     imu: ImuSamples,
     *,
     ahrs: AhrsSolution | None = None,
+    hs: GnssFixes | None = None,
     output_times_s: np.ndarray | None = None,
     config: EkfConfig | None = None,
     smooth: bool = True,
@@ -1019,7 +1095,7 @@ def ekf_trajectory(
     Returns a :class:`~mobilemap.records.Trajectory` at the output epochs with method
     ``"ekf-rts"`` or ``"ekf"`` and every covariance filled.
     """
-    fwd = ekf_forward(gnss, imu, ahrs=ahrs, output_times_s=output_times_s, config=config)
+    fwd = ekf_forward(gnss, imu, ahrs=ahrs, hs=hs, output_times_s=output_times_s, config=config)
     if not smooth:
         return fwd.to_trajectory("ekf")
     from mobilemap.trajectory.rts import rts_smooth
