@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from mobilemap.errors import ConfigError
 from mobilemap.io.calibration_toml import read_calibration_toml, write_calibration_toml
 from mobilemap.io.las import write_las
@@ -236,9 +238,14 @@ def run_project(
             progress=lambda s, f: step("georeference", 0.9 * f),
         )
         write_las(cloud_out, cloud, crs_wkt=cloud.crs_wkt or None)
+        if shares:
+            # each source's share of every point's sigma_3d (thesis fig. 9.8, 10.14)
+            arrays: dict[str, Any] = {"shot_id": cloud.shot_id, **report.shares}
+            np.savez_compressed(shares_out, **arrays)
         return report.summary()
 
-    stage("georeference", key_geo, [cloud_out], build_geo)
+    shares_out = products / "shares.npz"
+    stage("georeference", key_geo, [cloud_out, *([shares_out] if shares else [])], build_geo)
     return result
 
 
