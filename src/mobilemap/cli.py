@@ -419,7 +419,9 @@ def _print_evaluation(doc: dict[str, Any]) -> None:
             table.add_row(label, *cells)
         Console(width=None if sys.stdout.isatty() else 200).print(table)
         typer.echo(
-            "(an honest uncertainty gives mean_mahalanobis2 near 3 and coverage_95 near 0.95)"
+            "(an honest uncertainty gives, over many surveys, mean_mahalanobis2 near 3 and"
+            " coverage_95 near 0.95; the points of one survey share one realisation of the"
+            " trajectory's slowly varying errors, so one survey's values scatter about these)"
         )
     if doc.get("missing"):
         typer.echo("not evaluated (missing): " + ", ".join(doc["missing"]))
