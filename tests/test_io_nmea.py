@@ -52,6 +52,14 @@ def walk_sentences(data: bytes) -> list[tuple[str, int, bytes]]:
     while i < n:
         if data[i : i + 2] == b"\xb5\x62" or data[i:] == b"\xb5":
             end = i + 8 + int.from_bytes(data[i + 4 : i + 6], "little") if n - i >= 6 else n + 1
+            if end > n and data.find(b"\xb5\x62", i + 2) >= 0:
+                # runs past the end but another sync follows: a corrupt length, not a frame
+                j = i + 1
+                while j < n and data[j] != 0x24 and data[j : j + 2] not in (b"\xb5\x62", b"\xb5"):
+                    j += 1
+                out.append(("garbage", i, data[i:j]))
+                i = j
+                continue
             out.append(("ubx" if end <= n else "ubx_truncated", i, data[i:end]))
             i = end
         elif data[i] == 0x24:
