@@ -24,6 +24,9 @@ are relative to the folder. Layout::
     photos = "raw/photos"           # folder of the photos (IMG_0001.png ...)
     photo_times = "raw/photos/times.csv"  # file, t_pc_s: laptop-clock file time of each photo
     camera = "raw/camera.toml"      # interior orientation ([interior], mobilemap.sim.camera)
+    imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage)
+    imu_tag = "raw/imu.csv.tag"     # its RTKLIB time tag
+    imu_format = "rtklib-csv"       # or "csv" with [options.trajectory] imu_columns = {...}
 
     [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0
     [sensors.hs]    model = "u-blox EVK-5", format = "ubx", rate_hz = 4.0
@@ -117,6 +120,12 @@ class RawFiles(_Model):
     photos: str | None = None
     photo_times: str | None = None
     camera: str | None = None
+    #: IMU log used by the trajectory stage instead of the A1 rates (any IMU): an RTKLIB
+    #: ``str2str`` IMU CSV with its ``.tag`` (``imu_format = "rtklib-csv"``) or a generic table
+    #: read with the column map of ``[options.trajectory] imu_columns`` (``"csv"``)
+    imu: str | None = None
+    imu_tag: str | None = None
+    imu_format: Literal["rtklib-csv", "csv"] | None = None  # None: "rtklib-csv"
 
 
 class GnssSensor(_Model):

@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from mobilemap.errors import ConfigError
-from mobilemap.records import GnssFixes, Trajectory
+from mobilemap.records import GnssFixes, ImuSamples, Trajectory
 
-__all__ = ["METHODS", "run_trajectory"]
+__all__ = ["METHODS", "read_trajectory_imu", "run_trajectory"]
 
 Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
@@ -27,6 +27,55 @@ def _read_gnss(path: Path, fmt: str, week: int) -> GnssFixes:
     from mobilemap.io.nmea import read_nmea
 
     return read_nmea(path, on_error="warn").data
+
+
+def read_trajectory_imu(
+    root: Path,
+    imu_rel: str | None,
+    imu_tag_rel: str | None,
+    imu_format: str,
+    opts: dict[str, Any],
+    week: int | None,
+) -> ImuSamples | None:
+    """The IMU log of ``[raw] imu`` (None when not given): the A1 rates are used otherwise.
+
+    ``imu_format`` "rtklib-csv": :func:`mobilemap.io.rtklib.read_imu_csv_rtklib` with the tag
+    ``imu_tag`` and ``opts["imu_time_offset_s"]``; "csv": :func:`mobilemap.io.csvtable.read_imu_csv`
+    with the column map ``opts["imu_columns"]`` (required), ``opts["imu_units"]`` and
+    ``opts["imu_time_offset_s"]``. Those keys are removed from ``opts``.
+
+    Raises
+    ------
+    ConfigError
+        Missing file, unknown format, or "csv" without ``imu_columns``.
+    """
+    columns = opts.pop("imu_columns", None)
+    units = opts.pop("imu_units", None)
+    offset = float(opts.pop("imu_time_offset_s", 0.0))
+    if imu_rel is None:
+        return None
+    path = root / imu_rel
+    if not path.exists():
+        raise ConfigError(f"{path}: IMU log of [raw] imu not found")
+    if imu_format == "rtklib-csv":
+        from mobilemap.io.rtklib import read_imu_csv_rtklib
+
+        tag = root / imu_tag_rel if imu_tag_rel else None
+        if tag is not None and not tag.exists():
+            raise ConfigError(f"{tag}: RTKLIB time tag of [raw] imu_tag not found")
+        return read_imu_csv_rtklib(path, tag, time_offset_s=offset, on_error="warn").data
+    if imu_format == "csv":
+        from mobilemap.io.csvtable import read_imu_csv
+
+        if not columns:
+            raise ConfigError(
+                f"{path}: [raw] imu_format = 'csv' needs [options.trajectory] imu_columns "
+                "(e.g. {t = 'time', ax = 'ax', ...}), found none"
+            )
+        return read_imu_csv(
+            path, dict(columns), week=week, units=units, time_offset_s=offset, on_error="warn"
+        ).data
+    raise ConfigError(f"[raw] imu_format {imu_format!r}, expected 'rtklib-csv' or 'csv'")
 
 
 def run_trajectory(
@@ -43,7 +92,10 @@ def run_trajectory(
     project_dir : path of the survey folder
     method : "ahrs", "polynomial", "ekf" or "ekf-rts"
     options : overrides of :class:`mobilemap.trajectory.ekf.EkfConfig` fields (ekf methods),
-        merged over the project's ``[options.trajectory]`` table.
+        merged over the project's ``[options.trajectory]`` table. Key ``attitude_cov``
+        ("auto", "model", "embedded"; method "ahrs"): source of the attitude covariance
+        (:func:`mobilemap.trajectory.ahrs.ahrs_trajectory`; "auto" simulates the AHRS's
+        embedded filter from the A1 rates and ``raw/hs.ubx`` when both are present).
     plot : bool
         Also write ``products/trajectory-<method>.png``
         (:func:`mobilemap.trajectory.plot.plot_trajectory_comparison`) with the RTK fixes and,
@@ -70,6 +122,9 @@ def run_trajectory(
     root = Path(project_dir)
     rtk_rel, hs_rel, ahrs_rel = "raw/rtk.nmea", "raw/hs.ubx", "raw/ahrs.bin"
     rtk_fmt, week, opts = "nmea", None, {}
+    imu_rel: str | None = None
+    imu_tag_rel: str | None = None
+    imu_fmt = "rtklib-csv"
     calib_path: Path | None = root / "products" / "calibration.toml"
     if (root / "project.toml").exists():
         from mobilemap.project import load_project
@@ -78,6 +133,8 @@ def run_trajectory(
         rtk_rel = cfg.raw.rtk or rtk_rel
         hs_rel = cfg.raw.hs or hs_rel
         ahrs_rel = cfg.raw.ahrs or ahrs_rel
+        imu_rel, imu_tag_rel = cfg.raw.imu, cfg.raw.imu_tag
+        imu_fmt = cfg.raw.imu_format or imu_fmt
         if cfg.sensors.rtk is not None:
             rtk_fmt = cfg.sensors.rtk.format
         week = cfg.gps_week
@@ -102,9 +159,21 @@ def run_trajectory(
     if hs_path.exists():
         hs_fixes = _read_gnss(hs_path, "ubx", week or 0)
         aiding = hs_fixes.t_gps_s
+    # an IMU log of [raw] imu replaces the A1 rates (ekf methods, embedded-filter covariance)
+    imu = read_trajectory_imu(root, imu_rel, imu_tag_rel, imu_fmt, opts, week)
+    if imu is None:
+        imu = ahrs_data.imu
+    # "ahrs" only: source of the attitude covariance ("auto", "model", "embedded")
+    attitude_cov = opts.pop("attitude_cov", "auto")
     if method == "ahrs":
         traj = ahrs_trajectory(
-            gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever, aiding_t_gps_s=aiding
+            gnss,
+            ahrs_data.solution,
+            antenna_lever_arm_b_m=lever,
+            aiding_t_gps_s=aiding,
+            imu=imu,
+            hs=hs_fixes,
+            attitude_cov=attitude_cov,
         )
     elif method == "polynomial":
         traj = polynomial_trajectory(gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever)
@@ -112,7 +181,7 @@ def run_trajectory(
         ekf_cfg = EkfConfig(antenna_lever_arm_b_m=lever, **opts)
         traj = ekf_trajectory(
             gnss,
-            ahrs_data.imu,
+            imu,
             ahrs=ahrs_data.solution,
             hs=hs_fixes,
             config=ekf_cfg,

@@ -9,22 +9,42 @@ Covariances:
 - position: propagation of the two bracketing fixes' covariances through the interpolation
   weights, plus the interpolation model error ``(a (1 - a) dt^2 sigma_acc / 2)^2`` (linear) for
   an unknown acceleration of sd ``sigma_acc`` between fixes;
-- attitude: a documented model of the embedded filter's accuracy (10.1.2: roll and pitch about
-  0.5 deg, yaw about 1 deg with GNSS aiding), inflated linearly with the time since the last
-  aiding fix (the AHRS drifts without GNSS, 8.1.1) up to a cap.
+- attitude, ``attitude_cov="model"``: a documented model of the embedded filter's accuracy
+  (10.1.2: roll and pitch about 0.5 deg, yaw about 1 deg with GNSS aiding), inflated linearly
+  with the time since the last aiding fix (the AHRS drifts without GNSS, 8.1.1) up to a cap;
+- attitude, ``attitude_cov="embedded"`` (9.4.1, 10.1.2): the forward covariance of a simulation
+  of the embedded filter fed by the AHRS's own rates, accelerations and field and by the
+  high-sensitivity receiver (:func:`mobilemap.trajectory.embedded.simulate_embedded_filter`);
+  epochs before the simulated filter's alignment keep the model's covariance;
+- ``attitude_cov="auto"`` (default): "embedded" when the raw rates and the high-sensitivity
+  fixes are given, else "model" (logged).
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from mobilemap import frames
-from mobilemap.errors import EstimationError
-from mobilemap.records import AhrsSolution, FixQuality, GnssFixes, Trajectory
+from mobilemap.errors import EstimationError, ValidationError
+from mobilemap.records import AhrsSolution, FixQuality, GnssFixes, ImuSamples, Trajectory
+from mobilemap.trajectory.embedded import EmbeddedFilterConfig, simulate_embedded_filter
 
-__all__ = ["AhrsModel", "ahrs_attitude_cov", "ahrs_trajectory", "interpolate_positions"]
+__all__ = [
+    "ATTITUDE_COV_SOURCES",
+    "AhrsModel",
+    "ahrs_attitude_cov",
+    "ahrs_trajectory",
+    "interpolate_positions",
+]
+
+_log = logging.getLogger(__name__)
+
+AttitudeCov = Literal["auto", "model", "embedded"]
+ATTITUDE_COV_SOURCES: tuple[str, ...] = ("auto", "model", "embedded")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,6 +165,10 @@ def ahrs_trajectory(
     aiding_t_gps_s: np.ndarray | None = None,
     model: AhrsModel | None = None,
     use_velocity: bool = True,
+    imu: ImuSamples | None = None,
+    hs: GnssFixes | None = None,
+    attitude_cov: AttitudeCov = "auto",
+    embedded_config: EmbeddedFilterConfig | None = None,
 ) -> Trajectory:
     """Method "ahrs": AHRS attitude plus interpolated GNSS positions at the AHRS epochs.
 
@@ -158,12 +182,41 @@ def ahrs_trajectory(
     aiding_t_gps_s : times of the fixes that aided the AHRS (default: ``gnss``'s).
     model : AhrsModel
     use_velocity : Hermite interpolation with the fixes' velocities when present.
+    imu : ImuSamples, optional
+        The AHRS's corrected rates, accelerations and field (A1 packets), for "embedded".
+    hs : GnssFixes, optional
+        Fixes of the high-sensitivity receiver feeding the AHRS, for "embedded".
+    attitude_cov : {"auto", "model", "embedded"}
+        Source of the attitude covariance (module docstring).
+    embedded_config : EmbeddedFilterConfig, optional
 
     Raises
     ------
     EstimationError
-        Fewer than two valid fixes, or no AHRS epoch inside their span.
+        Fewer than two valid fixes, or no AHRS epoch inside their span; "embedded" without
+        ``imu`` and ``hs``.
+    ValidationError
+        Unknown ``attitude_cov``.
     """
+    if attitude_cov not in ATTITUDE_COV_SOURCES:
+        raise ValidationError(
+            f"attitude_cov: found {attitude_cov!r}, expected one of "
+            f"{', '.join(ATTITUDE_COV_SOURCES)}"
+        )
+    have_raw = imu is not None and len(imu) >= 10 and hs is not None and len(hs) > 0
+    if attitude_cov == "embedded" and not have_raw:
+        raise EstimationError(
+            "ahrs method: attitude_cov='embedded' needs the AHRS's raw rates (imu) and the "
+            "high-sensitivity fixes (hs); found "
+            f"{'no' if imu is None else len(imu)} inertial samples and "
+            f"{'no' if hs is None else len(hs)} HS fixes"
+        )
+    if attitude_cov == "auto" and not have_raw:
+        _log.info(
+            "ahrs method: no raw rates or no high-sensitivity fixes, attitude covariance "
+            "from the accuracy model"
+        )
+    use_embedded = attitude_cov == "embedded" or (attitude_cov == "auto" and have_raw)
     mdl = model or AhrsModel()
     ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.h_m) & (gnss.quality != 0)
     g = gnss.select(ok)
@@ -195,6 +248,12 @@ def ahrs_trajectory(
     pos = pos_ant - r @ lever
     lat, lon, h = frames.ned2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], lat0, lon0, h0)
     cov_rpy = ahrs_attitude_cov(t, g.t_gps_s if aiding_t_gps_s is None else aiding_t_gps_s, mdl)
+    if use_embedded:
+        assert imu is not None and hs is not None
+        emb = simulate_embedded_filter(imu, hs, a, config=embedded_config)
+        # emb.index indexes ``a``: the epochs the simulated filter reached
+        cov_rpy[emb.index] = emb.cov_rpy_rad2
+        _log.info("ahrs method: %s", emb.summary())
     cov_pos = np.zeros((t.size, 3, 3))
     idx = np.arange(3)
     cov_pos[:, idx, idx] = var_ant
