@@ -75,3 +75,30 @@ def test_inspect_table_prints_every_file():
     p = run("inspect", str(REAL / "leeward" / "points.las"), str(REAL / "leeward" / "sbet.out"))
     assert p.returncode == 0, p.stderr
     assert "points.las" in p.stdout and "sbet.out" in p.stdout and "1325" in p.stdout
+
+
+def test_inspect_project_products(tmp_path):
+    from mobilemap.pipeline.run import run_project
+    from mobilemap.sim.project import simulate_project
+
+    simulate_project(tmp_path, "boulevard", seed=3, duration_s=70)
+    run_project(tmp_path, method="ahrs")
+    files = [
+        tmp_path / "project.toml",
+        tmp_path / "products" / "shots.npz",
+        tmp_path / "products" / "trajectory-ahrs.npz",
+        tmp_path / "products" / "cloud.laz",
+        tmp_path / "raw" / "calibration.toml",
+        *sorted(f for f in (tmp_path / "raw").iterdir() if f.suffix in (".nmea", ".ubx", ".bin")),
+        tmp_path / "raw" / "scanner.pcap",
+    ]
+    p = run("inspect", "--json", "--week", "1580", *map(str, files))
+    assert p.returncode == 0, p.stderr
+    doc = {Path(f["path"]).name: f for f in json.loads(p.stdout)["files"]}
+    assert doc["shots.npz"]["format"] == "npz:ScanShots"
+    assert doc["project.toml"]["raw_missing"] == []
+    assert all(f["rejected"] == 0 for f in doc.values())
+    # the cloud holds every shot with a return
+    assert (
+        doc["cloud.laz"]["records"] == doc["shots.npz"]["records"] - doc["shots.npz"]["zero_shots"]
+    )

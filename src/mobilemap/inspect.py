@@ -280,6 +280,66 @@ def _inspect_rtklib_imu(path: Path, on_error: OnError) -> FileSummary:
 #: GPS week for formats that only carry the time of week (set by inspect_file).
 _WEEK: ContextVar[int | None] = ContextVar("week", default=None)
 
+
+def _inspect_container(path: Path, on_error: OnError) -> FileSummary:
+    """A container saved by ``ArrayContainer.save`` (products/shots.npz, trajectory-*.npz)."""
+    import json
+
+    from mobilemap import records
+    from mobilemap.errors import FormatNotSupported
+    from mobilemap.sim.motion import Motion
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            name = json.loads(str(z["__header__"])).get("container", "")
+    except (OSError, KeyError, ValueError) as exc:
+        raise FormatNotSupported(f"{path}: an .npz that is not a mobilemap container") from exc
+    classes: tuple[type[records.ArrayContainer], ...] = (
+        records.ScanShots,
+        records.Trajectory,
+        records.Cloud,
+        records.GnssFixes,
+        records.ImuSamples,
+        records.AhrsSolution,
+        Motion,
+    )
+    kinds = {c.__name__: c for c in classes}
+    if name not in kinds:
+        raise FormatNotSupported(f"{path}: container {name!r} has no inspector")
+    data: Any = kinds[name].load(path)
+    report = ReadReport(source=str(path), format=f"npz:{name}", on_error=on_error)
+    report.accept(name, len(data))
+    times = getattr(data, "t_gps_s", None)
+    details: dict[str, Any] = {"container": name}
+    if name == "ScanShots":
+        details["zero_shots"] = int(np.count_nonzero(data.range_m == 0))
+    return FileSummary(
+        str(path), f"npz:{name}", report, times=times, details=details, series=name != "ScanShots"
+    )
+
+
+def _inspect_project(path: Path, on_error: OnError) -> FileSummary:
+    from mobilemap.project import load_project
+
+    cfg = load_project(path)
+    raw = {k: v for k, v in cfg.raw.model_dump().items() if isinstance(v, str)}
+    missing = [v for v in raw.values() if not cfg.resolve(v, path.parent).exists()]
+    report = ReadReport(source=str(path), format="project-toml", on_error=on_error)
+    report.accept("project")
+    return FileSummary(
+        str(path),
+        "project-toml",
+        report,
+        details={
+            "name": cfg.name,
+            "gps_week": cfg.gps_week,
+            "crs": cfg.crs.output,
+            "raw_files": len(raw),
+            "raw_missing": missing,
+        },
+    )
+
+
 _INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
     "nmea": _inspect_nmea,
     "ubx": _inspect_ubx,
@@ -296,6 +356,8 @@ _INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
     "ply": _inspect_ply,
     "trajectory-csv": _inspect_trajectory_csv,
     "calibration-toml": _inspect_calibration,
+    "project-toml": _inspect_project,
+    "container-npz": _inspect_container,
 }
 
 

@@ -26,7 +26,7 @@ FORMATS: tuple[str, ...] = (
     "trajectory-csv",
     "calibration-toml",
     "project-toml",
-    "shots-npz",
+    "container-npz",
 )
 
 _PCAP_MAGICS = {b"\xd4\xc3\xb2\xa1", b"\xa1\xb2\xc3\xd4", b"\x4d\x3c\xb2\xa1", b"\xa1\xb2\x3c\x4d"}
@@ -74,12 +74,12 @@ def detect_format(path: str | Path) -> str:
     if head[:7] == b"TIMETAG" or name.endswith(".tag"):
         return "rtklib-tag"
     if head[:2] == b"PK" and name.endswith(".npz"):
-        return "shots-npz"
+        return "container-npz"
     if name.endswith(".toml"):
         text = head.decode("utf-8", "replace")
         if "[boresight]" in text and "omega_deg" in text:
             return "calibration-toml"
-        if "[project]" in text or "[sensors]" in text:
+        if "gps_week" in text and ("[raw]" in text or "[crs]" in text):
             return "project-toml"
         raise FormatNotSupported(
             f"{path}: a TOML file that is neither a mobilemap calibration ([boresight] with"
