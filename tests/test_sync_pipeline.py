@@ -118,5 +118,35 @@ def test_missing_segment_names_the_file(project: Path, tmp_path: Path) -> None:
 @pytest.mark.parametrize("seed", range(10, 15))
 def test_run_sync_against_truth_over_seeds(seed: int, tmp_path: Path) -> None:
     d = tmp_path / "p"
-    sim_project.simulate_project(d, "boulevard", seed=seed, duration_s=90.0)
+    sim_project.simulate_project(
+        d, "boulevard", seed=seed, duration_s=90.0, camera=False, reference=False
+    )
     _check_against_truth(d, write=False)
+
+
+@pytest.mark.slow
+def test_shot_times_over_twenty_seeds_with_the_projects_own_settings(tmp_path: Path) -> None:
+    """The issue's check, over 20 simulated projects, using only what the project declares.
+
+    The latency comes from the pre-survey calibration (bench-measured, 1 ms sigma), so each
+    survey's shot times carry one latency error: the RMS is pooled over the surveys, and the
+    errors are checked against the sigmas the stage reports.
+    """
+    sq, z2, n = 0.0, 0.0, 0
+    for seed in range(20, 40):
+        d = tmp_path / f"p{seed}"
+        sim_project.simulate_project(
+            d, "boulevard", seed=seed, duration_s=75.0, camera=False, reference=False
+        )
+        clocks, truth = _truth(d)
+        r = run_sync(d, write=False)
+        np.testing.assert_array_equal(r.shots.shot_id, truth[:, 0].astype(np.uint64))
+        true_p = np.asarray(clocks["scanner"]["pauses_gps_s"], dtype=float).reshape(-1, 2)
+        assert r.timing.pauses_gps_s.shape == true_p.shape, seed
+        np.testing.assert_allclose(r.timing.pauses_gps_s, true_p, atol=4e-3)
+        err = r.shots.t_gps_s - truth[:, 1]
+        sq += float(np.sum(err**2))
+        z2 += float(np.sum((err / r.shots.sd_t_s) ** 2))
+        n += err.size
+    assert np.sqrt(sq / n) < 2e-3
+    assert 0.5 < np.sqrt(z2 / n) < 1.5

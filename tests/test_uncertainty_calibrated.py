@@ -43,7 +43,9 @@ def test_cloud_uncertainty_is_calibrated(tmp_path):
     pooled = []
     for seed in SEEDS:
         root = tmp_path / f"s{seed}"
-        simulate_project(root, "boulevard", seed=seed, duration_s=150)
+        simulate_project(
+            root, "boulevard", seed=seed, duration_s=150, camera=False, reference=False
+        )
         run_project(root, method="ekf-rts")
         m = _mahalanobis2(root)
         pooled.append(rng.choice(m, size=min(PER_SURVEY, m.size), replace=False))

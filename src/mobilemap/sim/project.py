@@ -54,6 +54,7 @@ coordinates in the output CRS), ``truth/calibration.toml``, ``truth/trajectory.c
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import io
 from collections.abc import Callable
@@ -451,6 +452,8 @@ def simulate_project(
     duration_s: float | None = None,
     plot: bool = False,
     progress: ProgressFn | None = None,
+    camera: bool = True,
+    reference: bool = True,
 ) -> SimSummary:
     """Simulate a survey and write its project folder.
 
@@ -467,6 +470,9 @@ def simulate_project(
         Also write ``truth/overview.png`` (:func:`mobilemap.sim.plot.plot_simulation`).
     progress : callable(stage: str, fraction: float), optional
         Called as the simulation advances (for a progress bar).
+    camera, reference : bool
+        Simulate the photos and the reference data (TLS, ALS, plan); switching them off only
+        drops those files (every other file keeps its bytes).
 
     Returns
     -------
@@ -478,6 +484,10 @@ def simulate_project(
         Unknown scenario or a duration the scenario cannot hold.
     """
     sc = get_scenario(scenario, duration_s=duration_s)
+    if not camera:
+        sc = dataclasses.replace(sc, camera=None)
+    if not reference:
+        sc = dataclasses.replace(sc, reference=None)
     out = Path(out_dir)
     (out / "raw").mkdir(parents=True, exist_ok=True)
     (out / "truth").mkdir(parents=True, exist_ok=True)
