@@ -164,6 +164,10 @@ def simulate(
         float | None, typer.Option(help="Duration in seconds, static periods included.")
     ] = None,
     plot: Annotated[bool, typer.Option("--plot", help="Also write truth/overview.png.")] = False,
+    camera: Annotated[bool, typer.Option(help="Simulate the camera's photos.")] = True,
+    reference: Annotated[
+        bool, typer.Option(help="Simulate reference data (static TLS, airborne lidar, plan).")
+    ] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate a whole survey with ground truth and write its project folder."""
@@ -173,7 +177,14 @@ def simulate(
         _fail(f"{out}: exists and is not a folder", EXIT_USAGE)
     with _Progress("simulate", enabled=not as_json) as progress:
         summary = simulate_project(
-            out, scenario=scenario, seed=seed, duration_s=duration, plot=plot, progress=progress
+            out,
+            scenario=scenario,
+            seed=seed,
+            duration_s=duration,
+            plot=plot,
+            progress=progress,
+            camera=camera,
+            reference=reference,
         )
     if as_json:
         sys.stdout.write(json.dumps(summary.to_dict(), indent=2, default=float) + "\n")
