@@ -110,3 +110,17 @@ def test_cli_run_not_a_project(tmp_path):
         timeout=60,
     )
     assert p.returncode == 2 and "no project.toml" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_cli_demo_with_a_relative_folder(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-m", "mobilemap", "demo", "--out", "d", "--duration", "80"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "d" / "products" / "cloud.laz").exists()
+    doc = json.loads((tmp_path / "d" / "products" / "evaluation.json").read_text())
+    assert doc["shot_times"]["bijection"] and doc["missing"] == []

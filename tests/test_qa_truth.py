@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,13 @@ def test_stage_cache(tmp_path):
     assert not cache.fresh("sync", k1)
     out.unlink()
     assert not cache.fresh("sync", k1)
+
+
+def test_stage_cache_relative_project_path(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "proj" / "products").mkdir(parents=True)
+    out = Path("proj") / "products" / "cloud.laz"
+    out.write_bytes(b"x")
+    cache = StageCache(Path("proj") / "products")
+    cache.record("georeference", "k", [out])
+    assert cache.fresh("georeference", "k")

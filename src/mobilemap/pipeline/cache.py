@@ -71,19 +71,19 @@ class StageCache:
         if not entry or entry.get("key") != key:
             return False
         for name, size in entry.get("outputs", {}).items():
-            p = self.products.parent / name
+            p = self.products.parent.resolve() / name
             if not p.exists() or p.stat().st_size != size:
                 return False
         return True
 
     def record(self, stage: str, key: str, outputs: Iterable[str | Path]) -> None:
         doc = self._load()
-        root = self.products.parent
+        root = self.products.parent.resolve()
         outs = {}
         for o in outputs:
-            p = Path(o)
-            rel = p.relative_to(root) if p.is_absolute() else p
-            outs[str(rel)] = (root / rel).stat().st_size
+            p = Path(o).resolve()  # relative paths are taken from the working directory
+            rel = p.relative_to(root)
+            outs[rel.as_posix()] = p.stat().st_size
         doc[stage] = {"key": key, "outputs": outs}
         self.products.mkdir(parents=True, exist_ok=True)
         tmp = self.products / (MANIFEST + ".tmp")
