@@ -47,6 +47,13 @@ import numpy as np
 from mobilemap import frames
 from mobilemap.errors import EstimationError, ValidationError
 from mobilemap.records import AhrsSolution, FixQuality, GnssFixes, ImuSamples, Trajectory
+from mobilemap.trajectory.magimu import (
+    MagImuConfig,
+    conditions_met,
+    correct_iron,
+    field_norm_dip,
+    mag_imu_measurement,
+)
 from mobilemap.trajectory.mechanization import (
     ATT,
     BA,
@@ -152,6 +159,12 @@ class EkfConfig:
     restart_after_s : outage length after which a fix failing the gate inflates the position and
         velocity covariances (process noise sized on the innovation) and is taken.
     output_rate_hz : output epochs when no AHRS epochs are given.
+    magimu : Mag/IMU filter of 9.4.1.2 (:mod:`mobilemap.trajectory.magimu`), default None (off).
+        When set, the roll, pitch and iron-corrected magnetic heading of eq. 9.5-9.6, with the
+        annex F covariance, correct the filter's attitude at the epochs where the thesis' three
+        conditions hold (GNSS absent > 5 s, vertical gyro bias > 1 deg/s, undisturbed field),
+        every ``magimu.interval_s``; the heading aid ``mag_aid`` is then not used (the same
+        magnetometer data must not be counted twice).
     """
 
     gyro_arw_dpsh: float = 4.5
@@ -220,6 +233,7 @@ class EkfConfig:
     gate_chi2: float = 30.0
     restart_after_s: float = 30.0
     output_rate_hz: float = 20.0
+    magimu: MagImuConfig | None = None
 
     def __post_init__(self) -> None:
         if self.heading_source not in ("auto", "mag", "gnss"):
@@ -498,6 +512,7 @@ class _Filter:
             "heading_resets": 0,
             "nhc": 0,
             "hs_vel": 0,
+            "magimu": 0,
         }
 
     # -- prediction
@@ -795,6 +810,22 @@ def ekf_forward(
         mag_s = np.stack([np.convolve(mags[:, k], kern, mode="same") for k in range(3)], axis=-1)
         mnorm = np.linalg.norm(mags, axis=1)
         mnorm_s = np.convolve(mnorm, kern, mode="same")
+    # Mag/IMU filter (9.4.1.2): smoothed specific force and iron-corrected field, reference field
+    mcfg = cfg.magimu
+    use_magimu = has_mag and mcfg is not None
+    if use_magimu:
+        assert mcfg is not None
+        w_mi = max(int(round(mcfg.smooth_s / dt_imu)), 1)
+        k_mi = np.ones(w_mi) / w_mi
+        m_cor = correct_iron(mags, np.asarray(mcfg.hard_iron_gauss), np.asarray(mcfg.soft_iron))
+        mi_m = np.stack([np.convolve(m_cor[:, k], k_mi, mode="same") for k in range(3)], axis=-1)
+        mi_f = np.stack(
+            [np.convolve(imu.accel_mps2[:, k], k_mi, mode="same") for k in range(3)], axis=-1
+        )
+        mi_ref_norm, mi_ref_dip = (
+            float(v) for v in field_norm_dip(np.median(m_cor[sl], axis=0), r0)
+        )
+        last_mi_t = -np.inf
 
     k_ev = ev_t.size
     rec_lat = np.empty(k_ev)
@@ -1026,7 +1057,38 @@ def ekf_forward(
             sd_r = np.radians(np.asarray(cfg.ahrs_sd_rpy_deg))
             flt.update(y_a, ha, np.diag(sd_r**2), "ahrs")
         # --- Mag/IMU heading aid (9.4.1.2)
-        if has_mag and cfg.mag_aid:
+        if use_magimu and mcfg is not None and te - last_mi_t >= mcfg.interval_s - 1e-6:
+            f_now = mi_f[i_now] - flt.ba
+            # eq. 9.6: a_dyn (neglected, gated by |f| - g) + omega_ib^b x v_b from this filter
+            a_kin = np.cross(rate_lp[i_now] - flt.bg, flt.nav.r_b_n.T @ flt.nav.vel_ned_mps)
+            cond = conditions_met(
+                gnss_gap_s=float(te - last_fix_t),
+                gyro_bias_b_radps=flt.bg,
+                r_b_n=flt.nav.r_b_n,
+                m_b=mi_m[i_now],
+                f_b=f_now - a_kin,
+                ref_norm_gauss=mi_ref_norm,
+                ref_dip_rad=mi_ref_dip,
+                g_mps2=terms.g_mps2,
+                config=mcfg,
+            )
+            if cond.ok:
+                rpy_z, r_z = mag_imu_measurement(
+                    f_now,
+                    mi_m[i_now],
+                    declination_rad=mcfg.declination_rad,
+                    sd_f=mcfg.sd_f_mps2,
+                    sd_m=mcfg.sd_m_gauss,
+                    a_kin_b=a_kin,
+                    diagonal=mcfg.diagonal,
+                )
+                rpy_h = frames.dcm2rpy(flt.nav.r_b_n)
+                y_z = np.asarray(frames.wrap_angle(rpy_h - rpy_z))
+                h_z = np.zeros((3, N_STATES))
+                h_z[:, ATT] = psi2rpy_jacobian(rpy_h)
+                if flt.update(y_z, h_z, r_z, "magimu"):
+                    last_mi_t = te
+        if has_mag and cfg.mag_aid and not use_magimu:
             rpy = frames.dcm2rpy(flt.nav.r_b_n)
             norm_ok = abs(mnorm_s[i_now] / mag_ref_norm - 1.0) < cfg.mag_norm_gate
             m_n = flt.nav.r_b_n @ mag_s[i_now]
