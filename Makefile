@@ -29,6 +29,8 @@ demo: install
 bench: install
 	$(BIN)/python benchmarks/io_bench.py
 	$(BIN)/python benchmarks/bench_sim.py
+	$(BIN)/python benchmarks/bench_georef.py
+	$(BIN)/python benchmarks/bench_trajectory.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
