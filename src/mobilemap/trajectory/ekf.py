@@ -155,6 +155,16 @@ class EkfConfig:
         ``hs_vel_sd_scale``. It bounds the velocity error, hence the free-inertial drift, in
         RTK outages; the position of that receiver (metre-level bias) is not used.
     use_ahrs_attitude, ahrs_sd_rpy_deg : AHRS solution as attitude observation and its sigma.
+    ahrs_imu, ahrs_imu_accel_bias_rw_mgsqrts : whether the inertial data are the AHRS's own
+        output (A1 packets: rates and accelerations averaged over each output interval and
+        corrected by the AHRS filter's running estimates); ``None`` = when their epochs are those
+        of the AHRS solution. Such samples are integrated as interval means (not point samples:
+        a half-interval lag, 25 ms at 20 Hz, turns a 2-8 Hz vibration of tenths of a degree into
+        attitude errors of the same order), and the accelerometer bias gets an extra random walk
+        (mg/sqrt(s)): the AHRS subtracts ``R_n^b b^n``, the nav-frame acceleration bias of its
+        velocity filter, which takes up its own tilt error and wanders by 5-10 mg over 60-100 s
+        on the simulated A1 streams (hence 0.65). Once the speed makes pitch observable
+        (non-holonomic constraint), a constant-bias model turns that wander into optimistic tilts.
     gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
     restart_after_s : outage length after which a fix failing the gate inflates the position and
         velocity covariances (process noise sized on the innovation) and is taken.
@@ -230,6 +240,8 @@ class EkfConfig:
     hs_after_s: float = 0.5
     use_ahrs_attitude: bool = False
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
+    ahrs_imu: bool | None = None
+    ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
     gate_chi2: float = 30.0
     restart_after_s: float = 30.0
     output_rate_hz: float = 20.0
@@ -251,6 +263,11 @@ class EkfConfig:
         ):
             if not getattr(self, name) > 0:
                 raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected > 0")
+        if not self.ahrs_imu_accel_bias_rw_mgsqrts >= 0:
+            raise ValidationError(
+                "ahrs_imu_accel_bias_rw_mgsqrts: found"
+                f" {self.ahrs_imu_accel_bias_rw_mgsqrts!r}, expected >= 0"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -501,6 +518,7 @@ class _Filter:
         self.ge = np.zeros(3)  # estimate of the correlated GNSS error (nominal of states 15-17)
         self.mb = 0.0  # estimate of the magnetic heading bias (nominal of state 18)
         self.omega_b = np.zeros(3)  # body rate low-passed over 1 s
+        self.ba_rw_extra = 0.0  # extra accelerometer bias random walk, (m/s^2)^2 / s
         self.counts = {
             "gnss_pos": 0,
             "gnss_vel": 0,
@@ -521,7 +539,7 @@ class _Filter:
         q = np.zeros(N_STATES)
         q[VEL] = (c.accel_vrw_mpssqrth / 60.0) ** 2
         q[ATT] = (c.gyro_arw_dpsh / 60.0 * _DEG) ** 2
-        q[BA] = 2.0 * (c.accel_bias_sd_mg * _MG) ** 2 / c.accel_bias_tau_s
+        q[BA] = 2.0 * (c.accel_bias_sd_mg * _MG) ** 2 / c.accel_bias_tau_s + self.ba_rw_extra
         q[BG] = 2.0 * (c.gyro_bias_sd_dps * _DEG) ** 2 / c.gyro_bias_tau_s
         q[GE] = 2.0 * self.sd_ge**2 / self.tau_ge
         q[ATT] += (c.gyro_scale_sd * np.abs(self.omega_b)) ** 2 * c.gyro_scale_corr_s
@@ -750,6 +768,15 @@ def ekf_forward(
     if yaw_from_mag:
         p_init[8, MB] = p_init[MB, 8] = -p0[MB]
     flt = _Filter(cfg, nav, p_init, np.zeros(3), bg0)
+    ahrs_imu = cfg.ahrs_imu
+    if ahrs_imu is None:
+        ahrs_imu = bool(
+            ahrs is not None
+            and len(ahrs) == len(imu)
+            and np.allclose(ahrs.t_gps_s, t_imu, rtol=0.0, atol=1e-6)
+        )
+    if ahrs_imu:
+        flt.ba_rw_extra = (cfg.ahrs_imu_accel_bias_rw_mgsqrts * _MG) ** 2
     heading_done = not heading_from_course
 
     # --- reference field for the magnetic gates ---------------------------------------------------
@@ -887,7 +914,13 @@ def ekf_forward(
             t_step = min(te, t_next)
             dt = t_step - tc
             if i + 1 < len(imu):
-                a_w = (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+                # point samples: interpolate at mid-step; interval means (AHRS output): the
+                # sample at t[i+1] is the mean over (t[i], t[i+1]]
+                a_w = (
+                    1.0
+                    if ahrs_imu
+                    else (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+                )
                 w_b = (1 - a_w) * gyro[i] + a_w * gyro[i + 1] - flt.bg
                 f_b = (1 - a_w) * acc[i] + a_w * acc[i + 1] - flt.ba
             else:
