@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 
-from mobilemap.records import Trajectory
 from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
 from mobilemap.trajectory import ekf, evaluate
 from mobilemap.trajectory.ahrs import ahrs_trajectory
@@ -45,14 +44,7 @@ def run_seed(seed: int, duration_s: float = 300.0) -> dict[str, object]:
     hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
     raw = imu.simulate_imu(m, rng, rate_hz=100.0)
     ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
-    truth = Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        rpy_rad=m.rpy_rad,
-        vel_ned_mps=m.vel_ned_mps,
-    )
+    truth = m.to_trajectory()
     lever = (float(LEVER[0]), float(LEVER[1]), float(LEVER[2]))
     cfg = ekf.EkfConfig(antenna_lever_arm_b_m=lever, gnss_sd_scale=1.25)  # 1 / gst_factor
     fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, hs=hs.fixes, config=cfg)

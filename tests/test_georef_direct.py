@@ -23,15 +23,7 @@ def survey(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     out = tmp_path_factory.mktemp("georef_survey")
     simulate_project(out, "boulevard", seed=5, duration_s=90)
     m = Motion.load(out / "truth" / "trajectory.npz")
-    traj = Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        vel_ned_mps=m.vel_ned_mps,
-        rpy_rad=m.rpy_rad,
-        method="truth",
-    )
+    traj = m.to_trajectory()
     z = np.load(out / "truth" / "shots_scanner.npz")
     shots = ScanShots(
         shot_id=z["shot_id"],

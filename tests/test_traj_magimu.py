@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from mobilemap import frames
-from mobilemap.records import Trajectory
 from mobilemap.sim import gnss, imu, platform, scenario
 from mobilemap.trajectory import ekf, evaluate, magimu
 
@@ -207,14 +206,7 @@ def _outage_runs() -> dict[str, np.ndarray]:
     # a gyro whose vertical bias exceeds the thesis' 1 deg/s (condition 2)
     raw = imu.simulate_imu(m, rng, rate_hz=100.0, config=imu.ImuConfig(gyro_bias_turn_on_dps=3.0))
     tr = raw.truth
-    truth = Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        rpy_rad=m.rpy_rad,
-        vel_ned_mps=m.vel_ned_mps,
-    )
+    truth = m.to_trajectory()
     lever = (float(LEVER[0]), float(LEVER[1]), float(LEVER[2]))
     mc = magimu.MagImuConfig(
         declination_rad=float(tr.declination_rad),

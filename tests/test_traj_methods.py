@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mobilemap import frames
-from mobilemap.records import FixQuality, Trajectory
+from mobilemap.records import FixQuality
 from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
 from mobilemap.trajectory import ekf, evaluate
 from mobilemap.trajectory.ahrs import ahrs_trajectory
@@ -37,14 +37,7 @@ def _data(seed: int = 3, duration_s: float = 160.0):  # type: ignore[no-untyped-
     hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
     raw = imu.simulate_imu(m, rng, rate_hz=100.0)
     ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
-    truth = Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        rpy_rad=m.rpy_rad,
-        vel_ned_mps=m.vel_ned_mps,
-    )
+    truth = m.to_trajectory()
     fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, config=ekf.EkfConfig(**CFG))
     return m, rtk, raw, ah, truth, outage, fwd
 

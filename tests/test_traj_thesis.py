@@ -9,7 +9,6 @@ import pytest
 
 from mobilemap import frames
 from mobilemap.errors import EstimationError
-from mobilemap.records import Trajectory
 from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
 from mobilemap.trajectory import evaluate
 from mobilemap.trajectory.heading import DrHeading, dr_heading, fuse_heading
@@ -37,14 +36,7 @@ def _data(seed: int = 3):  # type: ignore[no-untyped-def]
     hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
     raw = imu.simulate_imu(m, rng, rate_hz=100.0)
     ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
-    truth = Trajectory(
-        t_gps_s=m.t_gps_s,
-        lat_rad=m.lat_rad,
-        lon_rad=m.lon_rad,
-        h_m=m.h_m,
-        rpy_rad=m.rpy_rad,
-        vel_ned_mps=m.vel_ned_mps,
-    )
+    truth = m.to_trajectory()
     return m, rtk, hs, ah, truth, outage
 
 

@@ -67,7 +67,7 @@ import tomli_w
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
-from mobilemap.records import Calibration, ScanShots, Trajectory
+from mobilemap.records import Calibration, ScanShots
 from mobilemap.sim.clocks import LaptopClock, draw_clock, quantise_us
 from mobilemap.sim.motion import Motion
 from mobilemap.sim.platform import build_motion, make_track, t0_gps_s
@@ -339,15 +339,7 @@ def _write_shots_csv(path: Path, scan: ScanSim, motion: Motion, crs: str) -> Non
 def _truth_trajectory(out: Path, motion: Motion) -> tuple[Path, Path]:
     from mobilemap.io.trajectory_csv import write_trajectory_csv
 
-    traj = Trajectory(
-        t_gps_s=motion.t_gps_s,
-        lat_rad=motion.lat_rad,
-        lon_rad=motion.lon_rad,
-        h_m=motion.h_m,
-        vel_ned_mps=motion.vel_ned_mps,
-        rpy_rad=motion.rpy_rad,
-        method="truth",
-    )
+    traj = motion.to_trajectory()
     p_csv = out / "truth" / "trajectory.csv"
     write_trajectory_csv(p_csv, traj)
     p_npz = out / "truth" / "trajectory.npz"

@@ -52,6 +52,7 @@ from mobilemap.trajectory.magimu import (
     conditions_met,
     correct_iron,
     field_norm_dip,
+    mag_heading,
     mag_imu_measurement,
 )
 from mobilemap.trajectory.mechanization import (
@@ -388,34 +389,6 @@ def level_from_accel(f_b_mps2: np.ndarray) -> tuple[float, float]:
     """
     fx, fy, fz = (float(v) for v in f_b_mps2)
     return float(np.arctan2(-fy, -fz)), float(np.arctan2(fx, np.hypot(fy, fz)))
-
-
-def mag_heading(
-    mag_b: np.ndarray, roll_rad: np.ndarray, pitch_rad: np.ndarray, declination_rad: float = 0.0
-) -> np.ndarray:
-    """Tilt-compensated magnetic heading (thesis eq. 4.5, annex F), plus the declination.
-
-    ``H_x = m_x cos(theta) + m_y sin(phi) sin(theta) + m_z cos(phi) sin(theta)``,
-    ``H_y = m_y cos(phi) - m_z sin(phi)`` (the field levelled into the horizontal plane; annex F
-    prints the signs for its own axes) and ``psi = atan2(-H_y, H_x)``.
-
-    Parameters
-    ----------
-    mag_b : (N, 3) magnetic field in the body frame (any unit)
-    roll_rad, pitch_rad : (N,) rad
-    declination_rad : float
-        Magnetic declination (east positive) added to obtain a true heading.
-
-    Returns
-    -------
-    (N,) rad, in [-pi, pi)
-    """
-    m = np.atleast_2d(mag_b)
-    sr, cr = np.sin(roll_rad), np.cos(roll_rad)
-    sp, cp = np.sin(pitch_rad), np.cos(pitch_rad)
-    hx = m[:, 0] * cp + m[:, 1] * sr * sp + m[:, 2] * cr * sp
-    hy = m[:, 1] * cr - m[:, 2] * sr
-    return np.asarray(frames.wrap_angle(np.arctan2(-hy, hx) + declination_rad))
 
 
 def _moving_sd(x: np.ndarray, w: int) -> np.ndarray:

@@ -52,6 +52,8 @@ __all__ = [
     "CascadeResult",
     "Conditions",
     "MagImuConfig",
+    "levelled_field",
+    "mag_heading",
     "conditions_met",
     "correct_iron",
     "field_norm_dip",
@@ -134,6 +136,42 @@ def correct_iron(
     return out
 
 
+def levelled_field(
+    m_b: np.ndarray, roll_rad: np.ndarray, pitch_rad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The body-frame field levelled into the horizontal plane: ``(H_x, H_y)`` (eq. 4.5)."""
+    m = np.asarray(m_b, dtype=float)
+    sr, cr = np.sin(roll_rad), np.cos(roll_rad)
+    sp, cp = np.sin(pitch_rad), np.cos(pitch_rad)
+    hx = m[..., 0] * cp + m[..., 1] * sr * sp + m[..., 2] * cr * sp
+    hy = m[..., 1] * cr - m[..., 2] * sr
+    return hx, hy
+
+
+def mag_heading(
+    mag_b: np.ndarray, roll_rad: np.ndarray, pitch_rad: np.ndarray, declination_rad: float = 0.0
+) -> np.ndarray:
+    """Tilt-compensated magnetic heading (thesis eq. 4.5, annex F), plus the declination.
+
+    ``H_x = m_x cos(theta) + m_y sin(phi) sin(theta) + m_z cos(phi) sin(theta)``,
+    ``H_y = m_y cos(phi) - m_z sin(phi)`` (the field levelled into the horizontal plane; annex F
+    prints the signs for its own axes) and ``psi = atan2(-H_y, H_x)``.
+
+    Parameters
+    ----------
+    mag_b : (N, 3) magnetic field in the body frame (any unit)
+    roll_rad, pitch_rad : (N,) rad
+    declination_rad : float
+        Magnetic declination (east positive) added to obtain a true heading.
+
+    Returns
+    -------
+    (N,) rad, in [-pi, pi)
+    """
+    hx, hy = levelled_field(np.atleast_2d(mag_b), roll_rad, pitch_rad)
+    return np.asarray(frames.wrap_angle(np.arctan2(-hy, hx) + declination_rad))
+
+
 def mag_imu_measurement(
     f_b: np.ndarray,
     m_b: np.ndarray,
@@ -173,8 +211,7 @@ def mag_imu_measurement(
     pitch = np.arctan2(-gx, rho)  # = asin(-g_x / |g|)
     sr, cr, sp, cp = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
     mx, my, mz = m[..., 0], m[..., 1], m[..., 2]
-    hx = mx * cp + my * sr * sp + mz * cr * sp  # field levelled into the horizontal plane
-    hy = my * cr - mz * sr
+    hx, hy = levelled_field(m, roll, pitch)
     yaw = frames.wrap_angle(np.arctan2(-hy, hx) + declination_rad)
     rpy = np.stack([roll, pitch, yaw], axis=-1)
 
