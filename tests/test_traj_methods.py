@@ -9,7 +9,7 @@ import pytest
 
 from mobilemap import frames
 from mobilemap.records import FixQuality
-from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
+from mobilemap.sim.sensor_run import simulate_sensor_run
 from mobilemap.trajectory import ekf, evaluate
 from mobilemap.trajectory.ahrs import ahrs_trajectory
 from mobilemap.trajectory.polynomial import (
@@ -27,17 +27,19 @@ CFG = dict(antenna_lever_arm_b_m=tuple(LEVER), gnss_sd_scale=1.25)
 
 @lru_cache(maxsize=1)
 def _data(seed: int = 3, duration_s: float = 160.0):  # type: ignore[no-untyped-def]
-    sc = scenario.get_scenario("trailer", duration_s=duration_s)
-    rng = np.random.default_rng(seed)
-    m = platform.build_motion(sc, rng)
-    t0 = float(m.t_gps_s[0])
-    outage = (t0 + 70.0, t0 + 100.0)
-    masked = evaluate.outage_mask(m.t_gps_s, [outage])
-    rtk = gnss.simulate_rtk(m, rng, masked=masked, antenna_lever_arm_b_m=LEVER)
-    hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
-    raw = imu.simulate_imu(m, rng, rate_hz=100.0)
-    ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
-    truth = m.to_trajectory()
+    run = simulate_sensor_run(
+        "trailer",
+        seed,
+        duration_s=duration_s,
+        antenna_lever_arm_b_m=LEVER,
+        outage_offsets_s=(70.0, 100.0),
+    )
+    m = run.motion
+    rtk = run.rtk
+    raw = run.imu
+    ah = run.ahrs
+    truth = run.truth
+    outage = run.outage
     fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, config=ekf.EkfConfig(**CFG))
     return m, rtk, raw, ah, truth, outage, fwd
 

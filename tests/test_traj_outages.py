@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
+from mobilemap.sim.sensor_run import simulate_sensor_run
 from mobilemap.trajectory import ekf, evaluate
 from mobilemap.trajectory.polynomial import polynomial_trajectory
 from mobilemap.trajectory.rts import rts_smooth
@@ -25,20 +25,13 @@ SEEDS = (13, 16, 26, 30)
 
 
 def _run(seed: int, duration_s: float = 300.0) -> dict[str, object]:
-    sc = scenario.get_scenario("boulevard", duration_s=duration_s)
-    rng = np.random.default_rng(seed)
-    m = platform.build_motion(sc, rng)
-    mov_t = m.t_gps_s[m.moving]
-    length = float(rng.uniform(20.0, 90.0))
-    length = min(length, 0.5 * float(mov_t[-1] - mov_t[0]))
-    start = float(rng.uniform(mov_t[0] + 10.0, max(mov_t[-1] - length - 10.0, mov_t[0] + 10.0)))
-    outage = (start, start + length)
-    masked = evaluate.outage_mask(m.t_gps_s, [outage])
-    rtk = gnss.simulate_rtk(m, rng, masked=masked, antenna_lever_arm_b_m=LEVER)
-    hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
-    raw = imu.simulate_imu(m, rng, rate_hz=100.0)
-    ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
-    truth = m.to_trajectory()
+    run = simulate_sensor_run("boulevard", seed, duration_s=duration_s, antenna_lever_arm_b_m=LEVER)
+    rtk = run.rtk
+    hs = run.hs
+    raw = run.imu
+    ah = run.ahrs
+    truth = run.truth
+    outage = run.outage
     lever = (float(LEVER[0]), float(LEVER[1]), float(LEVER[2]))
     cfg = ekf.EkfConfig(antenna_lever_arm_b_m=lever, gnss_sd_scale=1.25)
     fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, hs=hs.fixes, config=cfg)

@@ -9,8 +9,8 @@ import pytest
 
 from mobilemap import frames
 from mobilemap.errors import EstimationError
-from mobilemap.sim import ahrs_filter, gnss, imu, platform, scenario
-from mobilemap.trajectory import evaluate
+from mobilemap.sim import gnss, platform, scenario
+from mobilemap.sim.sensor_run import simulate_sensor_run
 from mobilemap.trajectory.heading import DrHeading, dr_heading, fuse_heading
 from mobilemap.trajectory.polynomial import polynomial_trajectory
 from mobilemap.trajectory.registration import (
@@ -26,17 +26,19 @@ LEVER = np.array([-0.2, 0.0, -1.1])
 
 @lru_cache(maxsize=1)
 def _data(seed: int = 3):  # type: ignore[no-untyped-def]
-    sc = scenario.get_scenario("trailer", duration_s=160.0)
-    rng = np.random.default_rng(seed)
-    m = platform.build_motion(sc, rng)
-    t0 = float(m.t_gps_s[0])
-    outage = (t0 + 70.0, t0 + 100.0)
-    masked = evaluate.outage_mask(m.t_gps_s, [outage])
-    rtk = gnss.simulate_rtk(m, rng, masked=masked, antenna_lever_arm_b_m=LEVER)
-    hs = gnss.simulate_hs(m, rng, antenna_lever_arm_b_m=LEVER)
-    raw = imu.simulate_imu(m, rng, rate_hz=100.0)
-    ah = ahrs_filter.simulate_ahrs(m, raw, hs, rng)
-    truth = m.to_trajectory()
+    run = simulate_sensor_run(
+        "trailer",
+        seed,
+        duration_s=160.0,
+        antenna_lever_arm_b_m=LEVER,
+        outage_offsets_s=(70.0, 100.0),
+    )
+    m = run.motion
+    rtk = run.rtk
+    hs = run.hs
+    ah = run.ahrs
+    truth = run.truth
+    outage = run.outage
     return m, rtk, hs, ah, truth, outage
 
 
