@@ -47,8 +47,15 @@ def _copy(src: Path, dst: Path) -> Path:
     return dst
 
 
+def _without_measured_lever_arm(root: Path) -> Path:
+    cfg = load_project(root)
+    opt = {k: v for k, v in cfg.options["calibration"].items() if "scanner_lever_arm" not in k}
+    save_project(cfg.model_copy(update={"options": {**cfg.options, "calibration": opt}}), root)
+    return root
+
+
 def test_products_and_outputs(station: Path, tmp_path: Path) -> None:
-    root = _copy(station, tmp_path / "p")
+    root = _without_measured_lever_arm(_copy(station, tmp_path / "p"))
     ant = _measured_antenna(root, np.random.default_rng(1))
     res = run_calibration(root, target_sd_m=0.002, antenna_lever_arm_m=ant, plot=True)
     back = read_calibration_toml(root / "products" / "calibration.toml")
@@ -221,12 +228,13 @@ def test_static_gnss_standard_error_is_honest() -> None:
 def test_twenty_stations_accuracy_and_normalised_errors(tmp_path: Path) -> None:
     """20 seeds: errors against truth and errors / reported sigma, per parameter family.
 
-    With the AHRS runs the boresight is as good as the averaged static AHRS attitude (tenths of
-    a degree: 7.4 "les erreurs de l'AHRS sont la seule source d'erreur"). Even with the true
-    attitude the simulated station (6 targets, 2 mm noise, 8-35 m, 0.5-8 m high) fixes the
-    scanner rotation to 0.004-0.010 deg per axis and its centre to 1-3 mm (the fit's own
-    covariance), so the brief's 0.005 deg / 2 mm is out of reach; the bounds below are those of
-    the geometry, and the normalised errors must hold in both cases.
+    The scanner lever arm measured by tacheometer (1 mm, 7.7.1; the simulated project's
+    ``[options.calibration] scanner_lever_arm_m``) is joined to the station's: the lever arm is
+    then within 2 mm RMS of truth. The boresight relates the scanner to the AHRS body, so with
+    the AHRS runs it is as good as their averaged attitude (tenths of a degree: 7.4 "les erreurs
+    de l'AHRS sont la seule source d'erreur"); even with the true attitude the station (6
+    targets, 2 mm noise, 8-35 m) fixes the scanner rotation to ~0.006 deg RMS, so the issue's
+    0.005 deg is out of reach of this set-up. The normalised errors must hold in every case.
     """
     rng = np.random.default_rng(20)
     e_b, z_b, e_l, z_l = [], [], [], []
@@ -267,12 +275,41 @@ def test_twenty_stations_accuracy_and_normalised_errors(tmp_path: Path) -> None:
         f"{rms(z_l):.2f}"
     )
     print(msg)
-    # attitude known: the targets and GNSS give the thesis' accuracy
-    assert np.rad2deg(rms(e_b0)) < 0.012, msg
-    assert rms(e_l0) < 0.004, msg
+    # attitude known: the targets give the scanner rotation, the tacheometer the lever arm
+    assert np.rad2deg(rms(e_b0)) < 0.008, msg
+    assert rms(e_l0) < 0.002, msg
     assert 0.7 < rms(z_b0) < 1.4, msg
     assert 0.7 < rms(z_l0) < 1.4, msg
-    # AHRS runs: limited by the AHRS, and honest about it
+    # AHRS runs: the boresight limited by the AHRS, and honest about it; the lever arm measured
     assert 0.05 < np.rad2deg(rms(e_b)) < 1.5, msg
+    assert rms(e_l) < 0.002, msg
     assert 0.7 < rms(z_b) < 1.4, msg
     assert 0.7 < rms(z_l) < 1.4, msg
+
+
+def test_measured_lever_arm_is_joined_and_checked(station: Path, tmp_path: Path) -> None:
+    """The project's tacheometer lever arm is joined; a wrong one is flagged, not hidden."""
+    truth = read_calibration_toml(station / "truth" / "calibration.toml")
+    ant = _measured_antenna(station, np.random.default_rng(5))
+    res = run_calibration(station, target_sd_m=0.002, antenna_lever_arm_m=ant, write=False)
+    j = res.lever_arm_check
+    assert j is not None and j.passed()
+    assert "measured" in res.sources["lever_arm"]
+    err = np.subtract(res.calibration.lever_arm_m, truth.lever_arm_m)
+    assert np.all(np.abs(err) < 4 * 0.001)
+    assert np.all(np.asarray(res.calibration.sd_lever_arm_m) < 0.0011)
+    assert "lever_arm_check" in res.to_dict() and "measured scanner lever arm" in (
+        res.report_markdown()
+    )
+    # a lever arm measured to the wrong point (5 cm off along y) fails the check, named
+    bad = np.asarray(truth.lever_arm_m) + [0.0, 0.05, 0.0]
+    res2 = run_calibration(
+        station,
+        target_sd_m=0.002,
+        antenna_lever_arm_m=ant,
+        scanner_lever_arm_m=bad,
+        sd_scanner_lever_arm_m=0.001,
+        write=False,
+    )
+    assert res2.lever_arm_check is not None and not res2.lever_arm_check.passed()
+    assert any("measured scanner lever arm" in w for w in res2.warnings)

@@ -18,6 +18,7 @@ are relative to the folder. Layout::
     hs = "raw/hs.ubx"
     ahrs = "raw/ahrs.bin"
     ahrs_arrival = "raw/ahrs_arrival.csv"
+    rtk_arrival = "raw/rtk_arrival.csv"  # byte_offset, t_pc_s: laptop arrival of NMEA sentences
     scanner = "raw/scanner.pcap"
     targets = "raw/targets.csv"
     ahrs_runs = ["raw/ahrs_static_01.bin", ...]
@@ -27,6 +28,11 @@ are relative to the folder. Layout::
     imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage)
     imu_tag = "raw/imu.csv.tag"     # its RTKLIB time tag
     imu_format = "rtklib-csv"       # or "csv" with [options.trajectory] imu_columns = {...}
+
+    [raw.latency_bench]             # optional: the scanner latency bench of thesis 7.5.4
+    scanner = "raw/latency/scanner.pcap"    # capture of a static window scan
+    ahrs = "raw/latency/ahrs.bin"           # AHRS fixed on the scanner head's front face
+    ahrs_arrival = "raw/latency/ahrs_arrival.csv"
 
     [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0
     [sensors.hs]    model = "u-blox EVK-5", format = "ubx", rate_hz = 4.0
@@ -72,6 +78,7 @@ __all__ = [
     "CameraSensor",
     "CrsConfig",
     "GnssSensor",
+    "LatencyBenchFiles",
     "ProjectConfig",
     "RawFiles",
     "ReferenceFiles",
@@ -107,6 +114,14 @@ class CrsConfig(_Model):
         return v
 
 
+class LatencyBenchFiles(_Model):
+    """The latency bench of thesis 7.5.4: a static scan with the AHRS on the scanner head."""
+
+    scanner: str
+    ahrs: str
+    ahrs_arrival: str
+
+
 class RawFiles(_Model):
     """Raw logs, relative to the project folder; absent sensors are omitted."""
 
@@ -114,6 +129,9 @@ class RawFiles(_Model):
     hs: str | None = None
     ahrs: str | None = None
     ahrs_arrival: str | None = None
+    #: laptop arrival stamps of the RTK receiver's NMEA sentences (``byte_offset, t_pc_s``), for
+    #: a clock fit on ZDA sentences
+    rtk_arrival: str | None = None
     scanner: str | None = None
     targets: str | None = None
     ahrs_runs: list[str] = Field(default_factory=list)
@@ -126,6 +144,7 @@ class RawFiles(_Model):
     imu: str | None = None
     imu_tag: str | None = None
     imu_format: Literal["rtklib-csv", "csv"] | None = None  # None: "rtklib-csv"
+    latency_bench: LatencyBenchFiles | None = None
 
 
 class GnssSensor(_Model):

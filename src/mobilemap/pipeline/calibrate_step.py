@@ -71,6 +71,7 @@ from numpy.typing import ArrayLike, NDArray
 from mobilemap import frames
 from mobilemap.calib.attitude_average import AttitudeAverage, average_attitude_runs
 from mobilemap.calib.boresight import BoresightResult, boresight_from_fit, enu2ned
+from mobilemap.calib.lever_arm import LeverArmJoin, join_measured_lever_arm
 from mobilemap.calib.rigid import RigidFit, fit_rigid_transform
 from mobilemap.calib.validation import TargetResiduals, target_residuals
 from mobilemap.errors import ConfigError, EstimationError, ParseError
@@ -474,6 +475,8 @@ class CalibrationResult:
         Where the antenna lever arm, the attitude, the latency and the target sd came from.
     products : dict of str to Path
     warnings : list of str
+    lever_arm_check : LeverArmJoin or None
+        The measured scanner lever arm against the station's (when one was measured).
     """
 
     project_dir: Path
@@ -498,6 +501,20 @@ class CalibrationResult:
     sources: dict[str, str] = field(default_factory=dict)
     products: dict[str, Path] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    lever_arm_check: LeverArmJoin | None = None
+
+    def _lever_arm_check_line(self) -> str:
+        j = self.lever_arm_check
+        if j is None:
+            return ""
+        return (
+            "measured scanner lever arm - station's: "
+            + ", ".join(
+                f"{d * 1e3:.1f} +/- {s * 1e3:.1f}"
+                for d, s in zip(j.difference_m, j.sd_difference_m, strict=True)
+            )
+            + f" mm (chi2 {j.chi2:.2f}, 3 dof, p {j.pvalue:.3f})"
+        )
 
     def report_markdown(self) -> str:
         """The validation report (tables 7.1, 7.2, fit statistics, calibration)."""
@@ -518,6 +535,15 @@ class CalibrationResult:
             "",
             "Sources: " + ", ".join(f"{k}: {v}" for k, v in self.sources.items()) + ".",
             "",
+            *(
+                [
+                    "The measured (tacheometer) scanner lever arm is joined to the station's "
+                    "estimate, which checks it (7.4): " + self._lever_arm_check_line() + ".",
+                    "",
+                ]
+                if self.lever_arm_check is not None
+                else []
+            ),
             "## Static AHRS attitude (table 7.1)",
             "",
         ]
@@ -557,8 +583,15 @@ class CalibrationResult:
             "",
             report.residual_table(self.residuals, self.targets.target_id),
             "",
-            "With the lever arm computed from the same station these residuals equal the fit's: "
-            "they check the chain of frames, not the AHRS (whose error the boresight absorbs).",
+            (
+                "The lever arm and boresight are joined to the measured lever arm, which carries "
+                "information on the AHRS attitude error: these residuals (AHRS attitude, joined "
+                "calibration) show that error times the target range, as table 7.2 does."
+                if self.lever_arm_check is not None
+                else "With the lever arm computed from the same station these residuals equal "
+                "the fit's: they check the chain of frames, not the AHRS (whose error the "
+                "boresight absorbs)."
+            ),
         ]
         if self.warnings:
             parts += ["", "## Warnings", ""] + [f"- {w}" for w in self.warnings]
@@ -585,6 +618,8 @@ class CalibrationResult:
             + " mm (body x y z)",
             f"target residuals (eq. 7.10) RMS 3D {self.residuals.rms_3d * 1e3:.1f} mm",
         ]
+        if self.lever_arm_check is not None:
+            lines.append(self._lever_arm_check_line())
         lines += [f"warning: {w}" for w in self.warnings]
         lines += [f"wrote {p}" for p in self.products.values()]
         return lines
@@ -640,6 +675,16 @@ class CalibrationResult:
             },
             "convergence_deg": math.degrees(self.convergence_rad),
             "sources": dict(self.sources),
+            "lever_arm_check": None
+            if self.lever_arm_check is None
+            else {
+                "station_lever_arm_m": self.lever_arm_check.station_lever_arm_m.tolist(),
+                "measured_lever_arm_m": self.lever_arm_check.measured_lever_arm_m.tolist(),
+                "difference_m": self.lever_arm_check.difference_m.tolist(),
+                "sd_difference_m": self.lever_arm_check.sd_difference_m.tolist(),
+                "chi2": self.lever_arm_check.chi2,
+                "pvalue": self.lever_arm_check.pvalue,
+            },
             "warnings": list(self.warnings),
             "products": {k: str(v) for k, v in self.products.items()},
         }
@@ -662,6 +707,26 @@ def _triple(v: Any, what: str) -> Float:
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ConfigError(f"{what}: expected 3 finite numbers (or one), found {v!r}")
     return a
+
+
+def _measured_lever_arm(
+    opt: dict[str, Any], value: ArrayLike | None, sd: ArrayLike | float | None
+) -> tuple[Float, Float, str] | None:
+    """The tacheometer-measured scanner lever arm, its sd and where it came from, if any."""
+    if value is not None:
+        a, src = _triple(value, "scanner_lever_arm_m"), "argument"
+    elif "scanner_lever_arm_m" in opt:
+        a = _triple(opt["scanner_lever_arm_m"], "[options.calibration] scanner_lever_arm_m")
+        src = "options.calibration"
+    else:
+        return None
+    sd_a = _triple(
+        sd if sd is not None else opt.get("sd_scanner_lever_arm_m", DEFAULT_ANTENNA_SD_M),
+        "sd_scanner_lever_arm_m",
+    )
+    if np.any(sd_a <= 0):
+        raise ConfigError(f"sd_scanner_lever_arm_m must be positive, found {sd_a.tolist()}")
+    return a, sd_a, src
 
 
 def _prior_calibration(cfg: ProjectConfig, root: Path) -> tuple[Calibration | None, str]:
@@ -746,6 +811,8 @@ def run_calibration(
     target_sd_m: float | None = None,
     antenna_lever_arm_m: ArrayLike | None = None,
     sd_antenna_lever_arm_m: ArrayLike | float | None = None,
+    scanner_lever_arm_m: ArrayLike | None = None,
+    sd_scanner_lever_arm_m: ArrayLike | float | None = None,
     nav_attitude_rad: ArrayLike | None = None,
     sd_nav_attitude_rad: ArrayLike | float | None = None,
     ahrs_settle_s: float | None = None,
@@ -767,6 +834,11 @@ def run_calibration(
         Measured GNSS antenna lever arm in b (overrides the project's).
     sd_antenna_lever_arm_m : float or array_like of shape (3,), m, optional
         Its sd (default ``[options.calibration] sd_antenna_lever_arm_m`` or 1 mm).
+    scanner_lever_arm_m : array_like of shape (3,), m, optional
+        Scanner lever arm measured in b (tacheometer, 7.7.1), joined to the station's
+        (overrides ``[options.calibration] scanner_lever_arm_m``).
+    sd_scanner_lever_arm_m : float or array_like of shape (3,), m, optional
+        Its sd (default ``[options.calibration] sd_scanner_lever_arm_m`` or 1 mm).
     nav_attitude_rad : array_like of shape (3,), rad, optional
         Body attitude at the station known from elsewhere (replaces the AHRS runs).
     sd_nav_attitude_rad : float or array_like of shape (3,), rad, optional
@@ -956,6 +1028,21 @@ def run_calibration(
     cov[3:, 3:] += cov_ant
     cov_rv[3:, 3:] += cov_ant
     bres = dataclasses.replace(b0, lever_arm_m=b0.lever_arm_m + a_ant, cov=cov, cov_rotvec=cov_rv)
+    join = None
+    meas = _measured_lever_arm(opt, scanner_lever_arm_m, sd_scanner_lever_arm_m)
+    if meas is not None:
+        join = join_measured_lever_arm(bres, meas[0], np.diag(meas[1] ** 2))
+        bres = join.result
+        sources["lever_arm"] = f"measured ({meas[2]}) joined to the station"
+        if not join.passed():
+            warnings.append(
+                "measured scanner lever arm and the station's differ by "
+                + "/".join(f"{v * 1e3:.1f}" for v in join.difference_m)
+                + f" mm (chi2 {join.chi2:.1f}, p {join.pvalue:.2g}): check the measurement "
+                "(point measured, body axes) and the targets"
+            )
+    else:
+        sources["lever_arm"] = "station (eq. 7.8)"
     lat_s, sd_lat_s, sources["latency"] = _latency(cfg, root, prior, prior_name)
     base = dataclasses.replace(
         prior if prior is not None else Calibration(),
@@ -994,6 +1081,7 @@ def run_calibration(
         covariance_kind=kind,
         sources=sources,
         warnings=warnings,
+        lever_arm_check=join,
     )
     if write or plot:
         out = root / "products"

@@ -924,14 +924,18 @@ def _simulate_static(
     }
     from mobilemap.project import save_project
 
-    # the antenna lever arm measured by tacheometer (7.7.1): truth + 1 mm
+    # the antenna and scanner lever arms measured by tacheometer (7.4, 7.7.1): truth + 1 mm; the
+    # scanner's drawn after the antenna's so that the antenna's stays what it was
     r_ant = rng["survey_calibration"]
     sd_ant = 0.001
     ant = np.asarray(cal.antenna_lever_arm_m) + r_ant.normal(0.0, sd_ant, 3)
+    lev = np.asarray(cal.lever_arm_m) + r_ant.normal(0.0, sd_ant, 3)
     options = {
         "calibration": {
             "antenna_lever_arm_m": [float(v) for v in ant],
             "sd_antenna_lever_arm_m": [sd_ant] * 3,
+            "scanner_lever_arm_m": [float(v) for v in lev],
+            "sd_scanner_lever_arm_m": [sd_ant] * 3,
         }
     }
     files["project"] = save_project(
