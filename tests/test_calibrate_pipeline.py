@@ -62,9 +62,9 @@ def test_products_and_outputs(station: Path, tmp_path: Path) -> None:
     np.testing.assert_allclose(back.boresight_rad, res.calibration.boresight_rad, atol=1e-12)
     np.testing.assert_allclose(back.lever_arm_m, res.calibration.lever_arm_m, atol=1e-12)
     np.testing.assert_allclose(back.antenna_lever_arm_m, ant, atol=1e-12)
-    # the time section comes from the defaults here (no option, no calibration file)
-    assert back.scanner_latency_s == pytest.approx(0.015)
-    assert res.sources["latency"] == "default"
+    # the time section comes from the project's latency bench (7.5.4)
+    assert back.scanner_latency_s == pytest.approx(res.calibration.scanner_latency_s)
+    assert res.sources["latency"] == "latency bench (7.5.4)"
     report = (root / "products" / "calibration-report.md").read_text()
     assert "table 7.1" in report and "table 7.2" in report and "sigma0" in report
     for tid in res.targets.target_id:
@@ -313,3 +313,50 @@ def test_measured_lever_arm_is_joined_and_checked(station: Path, tmp_path: Path)
     )
     assert res2.lever_arm_check is not None and not res2.lever_arm_check.passed()
     assert any("measured scanner lever arm" in w for w in res2.warnings)
+
+
+def test_static_scan_table_7_3(station: Path, tmp_path: Path) -> None:
+    """Table 7.3: the static scan by the station and by GNSS/AHRS + calibration (eq. 7.10)."""
+    ant = _measured_antenna(station, np.random.default_rng(6))
+    res = run_calibration(station, target_sd_m=0.002, antenna_lever_arm_m=ant, write=False)
+    st = res.static_scan
+    assert st is not None and st.n_points > 10_000 and st.n_points < st.n_shots
+    # the scan ran during the last AHRS run: its attitude, not the average, georeferences it
+    assert st.attitude_source == f"AHRS run {res.run_names[-1]}"
+    np.testing.assert_allclose(st.rpy_rad, res.run_rpy_rad[-1])
+    # the offset is the rotation between the station's scanner attitude and the GNSS/AHRS one
+    c = res.calibration
+    r_gnss = frames.rpy2dcm(st.rpy_rad) @ frames.boresight2dcm(*c.boresight_rad)
+    np.testing.assert_allclose(st.offset.fit.rotation, res.fit.rotation @ r_gnss.T, atol=1e-9)
+    assert st.offset.rms_after_m < 1e-6  # the same shots: a rigid transform apart
+    assert 0.0 < st.offset.rms_before_m < 1.0
+    assert "table 7.3" in res.report_markdown() and res.to_dict()["static_scan"]["n_points"]
+    # with the attitude given (no AHRS run) and no measured lever arm, the two clouds differ
+    # only by the static GNSS during the scan against its mean over the station
+    root = _without_measured_lever_arm(_copy(station, tmp_path / "given"))
+    m = Motion.load(root / "truth" / "trajectory.npz")
+    res2 = run_calibration(
+        root, antenna_lever_arm_m=ant, nav_attitude_rad=m.rpy_rad[0], write=False
+    )
+    st2 = res2.static_scan
+    assert st2 is not None and st2.attitude_source == "the station's attitude"
+    np.testing.assert_allclose(st2.offset.fit.rotation, np.eye(3), atol=1e-9)
+    r_ant = st2.nav_position_ned_m + frames.rpy2dcm(st2.rpy_rad) @ ant
+    np.testing.assert_allclose(st2.offset.mean_offset_m, -r_ant, atol=1e-9)
+    assert 0.0 < np.linalg.norm(r_ant) < 0.03
+
+
+def test_latency_from_the_bench(station: Path) -> None:
+    """The project's latency bench (7.5.4) gives products/calibration.toml [time]."""
+    import tomllib
+
+    ant = _measured_antenna(station, np.random.default_rng(6))
+    res = run_calibration(station, target_sd_m=0.002, antenna_lever_arm_m=ant, write=False)
+    assert res.sources["latency"] == "latency bench (7.5.4)" and res.latency_bench is not None
+    truth = tomllib.loads((station / "truth" / "latency_bench.toml").read_text())
+    c = res.calibration
+    assert c.scanner_latency_s == res.latency_bench.latency_s
+    err = c.scanner_latency_s - truth["latency"]["latency_base_s"]
+    assert abs(err) < 4 * c.sd_scanner_latency_s
+    assert 1e-4 < c.sd_scanner_latency_s < 2e-3
+    assert any(line.startswith("latency bench: ") for line in res.summary_lines())

@@ -226,7 +226,16 @@ def calibrate(
         tuple[float, float, float] | None,
         typer.Option(help="GNSS antenna lever arm in the body frame, m (x y z)."),
     ] = None,
-    plot: Annotated[bool, typer.Option("--plot", help="Also write calibration.png.")] = False,
+    scanner_lever_arm: Annotated[
+        tuple[float, float, float] | None,
+        typer.Option(
+            help="Scanner lever arm measured in the body frame (tacheometer), m (x y z): joined"
+            " to the station's and checked against it."
+        ),
+    ] = None,
+    plot: Annotated[
+        bool, typer.Option("--plot", help="Also write calibration.png (and latency_bench.png).")
+    ] = False,
     write: Annotated[bool, typer.Option(help="Write products/calibration.toml.")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
@@ -241,6 +250,7 @@ def calibrate(
         weighting=weighting,  # type: ignore[arg-type]
         target_sd_m=target_sd,
         antenna_lever_arm_m=None if antenna_lever_arm is None else list(antenna_lever_arm),
+        scanner_lever_arm_m=None if scanner_lever_arm is None else list(scanner_lever_arm),
         plot=plot,
         write=write,
     )
@@ -257,11 +267,18 @@ def sync(
         float | None,
         typer.Option(help="Scanner transfer latency, s (default: the calibration's, 7.5.2)."),
     ] = None,
+    clock_source: Annotated[
+        str | None,
+        typer.Option(
+            help="Laptop clock fitted on: auto, ahrs (AHRS packet arrivals) or zda (NMEA ZDA"
+            " arrivals); default [options.sync] clock_source or auto."
+        ),
+    ] = None,
     on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
     plot: Annotated[bool, typer.Option("--plot", help="Also write products/sync.png.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
-    """Give every laser shot a GPS time and write products/shots.npz (thesis 7.5)."""
+    """Give every laser shot and photo a GPS time: products/shots.npz, photos.csv (7.5, 11.2)."""
     from mobilemap.io.report import check_on_error
     from mobilemap.pipeline.sync_step import run_sync
 
@@ -270,7 +287,11 @@ def sync(
         policy = check_on_error(on_error)
     except ValueError as exc:
         _fail(str(exc), EXIT_USAGE)
-    result = run_sync(project, latency_s=latency, on_error=policy, plot=plot)
+    if clock_source is not None and clock_source not in ("auto", "ahrs", "zda"):
+        _fail(f"--clock-source {clock_source!r}: expected auto, ahrs or zda", EXIT_USAGE)
+    result = run_sync(
+        project, latency_s=latency, on_error=policy, plot=plot, clock_source=clock_source
+    )
     if as_json:
         sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
         return

@@ -22,6 +22,7 @@ are relative to the folder. Layout::
     scanner = "raw/scanner.pcap"
     targets = "raw/targets.csv"
     ahrs_runs = ["raw/ahrs_static_01.bin", ...]
+    static_scan = "raw/static_scan.bin"  # calibration station: validation scan (table 7.3)
     photos = "raw/photos"           # folder of the photos (IMG_0001.png ...)
     photo_times = "raw/photos/times.csv"  # file, t_pc_s: laptop-clock file time of each photo
     camera = "raw/camera.toml"      # interior orientation ([interior], mobilemap.sim.camera)
@@ -135,6 +136,8 @@ class RawFiles(_Model):
     scanner: str | None = None
     targets: str | None = None
     ahrs_runs: list[str] = Field(default_factory=list)
+    #: static validation scan of the calibration station (7.4.1, table 7.3): a GX file
+    static_scan: str | None = None
     photos: str | None = None
     photo_times: str | None = None
     camera: str | None = None

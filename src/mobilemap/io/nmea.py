@@ -41,6 +41,9 @@ kept), ``time_order`` (an epoch earlier than the previous row). Valid sentences 
 are counted in ``report.extra["ignored_by_type"]``, UBX frames in a mixed stream in
 ``extra["ubx_frames_ignored"]`` (damaged ones in ``extra["ubx_frames_damaged"]``), blank bytes
 between sentences in ``extra["blank_bytes"]``; none of these is a rejection.
+
+:func:`read_zda` gives the ZDA sentences' GPS times with their byte offsets and the start of
+their epoch's burst, for fitting a computer clock on their arrival stamps (thesis 7.5.1).
 """
 
 from __future__ import annotations
@@ -64,7 +67,14 @@ from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error,
 from mobilemap.io.ubx import read_source, scan_frames
 from mobilemap.records import GnssFixes
 
-__all__ = ["iter_nmea_sentences", "nmea_checksum", "read_nmea", "write_nmea"]
+__all__ = [
+    "ZdaTimes",
+    "iter_nmea_sentences",
+    "nmea_checksum",
+    "read_nmea",
+    "read_zda",
+    "write_nmea",
+]
 
 USED_TYPES = ("GGA", "VTG", "RMC", "GST", "ZDA")
 _TIMED = ("GGA", "RMC", "GST", "ZDA")
@@ -689,3 +699,146 @@ def _sentence_fields(
         hms, status, lat, lat_h, lon, lon_h, _fmt(speed / _KNOT_MPS, nd["speed"]),
         _fmt(course, nd["course"]), date.strftime("%d%m%y"), "", "", "A",
     )  # fmt: skip
+
+
+# --- ZDA times with their place in the stream (laptop clock fit, thesis 7.5.1) -----------------
+
+
+@dataclass(frozen=True, eq=False)
+class ZdaTimes:
+    """The ZDA sentences of an NMEA log: their time and where they are in the byte stream.
+
+    The bytes locate a sentence in its epoch's burst (the sentences a receiver sends for one
+    epoch, back to back): the wire time of a ZDA after the start of its burst is
+    ``(end_offset - burst_offset) * 10 / baud``.
+
+    Attributes
+    ----------
+    t_gps_s : ndarray of shape (Z,), s
+        GPS time of the ZDA's UTC time and date (leap seconds of :mod:`mobilemap.timebase`).
+    byte_offset : ndarray of shape (Z,), int64
+        Offset of the ZDA's ``$`` in the log.
+    end_offset : ndarray of shape (Z,), int64
+        Offset just after its line terminator.
+    burst_offset : ndarray of shape (Z,), int64
+        Offset of the ``$`` of the first timed sentence of its epoch (the consecutive timed
+        sentences with the ZDA's time of day).
+    line : ndarray of shape (Z,), int64
+        1-based line of the ZDA.
+    """
+
+    t_gps_s: np.ndarray
+    byte_offset: np.ndarray
+    end_offset: np.ndarray
+    burst_offset: np.ndarray
+    line: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t_gps_s.size)
+
+
+def read_zda(
+    source: str | Path | bytes | BinaryIO, *, on_error: OnError = "raise"
+) -> ReadResult[ZdaTimes]:
+    """Read the ZDA sentences of an NMEA log with their byte offsets and epoch bursts.
+
+    Every frame is checked as :func:`read_nmea` does (a damaged one could have been a ZDA):
+    ``garbage``, ``truncated``, ``checksum``, ``malformed`` rejections, applied under
+    ``on_error``. An epoch is a run of consecutive valid sentences with the same time of day
+    (untimed ones such as VTG, and sentences of types :func:`read_nmea` does not read, stay in
+    the epoch in progress); its burst starts at its first timed sentence. A ZDA with an empty
+    time or date is valid and counted in ``report.extra["zda_without_time"]``; a ZDA whose
+    time disagrees with the other sentences of its epoch starts its own epoch.
+
+    Parameters
+    ----------
+    source : path, bytes or binary file
+    on_error : {"raise", "warn", "skip"}
+
+    Returns
+    -------
+    ReadResult of ZdaTimes
+        ``report.records`` counts the ZDA sentences read (``report.by_type["ZDA"]``).
+
+    Raises
+    ------
+    ChecksumError, TruncatedRecordError, ParseError
+        Under ``on_error="raise"``, the first damaged frame, with its line and byte offset.
+    """
+    pol = check_on_error(on_error)
+    name = source_name(source)
+    data = read_source(source)
+    report = ReadReport(source=name, format="nmea", on_error=pol)
+    t_gps: list[float] = []
+    rows: list[tuple[int, int, int, int]] = []  # offset, end, burst, line
+    extra: Counter[str] = Counter()
+    skipped = 0
+    cur_tod: float | None = None
+    burst = -1
+    for fr in scan_frames(data):
+        k = fr.kind
+        where: dict[str, Any] = {"source": name, "offset": fr.offset, "line": fr.line}
+        if k in ("ubx", "ubx_checksum", "ubx_truncated", "blank"):
+            extra["other_bytes"] += len(fr.raw)
+            continue
+        err: tuple[str, ParseError] | None = None
+        tod: float | None = None
+        vals: dict[str, Any] = {}
+        kind = ""
+        text = fr.raw.rstrip(b"\r\n").decode("ascii", errors="replace")
+        star = text.rfind("*")
+        if k == "garbage":
+            msg = f"{len(fr.raw)} bytes that are not an NMEA sentence (starting {fr.raw[:16]!r})"
+            err = ("garbage", ParseError(msg, **where))
+        elif k == "nmea_truncated":
+            err = (
+                "truncated",
+                TruncatedRecordError(f"NMEA sentence cut short: {text[:40]!r}", **where),
+            )
+        elif star < 0 or not _HEX2.match(text[star + 1 :]):
+            err = (
+                "checksum",
+                ChecksumError(f"NMEA sentence without '*hh': {text[:40]!r}", **where),
+            )
+        elif int(text[star + 1 :], 16) != nmea_checksum(text[1:star]):
+            want = nmea_checksum(text[1:star])
+            msg = f"NMEA checksum {text[star + 1 :]} in {text[:40]!r}, expected {want:02X}"
+            err = ("checksum", ChecksumError(msg, **where))
+        if err is None:
+            fields = text[1:star].split(",")
+            address = fields[0]
+            kind = address if address.startswith("P") else address[2:]
+            try:
+                if not _ADDRESS.match(address):
+                    raise _Bad(f"address {address!r} is not a talker and type")
+                tod = _tod(fields[1].strip()) if kind in _TIMED and len(fields) > 1 else None
+                if kind == "ZDA":
+                    tod, vals = _decode(kind, pynmea2.parse(text, check=False))
+            except (_Bad, pynmea2.ParseError, ValueError, KeyError, IndexError) as exc:
+                err = ("malformed", ParseError(f"{text[:60]!r}: {exc}", **where))
+        if err is not None:
+            skipped += len(fr.raw)
+            report.reject(*err)
+            continue
+        if tod is not None and tod != cur_tod:
+            cur_tod, burst = tod, fr.offset
+        if kind != "ZDA":
+            continue
+        report.accept("ZDA")
+        if tod is None or vals["date"] is None:
+            extra["zda_without_time"] += 1
+            continue
+        t_gps.append(float(timebase.utc_tod2gps(vals["date"], tod)))
+        rows.append((fr.offset, fr.offset + len(fr.raw), burst, fr.line))
+    report.bytes_read = len(data)
+    report.bytes_skipped = skipped
+    report.extra.update(extra)
+    r = np.asarray(rows, dtype=np.int64).reshape(-1, 4)
+    out = ZdaTimes(
+        t_gps_s=np.asarray(t_gps, dtype=np.float64),
+        byte_offset=r[:, 0].copy(),
+        end_offset=r[:, 1].copy(),
+        burst_offset=r[:, 2].copy(),
+        line=r[:, 3].copy(),
+    )
+    return ReadResult(out, report)

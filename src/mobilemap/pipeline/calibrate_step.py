@@ -73,8 +73,15 @@ from mobilemap.calib.attitude_average import AttitudeAverage, average_attitude_r
 from mobilemap.calib.boresight import BoresightResult, boresight_from_fit, enu2ned
 from mobilemap.calib.lever_arm import LeverArmJoin, join_measured_lever_arm
 from mobilemap.calib.rigid import RigidFit, fit_rigid_transform
-from mobilemap.calib.validation import TargetResiduals, target_residuals
+from mobilemap.calib.validation import (
+    CloudOffset,
+    TargetResiduals,
+    cloud_offset,
+    scanner2nav,
+    target_residuals,
+)
 from mobilemap.errors import ConfigError, EstimationError, ParseError
+from mobilemap.pipeline.latency_step import LatencyBenchResult, run_latency_bench
 from mobilemap.project import ProjectConfig, load_project
 from mobilemap.records import Calibration, FixQuality, GnssFixes
 
@@ -477,6 +484,11 @@ class CalibrationResult:
     warnings : list of str
     lever_arm_check : LeverArmJoin or None
         The measured scanner lever arm against the station's (when one was measured).
+    static_scan : StaticScanCheck or None
+        Table 7.3, when the project has a static validation scan.
+    latency_bench : LatencyBenchResult or None
+        The scanner latency measured on the bench of 7.5.4, when the project has one
+        (``[raw.latency_bench]``) and ``[options.calibration] scanner_latency_s`` is not set.
     """
 
     project_dir: Path
@@ -502,6 +514,8 @@ class CalibrationResult:
     products: dict[str, Path] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     lever_arm_check: LeverArmJoin | None = None
+    static_scan: StaticScanCheck | None = None
+    latency_bench: LatencyBenchResult | None = None
 
     def _lever_arm_check_line(self) -> str:
         j = self.lever_arm_check
@@ -593,6 +607,12 @@ class CalibrationResult:
                 "boresight absorbs)."
             ),
         ]
+        if self.latency_bench is not None:
+            parts += ["", "## Scanner latency bench (7.5.4)", ""]
+            parts += [f"- {line}" for line in self.latency_bench.summary_lines()]
+        if self.static_scan is not None:
+            parts += ["", "## Static scan: station against GNSS/AHRS (table 7.3)", ""]
+            parts += self.static_scan.report_lines()
         if self.warnings:
             parts += ["", "## Warnings", ""] + [f"- {w}" for w in self.warnings]
         return "\n".join(parts) + "\n"
@@ -620,6 +640,10 @@ class CalibrationResult:
         ]
         if self.lever_arm_check is not None:
             lines.append(self._lever_arm_check_line())
+        if self.static_scan is not None:
+            lines.append(self.static_scan.summary())
+        if self.latency_bench is not None:
+            lines.append("latency bench: " + self.latency_bench.summary_lines()[0])
         lines += [f"warning: {w}" for w in self.warnings]
         lines += [f"wrote {p}" for p in self.products.values()]
         return lines
@@ -685,9 +709,156 @@ class CalibrationResult:
                 "chi2": self.lever_arm_check.chi2,
                 "pvalue": self.lever_arm_check.pvalue,
             },
+            "static_scan": None if self.static_scan is None else self.static_scan.to_dict(),
+            "latency_bench": None if self.latency_bench is None else self.latency_bench.to_dict(),
             "warnings": list(self.warnings),
             "products": {k: str(v) for k, v in self.products.items()},
         }
+
+
+@dataclass(frozen=True, eq=False)
+class StaticScanCheck:
+    """Table 7.3: a static scan georeferenced by the station and by GNSS/AHRS (7.4.1).
+
+    Attributes
+    ----------
+    source : str
+        The GX file.
+    n_points : int
+        Shots with a return compared (zero shots have no point).
+    n_shots : int
+        Shots in the file.
+    attitude_source : str
+        The AHRS run logged during the scan (found from the columns' times), or what was used.
+    rpy_rad : ndarray of shape (3,), rad
+        Attitude used for the GNSS/AHRS cloud.
+    nav_position_ned_m : ndarray of shape (3,), m
+        Navigation centre used (static GNSS during the scan, minus the antenna lever arm).
+    offset : CloudOffset
+        Rigid offset taking the GNSS/AHRS cloud onto the station's.
+    """
+
+    source: str
+    n_points: int
+    n_shots: int
+    attitude_source: str
+    rpy_rad: Float
+    nav_position_ned_m: Float
+    offset: CloudOffset
+
+    def summary(self) -> str:
+        o = self.offset
+        return (
+            f"static scan ({self.n_points} points, attitude of {self.attitude_source}): mean "
+            "offset N/E/D "
+            + "/".join(f"{v * 1e2:.1f}" for v in o.mean_offset_m)
+            + f" cm, RMS {o.rms_before_m * 1e2:.1f} cm before and {o.rms_after_m * 1e3:.1f} mm "
+            "after the rigid fit"
+        )
+
+    def report_lines(self) -> list[str]:
+        o = self.offset
+        ang = np.rad2deg(np.asarray(frames.wrap_angle(o.rotation_angles_rad), dtype=np.float64))
+        return [
+            f"{self.n_points} points of {self.source} (of {self.n_shots} shots, zero shots have "
+            f"no point); the GNSS/AHRS cloud uses the attitude of {self.attitude_source}.",
+            "",
+            "| dT_N (cm) | dT_E (cm) | dT_D (cm) | RMS before (cm) | RMS after (mm) |",
+            "|---|---|---|---|---|",
+            "| "
+            + " | ".join(f"{v * 1e2:.1f}" for v in o.mean_offset_m)
+            + f" | {o.rms_before_m * 1e2:.1f} | {o.rms_after_m * 1e3:.1f} |",
+            "",
+            "Mean offset of the station's cloud minus the GNSS/AHRS one (NED of the station); "
+            "the rigid fit's rotation is "
+            + ", ".join(f"{v:.4f}" for v in ang)
+            + " deg (omega, phi, kappa). The offset is the calibration's and the AHRS attitude's "
+            "error as a mobile cloud would carry it at these ranges.",
+        ]
+
+    def to_dict(self) -> dict[str, Any]:
+        o = self.offset
+        return {
+            "source": self.source,
+            "n_points": self.n_points,
+            "n_shots": self.n_shots,
+            "attitude_source": self.attitude_source,
+            "rpy_deg": np.rad2deg(self.rpy_rad).tolist(),
+            "mean_offset_m": o.mean_offset_m.tolist(),
+            "translation_m": o.translation_m.tolist(),
+            "rotation_deg": np.rad2deg(o.rotation_angles_rad).tolist(),
+            "rms_before_m": o.rms_before_m,
+            "rms_after_m": o.rms_after_m,
+        }
+
+
+def _static_scan_offset(
+    path: Path,
+    fit: RigidFit,
+    cal: Calibration,
+    fixes: GnssFixes,
+    gnss: StaticGnss,
+    a_ant: Float,
+    rpy_station: Float,
+    run_spans: list[tuple[float, float]],
+    run_rpy: Float,
+    run_names: list[str],
+    warnings: list[str],
+) -> StaticScanCheck:
+    """Table 7.3 from the static scan file (see :class:`StaticScanCheck`)."""
+    from mobilemap.io.gx import read_gx
+    from mobilemap.timebase import datetime2gps
+
+    if not path.is_file():
+        raise ConfigError(f"{path}: static scan not found ([raw] static_scan)")
+    gx = read_gx(path).data
+    shots = gx.shots
+    ok = ~np.asarray(shots.is_zero, dtype=bool)
+    if int(np.sum(ok)) < 3:
+        raise EstimationError(
+            f"{path}: {int(np.sum(ok))} shots with a return, at least 3 needed for table 7.3"
+        )
+    xyz = np.asarray(shots.xyz_s_m, dtype=np.float64)[ok]
+    t_cols = [datetime2gps(c.scan_datetime) for c in gx.columns if c.scan_datetime is not None]
+    rpy = np.asarray(rpy_station, dtype=np.float64)
+    att_src = "the station's attitude"
+    r_ant = np.zeros(3)
+    if t_cols:
+        t0, t1 = min(t_cols), max(t_cols) + 1.0  # header times are whole seconds
+        # the run logged during the scan, else the station's attitude (said so)
+        hit = [k for k, (a, b) in enumerate(run_spans) if a - 1.0 <= t0 and t1 <= b + 1.0]
+        if hit:
+            rpy = np.asarray(run_rpy[hit[0]], dtype=np.float64)
+            att_src = f"AHRS run {run_names[hit[0]]}"
+        elif run_spans:
+            warnings.append(
+                f"{path.name}: no static AHRS run covers the scan ({t0:.0f}-{t1:.0f} GPS s); "
+                "its GNSS/AHRS cloud uses the station's averaged attitude"
+            )
+        # static GNSS during the scan, about the station origin
+        sel = (fixes.t_gps_s >= t0) & (fixes.t_gps_s <= t1) & np.isfinite(fixes.lat_rad)
+        if np.any(sel):
+            n, e, d = frames.geodetic2ned(
+                fixes.lat_rad[sel],
+                fixes.lon_rad[sel],
+                fixes.h_m[sel],
+                gnss.lat_rad,
+                gnss.lon_rad,
+                gnss.h_m,
+            )
+            r_ant = np.array([np.mean(n), np.mean(e), np.mean(d)])
+    r_nav = r_ant - frames.rpy2dcm(rpy) @ a_ant
+    station = xyz @ fit.rotation.T + fit.translation
+    computed = scanner2nav(xyz, r_nav, rpy, cal)
+    return StaticScanCheck(
+        source=path.name,
+        n_points=int(xyz.shape[0]),
+        n_shots=len(shots),
+        attitude_source=att_src,
+        rpy_rad=rpy,
+        nav_position_ned_m=r_nav,
+        offset=cloud_offset(station, computed),
+    )
 
 
 # --- the step -------------------------------------------------------------------------------
@@ -939,6 +1110,7 @@ def run_calibration(
     run_rpy = np.zeros((0, 3))
     run_sd = np.zeros((0, 3))
     run_names: list[str] = []
+    run_spans: list[tuple[float, float]] = []
     attitude: AttitudeAverage | None = None
     if nav_attitude_rad is not None:
         rpy = _triple(nav_attitude_rad, "nav_attitude_rad")
@@ -964,6 +1136,8 @@ def run_calibration(
             if not p.is_file():
                 raise ConfigError(f"{p}: static AHRS run not found ([raw] ahrs_runs)")
             sol = read_ahrs440(p, week=cfg.gps_week, on_error="warn").data.solution
+            if len(sol):
+                run_spans.append((float(sol.t_gps_s[0]), float(sol.t_gps_s[-1])))
             try:
                 m_k, s_k, _ = run_mean_attitude(sol.t_gps_s, sol.rpy_rad, settle_s=settle)
             except EstimationError as exc:
@@ -1043,7 +1217,16 @@ def run_calibration(
             )
     else:
         sources["lever_arm"] = "station (eq. 7.8)"
-    lat_s, sd_lat_s, sources["latency"] = _latency(cfg, root, prior, prior_name)
+    bench = None
+    if cfg.raw.latency_bench is not None and "scanner_latency_s" not in opt:
+        bench = run_latency_bench(
+            cfg, root, plot_path=root / "products" / "latency_bench.png" if plot else None
+        )
+        lat_s, sd_lat_s = bench.latency_s, bench.sd_latency_s
+        sources["latency"] = "latency bench (7.5.4)"
+        warnings += [f"latency bench: {w}" for w in bench.warnings]
+    else:
+        lat_s, sd_lat_s, sources["latency"] = _latency(cfg, root, prior, prior_name)
     base = dataclasses.replace(
         prior if prior is not None else Calibration(),
         antenna_lever_arm_m=(float(a_ant[0]), float(a_ant[1]), float(a_ant[2])),
@@ -1058,6 +1241,22 @@ def run_calibration(
     res = target_residuals(
         targets.xyz_s_m, known_ned, r_nav, rpy, cal, target_id=np.arange(len(targets))
     )
+
+    static = None
+    if cfg.raw.static_scan:
+        static = _static_scan_offset(
+            cfg.resolve(cfg.raw.static_scan, root),
+            fit,
+            cal,
+            fixes,
+            gnss,
+            a_ant,
+            rpy,
+            run_spans if len(run_spans) == len(run_rpy) else [],
+            run_rpy,
+            run_names,
+            warnings,
+        )
 
     result = CalibrationResult(
         project_dir=root,
@@ -1082,7 +1281,11 @@ def run_calibration(
         sources=sources,
         warnings=warnings,
         lever_arm_check=join,
+        static_scan=static,
+        latency_bench=bench,
     )
+    if bench is not None:
+        result.products.update({f"latency_{k}": v for k, v in bench.products.items()})
     if write or plot:
         out = root / "products"
         out.mkdir(parents=True, exist_ok=True)

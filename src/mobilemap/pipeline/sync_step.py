@@ -4,7 +4,9 @@
 (:mod:`mobilemap.sync.clock`), decodes every announced ``.bin`` file in announcement order with
 ``shot_id`` running across files, checks the file markers' columns against the horizontal-angle
 jumps (:mod:`mobilemap.sync.columns`), time-stamps every shot (:mod:`mobilemap.sync.shots`) and
-writes ``products/shots.npz`` (and ``products/sync.png`` when asked).
+writes ``products/shots.npz`` (and ``products/sync.png`` when asked). When the project has
+photos, their GPS times (thesis 11.2: file times or EXIF, :mod:`mobilemap.pipeline.photo_step`)
+go to ``products/photos.csv`` on the same clock fit.
 
 Option sources, first found wins:
 
@@ -17,6 +19,8 @@ Option sources, first found wins:
 - AHRS logger delay (after the packet's last byte; the wire time is computed from the packet
   size and ``[sensors.ahrs] baud``): ``ahrs_logger_delay_s`` argument; ``[options.sync]
   ahrs_logger_delay_s, sd_ahrs_logger_delay_s``; default :data:`DEFAULT_LOGGER_DELAY_S`.
+- laptop clock: ``clock_source`` argument or ``[options.sync] clock_source`` ("auto", "ahrs",
+  "zda"), the RTK link's delays: :mod:`mobilemap.pipeline.clock_step`.
 - rotation between columns, in shot periods: ``turn_periods`` argument or
   ``[options.sync] turn_periods``; default 1 (7.5.2).
 
@@ -39,15 +43,25 @@ from typing import Any
 
 import numpy as np
 
-from mobilemap.errors import CaptureGapError, ConfigError, EstimationError, ParseError
-from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, read_ahrs440
+from mobilemap.errors import CaptureGapError, ConfigError, EstimationError
 from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.gx import GxFile, GxLayout, read_gx
 from mobilemap.io.pcap import read_scanner_capture
 from mobilemap.io.report import OnError, ReadReport, check_on_error
+from mobilemap.pipeline.clock_step import DEFAULT_LOGGER_DELAY_S, laptop_clock
+from mobilemap.pipeline.clock_step import DEFAULT_SD_LOGGER_DELAY_S as DEFAULT_SD_LOGGER_DELAY_S
+from mobilemap.pipeline.clock_step import ahrs_clock as _clock  # noqa: F401 (moved there)
+from mobilemap.pipeline.clock_step import read_arrival_csv as _read_arrival_csv  # noqa: F401
+from mobilemap.pipeline.photo_step import (
+    PHOTOS_CSV,
+    PhotoTimesResult,
+    photo_times_for_project,
+    project_has_photos,
+    write_photos_csv,
+)
 from mobilemap.project import ProjectConfig, load_project
 from mobilemap.records import ScanShots
-from mobilemap.sync.clock import ClockFit, fit_laptop_clock
+from mobilemap.sync.clock import ClockCrossCheck, ClockFit
 from mobilemap.sync.columns import ColumnCheck, check_columns, split_columns
 from mobilemap.sync.shots import (
     DEFAULT_LATENCY_S,
@@ -57,11 +71,6 @@ from mobilemap.sync.shots import (
 )
 
 __all__ = ["DEFAULT_LOGGER_DELAY_S", "SyncResult", "run_sync", "write_shots_npz"]
-
-#: Delay of a laptop serial logger after a packet's last byte, and its sd, s (driver and USB
-#: adapter latency, typically 1-3 ms).
-DEFAULT_LOGGER_DELAY_S = 0.002
-DEFAULT_SD_LOGGER_DELAY_S = 0.001
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,7 +99,14 @@ class SyncResult:
         Problems that did not stop the step (column disagreements, files missing under
         ``on_error`` "warn"/"skip", rejected records).
     reports : dict of str to ReadReport
-        The readers' reports (``"scanner"``, ``"ahrs"``, ``"gx"`` summed over files).
+        The readers' reports (``"scanner"``, ``"ahrs"``, ``"rtk"``, ``"gx"`` summed over files).
+    clock_source : {"ahrs", "zda"}
+        What the laptop clock was fitted on (:mod:`mobilemap.pipeline.clock_step`).
+    clock_cross_check : ClockCrossCheck or None
+        AHRS minus ZDA GPS time at the middle of the survey with its sd, when both fitted.
+    photo_times : PhotoTimesResult or None
+        GPS time of every photo (:mod:`mobilemap.pipeline.photo_step`), when the project has
+        photos; written to ``products/photos.csv``.
     """
 
     project_dir: Path
@@ -104,6 +120,9 @@ class SyncResult:
     products: dict[str, Path] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     reports: dict[str, ReadReport] = field(default_factory=dict)
+    clock_source: str = "ahrs"
+    clock_cross_check: ClockCrossCheck | None = None
+    photo_times: PhotoTimesResult | None = None
 
     def summary_lines(self) -> list[str]:
         """Lines for the CLI."""
@@ -113,7 +132,8 @@ class SyncResult:
         lines = [
             f"scanner: {len(s)} shots ({int(s.is_zero.sum())} zero) in {len(self.file_names)}"
             f" .bin files, {t.n_runs} uninterrupted runs, {t.pauses_gps_s.shape[0]} pauses",
-            self.clock_fit.summary(),
+            f"{self.clock_fit.summary()} [{self.clock_source}]",
+            *([self.clock_cross_check.summary()] if self.clock_cross_check is not None else []),
             f"shot period {t.shot_period_s * 1e6:.4f} us, latency {t.latency_s * 1e3:.2f} ms"
             f" (sd {t.sd_latency_s * 1e3:.2f} ms, {self.latency_source}), announcement scatter"
             f" {t.fit_rms_s * 1e3:.3f} ms",
@@ -126,6 +146,8 @@ class SyncResult:
             lines.append(f"pause {b - a:.3f} s from GPS {a:.3f} s")
         if self.column_check is not None:
             lines.append(self.column_check.summary())
+        if self.photo_times is not None:
+            lines.append(self.photo_times.summary_lines()[0])
         lines += [f"warning: {w}" for w in self.warnings]
         lines += [f"wrote {p}" for p in self.products.values()]
         return lines
@@ -148,9 +170,14 @@ class SyncResult:
             "announcement_rms_s": t.fit_rms_s,
             "clock": m.to_dict(),
             "clock_envelope_shift_s": self.clock_fit.envelope_shift_s,
+            "clock_source": self.clock_source,
+            "clock_cross_check": None
+            if self.clock_cross_check is None
+            else self.clock_cross_check.to_dict(),
             "median_sd_t_s": float(np.nanmedian(self.shots.sd_t_s)),
             "n_missing_shot_ids": t.n_missing_shot_ids,
             "columns_agree": None if self.column_check is None else self.column_check.agrees,
+            "photos": None if self.photo_times is None else self.photo_times.to_dict(),
             "warnings": list(self.warnings),
             "products": {k: str(v) for k, v in self.products.items()},
         }
@@ -183,82 +210,6 @@ def _latency(
             return float(cal.scanner_latency_s), float(sd), f"calibration ({p.name})"
     sd = sd_latency_s if sd_latency_s is not None else DEFAULT_SD_LATENCY_S
     return DEFAULT_LATENCY_S, float(sd), "default"
-
-
-def _read_arrival_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """``raw/ahrs_arrival.csv``: byte_offset and t_pc_s of every logged packet."""
-    try:
-        with path.open(encoding="ascii") as fh:
-            header = fh.readline().strip().split(",")
-            need = ("byte_offset", "t_pc_s")
-            missing = [c for c in need if c not in header]
-            if missing:
-                raise ParseError(
-                    f"header {header} lacks columns {missing}; expected packet_index,"
-                    " byte_offset, t_pc_s",
-                    source=str(path),
-                    line=1,
-                )
-            data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=np.float64)
-    except ValueError as exc:
-        raise ParseError(f"not a numeric table ({exc})", source=str(path)) from exc
-    if data.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0)
-    off = data[:, header.index("byte_offset")].astype(np.int64)
-    return off, data[:, header.index("t_pc_s")]
-
-
-def _clock(
-    cfg: ProjectConfig,
-    root: Path,
-    on_error: OnError,
-    logger_delay_s: float | None,
-    sd_logger_delay_s: float | None,
-    reports: dict[str, ReadReport],
-) -> tuple[ClockFit, str]:
-    raw = cfg.raw
-    if raw.ahrs is None or raw.ahrs_arrival is None:
-        raise ConfigError(
-            "project.toml: [raw] needs ahrs and ahrs_arrival (the AHRS packets and their laptop"
-            " arrival stamps) to relate the laptop clock of the capture to GPS time"
-        )
-    res = read_ahrs440(cfg.resolve(raw.ahrs, root), week=cfg.gps_week, on_error=on_error)
-    reports["ahrs"] = res.report
-    d = res.data
-    arr_path = cfg.resolve(raw.ahrs_arrival, root)
-    off, t_pc = _read_arrival_csv(arr_path)
-    # join on the byte offset: robust to packets the reader rejected or the logger missed
-    order = np.argsort(off, kind="stable")
-    j = np.searchsorted(off[order], d.byte_offset)
-    j = np.minimum(j, max(off.size - 1, 0))
-    hit = (off.size > 0) & (off[order][j] == d.byte_offset) if off.size else np.zeros(len(d), bool)
-    if int(np.sum(hit)) < 2:
-        raise EstimationError(
-            f"{arr_path}: only {int(np.sum(hit))} of {len(d)} AHRS packets have an arrival stamp;"
-            " at least 2 are needed to fit the laptop clock"
-        )
-    t_pc_hit = t_pc[order][j[hit]]
-    sizes = np.array([PACKET_TABLES[str(t)].size + FRAMING for t in d.packet_type[hit]])
-    opt = _sync_options(cfg)
-    if logger_delay_s is not None:
-        ld, src = float(logger_delay_s), "argument"
-        sd_ld = float(sd_logger_delay_s) if sd_logger_delay_s is not None else 0.0
-    elif "ahrs_logger_delay_s" in opt:
-        ld, src = float(opt["ahrs_logger_delay_s"]), "options"
-        sd_ld = float(opt.get("sd_ahrs_logger_delay_s", 0.0))
-    else:
-        ld, src = DEFAULT_LOGGER_DELAY_S, "default"
-        sd_ld = DEFAULT_SD_LOGGER_DELAY_S if sd_logger_delay_s is None else float(sd_logger_delay_s)
-    baud = float(cfg.sensors.ahrs.baud) if cfg.sensors.ahrs is not None else 38400.0
-    fit = fit_laptop_clock(
-        t_pc_hit,
-        d.solution.t_gps_s[hit],
-        packet_bytes=sizes,
-        baud=baud,
-        logger_delay_s=ld,
-        sd_logger_delay_s=sd_ld,
-    )
-    return fit, src
 
 
 def _decode_files(
@@ -436,6 +387,7 @@ def run_sync(
     on_error: OnError = "raise",
     plot: bool = False,
     write: bool = True,
+    clock_source: str | None = None,
 ) -> SyncResult:
     """Time-stamp every laser shot of a project and write ``products/shots.npz``.
 
@@ -457,6 +409,9 @@ def run_sync(
         Also write ``products/sync.png``.
     write : bool
         Write ``products/shots.npz`` (False: only return the result).
+    clock_source : {"auto", "ahrs", "zda"}, optional
+        What the laptop clock is fitted on (default ``[options.sync] clock_source``, else
+        "auto"; see :func:`mobilemap.pipeline.clock_step.laptop_clock`).
 
     Returns
     -------
@@ -492,9 +447,17 @@ def run_sync(
             f"no .bin file announced in {scan_name} ({cap.n_packets} packets,"
             f" {len(cap.files)} transferred files): nothing to time-stamp"
         )
-    clock_fit, ld_src = _clock(
-        cfg, root, policy, ahrs_logger_delay_s, sd_ahrs_logger_delay_s, reports
+    clk = laptop_clock(
+        cfg,
+        root,
+        policy,
+        clock_source=clock_source,
+        ahrs_logger_delay_s=ahrs_logger_delay_s,
+        sd_ahrs_logger_delay_s=sd_ahrs_logger_delay_s,
+        reports=reports,
     )
+    clock_fit, ld_src = clk.fit, clk.logger_delay_source
+    warnings.extend(clk.warnings)
     shots, t_ann, last_sid, last_col, names, gx_report = _decode_files(
         cap, policy, warnings, scan_name
     )
@@ -545,9 +508,17 @@ def run_sync(
             f"estimated shot period {timing.shot_period_s * 1e6:.3f} us differs from the"
             f" project's {period * 1e6:.3f} us by more than 1 %"
         )
+    # photos on the same GPS scale (11.2), from their file times or EXIF
+    photos = None
+    if project_has_photos(cfg):
+        photos = photo_times_for_project(cfg, root, clock_fit.model, on_error=policy)
+        reports["photos"] = photos.report
+        warnings.extend(photos.warnings)
     products: dict[str, Path] = {}
     if write:
         products["shots"] = write_shots_npz(root / "products" / "shots.npz", timing, clock_fit)
+        if photos is not None:
+            products["photos"] = write_photos_csv(root / PHOTOS_CSV, photos)
     result = SyncResult(
         project_dir=root,
         shots=timing.shots,
@@ -560,6 +531,9 @@ def run_sync(
         products=products,
         warnings=warnings,
         reports=reports,
+        clock_source=clk.source,
+        clock_cross_check=clk.cross_check,
+        photo_times=photos,
     )
     if plot:
         from mobilemap.sync.plot import plot_sync

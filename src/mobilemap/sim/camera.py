@@ -28,10 +28,20 @@ Times (11.2): the driving software keeps the camera clock on the laptop's and th
 system creates each file when the shot is ordered, with a time to the millisecond. The
 simulator writes that laptop-clock stamp, truncated to the millisecond, in
 ``raw/photos/times.csv``; the exposure's true GPS time and pose go to ``truth/photos.csv``.
+Both stamps are taken ``CameraConfig.file_delay_s`` after the exposure (the shutter delay: 0 by
+default, 11.2 found none measurable). Each PNG also carries an EXIF block (``eXIf`` chunk,
+:mod:`mobilemap.io.exif`) written by the camera from its own clock: the laptop clock (without
+the laptop's timestamping jitter) plus a residual offset left by the driving software's
+synchronisation, drawn once per survey with sd :attr:`ExifSettings.clock_offset_sd_s`, shown as
+local civil time (``DateTimeOriginal``, ``OffsetTimeOriginal``) with the fraction of the second
+truncated to :attr:`ExifSettings.subsec_digits` digits (``SubSecTimeOriginal``), and ``Make`` /
+``Model`` from ``CameraConfig.model``. The residual offset and the EXIF settings go to
+``truth/camera.toml`` ``[time]``.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
 import struct
 import tomllib
 import zlib
@@ -45,6 +55,7 @@ import tomli_w
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
+from mobilemap.io.exif import build_exif, parse_offset_time
 from mobilemap.records import Calibration
 from mobilemap.sim.clocks import LaptopClock
 from mobilemap.sim.motion import Motion
@@ -53,6 +64,7 @@ from mobilemap.sim.scenario import CameraConfig
 from mobilemap.sim.scene import MATERIALS, Scene
 
 __all__ = [
+    "ExifSettings",
     "FacadeTexture",
     "InteriorOrientation",
     "PhotoPoses",
@@ -60,6 +72,7 @@ __all__ = [
     "camera_poses",
     "draw_camera_calibration",
     "draw_interior",
+    "exif_time_tags",
     "photo_times",
     "project_points",
     "read_camera_toml",
@@ -175,13 +188,15 @@ def write_camera_toml(
     *,
     sd: dict[str, float] | None = None,
     comment: str | None = None,
+    extra: dict[str, dict[str, Any]] | None = None,
 ) -> None:
     """Write an interior orientation as TOML: table ``[interior]`` with the keys of
-    :meth:`InteriorOrientation.to_dict` (plus ``sd_<key>`` one-sigma values from ``sd``)."""
+    :meth:`InteriorOrientation.to_dict` (plus ``sd_<key>`` one-sigma values from ``sd``), and the
+    tables of ``extra`` after it (``truth/camera.toml`` ``[time]``)."""
     table: dict[str, Any] = io.to_dict()
     for k, v in (sd or {}).items():
         table[f"sd_{k}"] = float(v)
-    doc = {"interior": table}
+    doc: dict[str, Any] = {"interior": table, **(extra or {})}
     text = tomli_w.dumps(doc)
     if comment:
         text = "".join(f"# {line}\n" for line in comment.splitlines()) + text
@@ -544,11 +559,14 @@ def _png_chunk(tag: bytes, data: bytes) -> bytes:
     )
 
 
-def write_png(path: str | Path | None, image: np.ndarray, *, level: int = 6) -> bytes:
+def write_png(
+    path: str | Path | None, image: np.ndarray, *, level: int = 6, exif: bytes | None = None
+) -> bytes:
     """Encode an 8-bit RGB (H, W, 3) or grey (H, W) image as PNG; write it when ``path`` is given.
 
     Every row uses the "Sub" filter (difference to the left pixel): cheap and good on the
-    piecewise-constant textures. No time or software chunk: same image, same bytes.
+    piecewise-constant textures. No time or software chunk: same image, same bytes. ``exif`` (a
+    TIFF structure, :func:`mobilemap.io.exif.build_exif`) goes in an ``eXIf`` chunk after IHDR.
     """
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
@@ -565,12 +583,84 @@ def write_png(path: str | Path | None, image: np.ndarray, *, level: int = 6) -> 
     data = (
         b"\x89PNG\r\n\x1a\n"
         + _png_chunk(b"IHDR", ihdr)
+        + (_png_chunk(b"eXIf", exif) if exif is not None else b"")
         + _png_chunk(b"IDAT", zlib.compress(raw.tobytes(), level))
         + _png_chunk(b"IEND", b"")
     )
     if path is not None:
         Path(path).write_bytes(data)
     return data
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExifSettings:
+    """What the simulated camera writes in each photo's EXIF block (see the module docstring).
+
+    Attributes
+    ----------
+    subsec_digits : int
+        Digits of ``SubSecTimeOriginal`` (truncated, as cameras do: 2 gives 10 ms steps).
+    utc_offset : str
+        The camera's time zone, ``OffsetTimeOriginal`` (``"+01:00"``): the local civil time it
+        shows is its clock plus this offset.
+    clock_offset_sd_s : float
+        One sigma of the camera clock's residual offset from the laptop clock, s, drawn once per
+        survey (11.2: the driving software keeps them synchronised; the camera's clock ticks in
+        milliseconds).
+    """
+
+    subsec_digits: int = 2
+    utc_offset: str = "+01:00"
+    clock_offset_sd_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.subsec_digits <= 6:
+            raise ConfigError(f"subsec_digits must be 1 to 6, got {self.subsec_digits}")
+        try:
+            parse_offset_time(self.utc_offset)
+        except ValueError as exc:
+            raise ConfigError(f"utc_offset: {exc}") from None
+        if self.clock_offset_sd_s < 0:
+            raise ConfigError(f"clock_offset_sd_s must be >= 0, got {self.clock_offset_sd_s}")
+
+
+def exif_time_tags(t_cam_s: np.ndarray, settings: ExifSettings) -> list[dict[str, str]]:
+    """``DateTimeOriginal``, ``SubSecTimeOriginal``, ``OffsetTimeOriginal`` of camera-clock times.
+
+    Parameters
+    ----------
+    t_cam_s : ndarray of shape (K,), s
+        Camera clock readings on the Unix scale (the laptop's scale).
+    settings : ExifSettings
+
+    Returns
+    -------
+    list of K dicts of tag name -> str. The local time is ``t_cam_s`` plus the UTC offset, its
+    fraction of a second truncated to ``subsec_digits`` digits (integer arithmetic on
+    microseconds, so that a stamp on a tick boundary is not moved by float rounding).
+    """
+    off_us = int(round(parse_offset_time(settings.utc_offset) * 1e6))
+    d = settings.subsec_digits
+    out = []
+    for t in np.asarray(t_cam_s, dtype=np.float64).tolist():
+        us = int(round(t * 1e6)) + off_us
+        sec, frac_us = divmod(us, 1_000_000)
+        local = _dt.datetime.fromtimestamp(sec, _dt.UTC)
+        out.append(
+            {
+                "DateTimeOriginal": local.strftime("%Y:%m:%d %H:%M:%S"),
+                "SubSecTimeOriginal": f"{frac_us // 10 ** (6 - d):0{d}d}",
+                "OffsetTimeOriginal": settings.utc_offset,
+            }
+        )
+    return out
+
+
+def _make_model(model: str) -> tuple[str, str]:
+    """EXIF Make and Model from a camera description ("Canon EOS 5D, 28 mm" -> Canon, Canon EOS
+    5D): the body is what precedes the first comma, the make its first word."""
+    body = model.split(",")[0].strip() or "unknown"
+    return body.split()[0], body
 
 
 def _floor_ms(t_s: np.ndarray) -> np.ndarray:
@@ -588,10 +678,13 @@ def write_photos(
     crs: str,
     rng: np.random.Generator,
     progress: Callable[[str, float], None] | None = None,
+    *,
+    exif: ExifSettings | None = None,
 ) -> dict[str, Any]:
     """Simulate the camera and write its files into the project folder ``out_dir``.
 
-    Writes ``raw/photos/IMG_0001.png`` ..., ``raw/photos/times.csv`` (file, t_pc_s: the file
+    Writes ``raw/photos/IMG_0001.png`` ... (with their EXIF time tags, see the module
+    docstring), ``raw/photos/times.csv`` (file, t_pc_s: the file
     time on the laptop clock, Unix seconds truncated to the ms), ``raw/camera.toml`` (the known
     interior orientation, with its one-sigma values), ``truth/camera.toml`` (the true one) and
     ``truth/photos.csv`` (file, t_gps_s, x_m, y_m, z_m: projection centre in ``crs`` with the
@@ -604,17 +697,25 @@ def write_photos(
     calibration : Calibration
         Holds the true camera boresight and lever arm (:func:`draw_camera_calibration`).
     rng : numpy Generator
-        The camera's own stream (interior orientation, texture seed, time-stamp jitter).
+        The camera's own stream (interior orientation, texture seed, time-stamp jitter, and a
+        fourth child for the camera clock's residual offset).
+    exif : ExifSettings, optional
+        The EXIF time tags written in every PNG (default :class:`ExifSettings`).
 
     Returns
     -------
     dict with "files" (role -> Path), "poses" (PhotoPoses), "t_pc_s", "names",
-    "interior_true", "interior_known", "texture" (FacadeTexture).
+    "interior_true", "interior_known", "texture" (FacadeTexture), "exif" (list of the tag dicts
+    written), "camera_clock_offset_s" (camera minus laptop clock, s).
     """
     from mobilemap.sim.project import to_output_crs
 
     out = Path(out_dir)
     r_io, r_tex, r_clk = rng.spawn(3)
+    # a later child: the earlier draws (and every file but the photos' EXIF) stay as they were
+    (r_cam_clock,) = rng.spawn(1)
+    ex = exif if exif is not None else ExifSettings()
+    cam_offset_s = float(r_cam_clock.normal(0.0, ex.clock_offset_sd_s))
     io_true, io_known = draw_interior(cfg, r_io)
     texture = FacadeTexture(seed=int(r_tex.integers(0, 2**31)))
     t = photo_times(motion, cfg.interval_s)
@@ -624,9 +725,13 @@ def write_photos(
     pdir.mkdir(parents=True, exist_ok=True)
     (out / "truth").mkdir(parents=True, exist_ok=True)
     renderer = PhotoRenderer(scene, io_true, texture)
+    # the camera stamps the same instant as the file time, on its own clock
+    t_cam = clock.gps2pc(t + cfg.file_delay_s) + cam_offset_s
+    make, model = _make_model(cfg.model)
+    tags = [{"Make": make, "Model": model, **tt} for tt in exif_time_tags(t_cam, ex)]
     for k in range(t.size):
         img = renderer.render(poses.origin_ned_m[k], poses.r_c_n0[k])
-        write_png(pdir / names[k], img)
+        write_png(pdir / names[k], img, exif=build_exif(tags[k]))
         if progress is not None and k % 10 == 0:
             progress("camera", k / max(t.size, 1))
     t_pc = _floor_ms(clock.gps2pc(t + cfg.file_delay_s, r_clk))
@@ -648,7 +753,23 @@ def write_photos(
         comment="interior orientation from a laboratory calibration (simulated, with errors)",
     )
     files["truth_camera"] = out / "truth" / "camera.toml"
-    write_camera_toml(files["truth_camera"], io_true, comment="true interior orientation")
+    time_truth = {
+        "time": {
+            "camera_clock_offset_s": cam_offset_s,
+            "camera_clock_offset_sd_s": ex.clock_offset_sd_s,
+            "file_delay_s": float(cfg.file_delay_s),
+            "exif_subsec_digits": ex.subsec_digits,
+            "exif_utc_offset": ex.utc_offset,
+            "model": "EXIF local time = laptop clock(t_exposure + file_delay_s)"
+            " + camera_clock_offset_s + utc offset, truncated",
+        }
+    }
+    write_camera_toml(
+        files["truth_camera"],
+        io_true,
+        comment="true interior orientation and camera clock",
+        extra=time_truth,
+    )
     x, y, z = to_output_crs(crs, poses.lat_rad, poses.lon_rad, poses.h_m)
     om, ph, ka = frames.dcm2boresight(poses.r_c_n)
     head = "file,t_gps_s,x_m,y_m,z_m,lat_deg,lon_deg,h_m,omega_deg,phi_deg,kappa_deg," + ",".join(
@@ -673,4 +794,6 @@ def write_photos(
         "interior_true": io_true,
         "interior_known": io_known,
         "texture": texture,
+        "exif": tags,
+        "camera_clock_offset_s": cam_offset_s,
     }

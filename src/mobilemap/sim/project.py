@@ -13,6 +13,8 @@ Files written (mobile scenarios ``boulevard`` and ``trailer``)::
     raw/ahrs.bin                 AHRS440 packets (A1), 20 Hz, GPS time of week inside
     raw/ahrs_arrival.csv         packet_index, byte_offset, t_pc_s: laptop-clock arrival of each
                                  packet (Unix seconds, microseconds)
+    raw/rtk_arrival.csv          sentence_index, byte_offset, t_pc_s: laptop-clock arrival of
+                                 each sentence of raw/rtk.nmea (mobilemap.sim.nmea_link)
     raw/scanner.pcap             the scanner link: login, one PSH announcing every .bin file and
                                  its FTP-DATA transfer, laptop-clock timestamps
     truth/trajectory.csv         true navigation-centre trajectory at the motion rate (100 Hz)
@@ -24,8 +26,8 @@ Files written (mobile scenarios ``boulevard`` and ``trailer``)::
     truth/shots_scanner.npz      per shot: shot_id, t_gps_s, column_id, file_index, true
                                  h/v angle, range, xyz (scanner frame), recorded h/v/range/xyz as
                                  in the file, material id, hit_ned_m (scene frame)
-    truth/clocks.toml            laptop clock (offset, drift), AHRS link delay, scanner latency
-                                 per file, pauses, announcement times
+    truth/clocks.toml            laptop clock (offset, drift), AHRS and RTK link delays, scanner
+                                 latency per file, pauses, announcement times
     truth/sky.npz                t_gps_s, masked, masked_hs per motion sample
     truth/scene.npz              the scene's rectangles, spheres and mask zones (for plots)
     raw/photos/IMG_0001.png ...  photos every CameraConfig.interval_s while moving
@@ -48,8 +50,12 @@ the other files do not depend on whether they are simulated (``Scenario.camera``
 Calibration scenario: ``raw/rtk.nmea``, ``raw/hs.ubx``, ``raw/ahrs_static_NN.bin`` (one per
 static AHRS run, the AHRS re-initialised between runs as in 7.4), ``raw/targets.csv``
 (target_id, x_s_m, y_s_m, z_s_m: noisy scanner-frame observation; x_m, y_m, z_m: known
-coordinates in the output CRS), ``truth/calibration.toml``, ``truth/trajectory.csv`` and
-``.npz``, ``truth/clocks.toml``.
+coordinates in the output CRS), ``raw/static_scan.bin`` (a GX window scan during the last AHRS
+run, for table 7.3: :mod:`mobilemap.sim.static_scan`), ``raw/latency/`` (the latency bench of
+7.5.4: :mod:`mobilemap.sim.latency_bench`), ``truth/calibration.toml`` (its scanner latency is
+the bench's), ``truth/trajectory.csv`` and ``.npz``, ``truth/clocks.toml``,
+``truth/latency_bench.toml``. The project carries what a surveyor would have measured: the
+antenna and scanner lever arms by tacheometer (truth + 1 mm) and the declared logger delay.
 """
 
 from __future__ import annotations
@@ -632,6 +638,41 @@ def _write_common_truth(
     files["truth_scene"] = p_scene
 
 
+def _write_rtk_arrival(
+    path: Path,
+    rtk_path: Path,
+    t_epoch_gps_s: np.ndarray,
+    clock: LaptopClock,
+    sc: Scenario,
+    rng: dict[str, np.random.Generator],
+) -> dict[str, Any]:
+    """raw/rtk_arrival.csv (:mod:`mobilemap.sim.nmea_link`); returns truth/clocks.toml's
+    ``[rtk_link]``.
+
+    Its draws come from a child of the "arrival" stream: spawning does not advance the parent,
+    so every other file keeps its bytes.
+    """
+    from mobilemap.sim.nmea_link import write_rtk_arrival
+
+    (r_link,) = rng["arrival"].spawn(1)
+    _, link = write_rtk_arrival(path, rtk_path.read_bytes(), t_epoch_gps_s, clock, sc.clock, r_link)
+    return link.to_dict()
+
+
+def _mobile_options(sc: Scenario) -> dict[str, Any]:
+    """:func:`_stage_options` plus what the surveyor knows of the RTK link: its baud rate and
+    the logger's delay (not the receiver's output delay, which the pipeline's default covers)."""
+    opt = _stage_options(sc)
+    opt["sync"].update(
+        {
+            "rtk_baud": sc.clock.rtk_baud,
+            "rtk_logger_delay_s": sc.clock.rtk_delay_s,
+            "sd_rtk_logger_delay_s": SD_LOGGER_DELAY_S,
+        }
+    )
+    return opt
+
+
 def _simulate_mobile(
     out: Path,
     sc: Scenario,
@@ -674,6 +715,10 @@ def _simulate_mobile(
     files["ahrs_arrival"] = out / "raw" / "ahrs_arrival.csv"
     _write_arrival(
         files["ahrs_arrival"], ahrs_bytes, ahrs.solution.t_gps_s, clock, sc, rng["arrival"]
+    )
+    files["rtk_arrival"] = out / "raw" / "rtk_arrival.csv"
+    rtk_link = _write_rtk_arrival(
+        files["rtk_arrival"], files["rtk"], rtk.fixes.t_gps_s, clock, sc, rng
     )
     step("scanner", 0.3)
     del imu
@@ -754,6 +799,7 @@ def _simulate_mobile(
                 "model": "t_pc_s = gps2unix(t_gps_s) + offset_s"
                 " + drift_ppm*1e-6*(t_gps_s - t0_gps_s)",
             },
+            "rtk_link": rtk_link,
             "ahrs_link": {
                 "baud": sc.clock.ahrs_baud,
                 "delay_s": sc.clock.ahrs_delay_s,
@@ -780,7 +826,17 @@ def _simulate_mobile(
     )
     raw: dict[str, Any] = {
         k: files[k].relative_to(out).as_posix()
-        for k in ("rtk", "hs", "ahrs", "ahrs_arrival", "scanner", "photos", "photo_times", "camera")
+        for k in (
+            "rtk",
+            "rtk_arrival",
+            "hs",
+            "ahrs",
+            "ahrs_arrival",
+            "scanner",
+            "photos",
+            "photo_times",
+            "camera",
+        )
         if k in files
     }
     reference = {
@@ -805,7 +861,7 @@ def _simulate_mobile(
             "raw/calibration.toml",
             link.shots_per_column,
             reference,
-            options=_stage_options(sc),
+            options=_mobile_options(sc),
         ),
         out / "project.toml",
     )
@@ -849,6 +905,33 @@ def _targets(
     # scanner frame: r_s = R_b^s (R_n^b (p - o))
     xyz_s = ((p - o) @ r_b_n0) @ r_s_b
     return xyz_s, p
+
+
+def _latency_bench(
+    out: Path, sc: Scenario, clock: LaptopClock, rng: dict[str, np.random.Generator]
+) -> dict[str, Any]:
+    """The latency bench of thesis 7.5.4 (:mod:`mobilemap.sim.latency_bench`) for the
+    calibration scenario; adds ``scanner_sensor`` (the project's [sensors.scanner]) to its result.
+
+    Its draws come from children of the "scanner" stream, which the static scenario does not use
+    otherwise (spawning does not advance the parent). The bench logger's true delay misses the
+    declared ``ahrs_delay_s`` by an error drawn at the declared sd, as a real one would.
+    """
+    from mobilemap.project import ScannerSensor
+    from mobilemap.sim.latency_bench import simulate_latency_bench
+
+    r_bench, r_delay = rng["scanner"].spawn(2)
+    delay = sc.clock.ahrs_delay_s + float(r_delay.normal(0.0, SD_LOGGER_DELAY_S))
+    bench = simulate_latency_bench(out, sc, clock, r_bench, logger_delay_s=delay)
+    b = bench["scan"]
+    bench["scanner_sensor"] = ScannerSensor(
+        shot_rate_hz=b["shot_rate_hz"],
+        v_step_deg=sc.scanner.v_step_deg,
+        h_step_deg=b["h_step_deg"],
+        shots_per_column=b["shots_per_column"],
+        columns_per_file=b["columns_per_file"],
+    )
+    return bench
 
 
 def _simulate_static(
@@ -912,15 +995,44 @@ def _simulate_static(
             f"{x[i]:.4f},{y[i]:.4f},{z[i]:.4f}"
         )
     files["targets"].write_text("\n".join(lines) + "\n", encoding="ascii")
+    step("latency bench", 0.8)
+    bench = _latency_bench(out, sc, clock, rng)
+    files.update(bench["files"])
+    # the scanner's true latency is the bench's
+    cal = replace(cal, scanner_latency_s=float(bench["truth"]["latency_base_s"]))
     _write_common_truth(out, sc, motion, scene, cal, files)
+    # the static validation scan (7.4.1, table 7.3), logged by the last AHRS run
+    from mobilemap.sim.static_scan import simulate_static_scan
+
+    t_run = float(motion.t_gps_s[edges[-2]])
+    run_len = float(motion.t_gps_s[edges[-1]]) - t_run
+    files["static_scan"] = out / "raw" / "static_scan.bin"
+    static = simulate_static_scan(
+        files["static_scan"],
+        sc,
+        motion,
+        scene,
+        cal,
+        rng["scanner"].spawn(1)[0],
+        t_start_gps_s=t_run + min(15.0, 0.25 * run_len),
+        duration_s=min(20.0, 0.5 * run_len),
+    )
     files["truth_clocks"] = out / "truth" / "clocks.toml"
-    _toml(files["truth_clocks"], {"laptop": {**clock.to_dict(), "epoch": "unix"}})
+    _toml(
+        files["truth_clocks"],
+        {"laptop": {**clock.to_dict(), "epoch": "unix"}, "latency_bench": bench["truth"]},
+    )
     raw = {
         "rtk": "raw/rtk.nmea",
         "hs": "raw/hs.ubx",
         "targets": "raw/targets.csv",
         "ahrs": runs[0],
         "ahrs_runs": runs,
+        "static_scan": "raw/static_scan.bin",
+        "latency_bench": {
+            k: files[f"latency_{k}"].relative_to(out).as_posix()
+            for k in ("scanner", "ahrs", "ahrs_arrival")
+        },
     }
     from mobilemap.project import save_project
 
@@ -936,17 +1048,26 @@ def _simulate_static(
             "sd_antenna_lever_arm_m": [sd_ant] * 3,
             "scanner_lever_arm_m": [float(v) for v in lev],
             "sd_scanner_lever_arm_m": [sd_ant] * 3,
-        }
+        },
+        # what the surveyor declares of the laptop's AHRS logger (used by the latency bench)
+        "sync": {
+            "ahrs_logger_delay_s": sc.clock.ahrs_delay_s,
+            "sd_ahrs_logger_delay_s": SD_LOGGER_DELAY_S,
+        },
     }
-    files["project"] = save_project(
-        _project_config(sc, seed, raw, "raw/targets.csv", 1, options=options),
-        out / "project.toml",
+    pc = _project_config(sc, seed, raw, "raw/targets.csv", 1, options=options)
+    # the scanner as the latency bench ran it (its window: shots per column, horizontal step)
+    pc = pc.model_copy(
+        update={"sensors": pc.sensors.model_copy(update={"scanner": bench["scanner_sensor"]})}
     )
+    files["project"] = save_project(pc, out / "project.toml")
     counts = {
         "rtk_fixes": len(rtk.fixes),
         "hs_fixes": len(hs.fixes),
         "targets": int(obs.shape[0]),
         "ahrs_runs": n_runs,
+        **{f"latency_bench_{k}": v for k, v in bench["counts"].items()},
+        "static_scan_shots": int(static["shots"]),
     }
     return SimSummary(
         out_dir=out,

@@ -31,7 +31,15 @@ from mobilemap.sim.motion import Motion
 from mobilemap.sim.scenario import ScannerConfig, Scenario
 from mobilemap.sim.scene import _KIND, GLASS, REFLECTIVITY, Scene
 
-__all__ = ["ScanFile", "ScanSim", "range_sd_m", "scan_schedule", "simulate_scanner", "true_pose"]
+__all__ = [
+    "ScanFile",
+    "ScanSim",
+    "draw_latencies",
+    "range_sd_m",
+    "scan_schedule",
+    "simulate_scanner",
+    "true_pose",
+]
 
 _CHUNK = 50_000  # shots per vectorised block (bounds the memory of the 3x3 arrays)
 
@@ -123,6 +131,20 @@ class ScanSim:
 
     def __len__(self) -> int:
         return int(self.t_gps_s.size)
+
+
+def draw_latencies(
+    cfg: ScannerConfig, n_files: int, rng: np.random.Generator
+) -> tuple[float, np.ndarray]:
+    """The scan's constant announcement latency and every file's (with its jitter), s.
+
+    The constant is uniform in ``cfg.latency_s`` (7.5.2: 0.01-0.02 s); each file adds a normal
+    jitter of sd ``cfg.latency_jitter_s``, floored at 2 ms (an announcement never precedes the
+    file's last shot).
+    """
+    base = float(rng.uniform(*cfg.latency_s))
+    per_file = np.clip(base + rng.standard_normal(n_files) * cfg.latency_jitter_s, 0.002, None)
+    return base, per_file
 
 
 def scan_schedule(
@@ -280,8 +302,7 @@ def simulate_scanner(
     inten = np.where(zero, 0, np.clip(np.round(inten), 1, 255)).astype(np.uint8)
     # files: one per pair of columns, announced after the last shot plus the latency
     n_pair = n_col // 2
-    lat_base = float(rng.uniform(*cfg.latency_s))
-    lat_file = np.clip(lat_base + rng.standard_normal(n_pair) * cfg.latency_jitter_s, 0.002, None)
+    lat_base, lat_file = draw_latencies(cfg, n_pair, rng)
     file_index = (col_id // 2).astype(np.uint32)
     del cos_inc, refl
     files = [

@@ -157,6 +157,14 @@ class ClockConfig:
     #: AHRS serial link: baud rate (10 bits per byte) and the logger's extra delay, s.
     ahrs_baud: int = 38400
     ahrs_delay_s: float = 0.002
+    #: RTK receiver's NMEA link logged by the laptop (``raw/rtk_arrival.csv``): the receiver
+    #: sends an epoch's sentences this long after the epoch (drawn uniformly once per survey, s)
+    #: plus a one-sided jitter per epoch (exponential of this mean, s); each byte takes 10 bits
+    #: at ``rtk_baud``; the logger adds ``rtk_delay_s`` and the AHRS logger's jitter.
+    rtk_output_delay_s_range: tuple[float, float] = (0.020, 0.060)
+    rtk_output_jitter_s: float = 0.002
+    rtk_baud: int = 115200
+    rtk_delay_s: float = 0.002
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mobilemap.errors import ValidationError
 from mobilemap.timebase import ClockModel
@@ -40,7 +41,7 @@ def exif2pc_s(
     datetime_original: Sequence[str],
     subsec: Sequence[str | None] | None = None,
     *,
-    utc_offset_s: float = 0.0,
+    utc_offset_s: float | ArrayLike = 0.0,
 ) -> np.ndarray:
     """Laptop-clock seconds (Unix scale) from EXIF ``DateTimeOriginal`` and ``SubSecTime...``.
 
@@ -50,8 +51,9 @@ def exif2pc_s(
         ``"YYYY:MM:DD HH:MM:SS"`` (EXIF), the camera's local time.
     subsec : sequence of str or None, optional
         EXIF sub-second digits (``"123"`` = 0.123 s, ``"5"`` = 0.5 s); None or "" for none.
-    utc_offset_s : float
-        Local time minus UTC of the camera clock, s (EXIF ``OffsetTimeOriginal``).
+    utc_offset_s : float or array_like of shape (N,)
+        Local time minus UTC of the camera clock, s (EXIF ``OffsetTimeOriginal``), one for all
+        photos or one per photo.
 
     Raises
     ------
@@ -64,6 +66,10 @@ def exif2pc_s(
         raise ValidationError(
             f"{len(datetime_original)} datetimes but {len(subs)} sub-second fields"
         )
+    off = np.broadcast_to(np.asarray(utc_offset_s, dtype=np.float64), (len(datetime_original),))
+    if not np.all(np.isfinite(off)):
+        i = int(np.flatnonzero(~np.isfinite(off))[0])
+        raise ValidationError(f"photo {i}: UTC offset {off[i]!r} is not finite")
     for i, (d, ss) in enumerate(zip(datetime_original, subs, strict=True)):
         try:
             t = _dt.datetime.strptime(d.strip().rstrip("\0"), "%Y:%m:%d %H:%M:%S")
@@ -77,7 +83,7 @@ def exif2pc_s(
             if not digits.isdigit():
                 raise ValidationError(f"photo {i}: SubSecTimeOriginal {ss!r} is not digits")
             frac = int(digits) / 10 ** len(digits)
-        out[i] = t.replace(tzinfo=_dt.UTC).timestamp() + frac - utc_offset_s
+        out[i] = t.replace(tzinfo=_dt.UTC).timestamp() - float(off[i]) + frac
     return out
 
 
@@ -85,7 +91,7 @@ def camera_times(
     t_pc_s: np.ndarray,
     clock: ClockModel,
     *,
-    resolution_s: float = 0.001,
+    resolution_s: float | ArrayLike = 0.001,
     delay_s: float = 0.0,
     sd_delay_s: float = 0.0,
 ) -> CameraTimes:
@@ -98,9 +104,10 @@ def camera_times(
         :func:`exif2pc_s`).
     clock : ClockModel
         Laptop clock against GPS time.
-    resolution_s : float
-        Resolution of the stamps, s (truncation: the exposure lies in ``[t, t + resolution)``, so
-        half a step is added and ``resolution / sqrt(12)`` enters the sd).
+    resolution_s : float or array_like of shape (N,)
+        Resolution of the stamps, s, one for all or one per photo (truncation: the exposure
+        lies in ``[t, t + resolution)``, so half a step is added and ``resolution / sqrt(12)``
+        enters the sd).
     delay_s, sd_delay_s : float, s
         Delay from the exposure to the stamp (subtracted) and its uncertainty.
 
@@ -111,6 +118,10 @@ def camera_times(
     t = np.asarray(t_pc_s, dtype=np.float64)
     if not np.all(np.isfinite(t)):
         raise ValidationError("camera_times: non-finite photo stamp")
+    res = np.asarray(resolution_s, dtype=np.float64)
+    if not np.all(np.isfinite(res) & (res >= 0)):
+        raise ValidationError("camera_times: resolution_s must be finite and >= 0")
+    resolution_s = np.broadcast_to(res, t.shape)
     t_gps = np.asarray(clock.pc2gps(t + 0.5 * resolution_s)) - float(delay_s)
     var = (
         np.asarray(clock.sd_at(t, include_scatter=False)) ** 2

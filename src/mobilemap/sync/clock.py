@@ -14,9 +14,11 @@ the lower envelope of the delays (the ``envelope_quantile`` of the residuals), s
 least-squares line passes through the *mean* delay, not its fixed part. The uncertainty of the
 logger delay enters the offset's variance (it shifts every converted time alike).
 
-NMEA ZDA sentences against their arrival stamps give the same kind of pairs (a receiver's
-sentence is sent after its epoch, with the receiver's own output delay); pass them as further
-pairs through the same function with their own delay.
+NMEA ZDA sentences against their arrival stamps give the same kind of pairs: a receiver sends
+an epoch's sentences after the epoch, with its own output delay (``sender_delay_s``, unknown to
+the user within tens of ms, so its sd dominates the offset's), then the sentences back to back
+(``packet_bytes`` counts the burst's bytes up to the ZDA's end). Two fits of the same laptop
+clock from independent sources are compared with :func:`compare_clock_fits`.
 """
 
 from __future__ import annotations
@@ -28,7 +30,13 @@ import numpy as np
 from mobilemap.errors import ValidationError
 from mobilemap.timebase import ClockModel
 
-__all__ = ["ClockFit", "fit_laptop_clock", "serial_wire_time_s"]
+__all__ = [
+    "ClockCrossCheck",
+    "ClockFit",
+    "compare_clock_fits",
+    "fit_laptop_clock",
+    "serial_wire_time_s",
+]
 
 
 def serial_wire_time_s(
@@ -64,6 +72,9 @@ class ClockFit:
         Offset correction moving the line to the lower envelope of the delays, s (0 when not
         one-sided): about the mean of the one-sided jitter, which the least-squares line had
         absorbed.
+    sd_sender_delay_s : float
+        Uncertainty of the sender's delay before the first byte (a receiver's output delay), s
+        (also in the offset's variance).
     """
 
     model: ClockModel
@@ -73,6 +84,7 @@ class ClockFit:
     transport_delay_s: np.ndarray
     sd_logger_delay_s: float
     envelope_shift_s: float
+    sd_sender_delay_s: float = 0.0
 
     def summary(self) -> str:
         m = self.model
@@ -95,6 +107,8 @@ def fit_laptop_clock(
     one_sided: bool = True,
     envelope_quantile: float = 0.98,
     robust: bool = True,
+    sender_delay_s: float = 0.0,
+    sd_sender_delay_s: float = 0.0,
 ) -> ClockFit:
     """Fit the laptop clock from packets tagged in GPS time and stamped on arrival.
 
@@ -116,6 +130,10 @@ def fit_laptop_clock(
         Quantile of the residuals taken as the envelope (robust to a few outliers).
     robust : bool
         Outlier rejection in :meth:`ClockModel.fit`.
+    sender_delay_s, sd_sender_delay_s : float, s
+        Fixed delay between the tagged time and the first byte on the wire (a GNSS receiver's
+        output delay after its epoch; 0 for the AHRS, whose tag is its send time), and its
+        uncertainty.
 
     Returns
     -------
@@ -138,7 +156,7 @@ def fit_laptop_clock(
     if np.any(nb != 0) and baud is None:
         raise ValidationError("fit_laptop_clock: packet_bytes given without baud")
     wire = serial_wire_time_s(nb, baud) if baud is not None else np.zeros_like(tpc)
-    delay = wire + float(logger_delay_s)
+    delay = float(sender_delay_s) + wire + float(logger_delay_s)
     t_event = tg + delay
     m = ClockModel.fit(tpc, t_event, robust=robust)
     resid = t_event - np.asarray(m.pc2gps(tpc))
@@ -148,7 +166,8 @@ def fit_laptop_clock(
         # where the event GPS time exceeds the line the most
         shift = float(np.quantile(resid, envelope_quantile))
     cov = np.array(m.cov, dtype=np.float64, copy=True)
-    cov[0, 0] += float(sd_logger_delay_s) ** 2
+    # both fixed delays shift every converted time alike
+    cov[0, 0] += float(sd_logger_delay_s) ** 2 + float(sd_sender_delay_s) ** 2
     model = ClockModel(
         offset_s=m.offset_s + shift,
         drift=m.drift,
@@ -166,4 +185,85 @@ def fit_laptop_clock(
         transport_delay_s=delay,
         sd_logger_delay_s=float(sd_logger_delay_s),
         envelope_shift_s=shift,
+        sd_sender_delay_s=float(sd_sender_delay_s),
+    )
+
+
+@dataclass(frozen=True)
+class ClockCrossCheck:
+    """Two fits of the laptop clock compared at one laptop time.
+
+    Attributes
+    ----------
+    sources : tuple of str
+        Names of the two fits (``("ahrs", "zda")``).
+    t_pc_s : float, s
+        Laptop time of the comparison (the survey's middle).
+    difference_s : float, s
+        GPS time of the first fit minus that of the second at ``t_pc_s``.
+    sd_s : float, s
+        Its standard deviation: the two fitted lines' uncertainties (fixed delays included),
+        independent.
+    normalised : float
+        ``difference_s / sd_s``: within about +/-3 when the fits and their sds agree.
+    """
+
+    sources: tuple[str, str]
+    t_pc_s: float
+    difference_s: float
+    sd_s: float
+    normalised: float
+
+    @property
+    def consistent(self) -> bool:
+        """The difference is within 3 sd."""
+        return bool(abs(self.normalised) <= 3.0)
+
+    def summary(self) -> str:
+        a, b = self.sources
+        return (
+            f"clock cross-check: {a} - {b} = {self.difference_s * 1e3:+.3f} ms at PC"
+            f" {self.t_pc_s:.3f} s (sd {self.sd_s * 1e3:.3f} ms, {self.normalised:+.2f} sd,"
+            f" {'consistent' if self.consistent else 'INCONSISTENT'})"
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "sources": list(self.sources),
+            "t_pc_s": self.t_pc_s,
+            "difference_s": self.difference_s,
+            "sd_s": self.sd_s,
+            "normalised": self.normalised,
+            "consistent": self.consistent,
+        }
+
+
+def compare_clock_fits(
+    a: ClockFit, b: ClockFit, t_pc_s: float, sources: tuple[str, str] = ("a", "b")
+) -> ClockCrossCheck:
+    """Difference of two laptop-clock fits' GPS times at ``t_pc_s``, with its sd.
+
+    Parameters
+    ----------
+    a, b : ClockFit
+        Fits from independent stamps (e.g. AHRS packets and NMEA ZDA sentences).
+    t_pc_s : float, s
+        Laptop time of the comparison.
+    sources : (str, str)
+        Names of ``a`` and ``b`` for the report.
+
+    Returns
+    -------
+    ClockCrossCheck
+    """
+    d = float(a.model.pc2gps(t_pc_s)) - float(b.model.pc2gps(t_pc_s))
+    va = float(a.model.sd_at(t_pc_s, include_scatter=False)) ** 2
+    vb = float(b.model.sd_at(t_pc_s, include_scatter=False)) ** 2
+    sd = float(np.sqrt(va + vb))
+    return ClockCrossCheck(
+        sources=(str(sources[0]), str(sources[1])),
+        t_pc_s=float(t_pc_s),
+        difference_s=d,
+        sd_s=sd,
+        normalised=d / sd if sd > 0 else float("inf") if d else 0.0,
     )

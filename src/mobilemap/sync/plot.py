@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from mobilemap.sync.clock import ClockFit
+from mobilemap.sync.latency import LatencyEstimate
 from mobilemap.sync.shots import ShotTiming
 
-__all__ = ["plot_sync"]
+__all__ = ["plot_latency_bench", "plot_sync"]
 
 
 def plot_sync(
@@ -83,3 +84,80 @@ def plot_sync(
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
+
+
+def plot_latency_bench(
+    t_sample_gps_s: np.ndarray,
+    accel_y_mps2: np.ndarray,
+    announce_gps_s: np.ndarray,
+    estimate: LatencyEstimate,
+    path_png: str | Path,
+    *,
+    window_s: float = 1.2,
+) -> Path:
+    """Write a PNG of the latency bench, like thesis fig. 7.10.
+
+    Panels: (1) the y accelerations (black) around the first file-ending turn detected, with the
+    announcement (PSH) instants (red) and the detected turns (blue); (2) the per-file delays
+    from the last shot to the announcement against time, with the estimate and its sd.
+
+    Parameters
+    ----------
+    t_sample_gps_s, accel_y_mps2 : ndarray of shape (N,)
+        AHRS sample times, s, and y accelerations, m/s^2.
+    announce_gps_s : ndarray of shape (F,), s
+        Announcements in GPS time.
+    estimate : LatencyEstimate
+    path_png : path
+    window_s : float
+        Span of the first panel, s.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(t_sample_gps_s, dtype=np.float64)
+    a = np.asarray(accel_y_mps2, dtype=np.float64)
+    ann = np.asarray(announce_gps_s, dtype=np.float64)
+    t_c = float(estimate.pair_turn_gps_s[0]) if estimate.n_pairs_used else float(t[t.size // 2])
+    lo, hi = t_c - 0.5 * window_s, t_c + 0.5 * window_s
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6.4), constrained_layout=True)
+    a0 = ax[0]
+    sel = (t >= lo) & (t <= hi)
+    a0.step(t[sel] - t_c, a[sel], where="post", color="k", lw=0.8, label="y acceleration")
+    for k, ta in enumerate(ann[(ann >= lo) & (ann <= hi)]):
+        a0.axvline(ta - t_c, color="tab:red", lw=1.0, label="PSH" if k == 0 else None)
+    tt = estimate.turn_gps_s
+    for k, tu in enumerate(tt[(tt >= lo) & (tt <= hi)]):
+        a0.axvline(tu - t_c, color="tab:blue", ls=":", lw=1.0, label="turn" if k == 0 else None)
+    a0.set_xlabel("s from a file-ending turn")
+    a0.set_ylabel("m/s^2")
+    a0.set_title(
+        f"AHRS y accelerations and announcements ({estimate.n_turns_detected} turns detected,"
+        f" noise {estimate.noise_sd_mps2:.3f} m/s^2)"
+    )
+    a0.legend(loc="upper right", fontsize=8)
+    a1 = ax[1]
+    if estimate.n_pairs_used:
+        tp = estimate.pair_turn_gps_s - estimate.pair_turn_gps_s[0]
+        a1.plot(tp, estimate.pair_latency_s * 1e3, "o", ms=4, label="per file")
+    a1.axhline(estimate.latency_s * 1e3, color="tab:red", lw=1.0, label="latency")
+    a1.axhspan(
+        (estimate.latency_s - estimate.sd_latency_s) * 1e3,
+        (estimate.latency_s + estimate.sd_latency_s) * 1e3,
+        color="tab:red",
+        alpha=0.15,
+    )
+    a1.set_xlabel("s since the first file-ending turn")
+    a1.set_ylabel("ms")
+    a1.set_title(
+        f"latency {estimate.latency_s * 1e3:.3f} ms, sd {estimate.sd_latency_s * 1e3:.3f} ms,"
+        f" {estimate.n_pairs_used} files"
+    )
+    a1.legend(loc="upper right", fontsize=8)
+    out = Path(path_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mobilemap.trajectory.ekf import MB, ForwardPass
+from mobilemap.trajectory.ekf_result import ForwardPass
+from mobilemap.trajectory.ekf_state import MB
 from mobilemap.trajectory.mechanization import ATT, BA, BG, VEL, NavState, earth_terms, exp_so3
 
 __all__ = ["rts_smooth"]

@@ -1,0 +1,368 @@
+"""Pipeline step "latency bench": the bench files of thesis 7.5.4 -> the scanner latency.
+
+:func:`run_latency_bench` reads the three files ``[raw.latency_bench]`` of ``project.toml`` names
+(the capture of a static window scan, the AHRS440 log of the AHRS fixed on the scanner head, its
+laptop arrival stamps), fits the bench's laptop clock on the AHRS arrivals
+(:func:`mobilemap.sync.clock.fit_laptop_clock`), converts the ``.bin`` announcements to GPS time
+and estimates the latency from each pair's last shot to its announcement
+(:func:`mobilemap.sync.latency.estimate_latency`). The calibrate step writes the result to
+``products/calibration.toml`` ``[time] scanner_latency_s, sd_scanner_latency_s``.
+
+Option sources, first found wins:
+
+- shot period: ``[sensors.scanner] shot_rate_hz``; else the median announcement interval over
+  the slots of one file (``columns_per_file * (shots_per_column + turn_periods)`` shot periods);
+- shots per column and columns per file: the column markers of the first transferred ``.bin``
+  files of the capture (checked against ``[sensors.scanner]`` when it is there, a warning if
+  they differ); else ``[sensors.scanner]``;
+- turn time: ``[options.sync] turn_periods`` shot periods (default 1, 7.5.2);
+- AHRS logger delay: the ``logger_delay_s`` argument; ``[options.sync] ahrs_logger_delay_s,
+  sd_ahrs_logger_delay_s``; the sync step's default (2 ms, sd 1 ms). Its uncertainty enters the
+  clock offset, hence the latency's sd.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mobilemap.errors import ConfigError, EstimationError, ParseError
+from mobilemap.io.report import OnError, ReadReport, check_on_error
+from mobilemap.project import ProjectConfig, load_project
+from mobilemap.sync.clock import ClockFit, fit_laptop_clock
+from mobilemap.sync.latency import LatencyEstimate, estimate_latency
+
+__all__ = ["LatencyBenchResult", "run_latency_bench"]
+
+#: Logger delay used when the project declares none, and its sd, s (as the sync step's).
+DEFAULT_LOGGER_DELAY_S = 0.002
+DEFAULT_SD_LOGGER_DELAY_S = 0.001
+
+
+@dataclass(frozen=True, eq=False)
+class LatencyBenchResult:
+    """What :func:`run_latency_bench` produced.
+
+    Attributes
+    ----------
+    project_dir : Path
+    estimate : LatencyEstimate
+    clock_fit : ClockFit
+        The bench's laptop clock against GPS time.
+    shot_period_s, turn_time_s : float, s
+    shots_per_column, columns_per_file : int
+    sources : dict of str to str
+        Where the shot period, column structure and logger delay came from.
+    t_sample_gps_s, accel_y_mps2 : ndarray of shape (N,)
+        The AHRS samples the estimate used (for plots).
+    announce_gps_s : ndarray of shape (F,), s
+        The announcements in GPS time.
+    products : dict of str to Path
+        Files written (``"plot"``).
+    warnings : list of str
+    reports : dict of str to ReadReport
+        ``"scanner"``, ``"ahrs"``.
+    """
+
+    project_dir: Path
+    estimate: LatencyEstimate
+    clock_fit: ClockFit
+    shot_period_s: float
+    turn_time_s: float
+    shots_per_column: int
+    columns_per_file: int
+    sources: dict[str, str]
+    t_sample_gps_s: np.ndarray
+    accel_y_mps2: np.ndarray
+    announce_gps_s: np.ndarray
+    products: dict[str, Path] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    reports: dict[str, ReadReport] = field(default_factory=dict)
+
+    @property
+    def latency_s(self) -> float:
+        return self.estimate.latency_s
+
+    @property
+    def sd_latency_s(self) -> float:
+        return self.estimate.sd_latency_s
+
+    def summary_lines(self) -> list[str]:
+        """Lines for the CLI."""
+        e = self.estimate
+        lines = [
+            e.summary(),
+            self.clock_fit.summary(),
+            f"bench scan: {e.n_announcements} files of {self.columns_per_file} columns of"
+            f" {self.shots_per_column} shots, shot period {self.shot_period_s * 1e6:.3f} us"
+            f" ({self.sources['shot_period']}), turn {self.turn_time_s * 1e3:.3f} ms; AHRS y"
+            f" noise {e.noise_sd_mps2:.3f} m/s^2, threshold {e.threshold_mps2:.3f} m/s^2",
+        ]
+        lines += [f"warning: {w}" for w in self.warnings]
+        lines += [f"wrote {p}" for p in self.products.values()]
+        return lines
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly summary (for ``--json``)."""
+        e = self.estimate
+        return {
+            "project_dir": str(self.project_dir),
+            "scanner_latency_s": e.latency_s,
+            "sd_scanner_latency_s": e.sd_latency_s,
+            "sd_random_s": e.sd_random_s,
+            "sd_clock_s": e.sd_clock_s,
+            "sd_turn_offset_s": e.sd_turn_offset_s,
+            "scatter_s": e.scatter_s,
+            "n_turns_detected": e.n_turns_detected,
+            "n_pairs_used": e.n_pairs_used,
+            "n_rejected": e.n_rejected,
+            "n_announcements": e.n_announcements,
+            "intra_file_delay_s": float(np.mean(e.intra_delay_s)) if e.intra_delay_s.size else None,
+            "shot_period_s": self.shot_period_s,
+            "turn_time_s": self.turn_time_s,
+            "shots_per_column": self.shots_per_column,
+            "columns_per_file": self.columns_per_file,
+            "sources": dict(self.sources),
+            "clock": self.clock_fit.model.to_dict(),
+            "warnings": list(self.warnings),
+            "products": {k: str(v) for k, v in self.products.items()},
+        }
+
+
+def _arrival_stamps(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """An arrival csv (``packet_index, byte_offset, t_pc_s``): byte offsets and stamps."""
+    try:
+        with path.open(encoding="ascii") as fh:
+            header = fh.readline().strip().split(",")
+            missing = [c for c in ("byte_offset", "t_pc_s") if c not in header]
+            if missing:
+                raise ParseError(
+                    f"header {header} lacks columns {missing}; expected packet_index,"
+                    " byte_offset, t_pc_s",
+                    source=str(path),
+                    line=1,
+                )
+            data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=np.float64)
+    except OSError as exc:
+        raise ConfigError(f"cannot read the AHRS arrival stamps {path}: {exc}") from exc
+    except ValueError as exc:
+        raise ParseError(f"not a numeric table ({exc})", source=str(path)) from exc
+    if data.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    return data[:, header.index("byte_offset")].astype(np.int64), data[:, header.index("t_pc_s")]
+
+
+def _column_structure(cap: Any, warnings: list[str]) -> tuple[int, int] | None:
+    """(shots per column, columns per file) from the first complete transferred files."""
+    from mobilemap.io.gx import read_gx
+
+    n_col: list[int] = []
+    n_shot: list[int] = []
+    for f in cap.files:
+        if not f.complete or not f.name.lower().endswith(".bin"):
+            continue
+        try:
+            gx = read_gx(f.data, on_error="raise").data
+        except ParseError as exc:
+            warnings.append(f"bench file {f.name} not decoded: {exc}")
+            continue
+        n_col.append(len(gx.columns))
+        n_shot.extend(c.n_records for c in gx.columns)
+        if len(n_col) >= 5:
+            break
+    if not n_col:
+        return None
+    vals, cnt = np.unique(np.asarray(n_shot), return_counts=True)
+    cvals, ccnt = np.unique(np.asarray(n_col), return_counts=True)
+    return int(vals[np.argmax(cnt)]), int(cvals[np.argmax(ccnt)])
+
+
+def run_latency_bench(
+    cfg_or_project_dir: ProjectConfig | str | Path,
+    root: str | Path | None = None,
+    *,
+    logger_delay_s: float | None = None,
+    sd_logger_delay_s: float | None = None,
+    on_error: OnError = "raise",
+    plot_path: str | Path | None = None,
+) -> LatencyBenchResult:
+    """Measure the scanner's announcement latency on the bench of thesis 7.5.4.
+
+    Parameters
+    ----------
+    cfg_or_project_dir : ProjectConfig or path
+        The project (its folder, or its loaded configuration with ``root``).
+    root : path, optional
+        The project folder when a ProjectConfig is given (default: the current folder).
+    logger_delay_s, sd_logger_delay_s : float, optional, s
+        Delay of the AHRS arrival stamps after a packet's last byte, and its sd.
+    on_error : {"raise", "warn", "skip"}
+        Policy of the readers.
+    plot_path : path, optional
+        Write a figure like thesis fig. 7.10 there (PNG).
+
+    Returns
+    -------
+    LatencyBenchResult
+
+    Raises
+    ------
+    ConfigError
+        No ``[raw.latency_bench]`` in the project, or no scanner description to be found.
+    EstimationError
+        Too few arrival stamps, no announcement, too few turns detected or paired.
+    ParseError
+        Damaged records (under ``on_error="raise"``).
+    """
+    from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, read_ahrs440
+    from mobilemap.io.pcap import read_scanner_capture
+
+    policy = check_on_error(on_error)
+    if isinstance(cfg_or_project_dir, ProjectConfig):
+        cfg = cfg_or_project_dir
+        base = Path(root) if root is not None else Path.cwd()
+    else:
+        base = Path(cfg_or_project_dir) if root is None else Path(root)
+        cfg = load_project(cfg_or_project_dir)
+        if Path(cfg_or_project_dir).is_file() and root is None:
+            base = Path(cfg_or_project_dir).parent
+    bench = cfg.raw.latency_bench
+    if bench is None:
+        raise ConfigError(
+            f"{base / 'project.toml'}: no [raw.latency_bench] (scanner, ahrs, ahrs_arrival: the"
+            " latency bench of thesis 7.5.4); expected the three files of the bench"
+        )
+    warnings: list[str] = []
+    reports: dict[str, ReadReport] = {}
+    sources: dict[str, str] = {}
+    opt = cfg.options.get("sync", {})
+    if not isinstance(opt, dict):
+        raise ConfigError(f"project.toml: [options.sync] must be a table, found {opt!r}")
+
+    # --- the bench's laptop clock from the AHRS arrivals -----------------------------------------
+    res = read_ahrs440(cfg.resolve(bench.ahrs, base), week=cfg.gps_week, on_error=policy)
+    reports["ahrs"] = res.report
+    d = res.data
+    arr_path = cfg.resolve(bench.ahrs_arrival, base)
+    off, t_pc = _arrival_stamps(arr_path)
+    order = np.argsort(off, kind="stable")
+    j = np.minimum(np.searchsorted(off[order], d.byte_offset), max(off.size - 1, 0))
+    hit = off[order][j] == d.byte_offset if off.size else np.zeros(len(d), dtype=bool)
+    if int(hit.sum()) < 2:
+        raise EstimationError(
+            f"{arr_path}: only {int(hit.sum())} of {len(d)} AHRS packets have an arrival stamp;"
+            " at least 2 are needed to fit the bench's laptop clock"
+        )
+    if logger_delay_s is not None:
+        ld, sd_ld, sources["logger_delay"] = float(logger_delay_s), 0.0, "argument"
+        if sd_logger_delay_s is not None:
+            sd_ld = float(sd_logger_delay_s)
+    elif "ahrs_logger_delay_s" in opt:
+        ld, sources["logger_delay"] = float(opt["ahrs_logger_delay_s"]), "options"
+        sd_ld = float(opt.get("sd_ahrs_logger_delay_s", 0.0))
+    else:
+        ld, sources["logger_delay"] = DEFAULT_LOGGER_DELAY_S, "default"
+        sd_ld = DEFAULT_SD_LOGGER_DELAY_S if sd_logger_delay_s is None else float(sd_logger_delay_s)
+    sizes = np.array([PACKET_TABLES[str(t)].size + FRAMING for t in d.packet_type[hit]])
+    baud = float(cfg.sensors.ahrs.baud) if cfg.sensors.ahrs is not None else 38400.0
+    clock_fit = fit_laptop_clock(
+        t_pc[order][j[hit]],
+        d.solution.t_gps_s[hit],
+        packet_bytes=sizes,
+        baud=baud,
+        logger_delay_s=ld,
+        sd_logger_delay_s=sd_ld,
+    )
+
+    # --- the announcements and the scan's structure ---------------------------------------------
+    scan_path = cfg.resolve(bench.scanner, base)
+    cap_res = read_scanner_capture(scan_path, on_error=policy)
+    reports["scanner"] = cap_res.report
+    cap = cap_res.data
+    ann = cap.announcements
+    if len(ann) == 0:
+        raise EstimationError(
+            f"no .bin file announced in {bench.scanner} ({cap.n_packets} packets): nothing to"
+            " pair the head's turns with"
+        )
+    t_ann_pc = np.asarray(ann.t_pc_s, dtype=np.float64)
+    ann_gps = np.asarray(clock_fit.model.pc2gps(t_ann_pc), dtype=np.float64)
+    sd_clock = float(
+        np.asarray(clock_fit.model.sd_at(float(np.mean(t_ann_pc)), include_scatter=False))
+    )
+    sc = cfg.sensors.scanner
+    found = _column_structure(cap, warnings)
+    if found is not None:
+        n_v, n_cf = found
+        sources["columns"] = "capture"
+        if sc is not None and (sc.shots_per_column, sc.columns_per_file) != (n_v, n_cf):
+            warnings.append(
+                f"the bench files hold {n_cf} columns of {n_v} shots; [sensors.scanner] says"
+                f" {sc.columns_per_file} of {sc.shots_per_column} (the files are used)"
+            )
+    elif sc is not None:
+        n_v, n_cf = sc.shots_per_column, sc.columns_per_file
+        sources["columns"] = "sensors.scanner"
+    else:
+        raise ConfigError(
+            f"{bench.scanner}: no .bin file could be decoded and project.toml has no"
+            " [sensors.scanner]: the column structure of the bench scan is unknown"
+        )
+    turn_periods = float(opt.get("turn_periods", 1.0))
+    if sc is not None:
+        dt = 1.0 / float(sc.shot_rate_hz)
+        sources["shot_period"] = "sensors.scanner"
+    else:
+        iv = np.diff(np.sort(ann_gps))
+        if iv.size < 3:
+            raise ConfigError(
+                "project.toml has no [sensors.scanner] shot_rate_hz and the bench has too few"
+                " announcements to estimate the shot period"
+            )
+        dt = float(np.median(iv)) / (n_cf * (n_v + turn_periods))
+        sources["shot_period"] = "announcement intervals"
+    estimate = estimate_latency(
+        d.solution.t_gps_s,
+        d.imu.accel_mps2[:, 1],
+        ann_gps,
+        shot_period_s=dt,
+        shots_per_column=n_v,
+        columns_per_file=n_cf,
+        turn_time_s=turn_periods * dt,
+        sd_clock_offset_s=sd_clock,
+    )
+    if estimate.intra_delay_s.size >= 3:
+        gap = float(np.mean(estimate.intra_delay_s)) - estimate.latency_s
+        sd_gap = float(np.std(estimate.intra_delay_s)) / np.sqrt(estimate.intra_delay_s.size)
+        if abs(gap) > 5.0 * max(sd_gap, estimate.sd_random_s, estimate.sd_turn_time_s):
+            warnings.append(
+                f"turns inside the files give a delay {gap * 1e3:+.3f} ms off the latency: the"
+                f" files may not hold {n_cf} columns of {n_v} shots at {dt * 1e6:.3f} us"
+            )
+    products: dict[str, Path] = {}
+    result = LatencyBenchResult(
+        project_dir=base,
+        estimate=estimate,
+        clock_fit=clock_fit,
+        shot_period_s=dt,
+        turn_time_s=turn_periods * dt,
+        shots_per_column=n_v,
+        columns_per_file=n_cf,
+        sources=sources,
+        t_sample_gps_s=np.asarray(d.solution.t_gps_s),
+        accel_y_mps2=np.asarray(d.imu.accel_mps2[:, 1]),
+        announce_gps_s=ann_gps,
+        products=products,
+        warnings=warnings,
+        reports=reports,
+    )
+    if plot_path is not None:
+        from mobilemap.sync.plot import plot_latency_bench
+
+        products["plot"] = plot_latency_bench(
+            result.t_sample_gps_s, result.accel_y_mps2, ann_gps, estimate, plot_path
+        )
+    return result

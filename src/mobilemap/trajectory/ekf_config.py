@@ -1,0 +1,197 @@
+"""Settings of the GNSS/INS error-state filter of :mod:`mobilemap.trajectory.ekf`.
+
+:class:`EkfConfig` holds the sensor noise model (defaults: the Crossbow AHRS440 and RTK data
+sheets, thesis 9.4.1.1) and the switches and gates of every measurement update.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mobilemap.errors import ValidationError
+from mobilemap.records import FixQuality
+from mobilemap.trajectory.magimu import MagImuConfig
+
+__all__ = ["EkfConfig"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class EkfConfig:
+    """Settings of the GNSS/INS filter (defaults: Crossbow AHRS440 specifications, thesis 9.4.1.1).
+
+    The defaults are the "data sheet" of the sensors, the same figures as the simulator's
+    models (:class:`mobilemap.sim.imu.ImuConfig`, :class:`mobilemap.sim.gnss.RtkConfig`): gyro
+    in-run drift driven by 0.0055 deg/s/sqrt(s) with 100 s correlation, i.e. a steady-state sd of
+    0.0055 sqrt(100 / 2) = 0.039 deg/s (0.04 with the temperature term); accelerometer drift
+    0.015 mg/sqrt(s) over 300 s, 0.18 mg steady state, 0.5 mg with the warm-up term; turn-on
+    accelerometer bias uniform in +/-8.5 mg, sd 8.5 / sqrt(3) = 4.9 mg; gyro scale factor
+    uniform in +/-1 %, sd 0.6 %; RTK sigmas per quality (fixed 1.5/2.5 cm, float 20/30 cm,
+    single 1.8/3 m), 70 % of the variance Gauss-Markov with 2/10/30 s correlation times. With
+    another unit, set these from its data sheet.
+
+    Attributes
+    ----------
+    gyro_arw_dpsh, accel_vrw_mpssqrth : angle / velocity random walk (4.5 deg/sqrt(h), 1 m/s/
+        sqrt(h)).
+    gyro_bias_sd_dps, gyro_bias_tau_s : steady-state sd and correlation time of the in-run gyro
+        bias (eq. 9.2). The sd also absorbs the unmodelled scale-factor and temperature terms.
+    accel_bias_sd_mg, accel_bias_tau_s : the same for the accelerometers.
+    init_accel_bias_sd_mg : a priori sd of the accelerometer turn-on bias.
+    accel_bias_constant : the accelerometer bias state is a random constant (the turn-on bias)
+        plus a random walk with the in-run drift's driving noise ``2 sd^2 / tau``, instead of a
+        Gauss-Markov process: the prior of a turn-on bias must not decay. On a straight survey
+        the roll/pitch - bias pairs are unobservable, and a decaying prior would make the
+        filter claim a tilt accuracy it does not have.
+    init_gyro_bias_sd_dps : a priori sd of the gyro bias after the static estimate (or of the
+        turn-on bias when there is no static period).
+    gyro_scale_sd, gyro_scale_corr_s : gyro scale factor error (not a state): the attitude
+        noise gains ``(sd |omega|)^2 corr_s`` per second, a random walk that grows like the
+        constant-scale error over a turn lasting ``corr_s``.
+    antenna_lever_arm_b_m : GNSS antenna phase centre in the body frame, m.
+    gnss_sd_scale : factor applied to the receiver's sigmas (receivers' GST are optimistic by
+        some 20 %: 1.25 = 1 / 0.8, the simulator's ``RtkConfig.gst_factor``).
+    gnss_correlated_fraction : share of the GNSS position error variance that is time-correlated.
+    gnss_tau_s : correlation time per fix quality, s.
+    default_sd_m : (horizontal, vertical) sigma per quality when a fix carries none.
+    use_gnss_velocity, vel_sd_default_mps, vel_sd_vertical_factor : GNSS velocity updates.
+    nhc, nhc_sd_mps, nhc_min_speed_mps, nhc_interval_s : non-holonomic constraint of a wheeled
+        platform while moving: the body-frame lateral and vertical velocities are zero up to
+        ``nhc_sd_mps`` (vibration, crab); makes the heading observable on straight lines.
+    zupt, zupt_window_s, zupt_sd_mps, zupt_gyro_factor, zupt_accel_factor : zero-velocity
+        updates; a window is stationary when its rate and acceleration sds are below these
+        factors times the noise floor measured on the data (the quietest windows).
+    static_max_s : longest initial static period used for alignment, s.
+    heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
+    mag_declination_rad : magnetic declination added to magnetic headings.
+    init_heading_rad : heading to start from when neither source is available.
+    course_min_speed_mps : speed above which the GNSS course gives the heading.
+    mag_aid, mag_aid_after_s, mag_heading_sd_deg, mag_norm_gate, mag_dip_gate_deg : Mag/IMU
+        heading aid of 9.4.1.2: after ``mag_aid_after_s`` without GNSS (the thesis uses 5 s;
+        0 = always, which with the bias state below is consistent), white sd of one smoothed
+        heading, field gates.
+    mag_interval_s : time between two magnetic heading updates (the smoothed headings of
+        neighbouring epochs share their errors).
+    mag_bias_sd_deg, mag_bias_per_turn_deg, mag_bias_rw_dpsqrts : the magnetic heading bias
+        state (uncalibrated hard/soft iron: 5-10 deg, declination, tilt): a priori sd, sd of its
+        change per radian turned (the hard-iron error depends on the heading), random walk.
+    mag_smooth_s : moving-average window of the magnetic heading (10.1.2: 5 x the AHRS rate).
+    hs_vel, hs_vel_interval_s, hs_vel_sd_scale, hs_after_s : velocity of the high-sensitivity
+        receiver (thesis 8.1.2) as a measurement whenever the RTK position is older than
+        ``hs_after_s``: one fix every ``hs_vel_interval_s`` (its error is correlated over some
+        seconds, so denser fixes would be averaged as if independent), weighted by its sAcc times
+        ``hs_vel_sd_scale``. It bounds the velocity error, hence the free-inertial drift, in
+        RTK outages; the position of that receiver (metre-level bias) is not used.
+    use_ahrs_attitude, ahrs_sd_rpy_deg : AHRS solution as attitude observation and its sigma.
+    ahrs_imu, ahrs_imu_accel_bias_rw_mgsqrts : whether the inertial data are the AHRS's own
+        output (A1 packets: rates and accelerations averaged over each output interval and
+        corrected by the AHRS filter's running estimates); ``None`` = when their epochs are those
+        of the AHRS solution. Such samples are integrated as interval means (not point samples:
+        a half-interval lag, 25 ms at 20 Hz, turns a 2-8 Hz vibration of tenths of a degree into
+        attitude errors of the same order), and the accelerometer bias gets an extra random walk
+        (mg/sqrt(s)): the AHRS subtracts ``R_n^b b^n``, the nav-frame acceleration bias of its
+        velocity filter, which takes up its own tilt error and wanders by 5-10 mg over 60-100 s
+        on the simulated A1 streams (hence 0.65). Once the speed makes pitch observable
+        (non-holonomic constraint), a constant-bias model turns that wander into optimistic tilts.
+    gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
+    restart_after_s : outage length after which a fix failing the gate inflates the position and
+        velocity covariances (process noise sized on the innovation) and is taken.
+    output_rate_hz : output epochs when no AHRS epochs are given.
+    magimu : Mag/IMU filter of 9.4.1.2 (:mod:`mobilemap.trajectory.magimu`), default None (off).
+        When set, the roll, pitch and iron-corrected magnetic heading of eq. 9.5-9.6, with the
+        annex F covariance, correct the filter's attitude at the epochs where the thesis' three
+        conditions hold (GNSS absent > 5 s, vertical gyro bias > 1 deg/s, undisturbed field),
+        every ``magimu.interval_s``; the heading aid ``mag_aid`` is then not used (the same
+        magnetometer data must not be counted twice).
+    """
+
+    gyro_arw_dpsh: float = 4.5
+    accel_vrw_mpssqrth: float = 1.0
+    gyro_bias_sd_dps: float = 0.04
+    gyro_bias_tau_s: float = 100.0
+    accel_bias_sd_mg: float = 0.5
+    accel_bias_tau_s: float = 300.0
+    init_accel_bias_sd_mg: float = 4.9
+    accel_bias_constant: bool = True
+    init_gyro_bias_sd_dps: float = 0.02
+    gyro_scale_sd: float = 0.006
+    gyro_scale_corr_s: float = 10.0
+    antenna_lever_arm_b_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gnss_sd_scale: float = 1.25
+    gnss_correlated_fraction: float = 0.7
+    gnss_tau_s: dict[int, float] = field(
+        default_factory=lambda: {
+            int(FixQuality.RTK_FIXED): 2.0,
+            int(FixQuality.RTK_FLOAT): 10.0,
+            int(FixQuality.DGPS): 30.0,
+            int(FixQuality.SINGLE): 30.0,
+        }
+    )
+    default_sd_m: dict[int, tuple[float, float]] = field(
+        default_factory=lambda: {
+            int(FixQuality.RTK_FIXED): (0.015, 0.025),
+            int(FixQuality.RTK_FLOAT): (0.2, 0.3),
+            int(FixQuality.DGPS): (1.0, 2.0),
+            int(FixQuality.SINGLE): (1.8, 3.0),
+        }
+    )
+    use_gnss_velocity: bool = True
+    vel_sd_default_mps: float = 0.03
+    vel_sd_vertical_factor: float = 1.7
+    nhc: bool = True
+    nhc_sd_mps: float = 0.02
+    nhc_min_speed_mps: float = 0.2
+    nhc_interval_s: float = 0.1
+    zupt: bool = True
+    zupt_window_s: float = 1.0
+    zupt_sd_mps: float = 0.01
+    zupt_gyro_factor: float = 1.6
+    zupt_accel_factor: float = 1.6
+    static_max_s: float = 120.0
+    heading_source: str = "auto"
+    mag_declination_rad: float = 0.0
+    init_heading_rad: float = 0.0
+    course_min_speed_mps: float = 0.3
+    mag_aid: bool = True
+    mag_aid_after_s: float = 0.0
+    mag_heading_sd_deg: float = 1.5
+    mag_interval_s: float = 2.0
+    mag_bias_sd_deg: float = 8.5
+    mag_bias_per_turn_deg: float = 8.5
+    mag_bias_rw_dpsqrts: float = 0.02
+    mag_norm_gate: float = 0.05
+    mag_dip_gate_deg: float = 3.0
+    mag_smooth_s: float = 5.0
+    hs_vel: bool = True
+    hs_vel_interval_s: float = 1.0
+    hs_vel_sd_scale: float = 1.0
+    hs_after_s: float = 0.5
+    use_ahrs_attitude: bool = False
+    ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
+    ahrs_imu: bool | None = None
+    ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
+    gate_chi2: float = 30.0
+    restart_after_s: float = 30.0
+    output_rate_hz: float = 20.0
+    magimu: MagImuConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.heading_source not in ("auto", "mag", "gnss"):
+            raise ValidationError(
+                f"heading_source: found {self.heading_source!r}, expected 'auto', 'mag' or 'gnss'"
+            )
+        for name in (
+            "gyro_arw_dpsh",
+            "accel_vrw_mpssqrth",
+            "gyro_bias_tau_s",
+            "accel_bias_tau_s",
+            "gnss_sd_scale",
+            "zupt_window_s",
+            "output_rate_hz",
+        ):
+            if not getattr(self, name) > 0:
+                raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected > 0")
+        if not self.ahrs_imu_accel_bias_rw_mgsqrts >= 0:
+            raise ValidationError(
+                "ahrs_imu_accel_bias_rw_mgsqrts: found"
+                f" {self.ahrs_imu_accel_bias_rw_mgsqrts!r}, expected >= 0"
+            )
