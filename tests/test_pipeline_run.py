@@ -76,6 +76,9 @@ def test_evaluate_joins_every_shot(project):
     assert doc["missing"] == []
     assert doc["shot_times"]["bijection"]
     assert doc["shot_times"]["rms_ms"] < 2.0
+    ph = doc["photo_times"]  # sync timed the photos on its clock fit (products/photos.csv)
+    assert ph["n_joined"] == ph["n_truth"] == ph["n_estimated"] > 0
+    assert ph["sources"] == ["file_time"] and ph["rms_ms"] < 2.0 and ph["normalised_rms"] < 2.0
     cloud = doc["cloud"]
     assert cloud["n_joined"] == cloud["n_points"]
     assert set(cloud["bands"]) <= {"0-10 m", "10-20 m", "20-40 m", "40-60 m", ">60 m"}

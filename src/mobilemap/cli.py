@@ -433,6 +433,13 @@ def _print_evaluation(doc: dict[str, Any]) -> None:
             f" ({'bijection' if st['bijection'] else 'NOT a bijection'}), rms {st['rms_ms']:.3f}"
             f" ms, max {st['max_abs_ms']:.3f} ms, error/sd rms {st['normalised_rms']:.2f}"
         )
+    ph = doc.get("photo_times")
+    if ph and ph["rms_ms"] is not None:
+        typer.echo(
+            f"photo times: {ph['n_joined']}/{ph['n_truth']} photos ({', '.join(ph['sources'])}),"
+            f" rms {ph['rms_ms']:.3f} ms, max {ph['max_abs_ms']:.3f} ms, error/sd rms"
+            f" {ph['normalised_rms']:.2f}"
+        )
     for method, errs in doc.get("trajectories", {}).items():
         _print_error_table(errs, title=f"trajectory {method} against truth")
     cl = doc.get("cloud")

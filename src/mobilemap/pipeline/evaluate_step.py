@@ -55,13 +55,38 @@ def truth_outages(truth: str | Path) -> list[tuple[float, float]]:
     return [(float(a), float(b)) for a, b in gnss.get("outages_gps_s", [])]
 
 
+def photo_time_errors(photos_csv: str | Path, truth_csv: str | Path) -> dict[str, Any]:
+    """``products/photos.csv`` against ``truth/photos.csv``, joined on the file name."""
+    import csv
+
+    from mobilemap.pipeline.photo_step import read_photos_csv
+
+    est = read_photos_csv(photos_csv)
+    with Path(truth_csv).open(encoding="ascii") as fh:
+        truth = {r["file"]: float(r["t_gps_s"]) for r in csv.DictReader(fh)}
+    idx = [i for i, n in enumerate(est.names) if n in truth]
+    e = np.array([est.t_gps_s[i] - truth[est.names[i]] for i in idx])
+    sd = np.asarray(est.sd_t_s)[idx]
+    ok = np.isfinite(e) & (sd > 0)
+    return {
+        "n_estimated": len(est.names),
+        "n_truth": len(truth),
+        "n_joined": len(idx),
+        "sources": sorted(set(est.source)),
+        "rms_ms": float(np.sqrt(np.mean(e[ok] ** 2)) * 1e3) if ok.any() else None,
+        "max_abs_ms": float(np.max(np.abs(e[ok])) * 1e3) if ok.any() else None,
+        "normalised_rms": float(np.sqrt(np.mean((e[ok] / sd[ok]) ** 2))) if ok.any() else None,
+    }
+
+
 def evaluate_project(project_dir: str | Path) -> dict[str, Any]:
     """Errors of every product of ``project_dir`` against its ``truth/``.
 
     Returns
     -------
     dict
-        ``calibration``, ``shot_times``, ``trajectories`` (per method: all / inside / outside
+        ``calibration``, ``shot_times``, ``photo_times`` (when the project has photos),
+        ``trajectories`` (per method: all / inside / outside
         the GNSS outages), ``cloud`` (all and per range band: RMSE, percentiles, mean squared
         Mahalanobis distance, 95 % ellipsoid coverage) and ``missing`` (products not found).
 
@@ -99,6 +124,10 @@ def evaluate_project(project_dir: str | Path) -> dict[str, Any]:
         )
     else:
         out["missing"].append("products/shots.npz")
+
+    photos_p, photos_t = products / "photos.csv", truth / "photos.csv"
+    if photos_p.exists() and photos_t.exists():
+        out["photo_times"] = photo_time_errors(photos_p, photos_t)
 
     traj_t = truth / "trajectory.npz"
     out["trajectories"] = {}
