@@ -165,3 +165,44 @@ def test_trajectory_imu_selection(tmp_path: Path) -> None:
         read_trajectory_imu(tmp_path, "raw/imu.csv", "raw/imu.tag", "rtklib-csv", {}, 1580)
     with pytest.raises(ConfigError, match="imu_format"):
         read_trajectory_imu(tmp_path, "raw/imu.csv", None, "sbf", {}, 1580)
+
+
+def test_imu_mounting_rotation_convention(tmp_path: Path) -> None:
+    """imu_to_body_rpy_deg: v^b = Rz(yaw) Ry(pitch) Rx(roll) v^imu, pinned on two mountings."""
+    from mobilemap.errors import ConfigError
+    from mobilemap.pipeline.trajectory_step import imu2body, read_trajectory_imu
+    from mobilemap.records import ImuSamples
+
+    g = 9.80665
+    imu = ImuSamples(
+        t_gps_s=np.array([0.0, 0.01]),
+        gyro_radps=np.array([[0.1, 0.0, 0.0], [0.0, 0.0, 0.2]]),
+        accel_mps2=np.array([[0.0, 0.0, g], [1.0, 0.0, g]]),
+    )
+    # z-up IMU at rest (specific force +g on its z) mounted upside down: body z down sees -g
+    up = imu2body(imu, [180.0, 0.0, 0.0])
+    np.testing.assert_allclose(up.accel_mps2[0], [0.0, 0.0, -g], atol=1e-12)
+    np.testing.assert_allclose(up.gyro_radps[1], [0.0, 0.0, -0.2], atol=1e-12)
+    # IMU x pointing to the body's right (yaw +90 deg): its x reading is the body's y
+    right = imu2body(imu, [0.0, 0.0, 90.0])
+    np.testing.assert_allclose(right.gyro_radps[0], [0.0, 0.1, 0.0], atol=1e-12)
+    np.testing.assert_allclose(right.accel_mps2[1], [0.0, 1.0, g], atol=1e-12)
+    np.testing.assert_array_equal(right.t_gps_s, imu.t_gps_s)
+    with pytest.raises(ConfigError, match="3 finite angles"):
+        imu2body(imu, [0.0, 90.0])
+    # through the project option, which does not reach EkfConfig
+    (tmp_path / "raw").mkdir()
+    table = np.column_stack([imu.t_gps_s + 1e9, imu.gyro_radps, imu.accel_mps2])
+    np.savetxt(
+        tmp_path / "raw" / "imu.csv",
+        table,
+        delimiter=",",
+        fmt="%.9f",
+        comments="",
+        header="t,gx,gy,gz,ax,ay,az",
+    )
+    cols = {k: k for k in ("t", "gx", "gy", "gz", "ax", "ay", "az")}
+    opts: dict[str, object] = {"imu_columns": cols, "imu_to_body_rpy_deg": [180.0, 0.0, 0.0]}
+    got = read_trajectory_imu(tmp_path, "raw/imu.csv", None, "csv", opts, 1580)
+    assert got is not None and opts == {}
+    np.testing.assert_allclose(got.accel_mps2[0], [0.0, 0.0, -g], atol=1e-8)

@@ -29,6 +29,7 @@ are relative to the folder. Layout::
     imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage)
     imu_tag = "raw/imu.csv.tag"     # its RTKLIB time tag
     imu_format = "rtklib-csv"       # or "csv" with [options.trajectory] imu_columns = {...}
+                                    # its axes -> body: [options.trajectory] imu_to_body_rpy_deg
 
     [raw.latency_bench]             # optional: the scanner latency bench of thesis 7.5.4
     scanner = "raw/latency/scanner.pcap"    # capture of a static window scan

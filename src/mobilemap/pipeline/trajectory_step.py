@@ -7,13 +7,16 @@ the trajectory methods and writes the trajectory CSV (DESIGN.md section 7) and i
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any, Literal
+
+import numpy as np
 
 from mobilemap.errors import ConfigError
 from mobilemap.records import GnssFixes, ImuSamples, Trajectory
 
-__all__ = ["METHODS", "read_trajectory_imu", "run_trajectory"]
+__all__ = ["METHODS", "imu2body", "read_trajectory_imu", "run_trajectory"]
 
 Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
@@ -42,7 +45,8 @@ def read_trajectory_imu(
     ``imu_format`` "rtklib-csv": :func:`mobilemap.io.rtklib.read_imu_csv_rtklib` with the tag
     ``imu_tag`` and ``opts["imu_time_offset_s"]``; "csv": :func:`mobilemap.io.csvtable.read_imu_csv`
     with the column map ``opts["imu_columns"]`` (required), ``opts["imu_units"]`` and
-    ``opts["imu_time_offset_s"]``. Those keys are removed from ``opts``.
+    ``opts["imu_time_offset_s"]``; ``opts["imu_to_body_rpy_deg"]`` rotates the samples from the
+    IMU's axes to the body frame (:func:`imu2body`). Those keys are removed from ``opts``.
 
     Raises
     ------
@@ -52,8 +56,53 @@ def read_trajectory_imu(
     columns = opts.pop("imu_columns", None)
     units = opts.pop("imu_units", None)
     offset = float(opts.pop("imu_time_offset_s", 0.0))
+    mounting = opts.pop("imu_to_body_rpy_deg", None)
     if imu_rel is None:
         return None
+    imu = _read_imu_log(root, imu_rel, imu_tag_rel, imu_format, columns, units, offset, week)
+    return imu if mounting is None else imu2body(imu, mounting)
+
+
+def imu2body(imu: ImuSamples, rpy_deg: Any) -> ImuSamples:
+    """Rotate an IMU's rates, specific forces and field from its own axes to the body frame.
+
+    ``rpy_deg`` (roll, pitch, yaw of the IMU axes in the body frame, deg) gives
+    ``R_imu^b = Rz(yaw) Ry(pitch) Rx(roll)`` (the convention of ``R_b^n``) and ``v^b = R_imu^b
+    v^imu``: e.g. an IMU mounted upside down with its x forward is ``[180, 0, 0]``, which turns a
+    z-up IMU (ENU-style axes) into the body's z down. It is ``[options.trajectory]
+    imu_to_body_rpy_deg``.
+
+    Raises
+    ------
+    ConfigError
+        Not three finite numbers.
+    """
+    from mobilemap import frames
+
+    a = np.asarray(rpy_deg, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ConfigError(
+            f"[options.trajectory] imu_to_body_rpy_deg: expected 3 finite angles, found {rpy_deg!r}"
+        )
+    r = frames.rpy2dcm(np.deg2rad(a))
+    return dataclasses.replace(
+        imu,
+        gyro_radps=imu.gyro_radps @ r.T,
+        accel_mps2=imu.accel_mps2 @ r.T,
+        mag_gauss=imu.mag_gauss @ r.T,
+    )
+
+
+def _read_imu_log(
+    root: Path,
+    imu_rel: str,
+    imu_tag_rel: str | None,
+    imu_format: str,
+    columns: Any,
+    units: Any,
+    offset: float,
+    week: int | None,
+) -> ImuSamples:
     path = root / imu_rel
     if not path.exists():
         raise ConfigError(f"{path}: IMU log of [raw] imu not found")
