@@ -535,3 +535,26 @@ def test_inserted_garbage(k, junk):
     assert res.report.rejected_by_reason["garbage"] == (0 if blank else 1)
     assert res.report.bytes_skipped == len(junk)
     assert res.data == _REF
+
+
+@needs_real
+def test_read_zda_on_a_real_mixed_stream() -> None:
+    """The one GNZDA of pyubx2's MIXED2 capture (UBX + NMEA): time, offsets, its burst."""
+    import datetime as dt
+
+    from mobilemap.io.nmea import read_zda
+    from mobilemap.timebase import datetime2gps
+
+    path = PYUBX2 / "pygpsdata-MIXED2.log"
+    raw = path.read_bytes()
+    res = read_zda(path, on_error="skip")
+    z = res.data
+    assert len(z) == 1
+    assert z.t_gps_s[0] == datetime2gps(dt.datetime(2021, 2, 22, 9, 8, 2))
+    start = raw.find(b"$GNZDA")
+    assert z.byte_offset[0] == start
+    end = raw.index(b"\n", start) + 1
+    assert z.end_offset[0] == end and raw[start:end].rstrip().endswith(b"*78")
+    # the burst starts at or before the ZDA, at a sentence of the same epoch (09:08:02)
+    b = int(z.burst_offset[0])
+    assert b <= start and raw[b : b + 1] == b"$" and b"090802" in raw[b : raw.index(b"\n", b)]
