@@ -466,3 +466,26 @@ def test_run_sync_writes_the_photo_times(
     assert np.abs(z).max() < 3.0
     assert any(line.startswith("photos: ") for line in res.summary_lines())
     assert res.to_dict()["photos"]["n_photos"] == len(truth)
+
+
+def test_inspect_a_photo(tmp_path: Path) -> None:
+    """`mobilemap inspect` recognises photos and prints their EXIF time (camera clock, UTC)."""
+    import datetime as dt
+
+    from mobilemap.inspect import inspect_file
+    from mobilemap.io.detect import detect_format
+
+    tiff = build_exif(TAGS)
+    (tmp_path / "a.png").write_bytes(write_png(None, np.zeros((4, 5, 3), np.uint8), exif=tiff))
+    Image.new("RGB", (4, 4)).save(tmp_path / "b.jpg")
+    assert detect_format(tmp_path / "a.png") == detect_format(tmp_path / "b.jpg") == "photo"
+    s = inspect_file(tmp_path / "a.png")
+    assert (s.report.records, s.report.rejected, s.details["model"]) == (1, 0, "Canon EOS 5D")
+    # 12:00:05.123 at +02:00 is 10:00:05.123 UTC
+    want = dt.datetime(2010, 4, 21, 10, 0, 5, tzinfo=dt.UTC).timestamp() + 0.123
+    assert s.times is not None and s.times[0] == pytest.approx(want, abs=1e-6)
+    assert s.details["stamp_resolution_s"] == pytest.approx(1e-3)
+    # a JPEG without EXIF is read and rejected, counted, not an exception under "skip"
+    s = inspect_file(tmp_path / "b.jpg")
+    assert (s.report.records, s.report.rejected) == (0, 1) and s.times is None
+    assert set(s.report.rejected_by_reason) == {"no_exif"}

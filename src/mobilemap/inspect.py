@@ -340,7 +340,46 @@ def _inspect_project(path: Path, on_error: OnError) -> FileSummary:
     )
 
 
+def _inspect_photo(path: Path, on_error: OnError) -> FileSummary:
+    import datetime as dt
+
+    from mobilemap.io.exif import read_exif_times
+
+    # only the date is required to summarise; what a pipeline needs is said in the details
+    res = read_exif_times([path], on_error=on_error, require=("DateTimeOriginal",))
+    ex = res.data
+    details: dict[str, Any] = {}
+    times = None
+    if len(ex):
+        sub = ex.subsec_time_original[0] or ""
+        off = float(ex.utc_offset_s[0])
+        details = {
+            "container": ex.container[0],
+            "make": ex.make[0],
+            "model": ex.model[0],
+            "datetime_original": ex.datetime_original[0],
+            "subsec_time_original": ex.subsec_time_original[0],
+            "offset_time_original": ex.offset_time_original[0],
+            "stamp_resolution_s": float(ex.resolution_s[0]),
+        }
+        if ex.datetime_original[0] and np.isfinite(off):
+            local = dt.datetime.strptime(ex.datetime_original[0], "%Y:%m:%d %H:%M:%S")
+            utc = local.replace(tzinfo=dt.UTC) - dt.timedelta(seconds=off)
+            frac = float("0." + sub) if sub.isdigit() else 0.0
+            times = np.array([utc.timestamp() + frac])
+    return FileSummary(
+        str(path),
+        "photo",
+        res.report,
+        times=times,
+        time_scale="camera_clock_unix",
+        details=details,
+        series=False,
+    )
+
+
 _INSPECTORS: dict[str, Callable[[Path, OnError], FileSummary]] = {
+    "photo": _inspect_photo,
     "nmea": _inspect_nmea,
     "ubx": _inspect_ubx,
     "rtklib-pos": _inspect_rtklib_pos,

@@ -27,6 +27,7 @@ FORMATS: tuple[str, ...] = (
     "calibration-toml",
     "project-toml",
     "container-npz",
+    "photo",
 )
 
 _PCAP_MAGICS = {b"\xd4\xc3\xb2\xa1", b"\xa1\xb2\xc3\xd4", b"\x4d\x3c\xb2\xa1", b"\xa1\xb2\x3c\x4d"}
@@ -68,6 +69,10 @@ def detect_format(path: str | Path) -> str:
         return "ply"
     if head[:8] == b"ASTM-E57":
         return "e57"
+    if head[:8] == b"\x89PNG\r\n\x1a\n" or head[:3] == b"\xff\xd8\xff":
+        return "photo"
+    if head[:4] in (b"II*\x00", b"MM\x00*") and name.endswith((".tif", ".tiff")):
+        return "photo"
     magic = _gx_magic()
     if magic and head.startswith(magic):
         return "gx"
