@@ -331,13 +331,18 @@ def _simulate_mobile(
         write_ubx(files["hs"], hs.fixes)
     files["ahrs"] = out / "raw" / "ahrs.bin"
     ahrs_bytes = write_ahrs440(files["ahrs"], ahrs.solution, ahrs.imu, packet=sc.ahrs_packet)
-    files["ahrs_arrival"] = out / "raw" / "ahrs_arrival.csv"
-    _write_arrival(
-        files["ahrs_arrival"], ahrs_bytes, ahrs.solution.t_gps_s, clock, sc, rng["arrival"]
-    )
     files["rtk_arrival"] = out / "raw" / "rtk_arrival.csv"
     rtk_link = _write_rtk_arrival(
         files["rtk_arrival"], files["rtk"], rtk.fixes.t_gps_s, clock, sc, rng
+    )
+    # the AHRS logger's true delay misses the declared one ([options.sync]) by an error drawn at
+    # the declared sd, as a real logger's would (a child of "arrival", after the RTK link's)
+    (r_delay,) = rng["arrival"].spawn(1)
+    ahrs_delay = sc.clock.ahrs_delay_s + float(r_delay.normal(0.0, SD_LOGGER_DELAY_S))
+    sc_link = replace(sc, clock=replace(sc.clock, ahrs_delay_s=ahrs_delay))
+    files["ahrs_arrival"] = out / "raw" / "ahrs_arrival.csv"
+    _write_arrival(
+        files["ahrs_arrival"], ahrs_bytes, ahrs.solution.t_gps_s, clock, sc_link, rng["arrival"]
     )
     step("scanner", 0.3)
     del imu
@@ -421,7 +426,8 @@ def _simulate_mobile(
             "rtk_link": rtk_link,
             "ahrs_link": {
                 "baud": sc.clock.ahrs_baud,
-                "delay_s": sc.clock.ahrs_delay_s,
+                "delay_s": ahrs_delay,
+                "declared_delay_s": sc.clock.ahrs_delay_s,
                 "packet_bytes": len((out / "raw" / "ahrs.bin").read_bytes())
                 // max(len(ahrs.solution), 1),
             },
