@@ -708,7 +708,7 @@ def write_photos(
     "interior_true", "interior_known", "texture" (FacadeTexture), "exif" (list of the tag dicts
     written), "camera_clock_offset_s" (camera minus laptop clock, s).
     """
-    from mobilemap.sim.project import to_output_crs
+    from mobilemap.sim.project_common import to_output_crs
 
     out = Path(out_dir)
     r_io, r_tex, r_clk = rng.spawn(3)

@@ -180,7 +180,7 @@ def simulate_latency_bench(
     """
     from mobilemap.io.ahrs440 import write_ahrs440
     from mobilemap.sim.imu import epoch_grid, simulate_imu
-    from mobilemap.sim.project import _ScanLink, _write_arrival, _write_capture
+    from mobilemap.sim.project_mobile import _ScanLink, _write_arrival, _write_capture
 
     out = Path(out_dir)
     (out / "raw" / "latency").mkdir(parents=True, exist_ok=True)
