@@ -33,6 +33,7 @@ def test_calibrate_station_from_the_cli(tmp_path: Path) -> None:
     for name in ("calibration.toml", "calibration-report.md", "calibration.png"):
         assert (root / "products" / name).is_file()
     assert (root / "products" / "latency_bench.png").is_file()
+    assert (root / "products" / "static_scan.png").stat().st_size > 10_000  # fig. 7.7
     # a usage error is one line, exit 2
     p = run("calibrate", str(root), "--weighting", "median")
     assert p.returncode == 2 and "Traceback" not in p.stderr

@@ -212,3 +212,49 @@ def plot_calibration(
         if j == 0:
             a.legend(fontsize=8)
     return fig
+
+
+def plot_static_scan(
+    station_ned: ArrayLike, computed_ned: ArrayLike, *, title: str = "", max_points: int = 20000
+) -> Any:
+    """Figure 7.7: a static scan by the station (black) and by GNSS/AHRS (red), and their gap.
+
+    Parameters
+    ----------
+    station_ned, computed_ned : array_like of shape (N, 3), m
+        The same shots, matched row by row, in the station's NED frame.
+    title : str
+    max_points : int
+        At most this many points drawn (every k-th).
+
+    Returns
+    -------
+    matplotlib.figure.Figure (not saved).
+    """
+    from matplotlib.figure import Figure
+
+    a = np.asarray(station_ned, dtype=np.float64)
+    b = np.asarray(computed_ned, dtype=np.float64)
+    step = max(1, a.shape[0] // max(max_points, 1))
+    a, b = a[::step], b[::step]
+    fig = Figure(figsize=(12, 5), layout="constrained")
+    ax1 = fig.add_subplot(1, 2, 1)
+    ax2 = fig.add_subplot(1, 2, 2)
+    for p, c, lab in ((a, "k", "station (targets)"), (b, "tab:red", "GNSS/AHRS (eq. 7.10)")):
+        ax1.plot(p[:, 1], p[:, 0], ".", ms=0.6, color=c, label=lab)
+    ax1.set_xlabel("east, m")
+    ax1.set_ylabel("north, m")
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.set_title("plan")
+    # the separation of matched points grows with range when the attitude differs
+    rng = np.linalg.norm(a, axis=1)
+    sep = np.linalg.norm(a - b, axis=1) * 1e2
+    ax2.plot(rng, sep, ".", ms=0.8, color="tab:red")
+    ax2.set_xlabel("distance from the station origin, m")
+    ax2.set_ylabel("station - GNSS/AHRS, cm")
+    ax2.set_title("separation of the same shots")
+    ax2.set_ylim(bottom=0.0)
+    ax1.legend(markerscale=15, loc="best")
+    if title:
+        fig.suptitle(title)
+    return fig

@@ -327,6 +327,8 @@ class StaticScanCheck:
         Navigation centre used (static GNSS during the scan, minus the antenna lever arm).
     offset : CloudOffset
         Rigid offset taking the GNSS/AHRS cloud onto the station's.
+    sample_station_ned_m, sample_computed_ned_m : ndarray of shape (M, 3), m
+        Every k-th point of both clouds (at most 20,000), for the figure.
     """
 
     source: str
@@ -336,6 +338,8 @@ class StaticScanCheck:
     rpy_rad: Float
     nav_position_ned_m: Float
     offset: CloudOffset
+    sample_station_ned_m: Float = field(default_factory=lambda: np.zeros((0, 3)))
+    sample_computed_ned_m: Float = field(default_factory=lambda: np.zeros((0, 3)))
 
     def summary(self) -> str:
         o = self.offset
@@ -449,4 +453,6 @@ def _static_scan_offset(
         rpy_rad=rpy,
         nav_position_ned_m=r_nav,
         offset=cloud_offset(station, computed),
+        sample_station_ned_m=station[:: max(1, station.shape[0] // 20000)].copy(),
+        sample_computed_ned_m=computed[:: max(1, computed.shape[0] // 20000)].copy(),
     )

@@ -468,4 +468,18 @@ def run_calibration(
         p_png = root / "products" / "calibration.png"
         fig.savefig(p_png, dpi=100)
         result.products["plot"] = p_png
+        if static is not None:
+            from mobilemap.calib.report import plot_static_scan
+
+            o = static.offset
+            fig = plot_static_scan(
+                static.sample_station_ned_m,
+                static.sample_computed_ned_m,
+                title="static scan (fig. 7.7): mean offset "
+                + "/".join(f"{v * 1e2:.1f}" for v in o.mean_offset_m)
+                + f" cm N/E/D, RMS {o.rms_before_m * 1e2:.1f} cm",
+            )
+            p_scan = root / "products" / "static_scan.png"
+            fig.savefig(p_scan, dpi=100)
+            result.products["static_scan_plot"] = p_scan
     return result
