@@ -20,7 +20,7 @@ lint: venv-test
 	$(BIN)/mypy src
 
 test: lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n auto --dist loadfile
 
 # simulate the boulevard survey, run the whole pipeline, evaluate it against the truth
 demo: install

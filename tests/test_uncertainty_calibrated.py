@@ -6,7 +6,12 @@ the points must fall inside their 95 % ellipsoid.
 
 The statistics are pooled over several surveys (the same number of points from each): within
 one survey the points share one realisation of the trajectory's slowly varying errors, so their
-Mahalanobis distances are not independent draws of chi-square(3); over surveys they are.
+Mahalanobis distances are not independent draws of chi-square(3); over surveys they are. The
+points' uncertainty is almost all trajectory (roll, yaw, position), whose errors are nearly
+constant over a 150 s survey, so each survey is close to one draw: per-survey coverage ranges
+from about 0.75 to 1.00, and 8 surveys left the pooled coverage at the mercy of the seeds drawn
+(seeds 1-8 gave 98.5 %, seeds 9-16 91.3 % with the same filter). 16 surveys narrow that spread
+enough for the 93-97 % window (seeds 1-16: 94.9 %, mean 2.83).
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from mobilemap.sim.project import simulate_project
 
 pytestmark = pytest.mark.slow
 
-SEEDS = range(1, 9)
+SEEDS = range(1, 17)
 PER_SURVEY = 20_000
 
 

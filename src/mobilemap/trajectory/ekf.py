@@ -55,8 +55,10 @@ from mobilemap.trajectory.ekf_align import detect_stationary, level_from_accel
 from mobilemap.trajectory.ekf_config import EkfConfig
 from mobilemap.trajectory.ekf_measurements import (
     _fix_sd,
+    _fix_speed,
     _interp_row,
     _offset_ned,
+    _reaid_rate,
     _rotate_yaw,
     _vee,
     _yaw_row,
@@ -148,6 +150,7 @@ def ekf_forward(
             f"EKF: no valid GNSS fix inside the inertial span [{t_imu[0]:.3f}, {t_imu[-1]:.3f}] s"
         )
     sd_fix = _fix_sd(g, cfg)
+    speed_fix = _fix_speed(g)
     dt_imu = float(np.median(np.diff(t_imu)))
 
     # --- alignment on the initial static period --------------------------------------------------
@@ -199,6 +202,13 @@ def ekf_forward(
     if static:
         w_ie_b = r0.T @ frames.earth_rate_ned(lat0)
         bg0 = imu.gyro_radps[sl].mean(axis=0) - w_ie_b
+    ahrs_imu = cfg.ahrs_imu
+    if ahrs_imu is None:
+        ahrs_imu = bool(
+            ahrs is not None
+            and len(ahrs) == len(imu)
+            and np.allclose(ahrs.t_gps_s, t_imu, rtol=0.0, atol=1e-6)
+        )
     p0 = np.zeros(N_STATES)
     p0[POS] = np.maximum(sd_fix[0], 0.01) ** 2 + 0.05**2
     p0[VEL] = 0.01**2 if static else 1.0
@@ -225,13 +235,6 @@ def ekf_forward(
     if yaw_from_mag:
         p_init[8, MB] = p_init[MB, 8] = -p0[MB]
     flt = _Filter(cfg, nav, p_init, np.zeros(3), bg0)
-    ahrs_imu = cfg.ahrs_imu
-    if ahrs_imu is None:
-        ahrs_imu = bool(
-            ahrs is not None
-            and len(ahrs) == len(imu)
-            and np.allclose(ahrs.t_gps_s, t_imu, rtol=0.0, atol=1e-6)
-        )
     if ahrs_imu:
         flt.ba_rw_extra = (cfg.ahrs_imu_accel_bias_rw_mgsqrts * _MG) ** 2
     heading_done = not heading_from_course
@@ -272,6 +275,11 @@ def ekf_forward(
     ev_t = np.union1d(np.union1d(out_t, fix_t), hs_t)
     ev_t = ev_t[ev_t >= t0]
     is_out = np.isin(ev_t, out_t)
+    reaid = np.zeros(ev_t.size)
+    if ahrs_imu:
+        # the AHRS's own aiding: the high-sensitivity receiver when there is one, else the RTK
+        aid_t = hs.t_gps_s if hs is not None and len(hs) > 0 else fix_t
+        reaid = _reaid_rate(aid_t, ev_t, cfg) * _MG**2
     fix_idx = np.full(ev_t.size, -1)
     pos_in = np.searchsorted(ev_t, fix_t)
     fix_idx[pos_in[pos_in < ev_t.size]] = np.arange(fix_t.size)[pos_in < ev_t.size]
@@ -404,6 +412,7 @@ def ekf_forward(
             # vibration (degrees at 1-4 Hz, rates of several deg/s) averages out: a scale error
             # on an oscillating rate gives a bounded oscillating angle, not a random walk
             flt.omega_b = rate_lp[j_f] - flt.bg
+            flt.ba_reaid_h = float(reaid[e])
             phi = flt.transition(f_model, dt_ep, terms)
             flt.p = phi @ flt.p @ phi.T + np.diag(flt.q_matrix() * dt_ep)
             phi_acc = phi
@@ -512,8 +521,8 @@ def ekf_forward(
                 )
                 last_speed = float(np.linalg.norm(vel_hs))
         # --- zero-velocity update
-        if fi >= 0 and np.all(np.isfinite(g.vel_ned_mps[fi])):
-            last_speed = float(np.linalg.norm(g.vel_ned_mps[fi]))
+        if fi >= 0 and np.isfinite(speed_fix[fi]):
+            last_speed = float(speed_fix[fi])
         # the IMU window lags the start of motion: GNSS speed vetoes a stop
         if cfg.zupt and stationary[i_now] and last_speed < 0.1:
             hz = np.zeros((3, N_STATES))

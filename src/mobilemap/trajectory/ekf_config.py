@@ -59,7 +59,19 @@ class EkfConfig:
         ``nhc_sd_mps`` (vibration, crab); makes the heading observable on straight lines.
     zupt, zupt_window_s, zupt_sd_mps, zupt_gyro_factor, zupt_accel_factor : zero-velocity
         updates; a window is stationary when its rate and acceleration sds are below these
-        factors times the noise floor measured on the data (the quietest windows).
+        factors times the noise floor measured on the data (the quietest windows). The IMU
+        window lags the start of motion by half its length, so a GNSS speed above 0.1 m/s
+        vetoes a stop: the fix's velocity, its horizontal part when only that is known (NMEA
+        VTG), else the displacement of the fixes over 1 s. Without the veto the update clamps
+        the velocity to zero while the platform pulls away, and the NHC then turns that hidden
+        velocity error into a heading error (35 deg on trailer seed 4, never recovered).
+    nhc_sd_mps : the simulated platforms have no lateral/vertical velocity in the
+        vibration-free body axes (the track's tangent is the body x axis, no crab; the
+        vibration, which those axes remove, gives ``v sin(vibration)``, 7 / 13 mm/s rms at
+        3.3 m/s, in the vibrating axes). The trailer optimism was not the NHC (see the ZUPT
+        veto and ``ahrs_imu_reaid_*``); 0.05 instead of 0.02 still lowers the smoothed
+        attitude NEES of trailer seeds 3 and 5 from 1.8 / 1.5 to 1.5 / 1.3 per dof, left
+        for a later look (it would also loosen the boulevard runs).
     static_max_s : longest initial static period used for alignment, s.
     heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
     mag_declination_rad : magnetic declination added to magnetic headings.
@@ -92,6 +104,18 @@ class EkfConfig:
         velocity filter, which takes up its own tilt error and wanders by 5-10 mg over 60-100 s
         on the simulated A1 streams (hence 0.65). Once the speed makes pitch observable
         (non-holonomic constraint), a constant-bias model turns that wander into optimistic tilts.
+    ahrs_imu_reaid_mgps, ahrs_imu_reaid_s, ahrs_imu_gap_s : re-aiding of the AHRS after a gap
+        of its own GNSS aiding (the high-sensitivity receiver when there is one, else the RTK).
+        While coasting, the AHRS's tilt drifts with its gyros and its velocity filter's bias
+        ``b^n`` is frozen; when fixes return (gap longer than ``ahrs_imu_gap_s``, its 1 s
+        timeout) that filter re-estimates ``b^n`` within about ``ahrs_imu_reaid_s``, and the
+        A1 horizontal accelerations step by some ``ahrs_imu_reaid_mgps`` per second of gap (on
+        the simulated trailer runs, aided by the RTK: 3.5 mg after 14 s, 8 mg after 23 s, 20 mg
+        after 49 s of canopy, within 5-10 s). That variance, ``(k gap)^2`` per horizontal axis,
+        is process noise of the accelerometer bias over the re-aiding window. The NHC makes the
+        tilt follow the lateral/forward acceleration error, so without it the smoother ties the
+        bias before and after an outage and claims tilts 2-3 times too good (roll NEES 3-9
+        inside the outages of trailer seed 3).
     gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
     restart_after_s : outage length after which a fix failing the gate inflates the position and
         velocity covariances (process noise sized on the innovation) and is taken.
@@ -169,6 +193,9 @@ class EkfConfig:
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
     ahrs_imu: bool | None = None
     ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
+    ahrs_imu_reaid_mgps: float = 0.3
+    ahrs_imu_reaid_s: float = 10.0
+    ahrs_imu_gap_s: float = 1.0
     gate_chi2: float = 30.0
     restart_after_s: float = 30.0
     output_rate_hz: float = 20.0
@@ -190,6 +217,11 @@ class EkfConfig:
         ):
             if not getattr(self, name) > 0:
                 raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected > 0")
+        if not (self.ahrs_imu_reaid_mgps >= 0 and self.ahrs_imu_reaid_s > 0):
+            raise ValidationError(
+                f"ahrs_imu_reaid_mgps, ahrs_imu_reaid_s: found {self.ahrs_imu_reaid_mgps!r},"
+                f" {self.ahrs_imu_reaid_s!r}, expected >= 0 and > 0"
+            )
         if not self.ahrs_imu_accel_bias_rw_mgsqrts >= 0:
             raise ValidationError(
                 "ahrs_imu_accel_bias_rw_mgsqrts: found"

@@ -55,6 +55,9 @@ class _Filter:
         self.mb = 0.0  # estimate of the magnetic heading bias (nominal of state 18)
         self.omega_b = np.zeros(3)  # body rate low-passed over 1 s
         self.ba_rw_extra = 0.0  # extra accelerometer bias random walk, (m/s^2)^2 / s
+        # AHRS output (A1): horizontal bias noise of the AHRS's re-aiding after a gap of its
+        # GNSS, (m/s^2)^2 / s (set per epoch)
+        self.ba_reaid_h = 0.0
         self.counts = {
             "gnss_pos": 0,
             "gnss_vel": 0,
@@ -76,6 +79,7 @@ class _Filter:
         q[VEL] = (c.accel_vrw_mpssqrth / 60.0) ** 2
         q[ATT] = (c.gyro_arw_dpsh / 60.0 * _DEG) ** 2
         q[BA] = 2.0 * (c.accel_bias_sd_mg * _MG) ** 2 / c.accel_bias_tau_s + self.ba_rw_extra
+        q[BA.start : BA.start + 2] += self.ba_reaid_h
         q[BG] = 2.0 * (c.gyro_bias_sd_dps * _DEG) ** 2 / c.gyro_bias_tau_s
         q[GE] = 2.0 * self.sd_ge**2 / self.tau_ge
         q[ATT] += (c.gyro_scale_sd * np.abs(self.omega_b)) ** 2 * c.gyro_scale_corr_s
