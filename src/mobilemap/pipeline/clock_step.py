@@ -50,7 +50,7 @@ from typing import Any, Literal
 import numpy as np
 
 from mobilemap.errors import ConfigError, EstimationError, MobilemapError, ParseError
-from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, read_ahrs440
+from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, Ahrs440Data, read_ahrs440
 from mobilemap.io.nmea import read_zda
 from mobilemap.io.report import OnError, ReadReport, check_on_error
 from mobilemap.project import ProjectConfig
@@ -286,17 +286,54 @@ def ahrs_clock(
             "project.toml: [raw] needs ahrs and ahrs_arrival (the AHRS packets and their laptop"
             " arrival stamps) to relate the laptop clock of the capture to GPS time"
         )
-    res = read_ahrs440(cfg.resolve(raw.ahrs, root), week=cfg.gps_week, on_error=on_error)
+    fit, src, _ = fit_ahrs_arrivals(
+        cfg,
+        cfg.resolve(raw.ahrs, root),
+        cfg.resolve(raw.ahrs_arrival, root),
+        on_error,
+        logger_delay_s,
+        sd_logger_delay_s,
+        reports,
+    )
+    return fit, src
+
+
+def fit_ahrs_arrivals(
+    cfg: ProjectConfig,
+    ahrs_path: Path,
+    arrival_path: Path,
+    on_error: OnError,
+    logger_delay_s: float | None,
+    sd_logger_delay_s: float | None,
+    reports: dict[str, ReadReport],
+) -> tuple[ClockFit, str, Ahrs440Data]:
+    """The laptop clock from an AHRS log and its arrival log (the survey's or a bench's).
+
+    The logger delay comes from the arguments, else ``[options.sync] ahrs_logger_delay_s`` /
+    ``sd_ahrs_logger_delay_s``, else the defaults; the wire time from ``[sensors.ahrs] baud``.
+
+    Returns
+    -------
+    (ClockFit, str, Ahrs440Data)
+        The fit, where the logger delay came from, and the AHRS log as read.
+
+    Raises
+    ------
+    EstimationError
+        Fewer than 2 packets with an arrival stamp.
+    ParseError
+        Damaged AHRS log (under "raise") or arrival log.
+    """
+    res = read_ahrs440(ahrs_path, week=cfg.gps_week, on_error=on_error)
     reports["ahrs"] = res.report
     d = res.data
-    arr_path = cfg.resolve(raw.ahrs_arrival, root)
-    off, t_pc = read_arrival_csv(arr_path, what="packet")
+    off, t_pc = read_arrival_csv(arrival_path, what="packet")
     # join on the byte offset: robust to packets the reader rejected or the logger missed
     hit, j = _join(off, np.asarray(d.byte_offset, dtype=np.int64))
     if int(np.sum(hit)) < 2:
         raise EstimationError(
-            f"{arr_path}: only {int(np.sum(hit))} of {len(d)} AHRS packets have an arrival stamp;"
-            " at least 2 are needed to fit the laptop clock"
+            f"{arrival_path}: only {int(np.sum(hit))} of {len(d)} AHRS packets have an arrival"
+            " stamp; at least 2 are needed to fit the laptop clock"
         )
     sizes = np.array([PACKET_TABLES[str(t)].size + FRAMING for t in d.packet_type[hit]])
     opt = _sync_options(cfg)
@@ -318,7 +355,7 @@ def ahrs_clock(
         logger_delay_s=ld,
         sd_logger_delay_s=sd_ld,
     )
-    return fit, src
+    return fit, src, d
 
 
 def _rtk_delays(

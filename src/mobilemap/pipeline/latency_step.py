@@ -31,15 +31,12 @@ import numpy as np
 
 from mobilemap.errors import ConfigError, EstimationError, ParseError
 from mobilemap.io.report import OnError, ReadReport, check_on_error
+from mobilemap.pipeline.clock_step import fit_ahrs_arrivals
 from mobilemap.project import ProjectConfig, load_project
-from mobilemap.sync.clock import ClockFit, fit_laptop_clock
+from mobilemap.sync.clock import ClockFit
 from mobilemap.sync.latency import LatencyEstimate, estimate_latency
 
 __all__ = ["LatencyBenchResult", "run_latency_bench"]
-
-#: Logger delay used when the project declares none, and its sd, s (as the sync step's).
-DEFAULT_LOGGER_DELAY_S = 0.002
-DEFAULT_SD_LOGGER_DELAY_S = 0.001
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,29 +129,6 @@ class LatencyBenchResult:
         }
 
 
-def _arrival_stamps(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """An arrival csv (``packet_index, byte_offset, t_pc_s``): byte offsets and stamps."""
-    try:
-        with path.open(encoding="ascii") as fh:
-            header = fh.readline().strip().split(",")
-            missing = [c for c in ("byte_offset", "t_pc_s") if c not in header]
-            if missing:
-                raise ParseError(
-                    f"header {header} lacks columns {missing}; expected packet_index,"
-                    " byte_offset, t_pc_s",
-                    source=str(path),
-                    line=1,
-                )
-            data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=np.float64)
-    except OSError as exc:
-        raise ConfigError(f"cannot read the AHRS arrival stamps {path}: {exc}") from exc
-    except ValueError as exc:
-        raise ParseError(f"not a numeric table ({exc})", source=str(path)) from exc
-    if data.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0)
-    return data[:, header.index("byte_offset")].astype(np.int64), data[:, header.index("t_pc_s")]
-
-
 def _column_structure(cap: Any, warnings: list[str]) -> tuple[int, int] | None:
     """(shots per column, columns per file) from the first complete transferred files."""
     from mobilemap.io.gx import read_gx
@@ -217,7 +191,6 @@ def run_latency_bench(
     ParseError
         Damaged records (under ``on_error="raise"``).
     """
-    from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, read_ahrs440
     from mobilemap.io.pcap import read_scanner_capture
 
     policy = check_on_error(on_error)
@@ -243,38 +216,14 @@ def run_latency_bench(
         raise ConfigError(f"project.toml: [options.sync] must be a table, found {opt!r}")
 
     # --- the bench's laptop clock from the AHRS arrivals -----------------------------------------
-    res = read_ahrs440(cfg.resolve(bench.ahrs, base), week=cfg.gps_week, on_error=policy)
-    reports["ahrs"] = res.report
-    d = res.data
-    arr_path = cfg.resolve(bench.ahrs_arrival, base)
-    off, t_pc = _arrival_stamps(arr_path)
-    order = np.argsort(off, kind="stable")
-    j = np.minimum(np.searchsorted(off[order], d.byte_offset), max(off.size - 1, 0))
-    hit = off[order][j] == d.byte_offset if off.size else np.zeros(len(d), dtype=bool)
-    if int(hit.sum()) < 2:
-        raise EstimationError(
-            f"{arr_path}: only {int(hit.sum())} of {len(d)} AHRS packets have an arrival stamp;"
-            " at least 2 are needed to fit the bench's laptop clock"
-        )
-    if logger_delay_s is not None:
-        ld, sd_ld, sources["logger_delay"] = float(logger_delay_s), 0.0, "argument"
-        if sd_logger_delay_s is not None:
-            sd_ld = float(sd_logger_delay_s)
-    elif "ahrs_logger_delay_s" in opt:
-        ld, sources["logger_delay"] = float(opt["ahrs_logger_delay_s"]), "options"
-        sd_ld = float(opt.get("sd_ahrs_logger_delay_s", 0.0))
-    else:
-        ld, sources["logger_delay"] = DEFAULT_LOGGER_DELAY_S, "default"
-        sd_ld = DEFAULT_SD_LOGGER_DELAY_S if sd_logger_delay_s is None else float(sd_logger_delay_s)
-    sizes = np.array([PACKET_TABLES[str(t)].size + FRAMING for t in d.packet_type[hit]])
-    baud = float(cfg.sensors.ahrs.baud) if cfg.sensors.ahrs is not None else 38400.0
-    clock_fit = fit_laptop_clock(
-        t_pc[order][j[hit]],
-        d.solution.t_gps_s[hit],
-        packet_bytes=sizes,
-        baud=baud,
-        logger_delay_s=ld,
-        sd_logger_delay_s=sd_ld,
+    clock_fit, sources["logger_delay"], d = fit_ahrs_arrivals(
+        cfg,
+        cfg.resolve(bench.ahrs, base),
+        cfg.resolve(bench.ahrs_arrival, base),
+        policy,
+        logger_delay_s,
+        sd_logger_delay_s,
+        reports,
     )
 
     # --- the announcements and the scan's structure ---------------------------------------------
