@@ -300,3 +300,12 @@ def test_project_roundtrip_and_errors(tmp_path):
         load_project(p)
     with pytest.raises(ConfigError, match="no such project file"):
         load_project(tmp_path / "missing.toml")
+
+
+def test_stage_options_are_tables() -> None:
+    """[options.<stage>]: the table, empty when absent, a clear error when not a table."""
+    cfg = ProjectConfig(gps_week=1580, options={"sync": {"latency_s": 0.012}, "georeference": 3})
+    assert cfg.stage_options("sync") == {"latency_s": 0.012}
+    assert cfg.stage_options("trajectory") == {}
+    with pytest.raises(ConfigError, match=r"\[options.georeference\] must be a table"):
+        cfg.stage_options("georeference")

@@ -226,6 +226,19 @@ class ProjectConfig(_Model):
     reference: ReferenceFiles | None = None
     simulation: SimulationInfo | None = None
 
+    def stage_options(self, name: str) -> dict[str, Any]:
+        """The ``[options.<name>]`` table (empty when absent).
+
+        Raises
+        ------
+        ConfigError
+            The entry is not a table.
+        """
+        opt = self.options.get(name, {})
+        if not isinstance(opt, dict):
+            raise ConfigError(f"project.toml: [options.{name}] must be a table, found {opt!r}")
+        return opt
+
     def resolve(self, relative: str, root: str | Path) -> Path:
         """A path of the file resolved against the project folder ``root``."""
         p = Path(relative)

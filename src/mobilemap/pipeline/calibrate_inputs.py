@@ -387,13 +387,6 @@ def attitude_covariance(
 # --- project options and files --------------------------------------------------------------
 
 
-def _options(cfg: ProjectConfig, name: str) -> dict[str, Any]:
-    opt = cfg.options.get(name, {})
-    if not isinstance(opt, dict):
-        raise ConfigError(f"project.toml: [options.{name}] must be a table, found {opt!r}")
-    return opt
-
-
 def _triple(v: Any, what: str) -> Float:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.size == 1:
@@ -438,11 +431,11 @@ def _prior_calibration(cfg: ProjectConfig, root: Path) -> tuple[Calibration | No
 def _latency(
     cfg: ProjectConfig, root: Path, prior: Calibration | None, prior_name: str
 ) -> tuple[float, float, str]:
-    opt = _options(cfg, "calibration")
+    opt = cfg.stage_options("calibration")
     if "scanner_latency_s" in opt:
         sd = float(opt.get("sd_scanner_latency_s", Calibration().sd_scanner_latency_s))
         return float(opt["scanner_latency_s"]), sd, "options.calibration"
-    sync = _options(cfg, "sync")
+    sync = cfg.stage_options("sync")
     if "latency_s" in sync:
         sd = float(sync.get("sd_latency_s", Calibration().sd_scanner_latency_s))
         return float(sync["latency_s"]), sd, "options.sync"

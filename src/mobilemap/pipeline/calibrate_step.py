@@ -87,7 +87,6 @@ from mobilemap.pipeline.calibrate_inputs import (
     _crs2geodetic,
     _latency,
     _measured_lever_arm,
-    _options,
     _prior_calibration,
     _read_gnss,
     _triple,
@@ -192,7 +191,7 @@ def run_calibration(
     """
     root = Path(project_dir)
     cfg = load_project(root)
-    opt = _options(cfg, "calibration")
+    opt = cfg.stage_options("calibration")
     warnings: list[str] = []
     sources: dict[str, str] = {}
     prior, prior_name = _prior_calibration(cfg, root)

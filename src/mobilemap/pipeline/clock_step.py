@@ -119,13 +119,6 @@ class LaptopClockFit:
     warnings: list[str] = field(default_factory=list)
 
 
-def _sync_options(cfg: ProjectConfig) -> dict[str, Any]:
-    opt = cfg.options.get("sync", {})
-    if not isinstance(opt, dict):
-        raise ConfigError(f"project.toml: [options.sync] must be a table, found {opt!r}")
-    return opt
-
-
 def _num_option(opt: dict[str, Any], key: str) -> float:
     v = opt[key]
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
@@ -336,7 +329,7 @@ def fit_ahrs_arrivals(
             " stamp; at least 2 are needed to fit the laptop clock"
         )
     sizes = np.array([PACKET_TABLES[str(t)].size + FRAMING for t in d.packet_type[hit]])
-    opt = _sync_options(cfg)
+    opt = cfg.stage_options("sync")
     if logger_delay_s is not None:
         ld, src = float(logger_delay_s), "argument"
         sd_ld = float(sd_logger_delay_s) if sd_logger_delay_s is not None else 0.0
@@ -462,7 +455,11 @@ def zda_clock(
             f"project.toml: [sensors.rtk] format is {fmt!r}; a ZDA clock fit needs an NMEA log"
         )
     d_out, sd_out, ld, sd_ld, baud, src = _rtk_delays(
-        _sync_options(cfg), output_delay_s, sd_output_delay_s, logger_delay_s, sd_logger_delay_s
+        cfg.stage_options("sync"),
+        output_delay_s,
+        sd_output_delay_s,
+        logger_delay_s,
+        sd_logger_delay_s,
     )
     res = read_zda(cfg.resolve(raw.rtk, root), on_error=on_error)
     reports["rtk"] = res.report
@@ -552,7 +549,7 @@ def laptop_clock(
     """
     pol = check_on_error(on_error)
     reps = reports if reports is not None else {}
-    opt = _sync_options(cfg)
+    opt = cfg.stage_options("sync")
     choice = clock_source if clock_source is not None else opt.get("clock_source", "auto")
     if choice not in CLOCK_SOURCES:
         raise ConfigError(f"clock_source {choice!r}: expected one of {CLOCK_SOURCES}")

@@ -211,9 +211,7 @@ def run_latency_bench(
     warnings: list[str] = []
     reports: dict[str, ReadReport] = {}
     sources: dict[str, str] = {}
-    opt = cfg.options.get("sync", {})
-    if not isinstance(opt, dict):
-        raise ConfigError(f"project.toml: [options.sync] must be a table, found {opt!r}")
+    opt = cfg.stage_options("sync")
 
     # --- the bench's laptop clock from the AHRS arrivals -----------------------------------------
     clock_fit, sources["logger_delay"], d = fit_ahrs_arrivals(

@@ -172,13 +172,6 @@ def _option_float(opt: dict[str, Any], key: str, default: float, *, nonneg: bool
     return float(v)
 
 
-def _sync_options(cfg: ProjectConfig) -> dict[str, Any]:
-    opt = cfg.options.get("sync", {})
-    if not isinstance(opt, dict):
-        raise ConfigError(f"project.toml: [options.sync] must be a table, found {opt!r}")
-    return opt
-
-
 def read_file_times(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Any]:
     """The photos' file times, ``file, t_pc_s`` (header line; laptop clock, Unix seconds).
 
@@ -328,7 +321,7 @@ def photo_times_for_project(
             raise ConfigError(
                 f"{root / 'project.toml'}: [raw] names neither photo_times nor photos"
             )
-    opt = _sync_options(cfg)
+    opt = cfg.stage_options("sync")
     shutter = _option_float(opt, "shutter_delay_s", 0.0)
     sd_shutter = _option_float(opt, "sd_shutter_delay_s", 0.0, nonneg=True)
     delays = {"shutter_delay_s": shutter, "sd_shutter_delay_s": sd_shutter}

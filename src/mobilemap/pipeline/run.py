@@ -82,13 +82,6 @@ def _raw(cfg: ProjectConfig, root: Path, *names: str) -> list[Path]:
     return out
 
 
-def _options(cfg: ProjectConfig, section: str) -> dict[str, Any]:
-    opt = cfg.options.get(section, {})
-    if not isinstance(opt, dict):
-        raise ConfigError(f"project.toml [options.{section}]: expected a table, found {opt!r}")
-    return opt
-
-
 def run_project(
     project_dir: str | Path,
     *,
@@ -128,7 +121,7 @@ def run_project(
     products = root / "products"
     products.mkdir(exist_ok=True)
     cache = StageCache(products)
-    traj_opts = _options(cfg, "trajectory")
+    traj_opts = cfg.stage_options("trajectory")
     chosen = method or traj_opts.get("method", "ekf-rts")
     if chosen not in METHODS:
         raise ConfigError(f"trajectory method {chosen!r}: expected one of {', '.join(METHODS)}")
@@ -186,7 +179,7 @@ def run_project(
     key_sync = stage_key(
         "sync",
         files=_raw(cfg, root, "scanner", "ahrs", "ahrs_arrival"),
-        settings={"options": _options(cfg, "sync"), "on_error": on_error},
+        settings={"options": cfg.stage_options("sync"), "on_error": on_error},
         upstream=[key_cal],
     )
 
@@ -214,7 +207,7 @@ def run_project(
 
     # 4. direct georeferencing with per-point covariance (7.6-7.7, 9.3-9.5)
     cloud_out = products / "cloud.laz"
-    geo_opts = _options(cfg, "georeference")
+    geo_opts = cfg.stage_options("georeference")
     key_geo = stage_key(
         "georeference",
         settings={"crs": cfg.crs.model_dump(), "options": geo_opts, "shares": shares},

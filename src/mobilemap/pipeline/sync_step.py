@@ -183,17 +183,10 @@ class SyncResult:
         }
 
 
-def _sync_options(cfg: ProjectConfig) -> dict[str, Any]:
-    opt = cfg.options.get("sync", {})
-    if not isinstance(opt, dict):
-        raise ConfigError(f"project.toml: [options.sync] must be a table, found {opt!r}")
-    return opt
-
-
 def _latency(
     cfg: ProjectConfig, root: Path, latency_s: float | None, sd_latency_s: float | None
 ) -> tuple[float, float, str]:
-    opt = _sync_options(cfg)
+    opt = cfg.stage_options("sync")
     if latency_s is not None:
         if sd_latency_s is None:
             sd_latency_s = float(opt.get("sd_latency_s", DEFAULT_SD_LATENCY_S))
@@ -479,7 +472,7 @@ def run_sync(
     except EstimationError as exc:
         warnings.append(f"column check by horizontal angle not possible: {exc}")
     lat, sd_lat, lat_src = _latency(cfg, root, latency_s, sd_latency_s)
-    opt = _sync_options(cfg)
+    opt = cfg.stage_options("sync")
     tau = float(turn_periods if turn_periods is not None else opt.get("turn_periods", 1.0))
     period = 1.0 / sc.shot_rate_hz if sc is not None else None
     timing = estimate_shot_times(

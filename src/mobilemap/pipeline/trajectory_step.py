@@ -187,7 +187,7 @@ def run_trajectory(
         if cfg.sensors.rtk is not None:
             rtk_fmt = cfg.sensors.rtk.format
         week = cfg.gps_week
-        opts = dict(cfg.options.get("trajectory", {}))
+        opts = dict(cfg.stage_options("trajectory"))
         if cfg.calibration.path and not (calib_path and calib_path.exists()):
             calib_path = cfg.resolve(cfg.calibration.path, root)
     opts.update(options or {})
