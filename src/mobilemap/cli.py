@@ -86,7 +86,7 @@ def inspect(
             failures.append({"path": str(f), "error": " ".join(str(exc).split())})
     if as_json:
         doc: dict[str, Any] = {"files": [s.to_dict() for s in summaries], "errors": failures}
-        sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
+        _print_json(doc)
     else:
         _print_table(summaries)
     if failures:
@@ -187,7 +187,7 @@ def simulate(
             reference=reference,
         )
     if as_json:
-        sys.stdout.write(json.dumps(summary.to_dict(), indent=2, default=float) + "\n")
+        _print_json(summary.to_dict())
         return
     c = summary.counts
     typer.echo(
@@ -255,7 +255,7 @@ def calibrate(
         write=write,
     )
     if as_json:
-        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+        _print_json(result.to_dict())
         return
     typer.echo("\n".join(result.summary_lines()))
 
@@ -293,7 +293,7 @@ def sync(
         project, latency_s=latency, on_error=policy, plot=plot, clock_source=clock_source
     )
     if as_json:
-        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+        _print_json(result.to_dict())
         return
     typer.echo("\n".join(result.summary_lines()))
 
@@ -331,7 +331,7 @@ def trajectory(
     if truth.exists():
         doc["errors"] = _trajectory_errors(traj, truth)
     if as_json:
-        sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
+        _print_json(doc)
         return
     typer.echo(f"trajectory {method}: {doc['epochs']} epochs -> {path}")
     if "errors" in doc:
@@ -395,7 +395,7 @@ def run(
             progress=progress,
         )
     if as_json:
-        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+        _print_json(result.to_dict())
         return
     for st in result.stages:
         what = "cached" if st.cached else f"{st.elapsed_s:6.1f} s"
@@ -414,7 +414,7 @@ def evaluate(
     _project_dir(project)
     doc = evaluate_project(project)
     if as_json:
-        sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
+        _print_json(doc)
         return
     _print_evaluation(doc)
 
@@ -510,6 +510,11 @@ def main() -> None:
     except Exception as exc:  # noqa: BLE001 - the CLI contract: never a traceback
         _print_error(f"internal error: {type(exc).__name__}: {exc} (please report it)")
         sys.exit(EXIT_ERROR)
+
+
+def _print_json(doc: Any) -> None:
+    """The one JSON document of a ``--json`` command, on standard output (DESIGN.md 7)."""
+    sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
 
 
 def _print_error(message: str) -> None:
