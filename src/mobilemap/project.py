@@ -65,6 +65,7 @@ are relative to the folder. Layout::
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -88,6 +89,7 @@ __all__ = [
     "Sensors",
     "SimulationInfo",
     "load_project",
+    "number_option",
     "save_project",
 ]
 
@@ -243,6 +245,34 @@ class ProjectConfig(_Model):
         """A path of the file resolved against the project folder ``root``."""
         p = Path(relative)
         return p if p.is_absolute() else Path(root) / p
+
+
+def number_option(
+    opt: dict[str, Any],
+    key: str,
+    default: float | None = None,
+    *,
+    section: str,
+    nonneg: bool = False,
+) -> float:
+    """A finite number of an ``[options.<section>]`` table (``default`` when absent).
+
+    Raises
+    ------
+    ConfigError
+        Absent without a default, not a finite number (booleans refused), negative when
+        ``nonneg``.
+    """
+    if key not in opt and default is None:
+        raise ConfigError(f"project.toml: [options.{section}] {key} is missing")
+    v = opt.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
+        raise ConfigError(
+            f"project.toml: [options.{section}] {key} must be a finite number, found {v!r}"
+        )
+    if nonneg and v < 0:
+        raise ConfigError(f"project.toml: [options.{section}] {key} must be >= 0, found {v!r}")
+    return float(v)
 
 
 def _drop_none(d: Any) -> Any:

@@ -53,7 +53,7 @@ from mobilemap.errors import ConfigError, EstimationError, MobilemapError, Parse
 from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, Ahrs440Data, read_ahrs440
 from mobilemap.io.nmea import read_zda
 from mobilemap.io.report import OnError, ReadReport, check_on_error
-from mobilemap.project import ProjectConfig
+from mobilemap.project import ProjectConfig, number_option
 from mobilemap.sync.clock import ClockCrossCheck, ClockFit, compare_clock_fits, fit_laptop_clock
 
 __all__ = [
@@ -117,15 +117,6 @@ class LaptopClockFit:
     delay_sources: dict[str, str] = field(default_factory=dict)
     cross_check: ClockCrossCheck | None = None
     warnings: list[str] = field(default_factory=list)
-
-
-def _num_option(opt: dict[str, Any], key: str) -> float:
-    v = opt[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
-        raise ConfigError(
-            f"project.toml: [options.sync] {key} must be a finite number, found {v!r}"
-        )
-    return float(v)
 
 
 def read_arrival_csv(path: str | Path, *, what: str = "packet") -> tuple[np.ndarray, np.ndarray]:
@@ -363,13 +354,16 @@ def _rtk_delays(
     if output_delay_s is not None:
         d_out, src["rtk_output_delay_s"] = float(output_delay_s), "argument"
     elif "rtk_output_delay_s" in opt:
-        d_out, src["rtk_output_delay_s"] = _num_option(opt, "rtk_output_delay_s"), "options"
+        d_out, src["rtk_output_delay_s"] = (
+            number_option(opt, "rtk_output_delay_s", section="sync"),
+            "options",
+        )
     else:
         d_out, src["rtk_output_delay_s"] = DEFAULT_RTK_OUTPUT_DELAY_S, "default"
     if sd_output_delay_s is not None:
         sd_out = float(sd_output_delay_s)
     elif "sd_rtk_output_delay_s" in opt:
-        sd_out = _num_option(opt, "sd_rtk_output_delay_s")
+        sd_out = number_option(opt, "sd_rtk_output_delay_s", section="sync")
     else:
         sd_out = DEFAULT_SD_RTK_OUTPUT_DELAY_S  # also for a delay given without its sd
     if logger_delay_s is not None:
@@ -378,9 +372,12 @@ def _rtk_delays(
     else:
         for key, name in (("rtk", "options"), ("ahrs", "options (ahrs)")):
             if f"{key}_logger_delay_s" in opt:
-                ld, src["rtk_logger_delay_s"] = _num_option(opt, f"{key}_logger_delay_s"), name
+                ld, src["rtk_logger_delay_s"] = (
+                    number_option(opt, f"{key}_logger_delay_s", section="sync"),
+                    name,
+                )
                 sd_key = f"sd_{key}_logger_delay_s"
-                sd_ld = _num_option(opt, sd_key) if sd_key in opt else 0.0
+                sd_ld = number_option(opt, sd_key, section="sync") if sd_key in opt else 0.0
                 break
         else:
             ld, src["rtk_logger_delay_s"] = DEFAULT_LOGGER_DELAY_S, "default"
@@ -388,7 +385,7 @@ def _rtk_delays(
         if sd_logger_delay_s is not None:
             sd_ld = float(sd_logger_delay_s)
     if "rtk_baud" in opt:
-        baud, src["rtk_baud"] = _num_option(opt, "rtk_baud"), "options"
+        baud, src["rtk_baud"] = number_option(opt, "rtk_baud", section="sync"), "options"
     else:
         baud, src["rtk_baud"] = float(DEFAULT_RTK_BAUD), "default"
     for name, v in (("rtk_output_delay_s", d_out), ("rtk_logger_delay_s", ld), ("rtk_baud", baud)):

@@ -46,7 +46,7 @@ import numpy as np
 from mobilemap.errors import ConfigError, ParseError
 from mobilemap.io.exif import TIME_TAGS, list_photos, parse_offset_time, read_exif_times
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
-from mobilemap.project import ProjectConfig
+from mobilemap.project import ProjectConfig, number_option
 from mobilemap.sync.camera import camera_times, exif2pc_s
 from mobilemap.timebase import ClockModel
 
@@ -161,15 +161,6 @@ class PhotoTimesResult:
 def project_has_photos(cfg: ProjectConfig) -> bool:
     """Whether the project names photos or photo file times."""
     return cfg.raw.photos is not None or cfg.raw.photo_times is not None
-
-
-def _option_float(opt: dict[str, Any], key: str, default: float, *, nonneg: bool = False) -> float:
-    v = opt.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ConfigError(f"project.toml: [options.sync] {key} must be a number, found {v!r}")
-    if nonneg and v < 0:
-        raise ConfigError(f"project.toml: [options.sync] {key} must be >= 0, found {v!r}")
-    return float(v)
 
 
 def read_file_times(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Any]:
@@ -322,14 +313,16 @@ def photo_times_for_project(
                 f"{root / 'project.toml'}: [raw] names neither photo_times nor photos"
             )
     opt = cfg.stage_options("sync")
-    shutter = _option_float(opt, "shutter_delay_s", 0.0)
-    sd_shutter = _option_float(opt, "sd_shutter_delay_s", 0.0, nonneg=True)
+    shutter = number_option(opt, "shutter_delay_s", 0.0, section="sync")
+    sd_shutter = number_option(opt, "sd_shutter_delay_s", 0.0, section="sync", nonneg=True)
     delays = {"shutter_delay_s": shutter, "sd_shutter_delay_s": sd_shutter}
     warnings: list[str] = []
     if source == "file_time":
         if raw.photo_times is None:
             raise ConfigError(f"{root / 'project.toml'}: [raw] has no photo_times")
-        res_ft = _option_float(opt, "file_time_resolution_s", FILE_TIME_RESOLUTION_S, nonneg=True)
+        res_ft = number_option(
+            opt, "file_time_resolution_s", FILE_TIME_RESOLUTION_S, section="sync", nonneg=True
+        )
         rd = read_file_times(cfg.resolve(raw.photo_times, root), on_error=policy)
         names, t_pc = rd.data
         report = rd.report
@@ -340,8 +333,10 @@ def photo_times_for_project(
     else:
         if raw.photos is None:
             raise ConfigError(f"{root / 'project.toml'}: [raw] has no photos folder")
-        cam_off = _option_float(opt, "camera_clock_offset_s", 0.0)
-        sd_cam = _option_float(opt, "sd_camera_clock_s", DEFAULT_SD_CAMERA_CLOCK_S, nonneg=True)
+        cam_off = number_option(opt, "camera_clock_offset_s", 0.0, section="sync")
+        sd_cam = number_option(
+            opt, "sd_camera_clock_s", DEFAULT_SD_CAMERA_CLOCK_S, section="sync", nonneg=True
+        )
         delays.update(camera_clock_offset_s=cam_off, sd_camera_clock_s=sd_cam)
         utc_opt = opt.get("camera_utc_offset")
         fallback_utc: float | None = None
