@@ -341,9 +341,8 @@ def _inspect_project(path: Path, on_error: OnError) -> FileSummary:
 
 
 def _inspect_photo(path: Path, on_error: OnError) -> FileSummary:
-    import datetime as dt
-
     from mobilemap.io.exif import read_exif_times
+    from mobilemap.sync.camera import exif2pc_s
 
     # only the date is required to summarise; what a pipeline needs is said in the details
     res = read_exif_times([path], on_error=on_error, require=("DateTimeOriginal",))
@@ -363,10 +362,7 @@ def _inspect_photo(path: Path, on_error: OnError) -> FileSummary:
             "stamp_resolution_s": float(ex.resolution_s[0]),
         }
         if ex.datetime_original[0] and np.isfinite(off):
-            local = dt.datetime.strptime(ex.datetime_original[0], "%Y:%m:%d %H:%M:%S")
-            utc = local.replace(tzinfo=dt.UTC) - dt.timedelta(seconds=off)
-            frac = float("0." + sub) if sub.isdigit() else 0.0
-            times = np.array([utc.timestamp() + frac])
+            times = exif2pc_s([ex.datetime_original[0]], [sub], utc_offset_s=off)
     return FileSummary(
         str(path),
         "photo",
