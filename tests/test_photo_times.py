@@ -8,7 +8,6 @@ clock that run_sync fits.
 
 from __future__ import annotations
 
-import csv
 import re
 import shutil
 import struct
@@ -31,6 +30,7 @@ from mobilemap.io.exif import (
     read_exif_times,
 )
 from mobilemap.io.report import ReadWarning
+from mobilemap.pipeline.evaluate_step import read_truth_photos
 from mobilemap.pipeline.photo_step import (
     PHOTOS_CSV,
     photo_times_for_project,
@@ -74,8 +74,7 @@ def _exact_clock(lap: LaptopClock) -> ClockModel:
 
 
 def _truth_times(root: Path) -> dict[str, float]:
-    with (root / "truth" / "photos.csv").open(encoding="ascii") as f:
-        return {r["file"]: float(r["t_gps_s"]) for r in csv.DictReader(f)}
+    return read_truth_photos(root / "truth" / "photos.csv")
 
 
 def _cfg(**options: object) -> ProjectConfig:

@@ -21,7 +21,14 @@ from mobilemap.records import ScanShots, Trajectory
 from mobilemap.sim.motion import Motion
 from mobilemap.trajectory.evaluate import compare_trajectories
 
-__all__ = ["evaluate_project", "read_truth_shots", "truth_outages", "truth_trajectory"]
+__all__ = [
+    "evaluate_project",
+    "photo_time_errors",
+    "read_truth_photos",
+    "read_truth_shots",
+    "truth_outages",
+    "truth_trajectory",
+]
 
 
 def read_truth_shots(path: str | Path) -> dict[str, np.ndarray]:
@@ -55,15 +62,20 @@ def truth_outages(truth: str | Path) -> list[tuple[float, float]]:
     return [(float(a), float(b)) for a, b in gnss.get("outages_gps_s", [])]
 
 
-def photo_time_errors(photos_csv: str | Path, truth_csv: str | Path) -> dict[str, Any]:
-    """``products/photos.csv`` against ``truth/photos.csv``, joined on the file name."""
+def read_truth_photos(path: str | Path) -> dict[str, float]:
+    """``truth/photos.csv``: the true exposure GPS time of every photo, by file name."""
     import csv
 
+    with Path(path).open(encoding="ascii") as fh:
+        return {r["file"]: float(r["t_gps_s"]) for r in csv.DictReader(fh)}
+
+
+def photo_time_errors(photos_csv: str | Path, truth_csv: str | Path) -> dict[str, Any]:
+    """``products/photos.csv`` against ``truth/photos.csv``, joined on the file name."""
     from mobilemap.pipeline.photo_step import read_photos_csv
 
     est = read_photos_csv(photos_csv)
-    with Path(truth_csv).open(encoding="ascii") as fh:
-        truth = {r["file"]: float(r["t_gps_s"]) for r in csv.DictReader(fh)}
+    truth = read_truth_photos(truth_csv)
     idx = [i for i, n in enumerate(est.names) if n in truth]
     e = np.array([est.t_gps_s[i] - truth[est.names[i]] for i in idx])
     sd = np.asarray(est.sd_t_s)[idx]
