@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -360,3 +361,27 @@ def test_latency_from_the_bench(station: Path) -> None:
     assert abs(err) < 4 * c.sd_scanner_latency_s
     assert 1e-4 < c.sd_scanner_latency_s < 2e-3
     assert any(line.startswith("latency bench: ") for line in res.summary_lines())
+
+
+def test_static_scan_bad_inputs(station: Path, tmp_path: Path) -> None:
+    """A missing static scan, a damaged one, one with no returns: clear errors naming the file."""
+    from mobilemap.io.gx import read_gx, write_gx
+
+    ant = _measured_antenna(station, np.random.default_rng(6))
+    root = _copy(station, tmp_path / "p")
+    scan = root / "raw" / "static_scan.bin"
+    shots = read_gx(scan).data.shots
+    scan.unlink()
+    with pytest.raises(ConfigError, match=r"static_scan\.bin: static scan not found"):
+        run_calibration(root, antenna_lever_arm_m=ant, write=False)
+    # every shot a zero shot (range 0, no point): nothing to compare
+    zero = dataclasses.replace(
+        shots, range_m=np.zeros(len(shots)), xyz_s_m=np.zeros((len(shots), 3))
+    )
+    write_gx(scan, zero)
+    with pytest.raises(EstimationError, match=r"static_scan\.bin: 0 shots with a return"):
+        run_calibration(root, antenna_lever_arm_m=ant, write=False)
+    # a truncated file is a ParseError from the GX reader, with the file
+    scan.write_bytes(write_gx(None, shots)[:-5000])
+    with pytest.raises(ParseError, match="static_scan"):
+        run_calibration(root, antenna_lever_arm_m=ant, write=False)
