@@ -492,6 +492,60 @@ def demo(
 
 
 @app.command()
+def init(
+    folder: Annotated[Path, typer.Argument(help="Project folder to create.")],
+    from_logs: Annotated[
+        Path | None,
+        typer.Option("--from", help="Folder of logs to link into FOLDER/raw (default FOLDER/raw)."),
+    ] = None,
+    week: Annotated[
+        int | None, typer.Option(help="GPS week, when no log carries an absolute GPS time.")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
+) -> None:
+    """Start a project from real logs: detect each log, write project.toml with what they say."""
+    from mobilemap.project_init import init_project
+
+    res = init_project(folder, from_dir=from_logs, week=week)
+    if as_json:
+        _print_json(
+            {
+                "project": str(res.project_toml),
+                "gps_week": res.gps_week,
+                "leap_seconds": res.leap_seconds,
+                "crs": res.crs,
+                "logs": [
+                    {
+                        "role": g.role,
+                        "path": g.path,
+                        "source": str(g.source),
+                        "format": g.format,
+                        "records": g.records,
+                        "rejected": g.rejected,
+                        "rate_hz": g.rate_hz,
+                    }
+                    for g in res.logs
+                ],
+                "unassigned": [{"path": str(p), "reason": r} for p, r in res.unassigned],
+            }
+        )
+        return
+    table = Table(title=f"mobilemap init {folder}")
+    for col in ("\\[raw] key", "file", "format", "records", "rejected", "rate"):
+        table.add_column(col)
+    for g in res.logs:
+        rate = f"{g.rate_hz:.3g} Hz" if g.rate_hz else ""
+        table.add_row(g.role, g.path, g.format, str(g.records), str(g.rejected), rate)
+    Console().print(table)
+    for p, reason in res.unassigned:
+        typer.echo(f"not used: {p}: {reason}")
+    typer.echo(
+        f"wrote {res.project_toml} (GPS week {res.gps_week}, GPS-UTC {res.leap_seconds} s, "
+        f"CRS {res.crs}); set the commented mountings and lever arms before running"
+    )
+
+
+@app.command()
 def version() -> None:
     """Print the version."""
     typer.echo(__version__)
