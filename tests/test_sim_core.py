@@ -303,9 +303,12 @@ def test_project_roundtrip_and_errors(tmp_path):
 
 
 def test_stage_options_are_tables() -> None:
-    """[options.<stage>]: the table, empty when absent, a clear error when not a table."""
-    cfg = ProjectConfig(gps_week=1580, options={"sync": {"latency_s": 0.012}, "georeference": 3})
-    assert cfg.stage_options("sync") == {"latency_s": 0.012}
+    """[options.<stage>]: the validated table with its defaults, a clear error when not a table."""
+    cfg = ProjectConfig(gps_week=1580, options={"sync": {"latency_s": 0.012}})
+    sync = cfg.stage_options("sync")
+    assert sync["latency_s"] == 0.012 and sync["clock_source"] == "auto"
+    assert "sd_latency_s" not in sync  # absent: the next source gives it
     assert cfg.stage_options("trajectory") == {}
+    assert cfg.stage_options("georeference") == {}
     with pytest.raises(ConfigError, match=r"\[options.georeference\] must be a table"):
-        cfg.stage_options("georeference")
+        ProjectConfig(gps_week=1580, options={"georeference": 3})

@@ -65,21 +65,37 @@ are relative to the folder. Layout::
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
+import types
+import typing
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from mobilemap.errors import ConfigError
+from mobilemap.records import DEFAULT_SCANNER_LATENCY_S, DEFAULT_SD_SCANNER_LATENCY_S
 
 __all__ = [
+    "DEFAULT_SCANNER_LATENCY_S",
+    "DEFAULT_SD_SCANNER_LATENCY_S",
+    "STAGE_OPTIONS",
     "AhrsSensor",
+    "CalibrationOptions",
     "CalibrationSource",
     "CameraSensor",
     "CrsConfig",
+    "GeoreferenceOptions",
     "GnssSensor",
     "LatencyBenchFiles",
     "ProjectConfig",
@@ -88,8 +104,10 @@ __all__ = [
     "ScannerSensor",
     "Sensors",
     "SimulationInfo",
+    "SyncOptions",
     "load_project",
     "number_option",
+    "resolve_scanner_latency",
     "save_project",
 ]
 
@@ -97,7 +115,9 @@ PROJECT_FILE = "project.toml"
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: a TOML string is not a number ("1580" is refused where an int is expected); TOML
+    # integers are still accepted where a float is
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class CrsConfig(_Model):
@@ -213,6 +233,215 @@ class SimulationInfo(_Model):
     seed: int
 
 
+# --- [options.<stage>] ----------------------------------------------------------------------
+# Every stage table is a model: a key the code does not read is refused with the closest valid
+# key, a value of the wrong type or out of its range is refused before any stage runs. A key
+# whose absence means "take it from the next source" (see resolve_scanner_latency and the stage
+# modules' docstrings) defaults to None and is left out of ProjectConfig.stage_options.
+
+_NonNeg = Annotated[float, Field(ge=0.0)]
+_Positive = Annotated[float, Field(gt=0.0)]
+_Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+_Vec3NonNeg = Annotated[list[_NonNeg], Field(min_length=3, max_length=3)]
+_SdDeg = Annotated[float, Field(gt=0.0, le=180.0)]
+_Vec3SdDeg = Annotated[list[_SdDeg], Field(min_length=3, max_length=3)]
+_SdRad = Annotated[float, Field(ge=0.0, le=math.pi)]
+
+
+class SyncOptions(_Model):
+    """``[options.sync]``: the laptop clock, the shot times and the photo times (thesis 7.5, 11.2).
+
+    Delays are in seconds after the event, >= 0 (the shutter delay and the camera clock offset
+    are signed); ``sd_*`` are one-sigma. Sources and defaults: :mod:`mobilemap.pipeline.clock_step`
+    (clock), :func:`resolve_scanner_latency` (latency), :mod:`mobilemap.pipeline.photo_step`.
+    """
+
+    clock_source: Literal["auto", "ahrs", "zda"] = "auto"
+    ahrs_logger_delay_s: _NonNeg | None = None
+    sd_ahrs_logger_delay_s: _NonNeg | None = None
+    rtk_output_delay_s: _NonNeg | None = None
+    sd_rtk_output_delay_s: _NonNeg | None = None
+    rtk_logger_delay_s: _NonNeg | None = None
+    sd_rtk_logger_delay_s: _NonNeg | None = None
+    rtk_baud: _Positive | None = None
+    #: scanner latency: announcement after the pair's last shot
+    latency_s: _NonNeg | None = None
+    sd_latency_s: _NonNeg | None = None
+    #: rotation of the head between two columns, in shot periods (7.5.2)
+    turn_periods: _NonNeg = 1.0
+    #: exposure -> photo stamp (negative: the stamp follows the exposure)
+    shutter_delay_s: float = 0.0
+    sd_shutter_delay_s: _NonNeg = 0.0
+    file_time_resolution_s: _NonNeg | None = None
+    #: camera clock - laptop clock (EXIF times)
+    camera_clock_offset_s: float = 0.0
+    sd_camera_clock_s: _NonNeg | None = None
+    #: UTC offset of the EXIF times of photos without OffsetTimeOriginal, "+HH:MM"
+    camera_utc_offset: Annotated[str, Field(pattern=r"^\s*[+-]\d\d:\d\d\s*$")] | None = None
+
+
+class CalibrationOptions(_Model):
+    """``[options.calibration]``: what the calibration station (thesis 7.4) does not measure.
+
+    Lever arms are body-frame vectors, m (3 numbers, or one for all three components of an sd);
+    their sds > 0 where the fit weights by them. Sources: :mod:`mobilemap.pipeline.calibrate_step`
+    and :func:`resolve_scanner_latency`.
+    """
+
+    scanner_latency_s: _NonNeg | None = None
+    sd_scanner_latency_s: _NonNeg | None = None
+    scanner_lever_arm_m: _Vec3 | float | None = None
+    sd_scanner_lever_arm_m: _Vec3NonNeg | _NonNeg | None = None
+    antenna_lever_arm_m: _Vec3 | float | None = None
+    sd_antenna_lever_arm_m: _Vec3NonNeg | _NonNeg | None = None
+    #: sd of a target coordinate in the scanner frame, and of a known coordinate, m
+    target_sd_m: _Positive | None = None
+    known_sd_m: _NonNeg | None = None
+    #: seconds dropped at the start of each static AHRS run
+    ahrs_settle_s: _NonNeg | None = None
+    #: a priori sd of one static run's mean attitude (roll, pitch, yaw), deg, and its weight in
+    #: pseudo-runs
+    ahrs_run_sd_deg: _Vec3SdDeg | _SdDeg | None = None
+    ahrs_prior_runs: _NonNeg | None = None
+
+
+class GeoreferenceOptions(_Model):
+    """``[options.georeference]``: the scanner error model (thesis 9.3; defaults when absent)."""
+
+    range_sd_const_m: _NonNeg | None = None
+    #: range sd growing with the range, m per m
+    range_sd_per_m: _NonNeg | None = None
+    h_angle_sd_rad: _SdRad | None = None
+    v_angle_sd_rad: _SdRad | None = None
+
+
+#: The model of each ``[options.<stage>]`` table; None: a table validated by its stage's own
+#: model (``[options.trajectory]``, EkfConfig's fields).
+STAGE_OPTIONS: dict[str, type[_Model] | None] = {
+    "sync": SyncOptions,
+    "calibration": CalibrationOptions,
+    "georeference": GeoreferenceOptions,
+    "trajectory": None,
+}
+
+
+def _closest(key: str, valid: typing.Iterable[str]) -> str:
+    """`` (did you mean X?)`` for the valid key closest to ``key``, or ``""``."""
+    near = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
+    return f" (did you mean {near[0]}?)" if near else ""
+
+
+def _submodel(annotation: Any) -> type[BaseModel] | None:
+    """The model class of a field's annotation (``X``, ``X | None``), if any."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        for a in typing.get_args(annotation):
+            m = _submodel(a)
+            if m is not None:
+                return m
+    return None
+
+
+def _problems(exc: ValidationError, model: type[BaseModel], table: tuple[str, ...] = ()) -> str:
+    """One ``[table] key: what is wrong`` per problem of ``exc``; unknown keys get the closest
+    valid key of their table."""
+    out: dict[str, list[str]] = {}
+    for e in exc.errors():
+        loc = [str(x) for x in e["loc"]]
+        # walk the models down the location: the table is where the key's model is
+        m: type[BaseModel] | None = model
+        where = list(table)
+        i = 0
+        while m is not None and i < len(loc) - 1:
+            f = m.model_fields.get(loc[i])
+            sub = _submodel(f.annotation) if f is not None else None
+            if sub is None:
+                break
+            where.append(loc[i])
+            m, i = sub, i + 1
+        key = loc[i] if i < len(loc) else ""
+        head = f"[{'.'.join(where)}] " if where else ""
+        if e["type"] == "extra_forbidden":
+            valid = m.model_fields if m is not None else {}
+            what, msg = f"{head}{key}", f"unknown key{_closest(key, valid)}"
+        elif e["type"] == "missing":
+            what, msg = f"{head}{key}", "missing"
+        else:
+            what, msg = f"{head}{key} = {e['input']!r}", e["msg"]
+        # a union gives one message per member: "... or ..."
+        out.setdefault(what, [])
+        if msg not in out[what]:
+            out[what].append(msg)
+    return "; ".join(f"{what}: {' or '.join(msgs)}" for what, msgs in out.items())
+
+
+def resolve_scanner_latency(
+    cfg: ProjectConfig,
+    files: typing.Sequence[tuple[str, typing.Callable[[], Any]]] = (),
+    *,
+    latency_s: float | None = None,
+    sd_latency_s: float | None = None,
+) -> tuple[float, float, str]:
+    """The scanner latency and its sd, s, and where they came from: the one table of precedence.
+
+    First found wins:
+
+    1. the ``latency_s`` argument (a function call's override);
+    2. ``[options.calibration] scanner_latency_s``;
+    3. ``[options.sync] latency_s``;
+    4. the ``[time]`` of the first calibration file found, in the stage's order: for the sync
+       stage ``products/calibration.toml`` (the calibration stage's or the latency bench's
+       result), then the project's ``[calibration] path`` (``source = "file"``); for the
+       calibrate step that path (its prior), then ``products/calibration.toml``;
+    5. :data:`DEFAULT_SCANNER_LATENCY_S` (15 ms) with :data:`DEFAULT_SD_SCANNER_LATENCY_S`
+       (2.9 ms, a uniform over 10-20 ms, thesis 7.5.2).
+
+    A latency given without its sd (argument or option) gets the default sd; the ``sd_latency_s``
+    argument overrides every source's sd.
+
+    Parameters
+    ----------
+    cfg : ProjectConfig
+    files : sequence of (name, load)
+        The calibration files in the stage's order, each a name for the source and a callable
+        returning its Calibration (called only when that file is reached).
+    latency_s, sd_latency_s : float, optional, s
+
+    Returns
+    -------
+    (float, float, str)
+        Latency, its sd, and its source (``"argument"``, ``"options.calibration"``,
+        ``"options.sync"``, a file's name or ``"default"``).
+    """
+    cal = cfg.stage_options("calibration")
+    sync = cfg.stage_options("sync")
+    if latency_s is not None:
+        v, sd, src = float(latency_s), None, "argument"
+    elif "scanner_latency_s" in cal:
+        v, sd, src = (
+            cal["scanner_latency_s"],
+            cal.get("sd_scanner_latency_s"),
+            "options.calibration",
+        )
+    elif "latency_s" in sync:
+        v, sd, src = sync["latency_s"], sync.get("sd_latency_s"), "options.sync"
+    elif files:
+        src, load = files[0]
+        c = load()
+        v, sd = c.scanner_latency_s, c.sd_scanner_latency_s
+    else:
+        v, sd, src = DEFAULT_SCANNER_LATENCY_S, None, "default"
+    if sd_latency_s is not None:
+        sd = sd_latency_s
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ConfigError(f"scanner latency {v!r} ({src}): expected a number >= 0, s")
+    sd = DEFAULT_SD_SCANNER_LATENCY_S if sd is None else float(sd)
+    if not (math.isfinite(sd) and sd >= 0.0):
+        raise ConfigError(f"scanner latency sd {sd!r} ({src}): expected a number >= 0, s")
+    return float(v), sd, src
+
+
 class ProjectConfig(_Model):
     """The content of ``project.toml`` (see the module docstring)."""
 
@@ -228,18 +457,55 @@ class ProjectConfig(_Model):
     reference: ReferenceFiles | None = None
     simulation: SimulationInfo | None = None
 
+    @model_validator(mode="after")
+    def _check_options(self) -> ProjectConfig:
+        """Validate every ``[options.<stage>]`` table against its model (ConfigError if bad)."""
+        problems = [p for name in self.options if (p := self._table_problem(name))]
+        if problems:
+            # not a ValueError: pydantic lets it through as it is
+            raise ConfigError("project.toml: " + "; ".join(problems))
+        return self
+
+    def _table_problem(self, name: str) -> str:
+        if name not in STAGE_OPTIONS:
+            return (
+                f"[options.{name}]: unknown table{_closest(name, STAGE_OPTIONS)}; expected one"
+                f" of {', '.join(f'[options.{k}]' for k in STAGE_OPTIONS)}"
+            )
+        table = self.options[name]
+        if not isinstance(table, dict):
+            return f"[options.{name}] must be a table, found {table!r}"
+        model = STAGE_OPTIONS[name]
+        if model is not None:
+            try:
+                model.model_validate(table)
+            except ValidationError as exc:
+                return _problems(exc, model, ("options", name))
+        return ""
+
     def stage_options(self, name: str) -> dict[str, Any]:
-        """The ``[options.<name>]`` table (empty when absent).
+        """The validated ``[options.<name>]`` table as a dict, with its defaults filled.
+
+        Keys whose absence means "the next source" (e.g. ``latency_s``) are absent when not
+        set; ``[options.trajectory]`` is returned as written.
 
         Raises
         ------
         ConfigError
-            The entry is not a table.
+            ``name`` is not a stage table, or the table breaks its model (a copy made with
+            ``model_copy(update=...)`` is not validated before).
         """
-        opt = self.options.get(name, {})
-        if not isinstance(opt, dict):
-            raise ConfigError(f"project.toml: [options.{name}] must be a table, found {opt!r}")
-        return opt
+        if name not in STAGE_OPTIONS:
+            raise ConfigError(
+                f"project.toml: no [options.{name}] table{_closest(name, STAGE_OPTIONS)}"
+            )
+        if name in self.options and (problem := self._table_problem(name)):
+            raise ConfigError(f"project.toml: {problem}")
+        table = self.options.get(name, {})
+        model = STAGE_OPTIONS[name]
+        if model is None:
+            return dict(table)
+        return model.model_validate(table).model_dump(exclude_none=True)
 
     def resolve(self, relative: str, root: str | Path) -> Path:
         """A path of the file resolved against the project folder ``root``."""
@@ -318,7 +584,7 @@ def load_project(path: str | Path) -> ProjectConfig:
     try:
         return ProjectConfig.model_validate(doc)
     except ValidationError as exc:
-        problems = "; ".join(
-            f"{'.'.join(str(x) for x in e['loc']) or '(top)'}: {e['msg']}" for e in exc.errors()
-        )
-        raise ConfigError(f"{p}: invalid project file: {problems}") from None
+        raise ConfigError(f"{p}: invalid project file: {_problems(exc, ProjectConfig)}") from None
+    except ConfigError as exc:  # the [options.<stage>] tables
+        msg = str(exc).removeprefix("project.toml: ")
+        raise ConfigError(f"{p}: invalid project file: {msg}") from None

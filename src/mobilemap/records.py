@@ -351,6 +351,13 @@ class Cloud(ArrayContainer):
     crs_wkt: str = ""
 
 
+#: Scanner latency (the file announcement after the pair's last shot) when nothing gives it, s:
+#: the middle of the 0.01-0.02 s of thesis 7.5.2, with the sd of a uniform over that range. The
+#: one default: :func:`mobilemap.project.resolve_scanner_latency` says when it applies.
+DEFAULT_SCANNER_LATENCY_S = 0.015
+DEFAULT_SD_SCANNER_LATENCY_S = 0.01 / 12.0**0.5
+
+
 @dataclass(frozen=True, kw_only=True)
 class Calibration:
     """Boresight, lever arms and latency with their uncertainties (DESIGN.md section 7).
@@ -366,8 +373,8 @@ class Calibration:
     sd_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     antenna_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sd_antenna_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    scanner_latency_s: float = 0.015
-    sd_scanner_latency_s: float = 0.005
+    scanner_latency_s: float = DEFAULT_SCANNER_LATENCY_S
+    sd_scanner_latency_s: float = DEFAULT_SD_SCANNER_LATENCY_S
     camera_boresight_rad: tuple[float, float, float] | None = None
     sd_camera_boresight_rad: tuple[float, float, float] | None = None
     camera_lever_arm_m: tuple[float, float, float] | None = None

@@ -113,8 +113,8 @@ def read_calibration_toml(path: str | Path) -> Calibration:
     Raises
     ------
     ConfigError
-        Unreadable TOML, or a missing section or key (named with the file), or a value that
-        the Calibration rejects (negative sigma, non-finite).
+        Unreadable TOML, or a missing section or key (named with the file), a negative
+        latency, or a value that the Calibration rejects (negative sigma, non-finite).
     """
     path = Path(path)
     try:
@@ -137,6 +137,12 @@ def read_calibration_toml(path: str | Path) -> Calibration:
     if "camera_lever_arm" in doc:
         kw["camera_lever_arm_m"] = _triple(doc, path, "camera_lever_arm", ARM_KEYS, False)
         kw["sd_camera_lever_arm_m"] = _triple(doc, path, "camera_lever_arm", ARM_SD_KEYS, False)
+    if kw["scanner_latency_s"] < 0:
+        # the announcement follows the pair's last shot (thesis 7.5.2)
+        raise ConfigError(
+            f"{path}: [time] scanner_latency_s = {kw['scanner_latency_s']!r}: expected a"
+            " latency >= 0 s (the announcement follows the shots)"
+        )
     try:
         return Calibration(**kw)
     except ConfigError as exc:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from mobilemap import frames
 from mobilemap.calib.attitude_average import AttitudeAverage
 from mobilemap.errors import ConfigError, EstimationError, ParseError
-from mobilemap.project import ProjectConfig
+from mobilemap.project import ProjectConfig, resolve_scanner_latency
 from mobilemap.records import Calibration, FixQuality, GnssFixes
 
 __all__ = [
@@ -431,24 +432,15 @@ def _prior_calibration(cfg: ProjectConfig, root: Path) -> tuple[Calibration | No
 def _latency(
     cfg: ProjectConfig, root: Path, prior: Calibration | None, prior_name: str
 ) -> tuple[float, float, str]:
-    opt = cfg.stage_options("calibration")
-    if "scanner_latency_s" in opt:
-        sd = float(opt.get("sd_scanner_latency_s", Calibration().sd_scanner_latency_s))
-        return float(opt["scanner_latency_s"]), sd, "options.calibration"
-    sync = cfg.stage_options("sync")
-    if "latency_s" in sync:
-        sd = float(sync.get("sd_latency_s", Calibration().sd_scanner_latency_s))
-        return float(sync["latency_s"]), sd, "options.sync"
+    from mobilemap.io.calibration_toml import read_calibration_toml
+
+    files: list[tuple[str, Callable[[], Calibration]]] = []
     if prior is not None:
-        return prior.scanner_latency_s, prior.sd_scanner_latency_s, prior_name
+        files.append((prior_name, lambda: prior))
     p = root / "products" / "calibration.toml"
     if p.is_file():
-        from mobilemap.io.calibration_toml import read_calibration_toml
-
-        cal = read_calibration_toml(p)
-        return cal.scanner_latency_s, cal.sd_scanner_latency_s, "products/calibration.toml"
-    d = Calibration()
-    return d.scanner_latency_s, d.sd_scanner_latency_s, "default"
+        files.append(("products/calibration.toml", lambda: read_calibration_toml(p)))
+    return resolve_scanner_latency(cfg, files)
 
 
 def _read_gnss(cfg: ProjectConfig, root: Path) -> GnssFixes:

@@ -39,10 +39,10 @@ Sources of the other inputs, first found wins:
 - AHRS attitude: the ``nav_attitude_rad`` argument (an attitude known otherwise, e.g. a
   navigation-grade INS; with ``sd_nav_attitude_rad``); the project's ``[raw] ahrs_runs`` (else
   ``[raw] ahrs``).
-- scanner latency ([time]): ``[options.calibration] scanner_latency_s, sd_scanner_latency_s``;
-  ``[options.sync] latency_s, sd_latency_s``; the calibration file the project names (source
-  "file"); an existing ``products/calibration.toml``; the defaults of
-  :class:`mobilemap.records.Calibration` (0.015 s, sd 0.005 s, thesis 7.5.2).
+- scanner latency ([time]): :func:`mobilemap.project.resolve_scanner_latency`
+  (``[options.calibration] scanner_latency_s``, ``[options.sync] latency_s``, the calibration
+  file the project names, an existing ``products/calibration.toml``, the default 0.015 s with
+  sd 2.9 ms, thesis 7.5.2).
 
 The AHRS yaw is taken as a true heading (the AHRS440 applies its declination table) and every
 attitude is NED: the target fit is done in NED, so the yaw of 7.4's warning (fig. 7.5) never

@@ -10,12 +10,11 @@ go to ``products/photos.csv`` on the same clock fit.
 
 Option sources, first found wins:
 
-- latency (announcement after the pair's last shot): the ``latency_s`` / ``sd_latency_s``
-  arguments; ``[options.sync] latency_s, sd_latency_s`` in ``project.toml``; ``[time]
-  scanner_latency_s, sd_scanner_latency_s`` of ``products/calibration.toml``, else of the
-  calibration file the project names (``[calibration] source = "file"``); the thesis' default
-  0.015 s with the sd of a uniform 0.01-0.02 s (:data:`mobilemap.sync.shots.DEFAULT_LATENCY_S`).
-  A latency given without its sd gets that default sd.
+- latency (announcement after the pair's last shot): the one table of
+  :func:`mobilemap.project.resolve_scanner_latency` (argument, ``[options.calibration]``,
+  ``[options.sync]``, ``products/calibration.toml`` then the project's calibration file, the
+  thesis' default 0.015 s with the sd of a uniform 0.01-0.02 s); a latency given without its
+  sd gets that default sd.
 - AHRS logger delay (after the packet's last byte; the wire time is computed from the packet
   size and ``[sensors.ahrs] baud``): ``ahrs_logger_delay_s`` argument; ``[options.sync]
   ahrs_logger_delay_s, sd_ahrs_logger_delay_s``; default :data:`DEFAULT_LOGGER_DELAY_S`.
@@ -38,6 +37,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -59,13 +59,11 @@ from mobilemap.pipeline.photo_step import (
     project_has_photos,
     write_photos_csv,
 )
-from mobilemap.project import ProjectConfig, load_project
+from mobilemap.project import ProjectConfig, load_project, resolve_scanner_latency
 from mobilemap.records import ScanShots
 from mobilemap.sync.clock import ClockCrossCheck, ClockFit
 from mobilemap.sync.columns import ColumnCheck, check_columns, split_columns
 from mobilemap.sync.shots import (
-    DEFAULT_LATENCY_S,
-    DEFAULT_SD_LATENCY_S,
     ShotTiming,
     estimate_shot_times,
 )
@@ -186,23 +184,16 @@ class SyncResult:
 def _latency(
     cfg: ProjectConfig, root: Path, latency_s: float | None, sd_latency_s: float | None
 ) -> tuple[float, float, str]:
-    opt = cfg.stage_options("sync")
-    if latency_s is not None:
-        if sd_latency_s is None:
-            sd_latency_s = float(opt.get("sd_latency_s", DEFAULT_SD_LATENCY_S))
-        return float(latency_s), float(sd_latency_s), "argument"
-    if "latency_s" in opt:
-        return float(opt["latency_s"]), float(opt.get("sd_latency_s", 0.0)), "options"
     paths = [root / "products" / "calibration.toml"]
     if cfg.calibration.source == "file" and cfg.calibration.path:
         paths.append(cfg.resolve(cfg.calibration.path, root))
-    for p in paths:
-        if p.is_file():
-            cal = read_calibration_toml(p)
-            sd = sd_latency_s if sd_latency_s is not None else cal.sd_scanner_latency_s
-            return float(cal.scanner_latency_s), float(sd), f"calibration ({p.name})"
-    sd = sd_latency_s if sd_latency_s is not None else DEFAULT_SD_LATENCY_S
-    return DEFAULT_LATENCY_S, float(sd), "default"
+    files = [(f"calibration ({p.name})", partial(read_calibration_toml, p)) for p in paths]
+    return resolve_scanner_latency(
+        cfg,
+        [f for f, p in zip(files, paths, strict=True) if p.is_file()],
+        latency_s=latency_s,
+        sd_latency_s=sd_latency_s,
+    )
 
 
 def _decode_files(

@@ -40,15 +40,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from mobilemap.errors import EstimationError, ValidationError
-from mobilemap.records import ScanShots
+from mobilemap.records import DEFAULT_SCANNER_LATENCY_S, DEFAULT_SD_SCANNER_LATENCY_S, ScanShots
 from mobilemap.timebase import ClockModel
 
 __all__ = ["ShotTiming", "estimate_shot_times", "shot_slots", "timestamp_shots"]
 
 #: Default announcement latency after the pair's last shot and its sd, s (7.5.2: 0.01-0.02 s,
-#: taken as uniform over that range).
-DEFAULT_LATENCY_S = 0.015
-DEFAULT_SD_LATENCY_S = 0.01 / np.sqrt(12.0)
+#: taken as uniform over that range): the one default of :mod:`mobilemap.records`.
+DEFAULT_LATENCY_S = DEFAULT_SCANNER_LATENCY_S
+DEFAULT_SD_LATENCY_S = DEFAULT_SD_SCANNER_LATENCY_S
 
 
 @dataclass(frozen=True, eq=False)
