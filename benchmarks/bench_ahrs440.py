@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mobilemap.io.ahrs440 import read_ahrs440, write_ahrs440
+from mobilemap.io.ahrs440 import read_ahrs440
+from mobilemap.io.ahrs440_writer import write_ahrs440
 from mobilemap.records import AhrsSolution, ImuSamples
 
 

@@ -1,8 +1,8 @@
 """Throughput of the scanner-link capture reader on a >= 100 MB simulated capture.
 
 ``run(size_mb)`` writes a capture of ``size_mb`` MB of scanner files with
-:class:`~mobilemap.io.scannerlink.ScannerLinkWriter` (5 % reordered and 1 % duplicated segments),
-then times :func:`~mobilemap.io.scannerlink.read_scanner_capture` on it and measures the peak
+:class:`~mobilemap.io.scannerlink_writer.ScannerLinkWriter` (5 % reordered and 1 % duplicated
+segments), then times :func:`~mobilemap.io.pcap.read_scanner_capture` on it and measures the peak
 memory of the read: the growth of the peak resident set size of a fresh process while it reads (so
 mapped file pages count). Figures are MB (10**6 bytes) of capture file per second of reading.
 """
@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mobilemap.io.scannerlink import ScannerLinkWriter, read_scanner_capture
+from mobilemap.io.pcap import read_scanner_capture
+from mobilemap.io.scannerlink_writer import ScannerLinkWriter
 
 #: Size of one simulated .bin file (a pair of 1000-point columns at 36 bytes a point), bytes.
 FILE_BYTES = 72_000
@@ -47,7 +48,7 @@ def make_capture(path: Path, size_mb: float, *, seed: int = 0, fmt: str = "pcap"
 
 _CHILD = """
 import sys
-from mobilemap.io.scannerlink import read_scanner_capture
+from mobilemap.io.pcap import read_scanner_capture
 
 def hwm():
     # VmHWM (peak RSS of this process image, KiB); ru_maxrss would inherit the parent's peak

@@ -11,15 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mobilemap.errors import ChecksumError, MobilemapError, ParseError, TruncatedRecordError
-from mobilemap.io.ahrs440 import (
-    A1,
-    G0,
-    N1,
-    crc16_ccitt,
-    crc16_ccitt_rows,
-    read_ahrs440,
-    write_ahrs440,
-)
+from mobilemap.io.ahrs440 import read_ahrs440
+from mobilemap.io.ahrs440_tables import A1, G0, N1, crc16_ccitt, crc16_ccitt_rows
+from mobilemap.io.ahrs440_writer import write_ahrs440
 from mobilemap.io.binlayout import ClippingWarning
 from mobilemap.records import AhrsSolution, ImuSamples
 

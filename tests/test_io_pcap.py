@@ -18,7 +18,9 @@ from mobilemap.errors import (
     ParseError,
     TruncatedRecordError,
 )
-from mobilemap.io.pcap import ScannerLinkWriter, read_scanner_capture, read_tcp_streams
+from mobilemap.io.pcap import read_scanner_capture
+from mobilemap.io.scannerlink_writer import ScannerLinkWriter
+from mobilemap.io.tcpstream import read_tcp_streams
 
 SCANNER, LAPTOP = "192.168.0.10", "192.168.0.2"
 T0 = 1_700_000_000.0  # a Unix-epoch laptop clock, as Wireshark writes it

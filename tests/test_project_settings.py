@@ -17,15 +17,17 @@ from mobilemap.errors import ConfigError
 from mobilemap.io.calibration_toml import read_calibration_toml, write_calibration_toml
 from mobilemap.pipeline.run import run_project
 from mobilemap.project import (
-    DEFAULT_SCANNER_LATENCY_S,
-    DEFAULT_SD_SCANNER_LATENCY_S,
     ProjectConfig,
     RawFiles,
     load_project,
     resolve_scanner_latency,
     save_project,
 )
-from mobilemap.records import Calibration
+from mobilemap.records import (
+    DEFAULT_SCANNER_LATENCY_S,
+    DEFAULT_SD_SCANNER_LATENCY_S,
+    Calibration,
+)
 
 GOOD = """\
 version = 1

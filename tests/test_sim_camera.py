@@ -26,7 +26,8 @@ from mobilemap.sim.camera import (
 )
 from mobilemap.sim.clocks import draw_clock
 from mobilemap.sim.platform import build_motion, make_track, t0_gps_s
-from mobilemap.sim.project import _rngs, draw_calibration, to_output_crs
+from mobilemap.sim.project import _rngs, draw_calibration
+from mobilemap.sim.project_common import to_output_crs
 from mobilemap.sim.scenario import get_scenario
 from mobilemap.sim.scene import _MID, build_scene
 

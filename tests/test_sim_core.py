@@ -290,7 +290,7 @@ def test_project_roundtrip_and_errors(tmp_path):
     assert load_project(tmp_path) == cfg
     assert load_project(p).raw.ahrs_runs == ["a.bin", "b.bin"]
     p.write_text('gps_week = 1580\n[crs]\noutput = "EPSG:999999"\n')
-    with pytest.raises(ConfigError, match="crs.output"):
+    with pytest.raises(ConfigError, match=r"\[crs\] output = .EPSG:999999.: CRS"):
         load_project(p)
     p.write_text("gps_week = 1580\nbogus = 1\n")
     with pytest.raises(ConfigError, match="bogus"):

@@ -22,7 +22,8 @@ from mobilemap.project import (
 from mobilemap.sim.clocks import draw_clock
 from mobilemap.sim.latency_bench import simulate_latency_bench
 from mobilemap.sim.platform import t0_gps_s
-from mobilemap.sim.project import SD_LOGGER_DELAY_S, simulate_project
+from mobilemap.sim.project import simulate_project
+from mobilemap.sim.project_common import SD_LOGGER_DELAY_S
 from mobilemap.sim.scenario import get_scenario
 from mobilemap.sync.latency import detect_turns, estimate_latency
 

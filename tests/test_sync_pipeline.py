@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from mobilemap.errors import CaptureGapError, EstimationError
-from mobilemap.io.pcap import ScannerLinkWriter, read_scanner_capture
+from mobilemap.io.pcap import read_scanner_capture
+from mobilemap.io.scannerlink_writer import ScannerLinkWriter
 from mobilemap.pipeline.sync_step import run_sync
 from mobilemap.records import ScanShots
 

@@ -87,8 +87,6 @@ from mobilemap.errors import ConfigError
 from mobilemap.records import DEFAULT_SCANNER_LATENCY_S, DEFAULT_SD_SCANNER_LATENCY_S
 
 __all__ = [
-    "DEFAULT_SCANNER_LATENCY_S",
-    "DEFAULT_SD_SCANNER_LATENCY_S",
     "STAGE_OPTIONS",
     "AhrsSensor",
     "CalibrationOptions",
@@ -368,7 +366,7 @@ def _problems(exc: ValidationError, model: type[BaseModel], table: tuple[str, ..
         elif e["type"] == "missing":
             what, msg = f"{head}{key}", "missing"
         else:
-            what, msg = f"{head}{key} = {e['input']!r}", e["msg"]
+            what, msg = f"{head}{key} = {e['input']!r}", e["msg"].removeprefix("Value error, ")
         # a union gives one message per member: "... or ..."
         out.setdefault(what, [])
         if msg not in out[what]:

@@ -4,7 +4,7 @@
 :func:`_decode` decodes every accepted packet straight from the buffer, driven by :data:`_PLAN`,
 the packet tables of :mod:`mobilemap.io.ahrs440_tables` flattened into arrays at import;
 :func:`_times` unwraps and checks the times of week. The kernels are compiled with
-``cache=True``; :func:`mobilemap.io.ahrs440_reader.read_ahrs440` drives them.
+``cache=True``; :func:`mobilemap.io.ahrs440.read_ahrs440` drives them.
 """
 
 from __future__ import annotations

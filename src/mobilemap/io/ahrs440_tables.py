@@ -2,7 +2,7 @@
 
 The tables :data:`A1` and :data:`N1` (:class:`~mobilemap.io.binlayout.FieldTable`) are the single
 declaration of the payload layouts; :data:`_TARGETS` maps every field to its output array, column
-and unit factor, for the reader (:mod:`mobilemap.io.ahrs440_reader`, through the decoding plan of
+and unit factor, for the reader (:mod:`mobilemap.io.ahrs440`, through the decoding plan of
 :mod:`mobilemap.io.ahrs440_decode`) and the writer (:mod:`mobilemap.io.ahrs440_writer`). The
 framing and the conversions are described in :mod:`mobilemap.io.ahrs440`.
 """

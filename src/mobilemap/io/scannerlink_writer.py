@@ -34,8 +34,8 @@ from typing import Literal
 import dpkt
 import numpy as np
 
+from mobilemap.io.pcap import FTP_CONTROL_PORT, FTP_DATA_PORT
 from mobilemap.io.pcapframing import ACK, FIN, PSH, SYN
-from mobilemap.io.scannerlink_reader import FTP_CONTROL_PORT, FTP_DATA_PORT
 
 __all__ = ["ScannerLinkWriter"]
 

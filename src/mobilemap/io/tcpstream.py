@@ -2,12 +2,11 @@
 
 This module reads a network capture made by Wireshark, tcpdump or dumpcap and rebuilds, for every
 TCP connection and direction, the byte stream that was sent, with the capture time of every segment.
-It knows nothing about the protocol carried; :mod:`mobilemap.io.scannerlink` builds the scanner link
+It knows nothing about the protocol carried; :mod:`mobilemap.io.pcap` builds the scanner link
 (FTP control and data connections) on top of it.
 
-Capture framing (record walkers, link/IP/TCP header decoding) lives in
-:mod:`mobilemap.io.pcapframing`; this module reassembles the segments it files, and re-exports the
-names of that module that were public here (:data:`CaptureSource`, the TCP flags).
+Capture framing (record walkers, link/IP/TCP header decoding, :data:`CaptureSource`, the TCP
+flags) lives in :mod:`mobilemap.io.pcapframing`; this module reassembles the segments it files.
 
 Reassembly
 ----------
@@ -56,12 +55,9 @@ from mobilemap.io.pcapframing import (
     _walk_pcap,
     _walk_pcapng,
 )
-from mobilemap.io.pcapframing import ACK as ACK  # re-exported: importable from here as before
-from mobilemap.io.pcapframing import PSH as PSH
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
 
 __all__ = [
-    "CaptureSource",
     "TcpGap",
     "TcpOverlap",
     "TcpStream",

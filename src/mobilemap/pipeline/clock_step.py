@@ -50,7 +50,8 @@ from typing import Any, Literal
 import numpy as np
 
 from mobilemap.errors import ConfigError, EstimationError, MobilemapError, ParseError
-from mobilemap.io.ahrs440 import FRAMING, PACKET_TABLES, Ahrs440Data, read_ahrs440
+from mobilemap.io.ahrs440 import Ahrs440Data, read_ahrs440
+from mobilemap.io.ahrs440_tables import FRAMING, PACKET_TABLES
 from mobilemap.io.nmea import read_zda
 from mobilemap.io.report import OnError, ReadReport, check_on_error
 from mobilemap.project import ProjectConfig, number_option

@@ -178,7 +178,7 @@ def simulate_latency_bench(
         ``shots_per_column``, ``columns_per_file``, ``turn_time_s``; ``counts``: ``shots``,
         ``scan_files``, ``turns``, ``ahrs_packets``, ``pauses``.
     """
-    from mobilemap.io.ahrs440 import write_ahrs440
+    from mobilemap.io.ahrs440_writer import write_ahrs440
     from mobilemap.sim.imu import epoch_grid, simulate_imu
     from mobilemap.sim.project_mobile import _ScanLink, _write_arrival, _write_capture
 

@@ -70,21 +70,15 @@ from mobilemap.records import Calibration
 from mobilemap.sim.clocks import draw_clock
 from mobilemap.sim.platform import build_motion, make_track, t0_gps_s
 
-# the writers' pieces live in project_common, project_mobile and project_static; the names other
-# modules and tests import from here stay importable ("X as X": re-exported)
-from mobilemap.sim.project_common import SD_LATENCY_S as SD_LATENCY_S
-from mobilemap.sim.project_common import SD_LOGGER_DELAY_S as SD_LOGGER_DELAY_S
-from mobilemap.sim.project_common import ProgressFn, SimSummary, to_output_crs
-from mobilemap.sim.project_mobile import _ScanLink as _ScanLink
+# the writers' pieces live in project_common, project_mobile and project_static (import them
+# from there: nothing is re-exported here)
+from mobilemap.sim.project_common import ProgressFn, SimSummary
 from mobilemap.sim.project_mobile import _simulate_mobile
-from mobilemap.sim.project_mobile import _write_arrival as _write_arrival
-from mobilemap.sim.project_mobile import _write_capture as _write_capture
-from mobilemap.sim.project_mobile import survey_calibration as survey_calibration
 from mobilemap.sim.project_static import _simulate_static
 from mobilemap.sim.scenario import Scenario, get_scenario
 from mobilemap.sim.scene import build_scene
 
-__all__ = ["SimSummary", "draw_calibration", "simulate_project", "to_output_crs"]
+__all__ = ["draw_calibration", "simulate_project"]
 
 #: Component names, in the order their generators are spawned (append only: never reorder).
 _STREAMS = (

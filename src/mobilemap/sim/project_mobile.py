@@ -228,7 +228,7 @@ def _write_capture(
 ) -> dict[str, Any]:
     """raw/scanner.pcap: login, then per file a PSH announcement and its FTP-DATA transfer."""
     from mobilemap.io.gx import write_gx
-    from mobilemap.io.pcap import ScannerLinkWriter
+    from mobilemap.io.scannerlink_writer import ScannerLinkWriter
     from mobilemap.timebase import gps2datetime
 
     cfg = scenario.scanner
@@ -303,7 +303,7 @@ def _simulate_mobile(
     rng: dict[str, np.random.Generator],
     step: ProgressFn,
 ) -> SimSummary:
-    from mobilemap.io.ahrs440 import write_ahrs440
+    from mobilemap.io.ahrs440_writer import write_ahrs440
     from mobilemap.io.nmea import write_nmea
     from mobilemap.io.ubx import write_ubx
     from mobilemap.sim.ahrs_filter import simulate_ahrs

@@ -91,7 +91,7 @@ def _simulate_static(
     rng: dict[str, np.random.Generator],
     step: ProgressFn,
 ) -> SimSummary:
-    from mobilemap.io.ahrs440 import write_ahrs440
+    from mobilemap.io.ahrs440_writer import write_ahrs440
     from mobilemap.io.nmea import write_nmea
     from mobilemap.io.ubx import write_ubx
     from mobilemap.sim.ahrs_filter import simulate_ahrs
