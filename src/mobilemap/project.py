@@ -50,7 +50,10 @@ are relative to the folder. Layout::
     source = "file"                 # "file" (a calibration TOML) or "targets" (compute, 7.4)
     path = "truth/calibration.toml"
 
-    [options]                       # free table for the pipeline's stage options
+    [options.sync]                  # each stage's options: SyncOptions, CalibrationOptions,
+    [options.calibration]           # GeoreferenceOptions (validated at load: unknown keys, types
+    [options.georeference]          # and ranges refused); [options.trajectory]: EkfConfig's
+    [options.trajectory]
 
     [reference]                     # optional reference data for assessment (9.2, 10)
     tls = "reference/tls.laz"       # static terrestrial laser cloud
