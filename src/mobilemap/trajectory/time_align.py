@@ -1,0 +1,296 @@
+"""IMU-to-GNSS time offset (and drift) from the data: the IMU's turns matched to the track's.
+
+A logger that stamps IMU samples on arrival (an RTKLIB tag, a laptop clock) leaves them late by
+a transport delay of tens to hundreds of milliseconds. The turns date them: the heading change
+the gyros integrate between two instants must equal the change of the course of the GNSS track
+between the same instants. With chords between consecutive fixes, the course of chord ``k`` is
+the track's course at its mid-time ``m_k`` (to second order), so ``wrap(c_k - c_{k-1})`` is the
+heading change over ``[m_{k-1}, m_k]``; it uses the positions only, not the receiver's velocities
+(which some receivers average over the last epoch, a lag of their own).
+
+The IMU yaw rate is the body rate about the down direction, levelled with a 10 s moving mean of
+the specific force (``r = omega . u_down``). For a trial offset ``delta`` the IMU heading change
+is ``Psi(m_k - delta) - Psi(m_{k-1} - delta)``, ``Psi`` the integrated yaw rate on the IMU's
+stamps, minus a constant gyro bias fitted with it. The offset minimises the sum of squared
+differences on a grid (the matched-filter form of a cross-correlation of yaw rate with course
+rate), refined by a parabola through the three grid values around the minimum. Its sd is a
+block bootstrap over blocks of ``block_s`` (the residuals of neighbouring intervals are
+correlated, which a curvature formula would ignore). A drift (IMU clock rate error) is the
+slope of the offsets of windows of ``drift_window_s``, applied when it exceeds three sds.
+
+The antenna's course differs from the heading by the lever arm's crab (``omega l_x / v``), and
+the vertical by the tilt of the mean specific force in turns; both scale the yaw rate by well
+under 1 % at road speeds and do not move the match in time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mobilemap import frames
+from mobilemap.errors import EstimationError
+from mobilemap.records import GnssFixes, ImuSamples
+
+__all__ = ["TimeOffsetEstimate", "apply_time_offset", "estimate_imu_time_offset"]
+
+
+@dataclass(frozen=True)
+class TimeOffsetEstimate:
+    """The time correction of the IMU stamps: ``t_gps = t + offset_s + drift (t - t_ref_s)``.
+
+    Attributes
+    ----------
+    offset_s, sd_s : offset added to the IMU times at ``t_ref_s`` and its one-sigma, s
+    drift, sd_drift : rate of the offset (s/s) and its sd (NaN with fewer than three windows);
+        used by :meth:`correct` only when ``drift_applied``
+    drift_applied : the drift exceeded three sds over at least three windows
+    t_ref_s : reference epoch (mean time of the matched intervals), GPS s
+    n_intervals : heading-change intervals matched
+    correlation : correlation of GNSS and IMU heading changes at the optimum
+    turned_rad : total absolute heading change of the matched intervals, rad
+    windows : (K, 3) per-window ``t_mid_s, offset_s, sd_s`` of the drift fit (K may be 0)
+    """
+
+    offset_s: float
+    sd_s: float
+    drift: float
+    sd_drift: float
+    drift_applied: bool
+    t_ref_s: float
+    n_intervals: int
+    correlation: float
+    turned_rad: float
+    windows: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    def correct(self, t_s: np.ndarray) -> np.ndarray:
+        """Corrected GPS times of IMU stamps ``t_s``."""
+        t = np.asarray(t_s, dtype=np.float64)
+        rate = self.drift if self.drift_applied else 0.0
+        return t + self.offset_s + rate * (t - self.t_ref_s)
+
+    def summary(self) -> str:
+        """One line for logs: offset, sd, drift."""
+        s = (
+            f"IMU time offset {self.offset_s * 1e3:+.1f} ms (sd {self.sd_s * 1e3:.1f} ms) from"
+            f" {self.n_intervals} heading changes (correlation {self.correlation:.3f})"
+        )
+        if self.drift_applied:
+            s += f", drift {self.drift * 1e6:+.1f} ppm (sd {self.sd_drift * 1e6:.1f}) applied"
+        elif np.isfinite(self.sd_drift):
+            s += f", drift {self.drift * 1e6:+.1f} ppm not significant (sd {self.sd_drift * 1e6:.1f})"
+        return s
+
+
+def apply_time_offset(imu: ImuSamples, est: TimeOffsetEstimate) -> ImuSamples:
+    """The samples with their times corrected by ``est``."""
+    return dataclasses.replace(imu, t_gps_s=est.correct(imu.t_gps_s))
+
+
+@dataclass(frozen=True)
+class _Intervals:
+    """Heading changes of the GNSS track over ``[t0, t1]`` and the IMU's integrated yaw."""
+
+    t0: np.ndarray
+    t1: np.ndarray
+    dpsi: np.ndarray
+    t_imu: np.ndarray
+    psi_imu: np.ndarray
+
+
+def _moving_mean(a: np.ndarray, n: int) -> np.ndarray:
+    n = max(1, min(n, len(a)))
+    c = np.cumsum(np.vstack([np.zeros((1, a.shape[1])), a]), axis=0)
+    lo = np.clip(np.arange(len(a)) - n // 2, 0, len(a))
+    hi = np.clip(lo + n, 0, len(a))
+    return (c[hi] - c[lo]) / (hi - lo)[:, None]
+
+
+def _intervals(imu: ImuSamples, gnss: GnssFixes, min_speed_mps: float) -> _Intervals:
+    t = imu.t_gps_s
+    dt = float(np.median(np.diff(t)))
+    f_low = _moving_mean(imu.accel_mps2, int(round(10.0 / dt)))
+    u_down = -f_low / np.linalg.norm(f_low, axis=1, keepdims=True)
+    rate = np.einsum("ij,ij->i", imu.gyro_radps, u_down)
+    psi = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+
+    ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.lon_rad)
+    tg, lat, lon = gnss.t_gps_s[ok], gnss.lat_rad[ok], gnss.lon_rad[ok]
+    if tg.size < 3:
+        raise EstimationError(f"IMU time offset: {tg.size} GNSS fixes, at least 3 needed")
+    rm, rn = frames.radii_of_curvature(float(np.median(lat)))
+    north = (lat - lat[0]) * rm
+    east = (lon - lon[0]) * rn * np.cos(lat[0])
+    dtg = np.diff(tg)
+    dn, de = np.diff(north), np.diff(east)
+    nominal = float(np.median(dtg))
+    speed = np.hypot(dn, de) / dtg
+    good = (dtg <= 1.5 * nominal) & (speed >= min_speed_mps)
+    course = np.arctan2(de, dn)
+    mid = 0.5 * (tg[1:] + tg[:-1])
+    pair = good[1:] & good[:-1]
+    t0, t1 = mid[:-1][pair], mid[1:][pair]
+    dpsi = frames.wrap_angle(course[1:][pair] - course[:-1][pair])
+    # inside the IMU span whatever the trial offset (checked by the caller's search range)
+    return _Intervals(t0, t1, np.asarray(dpsi, dtype=np.float64), t, psi)
+
+
+def _sse(iv: _Intervals, deltas: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """(n_sel, n_delta) squared residuals, a common gyro bias fitted for each delta."""
+    t0, t1, d = iv.t0[sel], iv.t1[sel], iv.dpsi[sel]
+    dur = t1 - t0
+    p0 = np.interp(t0[:, None] - deltas[None, :], iv.t_imu, iv.psi_imu)
+    p1 = np.interp(t1[:, None] - deltas[None, :], iv.t_imu, iv.psi_imu)
+    e = d[:, None] - (p1 - p0)
+    b = (e * dur[:, None]).sum(axis=0) / max(float((dur**2).sum()), 1e-12)
+    return (e - b[None, :] * dur[:, None]) ** 2
+
+
+def _argmin_parabola(cost: np.ndarray, deltas: np.ndarray) -> float:
+    k = int(np.argmin(cost))
+    if k == 0 or k == len(cost) - 1:
+        return float(deltas[k])
+    y0, y1, y2 = cost[k - 1], cost[k], cost[k + 1]
+    den = y0 - 2.0 * y1 + y2
+    h = float(deltas[1] - deltas[0])
+    return float(deltas[k] + (0.5 * (y0 - y2) / den * h if den > 0 else 0.0))
+
+
+def _fit(
+    iv: _Intervals,
+    sel: np.ndarray,
+    deltas: np.ndarray,
+    block_s: float,
+    n_boot: int,
+    rng: np.random.Generator,
+) -> tuple[float, float, float]:
+    """Offset, bootstrap sd and correlation over the intervals ``sel``."""
+    sq = _sse(iv, deltas, sel)
+    cost = sq.sum(axis=0)
+    k = int(np.argmin(cost))
+    if k == 0 or k == len(deltas) - 1:
+        raise EstimationError(
+            f"IMU time offset: the best match lies at the edge of the search range"
+            f" ({deltas[0]:+.2f} .. {deltas[-1]:+.2f} s); the offset is larger, or the turns do"
+            " not match (a wrong mounting?)"
+        )
+    best = _argmin_parabola(cost, deltas)
+    tm = 0.5 * (iv.t0[sel] + iv.t1[sel])
+    block = np.floor((tm - tm[0]) / block_s).astype(np.int64)
+    _, inv = np.unique(block, return_inverse=True)
+    per_block = np.zeros((int(inv.max()) + 1, len(deltas)))
+    np.add.at(per_block, inv, sq)
+    nb = per_block.shape[0]
+    boots = np.empty(n_boot)
+    for i in range(n_boot):
+        w = np.bincount(rng.integers(0, nb, nb), minlength=nb).astype(np.float64)
+        boots[i] = _argmin_parabola(w @ per_block, deltas)
+    sd = float(np.std(boots, ddof=1)) if nb > 1 else float("nan")
+    d = iv.dpsi[sel]
+    dur = iv.t1[sel] - iv.t0[sel]
+    p0 = np.interp(iv.t0[sel] - best, iv.t_imu, iv.psi_imu)
+    p1 = np.interp(iv.t1[sel] - best, iv.t_imu, iv.psi_imu)
+    imu_d = p1 - p0
+    b = float(((d - imu_d) * dur).sum() / max(float((dur**2).sum()), 1e-12))
+    corr = float(np.corrcoef(d, imu_d + b * dur)[0, 1])
+    return best, sd, corr
+
+
+def estimate_imu_time_offset(
+    imu: ImuSamples,
+    gnss: GnssFixes,
+    *,
+    search_s: float = 1.0,
+    step_s: float = 0.005,
+    min_speed_mps: float = 1.5,
+    block_s: float = 10.0,
+    n_boot: int = 200,
+    drift_window_s: float = 120.0,
+    min_turn_rad: float = 1.0,
+    seed: int = 0,
+) -> TimeOffsetEstimate:
+    """Estimate the offset to add to the IMU times from the turns of the GNSS track.
+
+    Parameters
+    ----------
+    imu : ImuSamples
+        Samples in the body frame (after :func:`mobilemap.trajectory.mounting.imu2body`), any
+        rate; times as stamped.
+    gnss : GnssFixes
+        Position fixes (RTK: centimetre noise makes the course of a 1 m chord good to 1 deg).
+    search_s, step_s : the offset is searched in ``[-search_s, search_s]`` on a ``step_s`` grid
+    min_speed_mps : chords slower than this are not used (the course of a short chord is noise)
+    block_s, n_boot : bootstrap blocks (s) and resamples of the sd
+    drift_window_s : window length of the per-window offsets of the drift fit, s
+    min_turn_rad : least total absolute heading change needed
+    seed : seed of the bootstrap's generator (the estimate itself is deterministic)
+
+    Returns
+    -------
+    TimeOffsetEstimate
+
+    Raises
+    ------
+    EstimationError
+        Too few moving intervals, too little turning, or a best match at the edge of the range.
+    """
+    if len(imu) < 10:
+        raise EstimationError(f"IMU time offset: {len(imu)} IMU samples, at least 10 needed")
+    iv = _intervals(imu, gnss, min_speed_mps)
+    inside = (iv.t0 - search_s >= imu.t_gps_s[0]) & (iv.t1 + search_s <= imu.t_gps_s[-1])
+    n = int(inside.sum())
+    turned = float(np.abs(iv.dpsi[inside]).sum())
+    if n < 20 or turned < min_turn_rad:
+        raise EstimationError(
+            f"IMU time offset: {n} heading-change intervals faster than {min_speed_mps} m/s inside"
+            f" the IMU span, turning {np.degrees(turned):.0f} deg in all; at least 20 and"
+            f" {np.degrees(min_turn_rad):.0f} deg needed (give time_offset_s as a number)"
+        )
+    deltas = np.arange(-search_s, search_s + 0.5 * step_s, step_s)
+    rng = np.random.default_rng(seed)
+    offset, sd, corr = _fit(iv, inside, deltas, block_s, n_boot, rng)
+    tm = 0.5 * (iv.t0 + iv.t1)
+    t_ref = float(tm[inside].mean())
+
+    # drift: offsets of windows, straight-line fit weighted by their bootstrap variances
+    rows = []
+    edges = np.arange(tm[inside].min(), tm[inside].max() + drift_window_s, drift_window_s)
+    for a, b in zip(edges[:-1], edges[1:], strict=False):
+        sel = inside & (tm >= a) & (tm < b)
+        if sel.sum() < 20 or np.abs(iv.dpsi[sel]).sum() < min_turn_rad:
+            continue
+        try:
+            o, s, _ = _fit(iv, sel, deltas, block_s, n_boot, rng)
+        except EstimationError:
+            continue
+        if np.isfinite(s) and s > 0:
+            rows.append((float(tm[sel].mean()), o, s))
+    windows = np.array(rows, dtype=np.float64).reshape(-1, 3)
+    drift, sd_drift, applied = 0.0, float("nan"), False
+    if len(windows) >= 3:
+        w = 1.0 / windows[:, 2] ** 2
+        x = windows[:, 0] - t_ref
+        a_mat = np.column_stack([np.ones_like(x), x])
+        cov = np.linalg.inv(a_mat.T @ (a_mat * w[:, None]))
+        coef = cov @ (a_mat.T @ (w * windows[:, 1]))
+        # scale by the fit's own scatter when the window sds are optimistic
+        chi2 = float(np.sum(w * (windows[:, 1] - a_mat @ coef) ** 2)) / (len(windows) - 2)
+        cov = cov * max(chi2, 1.0)
+        drift, sd_drift = float(coef[1]), float(np.sqrt(cov[1, 1]))
+        if abs(drift) > 3.0 * sd_drift:
+            applied = True
+            offset = float(coef[0])
+    return TimeOffsetEstimate(
+        offset_s=offset,
+        sd_s=sd,
+        drift=drift,
+        sd_drift=sd_drift,
+        drift_applied=applied,
+        t_ref_s=t_ref,
+        n_intervals=n,
+        correlation=corr,
+        turned_rad=turned,
+        windows=windows,
+    )
