@@ -302,40 +302,43 @@ def sync(
 def trajectory(
     project: Annotated[Path, typer.Argument(help="Project folder.")],
     method: Annotated[
-        str, typer.Option(help="ahrs | polynomial | ekf | ekf-rts (thesis 8.1, 9.4.1, 13.1).")
-    ] = "ekf-rts",
+        str | None,
+        typer.Option(
+            help="ahrs | polynomial | ekf | ekf-rts (thesis 8.1, 9.4.1, 13.1); default"
+            " [options.trajectory] method, else ekf-rts."
+        ),
+    ] = None,
     plot: Annotated[
         bool, typer.Option("--plot", help="Also write products/trajectory-<method>.png.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Compute the trajectory with its covariance; write products/trajectory-<method>.csv."""
-    from mobilemap.pipeline.trajectory_step import run_trajectory
+    from mobilemap.pipeline.trajectory_step import METHODS, compute_trajectory
 
-    methods = ("ahrs", "polynomial", "ekf", "ekf-rts")
-    if method not in methods:
-        _fail(f"--method {method!r}: expected one of {', '.join(methods)}", EXIT_USAGE)
+    if method is not None and method not in METHODS:
+        _fail(f"--method {method!r}: expected one of {', '.join(METHODS)}", EXIT_USAGE)
     _project_dir(project)
+    label = method or "trajectory"
     with _Progress("trajectory", enabled=not as_json) as progress:
-        progress(method, 0.0)
-        traj, path = run_trajectory(project, method=method, plot=plot)  # type: ignore[arg-type]
-        progress(method, 1.0)
-    doc: dict[str, Any] = {
-        "method": method,
-        "epochs": len(traj),
-        "t_start": float(traj.t_gps_s[0]) if len(traj) else None,
-        "t_end": float(traj.t_gps_s[-1]) if len(traj) else None,
-        "csv": str(path),
-    }
+        progress(label, 0.0)
+        run = compute_trajectory(project, method=method, plot=plot)  # type: ignore[arg-type]
+        progress(label, 1.0)
+    doc = run.to_dict()
     truth = project / "truth" / "trajectory.npz"
     if truth.exists():
-        doc["errors"] = _trajectory_errors(traj, truth)
+        doc["errors"] = _trajectory_errors(run.trajectory, truth)
     if as_json:
         _print_json(doc)
         return
-    typer.echo(f"trajectory {method}: {doc['epochs']} epochs -> {path}")
+    for w in run.warnings:
+        sys.stderr.write(f"mobilemap: warning: {' '.join(w.split())}\n")
+    typer.echo(f"trajectory {run.method}: {doc['epochs']} epochs -> {run.csv_path}")
+    for line in run.summary_lines()[1:]:
+        if not line.startswith("warning: "):
+            typer.echo(f"  {line}")
     if "errors" in doc:
-        _print_error_table(doc["errors"], title=f"{method} against truth")
+        _print_error_table(doc["errors"], title=f"{run.method} against truth")
 
 
 def _trajectory_errors(traj: Any, truth_npz: Path) -> dict[str, dict[str, float]]:

@@ -26,17 +26,20 @@ are relative to the folder. Layout::
     photos = "raw/photos"           # folder of the photos (IMG_0001.png ...)
     photo_times = "raw/photos/times.csv"  # file, t_pc_s: laptop-clock file time of each photo
     camera = "raw/camera.toml"      # interior orientation ([interior], mobilemap.sim.camera)
-    imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage)
+    imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage),
+                                    # read as [sensors.imu] says
     imu_tag = "raw/imu.csv.tag"     # its RTKLIB time tag
-    imu_format = "rtklib-csv"       # or "csv" with [options.trajectory] imu_columns = {...}
-                                    # its axes -> body: [options.trajectory] imu_to_body_rpy_deg
 
     [raw.latency_bench]             # optional: the scanner latency bench of thesis 7.5.4
     scanner = "raw/latency/scanner.pcap"    # capture of a static window scan
     ahrs = "raw/latency/ahrs.bin"           # AHRS fixed on the scanner head's front face
     ahrs_arrival = "raw/latency/ahrs_arrival.csv"
 
-    [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0
+    [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0,
+                    lever_arm_m = [0.0, -0.05, 0.0]  # antenna from the IMU, body axes, m
+                    (format "nmea", "ubx", "rtklib" or "csv" with columns = {...}, units = {...})
+    [sensors.imu]   format = "rtklib-csv", mounting_rpy_deg = [180.0, 0.0, 0.0],
+                    time_offset_s = "auto"   # or a number; noise figures optional
     [sensors.hs]    model = "u-blox EVK-5", format = "ubx", rate_hz = 4.0
     [sensors.ahrs]  model = "Crossbow AHRS440", format = "ahrs440", packet = "A1", rate_hz = 20.0,
                     baud = 38400
@@ -50,7 +53,8 @@ are relative to the folder. Layout::
     source = "file"                 # "file" (a calibration TOML) or "targets" (compute, 7.4)
     path = "truth/calibration.toml"
 
-    [options]                       # free table for the pipeline's stage options
+    [options]                       # the pipeline's stage options, one table per stage
+    [options.trajectory]            # validated (TrajectoryOptions): method, platform, ...
 
     [reference]                     # optional reference data for assessment (9.2, 10)
     tls = "reference/tls.laz"       # static terrestrial laser cloud
@@ -65,13 +69,22 @@ are relative to the folder. Layout::
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from mobilemap.errors import ConfigError
 
@@ -81,6 +94,7 @@ __all__ = [
     "CameraSensor",
     "CrsConfig",
     "GnssSensor",
+    "ImuSensor",
     "LatencyBenchFiles",
     "ProjectConfig",
     "RawFiles",
@@ -88,9 +102,11 @@ __all__ = [
     "ScannerSensor",
     "Sensors",
     "SimulationInfo",
+    "TrajectoryOptions",
     "load_project",
     "number_option",
     "save_project",
+    "trajectory_options",
 ]
 
 PROJECT_FILE = "project.toml"
@@ -144,19 +160,128 @@ class RawFiles(_Model):
     photos: str | None = None
     photo_times: str | None = None
     camera: str | None = None
-    #: IMU log used by the trajectory stage instead of the A1 rates (any IMU): an RTKLIB
-    #: ``str2str`` IMU CSV with its ``.tag`` (``imu_format = "rtklib-csv"``) or a generic table
-    #: read with the column map of ``[options.trajectory] imu_columns`` (``"csv"``)
+    #: IMU log used by the trajectory stage instead of the A1 rates (any IMU), read as
+    #: ``[sensors.imu] format`` says: an RTKLIB ``str2str`` IMU CSV with its ``.tag``, a
+    #: generic table with a column map, or an AHRS440 log
     imu: str | None = None
     imu_tag: str | None = None
-    imu_format: Literal["rtklib-csv", "csv"] | None = None  # None: "rtklib-csv"
     latency_bench: LatencyBenchFiles | None = None
 
 
+def _finite3(v: Any, what: str) -> tuple[float, float, float] | None:
+    if v is None:
+        return None
+    a = tuple(float(x) for x in v)
+    if len(a) != 3 or not all(math.isfinite(x) for x in a):
+        raise ValueError(f"{what}: expected 3 finite numbers, found {v!r}")
+    return (a[0], a[1], a[2])
+
+
 class GnssSensor(_Model):
+    """A GNSS receiver: how its log is read and where its antenna is.
+
+    ``lever_arm_m``: the antenna phase centre relative to the IMU (the navigation centre) in
+    body axes (x forward, y right, z down), m. When absent the calibration file's
+    ``[antenna_lever_arm]`` is used (``products/calibration.toml``, else ``[calibration]
+    path``), else zero. ``columns``/``units``/``time`` describe a ``format = "csv"`` table
+    (:func:`mobilemap.io.csvtable.read_gnss_csv`).
+    """
+
     model: str = ""
     format: Literal["nmea", "ubx", "rtklib", "csv"] = "nmea"
     rate_hz: float = Field(10.0, gt=0)
+    lever_arm_m: tuple[float, float, float] | None = None
+    columns: dict[str, str | int] | None = None
+    units: dict[str, str] | None = None
+    time: Literal["gps", "week_tow", "tow", "unix"] = "gps"
+
+    @field_validator("lever_arm_m", mode="before")
+    @classmethod
+    def _lever3(cls, v: Any) -> Any:
+        return _finite3(v, "lever_arm_m")
+
+    @model_validator(mode="after")
+    def _csv_columns(self) -> GnssSensor:
+        if self.format == "csv" and not self.columns:
+            raise ValueError(
+                "format = 'csv' needs columns = {t = ..., lat = ..., lon = ..., h = ...}"
+            )
+        if self.format != "csv" and (self.columns or self.units):
+            raise ValueError(f"columns/units apply to format = 'csv' only, found {self.format!r}")
+        return self
+
+
+#: IMU noise keys of [sensors.imu], the same names and units as the fields of
+#: :class:`mobilemap.trajectory.ekf_config.EkfConfig`
+IMU_NOISE_KEYS: tuple[str, ...] = (
+    "gyro_arw_dpsh",
+    "accel_vrw_mpssqrth",
+    "gyro_bias_sd_dps",
+    "gyro_bias_tau_s",
+    "accel_bias_sd_mg",
+    "accel_bias_tau_s",
+    "init_gyro_bias_sd_dps",
+    "init_accel_bias_sd_mg",
+)
+
+
+class ImuSensor(_Model):
+    """The inertial unit of the trajectory stage (``[sensors.imu]``).
+
+    ``format``: "rtklib-csv" (``str2str`` CSV + ``[raw] imu_tag``), "csv" (``columns``,
+    ``units``, ``time``: :func:`mobilemap.io.csvtable.read_imu_csv`) or "ahrs440" (the A1
+    rates of ``[raw] imu``, else of ``[raw] ahrs``); default "rtklib-csv" when ``[raw] imu``
+    is given, else "ahrs440". ``mounting_rpy_deg``: roll, pitch, yaw of the IMU axes in the
+    body, ``R = Rz(yaw) Ry(pitch) Rx(roll)``, ``v_body = R v_imu``
+    (:func:`mobilemap.trajectory.mounting.imu2body`). ``time_offset_s``: added to the IMU
+    times, or "auto" (:func:`mobilemap.trajectory.time_align.estimate_imu_time_offset`).
+    Noise figures (optional): see :data:`IMU_NOISE_KEYS`.
+    """
+
+    model: str = ""
+    format: Literal["rtklib-csv", "csv", "ahrs440"] | None = None
+    mounting_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    time_offset_s: float | Literal["auto"] = 0.0
+    columns: dict[str, str | int] | None = None
+    units: dict[str, str] | None = None
+    time: Literal["gps", "week_tow", "tow", "unix"] = "gps"
+    gyro_arw_dpsh: float | None = Field(None, gt=0)
+    accel_vrw_mpssqrth: float | None = Field(None, gt=0)
+    gyro_bias_sd_dps: float | None = Field(None, ge=0)
+    gyro_bias_tau_s: float | None = Field(None, gt=0)
+    accel_bias_sd_mg: float | None = Field(None, ge=0)
+    accel_bias_tau_s: float | None = Field(None, gt=0)
+    init_gyro_bias_sd_dps: float | None = Field(None, ge=0)
+    init_accel_bias_sd_mg: float | None = Field(None, ge=0)
+
+    @field_validator("mounting_rpy_deg", mode="before")
+    @classmethod
+    def _mount3(cls, v: Any) -> Any:
+        return _finite3(v, "mounting_rpy_deg")
+
+    @field_validator("time_offset_s")
+    @classmethod
+    def _finite_offset(cls, v: float | str) -> float | str:
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"expected a finite number or 'auto', found {v!r}")
+        return v
+
+    @model_validator(mode="after")
+    def _csv_columns(self) -> ImuSensor:
+        if self.format == "csv" and not self.columns:
+            raise ValueError(
+                "format = 'csv' needs columns = {t = ..., ax = ..., ay = ..., az = ...,"
+                " gx = ..., gy = ..., gz = ...}"
+            )
+        if self.format != "csv" and (self.columns or self.units):
+            raise ValueError(
+                f"columns/units apply to format = 'csv' only, found {self.format!r}"
+            )
+        return self
+
+    def noise(self) -> dict[str, float]:
+        """The noise figures given, by :class:`EkfConfig` field name."""
+        return {k: float(v) for k in IMU_NOISE_KEYS if (v := getattr(self, k)) is not None}
 
 
 class AhrsSensor(_Model):
@@ -188,6 +313,7 @@ class Sensors(_Model):
     rtk: GnssSensor | None = None
     hs: GnssSensor | None = None
     ahrs: AhrsSensor | None = None
+    imu: ImuSensor | None = None
     scanner: ScannerSensor | None = None
     camera: CameraSensor | None = None
 
@@ -213,6 +339,151 @@ class SimulationInfo(_Model):
     seed: int
 
 
+_Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
+
+
+class TrajectoryOptions(_Model):
+    """``[options.trajectory]``: the trajectory method and its settings.
+
+    ``method``: default method of ``mobilemap run``. ``platform``: preset of the constraints
+    and warnings (:mod:`mobilemap.trajectory.platform`: non-holonomic constraint on wheels,
+    none in the hand, zero-velocity updates, the plausible tilt at rest). ``velocity_lag_s``:
+    the receiver's velocities average the last ``2 velocity_lag_s`` (RTKLIB .pos: 0.125 s),
+    so they are re-timed by that lag. ``attitude_cov``: covariance source of method "ahrs".
+    ``max_rest_tilt_deg``: tilt at rest above which a warning says the mounting is likely wrong
+    (default: the platform's). The other keys override the filter settings of the same name of
+    :class:`mobilemap.trajectory.ekf_config.EkfConfig` (``mag_declination_deg`` in degrees).
+    ``polynomial``: settings of the polynomial method, passed to it unchanged.
+    """
+
+    method: _Method | None = None
+    platform: Literal["cart", "trailer", "car", "handheld"] | None = None
+    velocity_lag_s: float = Field(0.0, ge=0, le=5.0)
+    attitude_cov: Literal["auto", "model", "embedded"] = "auto"
+    max_rest_tilt_deg: float | None = Field(None, gt=0, le=180)
+    # overrides of EkfConfig (None: the platform's preset, else the EkfConfig default)
+    nhc: bool | None = None
+    nhc_sd_mps: float | None = Field(None, gt=0)
+    nhc_min_speed_mps: float | None = Field(None, ge=0)
+    zupt: bool | None = None
+    zupt_sd_mps: float | None = Field(None, gt=0)
+    zupt_window_s: float | None = Field(None, gt=0)
+    use_gnss_velocity: bool | None = None
+    vel_sd_default_mps: float | None = Field(None, gt=0)
+    gnss_sd_scale: float | None = Field(None, gt=0)
+    gnss_correlated_fraction: float | None = Field(None, ge=0, le=1)
+    gate_chi2: float | None = Field(None, gt=0)
+    restart_after_s: float | None = Field(None, gt=0)
+    static_max_s: float | None = Field(None, ge=0)
+    heading_source: Literal["auto", "mag", "gnss"] | None = None
+    course_min_speed_mps: float | None = Field(None, ge=0)
+    mag_aid: bool | None = None
+    mag_declination_deg: float | None = Field(None, ge=-180, le=180)
+    hs_vel: bool | None = None
+    use_ahrs_attitude: bool | None = None
+    ahrs_imu: bool | None = None
+    output_rate_hz: float | None = Field(None, gt=0)
+    polynomial: dict[str, Any] = Field(default_factory=dict)
+
+    def ekf_overrides(self) -> dict[str, Any]:
+        """The filter settings given, by :class:`EkfConfig` field name (SI units)."""
+        out: dict[str, Any] = {}
+        for key in EKF_OPTION_KEYS:
+            v = getattr(self, key)
+            if v is None:
+                continue
+            if key == "mag_declination_deg":
+                out["mag_declination_rad"] = math.radians(float(v))
+            else:
+                out[key] = v
+        return out
+
+
+#: keys of [options.trajectory] that override a field of EkfConfig
+EKF_OPTION_KEYS: tuple[str, ...] = tuple(
+    k
+    for k in TrajectoryOptions.model_fields
+    if k
+    not in ("method", "platform", "velocity_lag_s", "attitude_cov", "max_rest_tilt_deg", "polynomial")
+)
+
+# keys that moved, with where they live now (named in the error of an old project file)
+_MOVED_KEYS = {
+    "imu_format": "[sensors.imu] format",
+    "imu_to_body_rpy_deg": "[sensors.imu] mounting_rpy_deg",
+    "imu_time_offset_s": "[sensors.imu] time_offset_s",
+    "imu_columns": "[sensors.imu] columns",
+    "imu_units": "[sensors.imu] units",
+    "antenna_lever_arm_b_m": "[sensors.rtk] lever_arm_m",
+}
+
+
+def _submodel(ann: Any) -> type[BaseModel] | None:
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    for a in typing.get_args(ann):
+        sub = _submodel(a)
+        if sub is not None:
+            return sub
+    return None
+
+
+def _model_at(cls: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        f = cls.model_fields.get(str(part))
+        if f is None:
+            return None
+        sub = _submodel(f.annotation)
+        if sub is None:
+            return None
+        cls = sub
+    return cls
+
+
+def _explain(exc: ValidationError, cls: type[BaseModel], prefix: tuple[str, ...] = ()) -> str:
+    """The errors of ``exc`` as ``key.path: message``; an unknown key names the closest valid
+    key of its table, or where a moved key lives now."""
+    problems = []
+    for e in exc.errors():
+        loc = tuple(e["loc"])
+        where = ".".join(str(x) for x in (*prefix, *loc)) or "(top)"
+        msg = str(e["msg"])
+        if e["type"] == "extra_forbidden" and loc:
+            key = str(loc[-1])
+            parent = _model_at(cls, loc[:-1])
+            table = ".".join(str(x) for x in (*prefix, *loc[:-1])) or "top level"
+            msg = f"unknown key {key!r} of [{table}]"
+            if key in _MOVED_KEYS:
+                msg += f"; it is now {_MOVED_KEYS[key]}"
+            elif parent is not None:
+                close = difflib.get_close_matches(key, list(parent.model_fields), n=1, cutoff=0.6)
+                if close:
+                    msg += f"; did you mean {close[0]!r}?"
+                else:
+                    msg += f"; valid keys: {', '.join(parent.model_fields)}"
+        problems.append(f"{where}: {msg}")
+    return "; ".join(problems)
+
+
+def trajectory_options(table: Any, *, source: str = "project.toml") -> TrajectoryOptions:
+    """Validate an ``[options.trajectory]`` table.
+
+    Raises
+    ------
+    ConfigError
+        Not a table, an unknown key (naming the closest valid key) or a bad value.
+    """
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: [options.trajectory] must be a table, found {table!r}")
+    try:
+        return TrajectoryOptions.model_validate(table)
+    except ValidationError as exc:
+        problems = _explain(exc, TrajectoryOptions, ("options", "trajectory"))
+        raise ConfigError(f"{source}: {problems}") from None
+
+
 class ProjectConfig(_Model):
     """The content of ``project.toml`` (see the module docstring)."""
 
@@ -227,6 +498,25 @@ class ProjectConfig(_Model):
     options: dict[str, Any] = Field(default_factory=dict)
     reference: ReferenceFiles | None = None
     simulation: SimulationInfo | None = None
+
+    @field_validator("options")
+    @classmethod
+    def _trajectory_table(cls, v: dict[str, Any]) -> dict[str, Any]:
+        # [options.trajectory] is checked at load, so a typo fails here and not as a TypeError
+        if "trajectory" in v:
+            if not isinstance(v["trajectory"], dict):
+                raise ValueError(f"[options.trajectory] must be a table, found {v['trajectory']!r}")
+            try:
+                TrajectoryOptions.model_validate(v["trajectory"])
+            except ValidationError as exc:
+                raise ValueError(
+                    _explain(exc, TrajectoryOptions, ("options", "trajectory"))
+                ) from None
+        return v
+
+    def trajectory_options(self) -> TrajectoryOptions:
+        """The validated ``[options.trajectory]`` table (defaults when absent)."""
+        return trajectory_options(self.stage_options("trajectory"))
 
     def stage_options(self, name: str) -> dict[str, Any]:
         """The ``[options.<name>]`` table (empty when absent).
@@ -318,7 +608,4 @@ def load_project(path: str | Path) -> ProjectConfig:
     try:
         return ProjectConfig.model_validate(doc)
     except ValidationError as exc:
-        problems = "; ".join(
-            f"{'.'.join(str(x) for x in e['loc']) or '(top)'}: {e['msg']}" for e in exc.errors()
-        )
-        raise ConfigError(f"{p}: invalid project file: {problems}") from None
+        raise ConfigError(f"{p}: invalid project file: {_explain(exc, ProjectConfig)}") from None

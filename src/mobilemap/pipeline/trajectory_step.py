@@ -1,130 +1,456 @@
-"""Pipeline step "trajectory": project folder -> products/trajectory-<method>.csv and .npz.
+"""Pipeline step "trajectory": project folder -> products/trajectory-<method>.csv, .npz, .json.
 
 Reads ``project.toml`` (when present; otherwise the default layout ``raw/rtk.nmea``,
-``raw/hs.ubx``, ``raw/ahrs.bin``), the calibration file for the antenna lever arm, runs one of
-the trajectory methods and writes the trajectory CSV (DESIGN.md section 7) and its ``.npz``.
+``raw/hs.ubx``, ``raw/ahrs.bin``): the RTK log of ``[raw] rtk`` in the format of
+``[sensors.rtk] format``, the inertial samples of ``[raw] imu`` as ``[sensors.imu]`` says (else
+the AHRS440 A1 rates of ``[raw] ahrs``), rotated to the body by ``mounting_rpy_deg`` and
+re-timed by ``time_offset_s`` (a number, or "auto": estimated from the data), the antenna lever
+arm (``[sensors.rtk] lever_arm_m``, else the calibration file, else zero), and the settings of
+``[options.trajectory]``. Runs one method, writes the trajectory CSV (DESIGN.md section 7), its
+``.npz``, a JSON report of what was read and estimated, and appends that to ``run.log``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import datetime as _dt
+import inspect
+import json
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from mobilemap.errors import ConfigError
-from mobilemap.records import GnssFixes, ImuSamples, Trajectory
+from mobilemap.errors import ConfigError, EstimationError
+from mobilemap.records import AhrsSolution, GnssFixes, ImuSamples, Trajectory
 
-__all__ = ["METHODS", "imu2body", "read_trajectory_imu", "run_trajectory"]
+if TYPE_CHECKING:
+    from mobilemap.project import GnssSensor, ImuSensor, ProjectConfig
+    from mobilemap.trajectory.mounting import RestAttitude
+    from mobilemap.trajectory.time_align import TimeOffsetEstimate
+
+__all__ = ["METHODS", "TrajectoryRun", "compute_trajectory", "run_trajectory"]
 
 Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
+# methods that work on the AHRS's own attitude solution
+_NEED_AHRS = ("ahrs", "polynomial")
 
 
-def _read_gnss(path: Path, fmt: str, week: int) -> GnssFixes:
-    if fmt == "ubx" or path.suffix.lower() == ".ubx":
+@dataclass
+class TrajectoryRun:
+    """What the step read, estimated and wrote.
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+    csv_path : the trajectory CSV written
+    method : the method run
+    gnss_source, imu_source : the files and formats read
+    lever_arm_m, lever_arm_source : antenna lever arm used (body, m) and where it came from
+    time_offset_s : offset added to the IMU times, s (estimated when ``time_offset`` is set)
+    time_offset : the estimate of ``time_offset_s = "auto"``, else None
+    rest : levelled attitude at rest (None when no quiet window was found)
+    warnings : what looked wrong but did not stop the step
+    """
+
+    trajectory: Trajectory
+    csv_path: Path
+    method: str
+    gnss_source: str
+    imu_source: str
+    lever_arm_m: tuple[float, float, float]
+    lever_arm_source: str
+    time_offset_s: float
+    time_offset: TimeOffsetEstimate | None
+    rest: RestAttitude | None
+    warnings: list[str] = field(default_factory=list)
+
+    def summary_lines(self) -> list[str]:
+        """Human-readable lines: epochs, inputs, time offset, rest attitude, warnings."""
+        lines = [
+            f"{self.method}: {len(self.trajectory)} epochs -> {self.csv_path}",
+            f"GNSS: {self.gnss_source}; IMU: {self.imu_source}",
+            "lever arm (antenna from IMU, body) "
+            + ", ".join(f"{x:.3f}" for x in self.lever_arm_m)
+            + f" m from {self.lever_arm_source}",
+        ]
+        if self.time_offset is not None:
+            lines.append(self.time_offset.summary())
+        else:
+            lines.append(f"IMU time offset {self.time_offset_s * 1e3:+.1f} ms (given)")
+        if self.rest is not None:
+            lines.append(
+                f"attitude at rest: roll {np.degrees(self.rest.roll_rad):+.2f} deg, pitch"
+                f" {np.degrees(self.rest.pitch_rad):+.2f} deg"
+            )
+        lines.extend(f"warning: {w}" for w in self.warnings)
+        return lines
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready report."""
+        est = self.time_offset
+        doc: dict[str, Any] = {
+            "method": self.method,
+            "epochs": len(self.trajectory),
+            "t_start": float(self.trajectory.t_gps_s[0]) if len(self.trajectory) else None,
+            "t_end": float(self.trajectory.t_gps_s[-1]) if len(self.trajectory) else None,
+            "csv": str(self.csv_path),
+            "gnss": self.gnss_source,
+            "imu": self.imu_source,
+            "lever_arm_m": list(self.lever_arm_m),
+            "lever_arm_source": self.lever_arm_source,
+            "time_offset_s": self.time_offset_s,
+            "time_offset_estimated": est is not None,
+            "warnings": list(self.warnings),
+        }
+        if est is not None:
+            doc.update(
+                time_offset_sd_s=est.sd_s,
+                time_drift=est.drift,
+                time_drift_sd=None if not np.isfinite(est.sd_drift) else est.sd_drift,
+                time_drift_applied=est.drift_applied,
+                time_offset_intervals=est.n_intervals,
+                time_offset_correlation=est.correlation,
+            )
+        if self.rest is not None:
+            doc["rest_roll_deg"] = float(np.degrees(self.rest.roll_rad))
+            doc["rest_pitch_deg"] = float(np.degrees(self.rest.pitch_rad))
+        return doc
+
+
+def _read_gnss(path: Path, sensor: GnssSensor | None, fmt: str, week: int) -> GnssFixes:
+    """A GNSS log in format ``fmt`` ("nmea", "ubx", "rtklib", "csv")."""
+    if not path.exists():
+        raise ConfigError(f"{path}: GNSS log not found")
+    if fmt == "rtklib":
+        from mobilemap.io.rtklib import read_rtklib_pos
+
+        return read_rtklib_pos(path, on_error="warn").data
+    if fmt == "ubx":
         from mobilemap.io.ubx import read_ubx
 
         return read_ubx(path, week=week, on_error="warn").data
+    if fmt == "csv":
+        from mobilemap.io.csvtable import read_gnss_csv
+
+        if sensor is None or not sensor.columns:
+            raise ConfigError(f"{path}: format 'csv' needs [sensors.<gnss>] columns")
+        return read_gnss_csv(
+            path,
+            dict(sensor.columns),
+            time=sensor.time,
+            week=week,
+            units=sensor.units,
+            on_error="warn",
+        ).data
     from mobilemap.io.nmea import read_nmea
 
     return read_nmea(path, on_error="warn").data
 
 
-def read_trajectory_imu(
-    root: Path,
-    imu_rel: str | None,
-    imu_tag_rel: str | None,
-    imu_format: str,
-    opts: dict[str, Any],
-    week: int | None,
-) -> ImuSamples | None:
-    """The IMU log of ``[raw] imu`` (None when not given): the A1 rates are used otherwise.
-
-    ``imu_format`` "rtklib-csv": :func:`mobilemap.io.rtklib.read_imu_csv_rtklib` with the tag
-    ``imu_tag`` and ``opts["imu_time_offset_s"]``; "csv": :func:`mobilemap.io.csvtable.read_imu_csv`
-    with the column map ``opts["imu_columns"]`` (required), ``opts["imu_units"]`` and
-    ``opts["imu_time_offset_s"]``; ``opts["imu_to_body_rpy_deg"]`` rotates the samples from the
-    IMU's axes to the body frame (:func:`imu2body`). Those keys are removed from ``opts``.
-
-    Raises
-    ------
-    ConfigError
-        Missing file, unknown format, or "csv" without ``imu_columns``.
-    """
-    columns = opts.pop("imu_columns", None)
-    units = opts.pop("imu_units", None)
-    offset = float(opts.pop("imu_time_offset_s", 0.0))
-    mounting = opts.pop("imu_to_body_rpy_deg", None)
-    if imu_rel is None:
-        return None
-    imu = _read_imu_log(root, imu_rel, imu_tag_rel, imu_format, columns, units, offset, week)
-    return imu if mounting is None else imu2body(imu, mounting)
-
-
-def imu2body(imu: ImuSamples, rpy_deg: Any) -> ImuSamples:
-    """Rotate an IMU's rates, specific forces and field from its own axes to the body frame.
-
-    ``rpy_deg`` (roll, pitch, yaw of the IMU axes in the body frame, deg) gives
-    ``R_imu^b = Rz(yaw) Ry(pitch) Rx(roll)`` (the convention of ``R_b^n``) and ``v^b = R_imu^b
-    v^imu``: e.g. an IMU mounted upside down with its x forward is ``[180, 0, 0]``, which turns a
-    z-up IMU (ENU-style axes) into the body's z down. It is ``[options.trajectory]
-    imu_to_body_rpy_deg``.
-
-    Raises
-    ------
-    ConfigError
-        Not three finite numbers.
-    """
-    from mobilemap import frames
-
-    a = np.asarray(rpy_deg, dtype=np.float64).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ConfigError(
-            f"[options.trajectory] imu_to_body_rpy_deg: expected 3 finite angles, found {rpy_deg!r}"
-        )
-    r = frames.rpy2dcm(np.deg2rad(a))
-    return dataclasses.replace(
-        imu,
-        gyro_radps=imu.gyro_radps @ r.T,
-        accel_mps2=imu.accel_mps2 @ r.T,
-        mag_gauss=imu.mag_gauss @ r.T,
-    )
+def _gnss_format(path: Path, sensor: GnssSensor | None, default: str) -> str:
+    if sensor is not None and "format" in sensor.model_fields_set:
+        return sensor.format
+    suffix = path.suffix.lower()
+    return {".ubx": "ubx", ".pos": "rtklib", ".nmea": "nmea"}.get(suffix, default)
 
 
 def _read_imu_log(
-    root: Path,
-    imu_rel: str,
-    imu_tag_rel: str | None,
-    imu_format: str,
-    columns: Any,
-    units: Any,
-    offset: float,
-    week: int | None,
+    path: Path, tag: Path | None, sensor: ImuSensor, fmt: str, offset_s: float, week: int | None
 ) -> ImuSamples:
-    path = root / imu_rel
+    """The samples of ``[raw] imu`` in the IMU's own axes (``fmt`` "rtklib-csv" or "csv")."""
     if not path.exists():
         raise ConfigError(f"{path}: IMU log of [raw] imu not found")
-    if imu_format == "rtklib-csv":
+    if fmt == "rtklib-csv":
         from mobilemap.io.rtklib import read_imu_csv_rtklib
 
-        tag = root / imu_tag_rel if imu_tag_rel else None
         if tag is not None and not tag.exists():
             raise ConfigError(f"{tag}: RTKLIB time tag of [raw] imu_tag not found")
-        return read_imu_csv_rtklib(path, tag, time_offset_s=offset, on_error="warn").data
-    if imu_format == "csv":
-        from mobilemap.io.csvtable import read_imu_csv
-
-        if not columns:
+        if tag is None and not Path(f"{path}.tag").exists():
             raise ConfigError(
-                f"{path}: [raw] imu_format = 'csv' needs [options.trajectory] imu_columns "
-                "(e.g. {t = 'time', ax = 'ax', ...}), found none"
+                f"{path}: [sensors.imu] format 'rtklib-csv' needs its time tag: [raw] imu_tag,"
+                f" or {path.name}.tag beside it; neither found"
             )
-        return read_imu_csv(
-            path, dict(columns), week=week, units=units, time_offset_s=offset, on_error="warn"
-        ).data
-    raise ConfigError(f"[raw] imu_format {imu_format!r}, expected 'rtklib-csv' or 'csv'")
+        return read_imu_csv_rtklib(path, tag, time_offset_s=offset_s, on_error="warn").data
+    from mobilemap.io.csvtable import read_imu_csv
+
+    if not sensor.columns:
+        raise ConfigError(f"{path}: [sensors.imu] format 'csv' needs columns = {{...}}")
+    return read_imu_csv(
+        path,
+        dict(sensor.columns),
+        time=sensor.time,
+        week=week,
+        units=sensor.units,
+        time_offset_s=offset_s,
+        on_error="warn",
+    ).data
+
+
+@dataclass
+class _Inputs:
+    gnss: GnssFixes
+    gnss_source: str
+    hs: GnssFixes | None
+    imu: ImuSamples
+    imu_source: str
+    ahrs: AhrsSolution | None
+    ahrs_path: Path
+    lever: tuple[float, float, float]
+    lever_source: str
+    offset_s: float
+    estimate: TimeOffsetEstimate | None
+    rest: RestAttitude | None
+    warnings: list[str]
+
+
+def _lever_arm(
+    root: Path, cfg: ProjectConfig | None
+) -> tuple[tuple[float, float, float], str]:
+    """Antenna lever arm: [sensors.rtk] lever_arm_m, else the calibration file, else zero."""
+    from mobilemap.io.calibration_toml import read_calibration_toml
+
+    if cfg is not None and cfg.sensors.rtk is not None and cfg.sensors.rtk.lever_arm_m:
+        return cfg.sensors.rtk.lever_arm_m, "[sensors.rtk] lever_arm_m"
+    candidates = [root / "products" / "calibration.toml"]
+    if cfg is not None and cfg.calibration.path:
+        candidates.append(cfg.resolve(cfg.calibration.path, root))
+    for p in candidates:
+        if p.exists():
+            return tuple(read_calibration_toml(p).antenna_lever_arm_m), f"calibration file {p}"  # type: ignore[return-value]
+    return (0.0, 0.0, 0.0), "nowhere (zero: no [sensors.rtk] lever_arm_m, no calibration file)"
+
+
+def _read_inputs(root: Path, cfg: ProjectConfig | None, method: str, tilt_max: float | None,
+                 velocity_lag_s: float) -> _Inputs:
+    from mobilemap.io.ahrs440 import read_ahrs440
+    from mobilemap.project import ImuSensor
+    from mobilemap.trajectory.mounting import imu2body, level_at_rest
+    from mobilemap.trajectory.time_align import (
+        apply_time_offset,
+        estimate_imu_time_offset,
+        retime_gnss_velocity,
+    )
+
+    warnings: list[str] = []
+    week = cfg.gps_week if cfg is not None else None
+    raw = cfg.raw if cfg is not None else None
+    sensors = cfg.sensors if cfg is not None else None
+    rtk_path = root / ((raw.rtk if raw else None) or "raw/rtk.nmea")
+    hs_path = root / ((raw.hs if raw else None) or "raw/hs.ubx")
+    ahrs_path = root / ((raw.ahrs if raw else None) or "raw/ahrs.bin")
+    if not rtk_path.exists():
+        raise ConfigError(f"{rtk_path}: RTK GNSS log of [raw] rtk not found")
+    rtk_sensor = sensors.rtk if sensors else None
+    rtk_fmt = _gnss_format(rtk_path, rtk_sensor, "nmea")
+    gnss = _read_gnss(rtk_path, rtk_sensor, rtk_fmt, week or 0)
+    gnss_source = f"{rtk_path.name} ({rtk_fmt}, {len(gnss)} fixes)"
+    if velocity_lag_s > 0:
+        gnss = retime_gnss_velocity(gnss, velocity_lag_s)
+        gnss_source += f", velocities re-timed by {velocity_lag_s:g} s"
+    hs = None
+    if hs_path.exists():
+        hs_sensor = sensors.hs if sensors else None
+        hs = _read_gnss(hs_path, hs_sensor, _gnss_format(hs_path, hs_sensor, "ubx"), week or 0)
+
+    imu_sensor = (sensors.imu if sensors else None) or ImuSensor()
+    imu_rel = raw.imu if raw else None
+    fmt = imu_sensor.format or ("rtklib-csv" if imu_rel else "ahrs440")
+    given = 0.0 if imu_sensor.time_offset_s == "auto" else float(imu_sensor.time_offset_s)
+    ahrs: AhrsSolution | None = None
+    same_clock = False  # the AHRS solution comes with the inertial samples: re-time both
+    if fmt == "ahrs440":
+        src = root / imu_rel if imu_rel else ahrs_path
+        if not src.exists():
+            key = "[raw] imu" if imu_rel else "[raw] ahrs"
+            raise ConfigError(f"{src}: AHRS440 log of {key} not found (the inertial data)")
+        data = read_ahrs440(src, week=week, on_error="warn").data
+        imu, ahrs = data.imu, data.solution
+        if given:
+            # one clock for the A1 rates and the AHRS's solution: shift both
+            imu = dataclasses.replace(imu, t_gps_s=imu.t_gps_s + given)
+            ahrs = dataclasses.replace(ahrs, t_gps_s=ahrs.t_gps_s + given)
+        same_clock = src == ahrs_path
+        if not same_clock:
+            ahrs = None
+        imu_source = f"{src.name} (ahrs440 A1 rates, {len(imu)} samples)"
+    else:
+        if not imu_rel:
+            raise ConfigError(f"[sensors.imu] format {fmt!r} needs the IMU log [raw] imu")
+        tag = root / raw.imu_tag if raw and raw.imu_tag else None
+        imu = _read_imu_log(root / imu_rel, tag, imu_sensor, fmt, given, week)
+        imu_source = f"{Path(imu_rel).name} ({fmt}, {len(imu)} samples)"
+    if ahrs is None and ahrs_path.exists():
+        ahrs = read_ahrs440(ahrs_path, week=week, on_error="warn").data.solution
+    if method in _NEED_AHRS and ahrs is None:
+        raise ConfigError(
+            f"{ahrs_path}: method {method!r} needs the AHRS's attitude solution ([raw] ahrs, an"
+            " AHRS440 log), not found; methods 'ekf' and 'ekf-rts' work from [raw] imu alone"
+        )
+    if any(imu_sensor.mounting_rpy_deg):
+        imu = imu2body(imu, imu_sensor.mounting_rpy_deg)
+
+    estimate = None
+    offset = given
+    if imu_sensor.time_offset_s == "auto":
+        try:
+            estimate = estimate_imu_time_offset(imu, gnss)
+        except EstimationError as exc:
+            raise EstimationError(f'[sensors.imu] time_offset_s = "auto": {exc}') from None
+        imu = apply_time_offset(imu, estimate)
+        if ahrs is not None and same_clock:
+            ahrs = dataclasses.replace(ahrs, t_gps_s=estimate.correct(ahrs.t_gps_s))
+        offset = estimate.offset_s
+        if estimate.correlation < 0.5:
+            warnings.append(
+                f"IMU time offset: the IMU and GNSS turns match poorly (correlation"
+                f" {estimate.correlation:.2f}): check [sensors.imu] mounting_rpy_deg"
+            )
+
+    rest = level_at_rest(imu)
+    if rest is not None and tilt_max is not None and np.degrees(rest.tilt_rad) > tilt_max:
+        warnings.append(
+            f"the levelled attitude at rest (roll {np.degrees(rest.roll_rad):+.1f} deg, pitch"
+            f" {np.degrees(rest.pitch_rad):+.1f} deg, tilt {np.degrees(rest.tilt_rad):.1f} deg)"
+            f" is implausible for the platform (at most {tilt_max:g} deg): check [sensors.imu]"
+            " mounting_rpy_deg"
+        )
+    lever, lever_source = _lever_arm(root, cfg)
+    if lever_source.startswith("nowhere"):
+        warnings.append(f"antenna lever arm taken as zero: {lever_source}")
+    return _Inputs(
+        gnss, gnss_source, hs, imu, imu_source, ahrs, ahrs_path, lever, lever_source, offset,
+        estimate, rest, warnings,
+    )
+
+
+def _polynomial_kwargs(settings: dict[str, Any]) -> dict[str, Any]:
+    """[options.trajectory.polynomial] checked against the method's keyword arguments."""
+    from mobilemap.trajectory.polynomial import polynomial_trajectory
+
+    params = inspect.signature(polynomial_trajectory).parameters
+    allowed = [
+        k for k, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY
+        and k not in ("antenna_lever_arm_b_m", "hs", "model")
+    ]
+    unknown = [k for k in settings if k not in allowed]
+    if unknown:
+        raise ConfigError(
+            f"project.toml: [options.trajectory.polynomial]: unknown keys {unknown}; expected"
+            f" some of {allowed}"
+        )
+    return dict(settings)
+
+
+def compute_trajectory(
+    project_dir: str | Path,
+    *,
+    method: Method | None = None,
+    options: dict[str, Any] | None = None,
+    plot: bool = False,
+) -> TrajectoryRun:
+    """Compute the trajectory of a project; write ``products/trajectory-<method>.*``.
+
+    Parameters
+    ----------
+    project_dir : path of the survey folder
+    method : "ahrs", "polynomial", "ekf" or "ekf-rts"; default ``[options.trajectory] method``,
+        else "ekf-rts"
+    options : keys of ``[options.trajectory]`` (:class:`mobilemap.project.TrajectoryOptions`)
+        merged over the project's table, validated the same way.
+    plot : bool
+        Also write ``products/trajectory-<method>.png``
+        (:func:`mobilemap.trajectory.plot.plot_trajectory_comparison`) with the RTK fixes and,
+        in a simulated project, the truth and its GNSS outages.
+
+    Returns
+    -------
+    TrajectoryRun
+
+    Raises
+    ------
+    ConfigError
+        Unknown method or key, a missing raw file, a method that needs a missing AHRS log.
+    EstimationError
+        ``time_offset_s = "auto"`` on data that cannot date the IMU.
+    """
+    from mobilemap.io.trajectory_csv import write_trajectory_csv
+    from mobilemap.project import load_project, trajectory_options
+    from mobilemap.trajectory.ahrs import ahrs_trajectory
+    from mobilemap.trajectory.ekf import EkfConfig, ekf_trajectory
+    from mobilemap.trajectory.platform import platform_preset
+    from mobilemap.trajectory.polynomial import polynomial_trajectory
+
+    root = Path(project_dir)
+    cfg = load_project(root / "project.toml") if (root / "project.toml").exists() else None
+    table = dict(cfg.stage_options("trajectory")) if cfg is not None else {}
+    table.update(options or {})
+    topts = trajectory_options(table, source="project.toml" if not options else "options")
+    chosen = method or topts.method or "ekf-rts"
+    if chosen not in METHODS:
+        raise ConfigError(f"trajectory method {chosen!r}, expected one of {', '.join(METHODS)}")
+    preset = platform_preset(topts.platform)
+    tilt_max = topts.max_rest_tilt_deg or preset.max_rest_tilt_deg
+    inp = _read_inputs(root, cfg, chosen, tilt_max, topts.velocity_lag_s)
+    if chosen == "ahrs":
+        assert inp.ahrs is not None
+        traj = ahrs_trajectory(
+            inp.gnss,
+            inp.ahrs,
+            antenna_lever_arm_b_m=inp.lever,
+            aiding_t_gps_s=None if inp.hs is None else inp.hs.t_gps_s,
+            imu=inp.imu,
+            hs=inp.hs,
+            attitude_cov=topts.attitude_cov,
+        )
+    elif chosen == "polynomial":
+        assert inp.ahrs is not None
+        traj = polynomial_trajectory(
+            inp.gnss,
+            inp.ahrs,
+            antenna_lever_arm_b_m=inp.lever,
+            **_polynomial_kwargs(topts.polynomial),
+        )
+    else:
+        imu_sensor = cfg.sensors.imu if cfg is not None else None
+        noise = imu_sensor.noise() if imu_sensor is not None else {}
+        kw = {**preset.ekf, **noise, **topts.ekf_overrides(), "antenna_lever_arm_b_m": inp.lever}
+        traj = ekf_trajectory(
+            inp.gnss,
+            inp.imu,
+            ahrs=inp.ahrs,
+            hs=inp.hs,
+            config=EkfConfig(**kw),
+            smooth=(chosen == "ekf-rts"),
+        )
+    out = root / "products"
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / f"trajectory-{chosen}.csv"
+    write_trajectory_csv(csv_path, traj)
+    traj.save(out / f"trajectory-{chosen}.npz")
+    if plot:
+        _plot_trajectory(root, chosen, traj, inp.gnss, out / f"trajectory-{chosen}.png")
+    run = TrajectoryRun(
+        trajectory=traj,
+        csv_path=csv_path,
+        method=chosen,
+        gnss_source=inp.gnss_source,
+        imu_source=inp.imu_source,
+        lever_arm_m=inp.lever,
+        lever_arm_source=inp.lever_source,
+        time_offset_s=inp.offset_s,
+        time_offset=inp.estimate,
+        rest=inp.rest,
+        warnings=inp.warnings,
+    )
+    (out / f"trajectory-{chosen}.json").write_text(json.dumps(run.to_dict(), indent=1) + "\n")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    with (out / "run.log").open("a") as fh:
+        for line in run.summary_lines()[1:]:
+            fh.write(f"{stamp} {'trajectory':<13} {'note':<6} {'':>10}  {line}\n")
+    return run
 
 
 def run_trajectory(
@@ -134,116 +460,9 @@ def run_trajectory(
     options: dict[str, Any] | None = None,
     plot: bool = False,
 ) -> tuple[Trajectory, Path]:
-    """Compute the trajectory of a project and write ``products/trajectory-<method>.csv/.npz``.
-
-    Parameters
-    ----------
-    project_dir : path of the survey folder
-    method : "ahrs", "polynomial", "ekf" or "ekf-rts"
-    options : overrides of :class:`mobilemap.trajectory.ekf.EkfConfig` fields (ekf methods),
-        merged over the project's ``[options.trajectory]`` table. Key ``attitude_cov``
-        ("auto", "model", "embedded"; method "ahrs"): source of the attitude covariance
-        (:func:`mobilemap.trajectory.ahrs.ahrs_trajectory`; "auto" simulates the AHRS's
-        embedded filter from the A1 rates and ``raw/hs.ubx`` when both are present).
-    plot : bool
-        Also write ``products/trajectory-<method>.png``
-        (:func:`mobilemap.trajectory.plot.plot_trajectory_comparison`) with the RTK fixes and,
-        in a simulated project, the truth and its GNSS outages.
-
-    Returns
-    -------
-    (Trajectory, path of the CSV written)
-
-    Raises
-    ------
-    ConfigError
-        Unknown method or a missing raw file.
-    """
-    from mobilemap.io.ahrs440 import read_ahrs440
-    from mobilemap.io.calibration_toml import read_calibration_toml
-    from mobilemap.io.trajectory_csv import write_trajectory_csv
-    from mobilemap.trajectory.ahrs import ahrs_trajectory
-    from mobilemap.trajectory.ekf import EkfConfig, ekf_trajectory
-    from mobilemap.trajectory.polynomial import polynomial_trajectory
-
-    if method not in METHODS:
-        raise ConfigError(f"trajectory method {method!r}, expected one of {', '.join(METHODS)}")
-    root = Path(project_dir)
-    rtk_rel, hs_rel, ahrs_rel = "raw/rtk.nmea", "raw/hs.ubx", "raw/ahrs.bin"
-    rtk_fmt, week, opts = "nmea", None, {}
-    imu_rel: str | None = None
-    imu_tag_rel: str | None = None
-    imu_fmt = "rtklib-csv"
-    calib_path: Path | None = root / "products" / "calibration.toml"
-    if (root / "project.toml").exists():
-        from mobilemap.project import load_project
-
-        cfg = load_project(root / "project.toml")
-        rtk_rel = cfg.raw.rtk or rtk_rel
-        hs_rel = cfg.raw.hs or hs_rel
-        ahrs_rel = cfg.raw.ahrs or ahrs_rel
-        imu_rel, imu_tag_rel = cfg.raw.imu, cfg.raw.imu_tag
-        imu_fmt = cfg.raw.imu_format or imu_fmt
-        if cfg.sensors.rtk is not None:
-            rtk_fmt = cfg.sensors.rtk.format
-        week = cfg.gps_week
-        opts = dict(cfg.stage_options("trajectory"))
-        if cfg.calibration.path and not (calib_path and calib_path.exists()):
-            calib_path = cfg.resolve(cfg.calibration.path, root)
-    opts.update(options or {})
-    rtk_path = root / rtk_rel
-    if not rtk_path.exists():
-        raise ConfigError(f"{rtk_path}: RTK GNSS log not found, expected by method {method}")
-    ahrs_path = root / ahrs_rel
-    if not ahrs_path.exists():
-        raise ConfigError(f"{ahrs_path}: AHRS log not found, expected by method {method}")
-    gnss = _read_gnss(rtk_path, rtk_fmt, week or 0)
-    ahrs_data = read_ahrs440(ahrs_path, week=week, on_error="warn").data
-    lever: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    if calib_path is not None and calib_path.exists():
-        lever = read_calibration_toml(calib_path).antenna_lever_arm_m
-    aiding = None
-    hs_fixes = None
-    hs_path = root / hs_rel
-    if hs_path.exists():
-        hs_fixes = _read_gnss(hs_path, "ubx", week or 0)
-        aiding = hs_fixes.t_gps_s
-    # an IMU log of [raw] imu replaces the A1 rates (ekf methods, embedded-filter covariance)
-    imu = read_trajectory_imu(root, imu_rel, imu_tag_rel, imu_fmt, opts, week)
-    if imu is None:
-        imu = ahrs_data.imu
-    # "ahrs" only: source of the attitude covariance ("auto", "model", "embedded")
-    attitude_cov = opts.pop("attitude_cov", "auto")
-    if method == "ahrs":
-        traj = ahrs_trajectory(
-            gnss,
-            ahrs_data.solution,
-            antenna_lever_arm_b_m=lever,
-            aiding_t_gps_s=aiding,
-            imu=imu,
-            hs=hs_fixes,
-            attitude_cov=attitude_cov,
-        )
-    elif method == "polynomial":
-        traj = polynomial_trajectory(gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever)
-    else:
-        ekf_cfg = EkfConfig(antenna_lever_arm_b_m=lever, **opts)
-        traj = ekf_trajectory(
-            gnss,
-            imu,
-            ahrs=ahrs_data.solution,
-            hs=hs_fixes,
-            config=ekf_cfg,
-            smooth=(method == "ekf-rts"),
-        )
-    out = root / "products"
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path = out / f"trajectory-{method}.csv"
-    write_trajectory_csv(csv_path, traj)
-    traj.save(out / f"trajectory-{method}.npz")
-    if plot:
-        _plot_trajectory(root, method, traj, gnss, out / f"trajectory-{method}.png")
-    return traj, csv_path
+    """:func:`compute_trajectory`, returning only (Trajectory, path of the CSV written)."""
+    run = compute_trajectory(project_dir, method=method, options=options, plot=plot)
+    return run.trajectory, run.csv_path
 
 
 def _plot_trajectory(

@@ -34,7 +34,12 @@ from mobilemap import frames
 from mobilemap.errors import EstimationError
 from mobilemap.records import GnssFixes, ImuSamples
 
-__all__ = ["TimeOffsetEstimate", "apply_time_offset", "estimate_imu_time_offset"]
+__all__ = [
+    "TimeOffsetEstimate",
+    "apply_time_offset",
+    "estimate_imu_time_offset",
+    "retime_gnss_velocity",
+]
 
 
 @dataclass(frozen=True)
@@ -294,3 +299,26 @@ def estimate_imu_time_offset(
         turned_rad=turned,
         windows=windows,
     )
+
+
+def retime_gnss_velocity(gnss: GnssFixes, lag_s: float) -> GnssFixes:
+    """Velocities of a receiver that averages them over its last ``2 lag_s``, at their epochs.
+
+    The velocity reported at ``t`` is the mean over ``[t - 2 lag, t]``, i.e. the velocity at
+    ``t - lag``: the velocity at ``t`` is the one reported at ``t + lag``, interpolated
+    linearly between neighbouring fixes. Where no fix follows within 1.5 epoch intervals
+    (an outage, the end) the velocity becomes unknown (NaN) rather than extrapolated.
+    """
+    if lag_s == 0.0 or gnss.vel_ned_mps is None or len(gnss) < 2:
+        return gnss
+    t = gnss.t_gps_s
+    v = gnss.vel_ned_mps
+    tq = t + lag_s
+    j = np.clip(np.searchsorted(t, tq, side="right"), 1, len(t) - 1)
+    t0, t1 = t[j - 1], t[j]
+    w = np.clip((tq - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
+    out = v[j - 1] * (1.0 - w)[:, None] + v[j] * w[:, None]
+    nominal = float(np.median(np.diff(t)))
+    bad = (t1 - t0 > 1.5 * nominal) | (tq > t[-1]) | (tq < t0)
+    out[bad] = np.nan
+    return dataclasses.replace(gnss, vel_ned_mps=out)

@@ -1,0 +1,49 @@
+"""Platform presets: which constraints a carrier allows, and how level it stands at rest.
+
+A wheeled platform (cart, trailer, car) neither slides sideways nor leaves the road: the
+non-holonomic constraint (NHC) holds and its stops are zero-velocity updates (ZUPT). A handheld
+unit obeys neither lateral rule; its stops are still stops. ``max_rest_tilt_deg`` bounds the
+tilt the accelerometers may show at rest before the mounting is suspected (streets and parking
+lots slope by a few degrees; a car tilted 13 deg on its mounting is a wrong mounting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["PLATFORMS", "PlatformPreset", "platform_preset"]
+
+
+@dataclass(frozen=True)
+class PlatformPreset:
+    """Constraints of one platform.
+
+    Attributes
+    ----------
+    ekf : overrides of :class:`mobilemap.trajectory.ekf_config.EkfConfig`
+    max_rest_tilt_deg : largest plausible tilt at rest, deg (None: any)
+    """
+
+    ekf: dict[str, Any]
+    max_rest_tilt_deg: float | None
+
+
+PLATFORMS: dict[str, PlatformPreset] = {
+    # the simulated thesis platforms: the EkfConfig defaults are theirs
+    "cart": PlatformPreset({"nhc": True, "zupt": True}, 10.0),
+    "trailer": PlatformPreset({"nhc": True, "zupt": True}, 10.0),
+    # a car rolls and pitches on its springs more than a cart: a looser NHC
+    "car": PlatformPreset({"nhc": True, "zupt": True, "nhc_sd_mps": 0.05}, 8.0),
+    "handheld": PlatformPreset({"nhc": False, "zupt": True}, None),
+}
+
+
+def platform_preset(name: str | None) -> PlatformPreset:
+    """The preset of ``name`` (None: no override, any tilt)."""
+    if name is None:
+        return PlatformPreset({}, None)
+    try:
+        return PLATFORMS[name]
+    except KeyError:
+        raise KeyError(f"platform {name!r}: expected one of {', '.join(PLATFORMS)}") from None
