@@ -292,11 +292,14 @@ def _read_inputs(root: Path, cfg: ProjectConfig | None, method: str, tilt_max: f
     if any(imu_sensor.mounting_rpy_deg):
         imu = imu2body(imu, imu_sensor.mounting_rpy_deg)
 
+    lever, lever_source = _lever_arm(root, cfg)
+    if lever_source.startswith("nowhere"):
+        warnings.append(f"antenna lever arm taken as zero: {lever_source}")
     estimate = None
     offset = given
     if imu_sensor.time_offset_s == "auto":
         try:
-            estimate = estimate_imu_time_offset(imu, gnss)
+            estimate = estimate_imu_time_offset(imu, gnss, lever_arm_b_m=lever)
         except EstimationError as exc:
             raise EstimationError(f'[sensors.imu] time_offset_s = "auto": {exc}') from None
         imu = apply_time_offset(imu, estimate)
@@ -317,9 +320,6 @@ def _read_inputs(root: Path, cfg: ProjectConfig | None, method: str, tilt_max: f
             f" is implausible for the platform (at most {tilt_max:g} deg): check [sensors.imu]"
             " mounting_rpy_deg"
         )
-    lever, lever_source = _lever_arm(root, cfg)
-    if lever_source.startswith("nowhere"):
-        warnings.append(f"antenna lever arm taken as zero: {lever_source}")
     return _Inputs(
         gnss, gnss_source, hs, imu, imu_source, ahrs, ahrs_path, lever, lever_source, offset,
         estimate, rest, warnings,

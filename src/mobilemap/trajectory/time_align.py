@@ -3,9 +3,9 @@
 A logger that stamps IMU samples on arrival (an RTKLIB tag, a laptop clock) leaves them late by
 a transport delay of tens to hundreds of milliseconds. The turns date them: the heading change
 the gyros integrate between two instants must equal the change of the course of the GNSS track
-between the same instants. With chords between consecutive fixes, the course of chord ``k`` is
-the track's course at its mid-time ``m_k`` (to second order), so ``wrap(c_k - c_{k-1})`` is the
-heading change over ``[m_{k-1}, m_k]``; it uses the positions only, not the receiver's velocities
+between the same instants. With chords of about ``chord_s`` between fixes, the course of chord
+``k`` is the track's course at its mid-time ``m_k`` (to second order), so ``wrap(c_k - c_{k-1})``
+of two chords meeting at a fix is the heading change over ``[m_{k-1}, m_k]``; it uses the positions only, not the receiver's velocities
 (which some receivers average over the last epoch, a lag of their own).
 
 The IMU yaw rate is the body rate about the down direction, levelled with a 10 s moving mean of
@@ -18,9 +18,11 @@ block bootstrap over blocks of ``block_s`` (the residuals of neighbouring interv
 correlated, which a curvature formula would ignore). A drift (IMU clock rate error) is the
 slope of the offsets of windows of ``drift_window_s``, applied when it exceeds three sds.
 
-The antenna's course differs from the heading by the lever arm's crab (``omega l_x / v``), and
-the vertical by the tilt of the mean specific force in turns; both scale the yaw rate by well
-under 1 % at road speeds and do not move the match in time.
+The antenna's course differs from the heading by the lever arm's crab (``omega l_x / v``), which
+looks like a time shift of ``l_x / v``: the fixes are moved back to the IMU with the given lever
+arm first. What remains is the crab of the IMU point itself (on a car, its distance ahead of
+the rear axle over the speed; none on the simulated platforms), and the tilt of the levelled
+vertical in turns, which scales the yaw rate by well under 1 % and does not move the match.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ import numpy as np
 from mobilemap import frames
 from mobilemap.errors import EstimationError
 from mobilemap.records import GnssFixes, ImuSamples
+
+UNKNOWN_SD_M = 0.05  # horizontal sd of a fix that carries none, m
+MAX_SD_RAD = np.radians(5.0)  # heading changes noisier than this are not used
 
 __all__ = [
     "TimeOffsetEstimate",
@@ -101,6 +106,7 @@ class _Intervals:
     t0: np.ndarray
     t1: np.ndarray
     dpsi: np.ndarray
+    w: np.ndarray  # 1 / variance of dpsi, 1/rad^2
     t_imu: np.ndarray
     psi_imu: np.ndarray
 
@@ -113,7 +119,13 @@ def _moving_mean(a: np.ndarray, n: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
 
-def _intervals(imu: ImuSamples, gnss: GnssFixes, min_speed_mps: float) -> _Intervals:
+def _intervals(
+    imu: ImuSamples,
+    gnss: GnssFixes,
+    min_speed_mps: float,
+    span: int = 1,
+    lever_arm_b_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> _Intervals:
     t = imu.t_gps_s
     dt = float(np.median(np.diff(t)))
     f_low = _moving_mean(imu.accel_mps2, int(round(10.0 / dt)))
@@ -123,34 +135,66 @@ def _intervals(imu: ImuSamples, gnss: GnssFixes, min_speed_mps: float) -> _Inter
 
     ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.lon_rad)
     tg, lat, lon = gnss.t_gps_s[ok], gnss.lat_rad[ok], gnss.lon_rad[ok]
+    # horizontal position variance per fix (unknown sigmas: 5 cm)
+    var_h = np.full(tg.size, UNKNOWN_SD_M**2)
+    if gnss.sd_n_m is not None and gnss.sd_e_m is not None:
+        v = 0.5 * (gnss.sd_n_m[ok] ** 2 + gnss.sd_e_m[ok] ** 2)
+        var_h = np.where(np.isfinite(v), v, var_h)
     if tg.size < 3:
         raise EstimationError(f"IMU time offset: {tg.size} GNSS fixes, at least 3 needed")
     rm, rn = frames.radii_of_curvature(float(np.median(lat)))
     north = (lat - lat[0]) * rm
     east = (lon - lon[0]) * rn * np.cos(lat[0])
-    dtg = np.diff(tg)
-    dn, de = np.diff(north), np.diff(east)
-    nominal = float(np.median(dtg))
-    speed = np.hypot(dn, de) / dtg
+    lx, ly = float(lever_arm_b_m[0]), float(lever_arm_b_m[1])
+    if lx or ly:
+        # the antenna back to the IMU with the track's course as heading: without this a
+        # lever arm along x turns the course late or early by l_x / v (0.1 s for 0.2 m at 2 m/s)
+        hdg = np.arctan2(np.gradient(east, tg), np.gradient(north, tg))
+        north = north - (np.cos(hdg) * lx - np.sin(hdg) * ly)
+        east = east - (np.sin(hdg) * lx + np.cos(hdg) * ly)
+    # chords over ``span`` fix intervals: a longer chord has a less noisy course
+    s = span
+    dtg = tg[s:] - tg[:-s]
+    dn, de = north[s:] - north[:-s], east[s:] - east[:-s]
+    nominal = float(np.median(np.diff(tg))) * s
+    length = np.hypot(dn, de)
+    speed = length / dtg
+    # variance of a chord's course: the across-track errors of its two ends over its length
+    var_c = (var_h[s:] + var_h[:-s]) / np.maximum(length, 1e-3) ** 2
     good = (dtg <= 1.5 * nominal) & (speed >= min_speed_mps)
     course = np.arctan2(de, dn)
-    mid = 0.5 * (tg[1:] + tg[:-1])
-    pair = good[1:] & good[:-1]
-    t0, t1 = mid[:-1][pair], mid[1:][pair]
-    dpsi = frames.wrap_angle(course[1:][pair] - course[:-1][pair])
-    # inside the IMU span whatever the trial offset (checked by the caller's search range)
-    return _Intervals(t0, t1, np.asarray(dpsi, dtype=np.float64), t, psi)
+    mid = 0.5 * (tg[s:] + tg[:-s])
+    var_d = var_c[s:] + var_c[:-s]
+    pair = good[s:] & good[:-s] & (var_d < MAX_SD_RAD**2)
+    t0, t1 = mid[:-s][pair], mid[s:][pair]
+    dpsi = frames.wrap_angle(course[s:][pair] - course[:-s][pair])
+    # a floor for what the course does not follow (vibration, crab): 0.1 deg
+    w = 1.0 / (var_d[pair] + np.radians(0.1) ** 2)
+    return _Intervals(t0, t1, np.asarray(dpsi, dtype=np.float64), w, t, psi)
 
 
 def _sse(iv: _Intervals, deltas: np.ndarray, sel: np.ndarray) -> np.ndarray:
     """(n_sel, n_delta) squared residuals, a common gyro bias fitted for each delta."""
-    t0, t1, d = iv.t0[sel], iv.t1[sel], iv.dpsi[sel]
+    t0, t1, d, w = iv.t0[sel], iv.t1[sel], iv.dpsi[sel], iv.w[sel]
     dur = t1 - t0
     p0 = np.interp(t0[:, None] - deltas[None, :], iv.t_imu, iv.psi_imu)
     p1 = np.interp(t1[:, None] - deltas[None, :], iv.t_imu, iv.psi_imu)
     e = d[:, None] - (p1 - p0)
-    b = (e * dur[:, None]).sum(axis=0) / max(float((dur**2).sum()), 1e-12)
-    return (e - b[None, :] * dur[:, None]) ** 2
+    b = (w[:, None] * e * dur[:, None]).sum(axis=0) / max(float((w * dur**2).sum()), 1e-30)
+    return w[:, None] * (e - b[None, :] * dur[:, None]) ** 2
+
+
+def _not_outliers(iv: _Intervals, sel: np.ndarray, search_s: float, step_s: float) -> np.ndarray:
+    """False for the intervals whose residual at the first estimate exceeds 4 sigma (a cycle
+    slip, a wrong fix), judged by their own weight."""
+    keep = np.ones(iv.t0.size, dtype=bool)
+    if not sel.any():
+        return keep
+    deltas = np.arange(-search_s, search_s + 0.5 * step_s, step_s)
+    sq = _sse(iv, deltas, sel)
+    k = int(np.argmin(sq.sum(axis=0)))
+    keep[np.flatnonzero(sel)] = sq[:, k] <= 16.0 * max(float(np.median(sq[:, k])) / 0.455, 1.0)
+    return keep
 
 
 def _argmin_parabola(cost: np.ndarray, deltas: np.ndarray) -> float:
@@ -198,8 +242,13 @@ def _fit(
     p0 = np.interp(iv.t0[sel] - best, iv.t_imu, iv.psi_imu)
     p1 = np.interp(iv.t1[sel] - best, iv.t_imu, iv.psi_imu)
     imu_d = p1 - p0
-    b = float(((d - imu_d) * dur).sum() / max(float((dur**2).sum()), 1e-12))
-    corr = float(np.corrcoef(d, imu_d + b * dur)[0, 1])
+    w = iv.w[sel]
+    b = float((w * (d - imu_d) * dur).sum() / max(float((w * dur**2).sum()), 1e-30))
+    x, y = d, imu_d + b * dur
+    xm, ym = np.average(x, weights=w), np.average(y, weights=w)
+    cxy = np.average((x - xm) * (y - ym), weights=w)
+    cxx, cyy = np.average((x - xm) ** 2, weights=w), np.average((y - ym) ** 2, weights=w)
+    corr = float(cxy / np.sqrt(cxx * cyy)) if cxx > 0 and cyy > 0 else float("nan")
     return best, sd, corr
 
 
@@ -214,6 +263,8 @@ def estimate_imu_time_offset(
     n_boot: int = 200,
     drift_window_s: float = 120.0,
     min_turn_rad: float = 1.0,
+    chord_s: float = 0.75,
+    lever_arm_b_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
     seed: int = 0,
 ) -> TimeOffsetEstimate:
     """Estimate the offset to add to the IMU times from the turns of the GNSS track.
@@ -227,8 +278,13 @@ def estimate_imu_time_offset(
         Position fixes (RTK: centimetre noise makes the course of a 1 m chord good to 1 deg).
     search_s, step_s : the offset is searched in ``[-search_s, search_s]`` on a ``step_s`` grid
     min_speed_mps : chords slower than this are not used (the course of a short chord is noise)
+    chord_s : chord duration, rounded to whole fix intervals: 0.75 s is 3 intervals at 4 Hz
+        (on the realdata drive one interval gives -0.20 +/- 0.03 s, 2-6 intervals agree on
+        -0.26 +/- 0.005 s, which the filter's residuals confirm)
     block_s, n_boot : bootstrap blocks (s) and resamples of the sd
     drift_window_s : window length of the per-window offsets of the drift fit, s
+    lever_arm_b_m : (3,) m, the antenna relative to the IMU in the body (its horizontal part is
+        removed from the fixes with the track's course as heading)
     min_turn_rad : least total absolute heading change needed
     seed : seed of the bootstrap's generator (the estimate itself is deterministic)
 
@@ -243,10 +299,15 @@ def estimate_imu_time_offset(
     """
     if len(imu) < 10:
         raise EstimationError(f"IMU time offset: {len(imu)} IMU samples, at least 10 needed")
-    iv = _intervals(imu, gnss, min_speed_mps)
+    ok = np.isfinite(gnss.t_gps_s)
+    dt_gnss = float(np.median(np.diff(gnss.t_gps_s[ok]))) if ok.sum() > 1 else 1.0
+    span = max(1, int(round(chord_s / dt_gnss)))
+    iv = _intervals(imu, gnss, min_speed_mps, span, lever_arm_b_m)
     inside = (iv.t0 - search_s >= imu.t_gps_s[0]) & (iv.t1 + search_s <= imu.t_gps_s[-1])
     n = int(inside.sum())
     turned = float(np.abs(iv.dpsi[inside]).sum())
+    inside &= _not_outliers(iv, inside, search_s, step_s)
+    n = int(inside.sum())
     if n < 20 or turned < min_turn_rad:
         raise EstimationError(
             f"IMU time offset: {n} heading-change intervals faster than {min_speed_mps} m/s inside"
