@@ -18,7 +18,7 @@ from mobilemap.records import Calibration, Trajectory
 
 HEADER = (
     "t_gps_s,lat_deg,lon_deg,h_m,vn_mps,ve_mps,vd_mps,roll_deg,pitch_deg,yaw_deg,"
-    "sd_n_m,sd_e_m,sd_d_m,sd_roll_deg,sd_pitch_deg,sd_yaw_deg"
+    "sd_n_m,sd_e_m,sd_d_m,sd_roll_deg,sd_pitch_deg,sd_yaw_deg,cov_ne_m2"
 )
 
 
@@ -29,6 +29,9 @@ def _traj(n: int = 40, with_cov: bool = True) -> Trajectory:
     sd = rng.uniform(0.01, 0.1, (n, 3))
     cov = np.zeros((n, 3, 3))
     cov[:, [0, 1, 2], [0, 1, 2]] = sd**2
+    # north-east correlation (a track along a diagonal): the CSV's cov_ne_m2
+    rho = rng.uniform(-0.9, 0.9, n)
+    cov[:, 0, 1] = cov[:, 1, 0] = rho * sd[:, 0] * sd[:, 1]
     sda = np.deg2rad(rng.uniform(0.01, 0.5, (n, 3)))
     cova = np.zeros((n, 3, 3))
     cova[:, [0, 1, 2], [0, 1, 2]] = sda**2
@@ -75,9 +78,37 @@ def test_trajectory_csv_empty_sd_is_nan(tmp_path: Path) -> None:
     p = tmp_path / "truth.csv"
     write_trajectory_csv(p, _traj(5, with_cov=False))
     row = p.read_text().splitlines()[1].split(",")
-    assert row[10:] == [""] * 6
+    assert row[10:] == [""] * 7
     back = read_trajectory_csv(p).data
     assert np.isnan(back.cov_pos_ned_m2).all() and np.isnan(back.cov_rpy_rad2).all()
+
+
+def test_trajectory_csv_horizontal_ellipse(tmp_path: Path) -> None:
+    """cov_ne_m2 alone gives the horizontal ellipse; a file written before it reads as 0."""
+    tr = _traj(12)
+    p = tmp_path / "t.csv"
+    write_trajectory_csv(p, tr)
+    back = read_trajectory_csv(p).data
+    c2 = back.cov_pos_ned_m2[:, :2, :2]
+    np.testing.assert_allclose(c2, tr.cov_pos_ned_m2[:, :2, :2], rtol=2e-5, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(c2) > 0)  # a valid ellipse, correlated
+    assert np.abs(back.cov_pos_ned_m2[:, 0, 1]).max() > 1e-4
+    # the same file without the column (older writer): diagonal, no error
+    old = tmp_path / "old.csv"
+    old.write_text("\n".join(r.rsplit(",", 1)[0] for r in p.read_text().splitlines()) + "\n")
+    back_old = read_trajectory_csv(old).data
+    assert np.all(back_old.cov_pos_ned_m2[:, 0, 1] == 0.0)
+    np.testing.assert_allclose(
+        np.diagonal(back_old.cov_pos_ned_m2, axis1=1, axis2=2),
+        np.diagonal(tr.cov_pos_ned_m2, axis1=1, axis2=2),
+        rtol=2e-5,
+    )
+    # an empty cov_ne_m2 beside known sigmas: the position covariance is unknown
+    rows = p.read_text().splitlines()
+    rows[1] = rows[1].rsplit(",", 1)[0] + ","
+    (tmp_path / "hole.csv").write_text("\n".join(rows) + "\n")
+    hole = read_trajectory_csv(tmp_path / "hole.csv").data
+    assert np.isnan(hole.cov_pos_ned_m2[0]).all() and np.isfinite(hole.cov_pos_ned_m2[1]).all()
 
 
 def test_trajectory_csv_missing_column(tmp_path: Path) -> None:

@@ -132,9 +132,10 @@ def test_embedded_covariance_on_boulevard(boulevard: Path) -> None:
 
 
 def test_trajectory_imu_selection(tmp_path: Path) -> None:
-    """[raw] imu replaces the A1 rates: "csv" with a column map; errors for missing pieces."""
+    """[raw] imu read as [sensors.imu] says: "csv" with a column map; errors for missing pieces."""
     from mobilemap.errors import ConfigError
-    from mobilemap.pipeline.trajectory_step import read_trajectory_imu
+    from mobilemap.pipeline.trajectory_step import read_imu_log
+    from mobilemap.project import ImuSensor
 
     imu, _, _ = _static_inputs(0.2, 0.0, n=50)
     table = np.column_stack([imu.t_gps_s, np.degrees(imu.gyro_radps), imu.accel_mps2 / 9.80665])
@@ -149,29 +150,32 @@ def test_trajectory_imu_selection(tmp_path: Path) -> None:
     )
     cols = {"t": "time", "gx": "wx", "gy": "wy", "gz": "wz", "ax": "fx", "ay": "fy", "az": "fz"}
     units = {k: "deg/s" for k in ("gx", "gy", "gz")} | {k: "g" for k in ("ax", "ay", "az")}
-    opts: dict[str, object] = {"imu_columns": cols, "imu_units": units, "nhc": False}
-    got = read_trajectory_imu(tmp_path, "raw/imu.csv", None, "csv", opts, 1580)
-    assert got is not None and len(got) == 50
-    np.testing.assert_allclose(got.t_gps_s, imu.t_gps_s, atol=1e-6)
+    sensor = ImuSensor(format="csv", columns=cols, units=units)
+    path = tmp_path / "raw" / "imu.csv"
+    got = read_imu_log(path, None, sensor, "csv", 0.25, 1580)
+    assert len(got) == 50
+    np.testing.assert_allclose(got.t_gps_s, imu.t_gps_s + 0.25, atol=1e-6)
     np.testing.assert_allclose(got.gyro_radps, imu.gyro_radps, atol=1e-8)
     np.testing.assert_allclose(got.accel_mps2, imu.accel_mps2, atol=1e-7)
-    assert opts == {"nhc": False}  # the IMU keys do not reach EkfConfig
-    assert read_trajectory_imu(tmp_path, None, None, "csv", {"imu_columns": cols}, 1580) is None
-    with pytest.raises(ConfigError, match="imu_columns"):
-        read_trajectory_imu(tmp_path, "raw/imu.csv", None, "csv", {}, 1580)
+    with pytest.raises(ConfigError, match="columns"):
+        read_imu_log(path, None, ImuSensor(), "csv", 0.0, 1580)
     with pytest.raises(ConfigError, match="not found"):
-        read_trajectory_imu(tmp_path, "raw/none.csv", None, "csv", {"imu_columns": cols}, 1580)
+        read_imu_log(tmp_path / "raw" / "none.csv", None, sensor, "csv", 0.0, 1580)
     with pytest.raises(ConfigError, match="time tag"):
-        read_trajectory_imu(tmp_path, "raw/imu.csv", "raw/imu.tag", "rtklib-csv", {}, 1580)
-    with pytest.raises(ConfigError, match="imu_format"):
-        read_trajectory_imu(tmp_path, "raw/imu.csv", None, "sbf", {}, 1580)
+        read_imu_log(path, tmp_path / "x.tag", sensor, "rtklib-csv", 0.0, 1580)
+    with pytest.raises(ConfigError, match="time tag"):
+        read_imu_log(path, None, sensor, "rtklib-csv", 0.0, 1580)
+    # the schema: "csv" without columns, columns with another format
+    with pytest.raises(ValueError, match="columns"):
+        ImuSensor(format="csv")
+    with pytest.raises(ValueError, match="csv"):
+        ImuSensor(format="rtklib-csv", columns=cols)
 
 
 def test_imu_mounting_rotation_convention(tmp_path: Path) -> None:
-    """imu_to_body_rpy_deg: v^b = Rz(yaw) Ry(pitch) Rx(roll) v^imu, pinned on two mountings."""
-    from mobilemap.errors import ConfigError
-    from mobilemap.pipeline.trajectory_step import imu2body, read_trajectory_imu
+    """mounting_rpy_deg: v^b = Rz(yaw) Ry(pitch) Rx(roll) v^imu, pinned on two mountings."""
     from mobilemap.records import ImuSamples
+    from mobilemap.trajectory.mounting import imu2body, transposed_mounting_deg
 
     g = 9.80665
     imu = ImuSamples(
@@ -188,21 +192,10 @@ def test_imu_mounting_rotation_convention(tmp_path: Path) -> None:
     np.testing.assert_allclose(right.gyro_radps[0], [0.0, 0.1, 0.0], atol=1e-12)
     np.testing.assert_allclose(right.accel_mps2[1], [0.0, 1.0, g], atol=1e-12)
     np.testing.assert_array_equal(right.t_gps_s, imu.t_gps_s)
-    with pytest.raises(ConfigError, match="3 finite angles"):
+    with pytest.raises(ValidationError, match="3 finite angles"):
         imu2body(imu, [0.0, 90.0])
-    # through the project option, which does not reach EkfConfig
-    (tmp_path / "raw").mkdir()
-    table = np.column_stack([imu.t_gps_s + 1e9, imu.gyro_radps, imu.accel_mps2])
-    np.savetxt(
-        tmp_path / "raw" / "imu.csv",
-        table,
-        delimiter=",",
-        fmt="%.9f",
-        comments="",
-        header="t,gx,gy,gz,ax,ay,az",
-    )
-    cols = {k: k for k in ("t", "gx", "gy", "gz", "ax", "ay", "az")}
-    opts: dict[str, object] = {"imu_columns": cols, "imu_to_body_rpy_deg": [180.0, 0.0, 0.0]}
-    got = read_trajectory_imu(tmp_path, "raw/imu.csv", None, "csv", opts, 1580)
-    assert got is not None and opts == {}
-    np.testing.assert_allclose(got.accel_mps2[0], [0.0, 0.0, -g], atol=1e-8)
+    # a mounting published as v^b = R(angles)^T v^imu (Groves' Euler_to_CTM): the realdata drive
+    conv = transposed_mounting_deg([180.0, -6.79, 185.35])
+    np.testing.assert_allclose(conv, [-179.36394952, 6.76028246, -174.61243248], atol=1e-7)
+    groves = frames.rpy2dcm(np.deg2rad([180.0, -6.79, 185.35])).T
+    np.testing.assert_allclose(frames.rpy2dcm(np.deg2rad(conv)), groves, atol=1e-12)

@@ -2,14 +2,17 @@
 
 One header line, then one row per epoch, comma separated, columns exactly
 :data:`TRAJECTORY_COLUMNS`: GPS time, WGS84 latitude/longitude (deg) and ellipsoidal height,
-NED velocity, roll/pitch/yaw (deg, yaw in [-180, 180)) and the one-sigma of the NED position
-and of the angles. Unknown values (no velocity, no covariance: e.g. a truth trajectory) are
-empty fields.
+NED velocity, roll/pitch/yaw (deg, yaw in [-180, 180)), the one-sigma of the NED position and
+of the angles, and ``cov_ne_m2``, the north-east position covariance (with ``sd_n_m`` and
+``sd_e_m`` it gives the horizontal error ellipse). Unknown values (no velocity, no covariance:
+e.g. a truth trajectory) are empty fields.
 
 Digits: time 6 decimals (1 us), latitude/longitude 10 decimals of a degree (~0.01 mm),
 height 4 decimals (0.1 mm), velocity 5 decimals, angles 8 decimals of a degree, sigmas 6
-significant digits. The file holds no correlations: reading gives diagonal covariances (0 off
-the diagonal when the sigmas are known, NaN everywhere when a sigma is empty).
+significant digits, ``cov_ne_m2`` 6 significant digits. The file holds no other correlation:
+reading gives position covariances with only the north-east term off the diagonal (0 when
+``cov_ne_m2`` is absent, from a file written before it), diagonal attitude covariances, NaN
+everywhere when a sigma is empty.
 """
 
 from __future__ import annotations
@@ -40,7 +43,10 @@ TRAJECTORY_COLUMNS: tuple[str, ...] = (
     "sd_roll_deg",
     "sd_pitch_deg",
     "sd_yaw_deg",
+    "cov_ne_m2",
 )
+#: columns a reader accepts as absent (files written before they existed)
+OPTIONAL_COLUMNS: tuple[str, ...] = ("cov_ne_m2",)
 # lat/lon to 1e-12 deg (0.1 um) and h to 1 um, so a truth trajectory keeps 1e-6 m
 _FORMATS = (
     "%.6f",
@@ -53,6 +59,7 @@ _FORMATS = (
     "%.8f",
     "%.8f",
     "%.8f",
+    "%.6g",
     "%.6g",
     "%.6g",
     "%.6g",
@@ -89,6 +96,7 @@ def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
         _yaw_deg(traj.rpy_rad[:, 2]),
         *_diag_sd(traj.cov_pos_ned_m2).T,
         *np.rad2deg(_diag_sd(traj.cov_rpy_rad2)).T,
+        traj.cov_pos_ned_m2[:, 0, 1],
     ]
     text_cols = []
     for fmt, c in zip(_FORMATS, cols, strict=True):
@@ -107,14 +115,15 @@ def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> Rea
     Raises
     ------
     ParseError
-        The header lacks one of :data:`TRAJECTORY_COLUMNS` (extra columns are allowed and
-        listed in ``report.extra["extra_columns"]``).
+        The header lacks one of :data:`TRAJECTORY_COLUMNS` other than
+        :data:`OPTIONAL_COLUMNS` (extra columns are allowed and listed in
+        ``report.extra["extra_columns"]``).
     """
     path = Path(path)
     with open(path, encoding="utf-8") as fh:
         first = fh.readline().strip().lstrip("\ufeff")
     names = [c.strip() for c in first.split(",")]
-    missing = [c for c in TRAJECTORY_COLUMNS if c not in names]
+    missing = [c for c in TRAJECTORY_COLUMNS if c not in names and c not in OPTIONAL_COLUMNS]
     if missing:
         raise ParseError(
             f"header {first!r} lacks columns {missing}; expected {','.join(TRAJECTORY_COLUMNS)}",
@@ -123,7 +132,7 @@ def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> Rea
         )
     res = read_csv_table(
         path,
-        {c: c for c in TRAJECTORY_COLUMNS},
+        {c: c for c in TRAJECTORY_COLUMNS if c in names},
         delimiter=",",
         comment=None,
         header=True,
@@ -143,6 +152,13 @@ def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> Rea
         return out
 
     deg = np.pi / 180.0
+    cov_pos = cov(("sd_n_m", "sd_e_m", "sd_d_m"), 1.0)
+    if "cov_ne_m2" in d:
+        # an empty cov_ne_m2 beside known sigmas is unknown: the whole matrix becomes NaN
+        ne = d["cov_ne_m2"]
+        cov_pos[:, 0, 1] = ne
+        cov_pos[:, 1, 0] = ne
+        cov_pos[~np.isfinite(ne)] = np.nan
     traj = Trajectory(
         t_gps_s=d["t_gps_s"],
         lat_rad=np.deg2rad(d["lat_deg"]),
@@ -150,11 +166,11 @@ def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> Rea
         h_m=d["h_m"],
         vel_ned_mps=np.column_stack([d["vn_mps"], d["ve_mps"], d["vd_mps"]]),
         rpy_rad=np.deg2rad(np.column_stack([d["roll_deg"], d["pitch_deg"], d["yaw_deg"]])),
-        cov_pos_ned_m2=cov(("sd_n_m", "sd_e_m", "sd_d_m"), 1.0),
+        cov_pos_ned_m2=cov_pos,
         cov_rpy_rad2=cov(("sd_roll_deg", "sd_pitch_deg", "sd_yaw_deg"), deg),
         method=path.stem.removeprefix("trajectory-") if path.stem.startswith("trajectory-") else "",
     )
     return ReadResult(traj, report)
 
 
-__all__ = ["TRAJECTORY_COLUMNS", "read_trajectory_csv", "write_trajectory_csv"]
+__all__ = ["OPTIONAL_COLUMNS", "TRAJECTORY_COLUMNS", "read_trajectory_csv", "write_trajectory_csv"]

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from mobilemap.trajectory.mounting import RestAttitude
     from mobilemap.trajectory.time_align import TimeOffsetEstimate
 
-__all__ = ["METHODS", "TrajectoryRun", "compute_trajectory", "run_trajectory"]
+__all__ = ["METHODS", "TrajectoryRun", "compute_trajectory", "read_imu_log", "run_trajectory"]
 
 Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
@@ -157,7 +157,7 @@ def _gnss_format(path: Path, sensor: GnssSensor | None, default: str) -> str:
     return {".ubx": "ubx", ".pos": "rtklib", ".nmea": "nmea"}.get(suffix, default)
 
 
-def _read_imu_log(
+def read_imu_log(
     path: Path, tag: Path | None, sensor: ImuSensor, fmt: str, offset_s: float, week: int | None
 ) -> ImuSamples:
     """The samples of ``[raw] imu`` in the IMU's own axes (``fmt`` "rtklib-csv" or "csv")."""
@@ -280,7 +280,7 @@ def _read_inputs(root: Path, cfg: ProjectConfig | None, method: str, tilt_max: f
         if not imu_rel:
             raise ConfigError(f"[sensors.imu] format {fmt!r} needs the IMU log [raw] imu")
         tag = root / raw.imu_tag if raw and raw.imu_tag else None
-        imu = _read_imu_log(root / imu_rel, tag, imu_sensor, fmt, given, week)
+        imu = read_imu_log(root / imu_rel, tag, imu_sensor, fmt, given, week)
         imu_source = f"{Path(imu_rel).name} ({fmt}, {len(imu)} samples)"
     if ahrs is None and ahrs_path.exists():
         ahrs = read_ahrs440(ahrs_path, week=week, on_error="warn").data.solution
