@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from realdata import REAL
 
 from mobilemap.errors import ConfigError
 from mobilemap.project import (
@@ -23,6 +22,7 @@ from mobilemap.records import ImuSamples
 from mobilemap.trajectory.ekf_config import EkfConfig
 from mobilemap.trajectory.mounting import level_at_rest
 from mobilemap.trajectory.platform import PLATFORMS
+from realdata import REAL
 
 DRIVE = REAL / "gnss-imu-drive"
 
@@ -76,9 +76,15 @@ def test_drive_project_loads(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("table", "needle"),
     [
-        ('[options.trajectory]\nnhcc = true', "unknown key 'nhcc' of [options.trajectory]; did you mean 'nhc'"),
+        (
+            "[options.trajectory]\nnhcc = true",
+            "unknown key 'nhcc' of [options.trajectory]; did you mean 'nhc'",
+        ),
         ("[options.trajectory]\nplatfrom = 'car'", "did you mean 'platform'"),
-        ("[options.trajectory]\nimu_to_body_rpy_deg = [0, 0, 0]", "now [sensors.imu] mounting_rpy_deg"),
+        (
+            "[options.trajectory]\nimu_to_body_rpy_deg = [0, 0, 0]",
+            "now [sensors.imu] mounting_rpy_deg",
+        ),
         ("[options.trajectory]\nplatform = 'bike'", "options.trajectory.platform"),
         ("[options.trajectory]\ngate_chi2 = -1", "options.trajectory.gate_chi2"),
         ("[options.trajectory]\nvelocity_lag_s = 'x'", "options.trajectory.velocity_lag_s"),

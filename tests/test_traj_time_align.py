@@ -21,7 +21,6 @@ from mobilemap.trajectory.time_align import (
 )
 from realdata import REAL
 
-
 LEVER = (-0.2, 0.0, -1.0)
 
 
@@ -92,7 +91,10 @@ def test_velocity_lag_retimed() -> None:
     lag = 0.125
     reported = np.column_stack([np.sin(t - lag), np.cos(t - lag), 0.1 * (t - lag)])
     g = GnssFixes(
-        t_gps_s=t, lat_rad=np.zeros_like(t), lon_rad=np.zeros_like(t), h_m=np.zeros_like(t),
+        t_gps_s=t,
+        lat_rad=np.zeros_like(t),
+        lon_rad=np.zeros_like(t),
+        h_m=np.zeros_like(t),
         vel_ned_mps=reported,
     )
     out = retime_gnss_velocity(g, lag)

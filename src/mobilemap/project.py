@@ -245,14 +245,14 @@ class ImuSensor(_Model):
     columns: dict[str, str | int] | None = None
     units: dict[str, str] | None = None
     time: Literal["gps", "week_tow", "tow", "unix"] = "gps"
-    gyro_arw_dpsh: float | None = Field(None, gt=0)
-    accel_vrw_mpssqrth: float | None = Field(None, gt=0)
-    gyro_bias_sd_dps: float | None = Field(None, ge=0)
-    gyro_bias_tau_s: float | None = Field(None, gt=0)
-    accel_bias_sd_mg: float | None = Field(None, ge=0)
-    accel_bias_tau_s: float | None = Field(None, gt=0)
-    init_gyro_bias_sd_dps: float | None = Field(None, ge=0)
-    init_accel_bias_sd_mg: float | None = Field(None, ge=0)
+    gyro_arw_dpsh: float | None = Field(default=None, gt=0)
+    accel_vrw_mpssqrth: float | None = Field(default=None, gt=0)
+    gyro_bias_sd_dps: float | None = Field(default=None, ge=0)
+    gyro_bias_tau_s: float | None = Field(default=None, gt=0)
+    accel_bias_sd_mg: float | None = Field(default=None, ge=0)
+    accel_bias_tau_s: float | None = Field(default=None, gt=0)
+    init_gyro_bias_sd_dps: float | None = Field(default=None, ge=0)
+    init_accel_bias_sd_mg: float | None = Field(default=None, ge=0)
 
     @field_validator("mounting_rpy_deg", mode="before")
     @classmethod
@@ -274,9 +274,7 @@ class ImuSensor(_Model):
                 " gx = ..., gy = ..., gz = ...}"
             )
         if self.format != "csv" and (self.columns or self.units):
-            raise ValueError(
-                f"columns/units apply to format = 'csv' only, found {self.format!r}"
-            )
+            raise ValueError(f"columns/units apply to format = 'csv' only, found {self.format!r}")
         return self
 
     def noise(self) -> dict[str, float]:
@@ -360,29 +358,29 @@ class TrajectoryOptions(_Model):
     platform: Literal["cart", "trailer", "car", "handheld"] | None = None
     velocity_lag_s: float = Field(0.0, ge=0, le=5.0)
     attitude_cov: Literal["auto", "model", "embedded"] = "auto"
-    max_rest_tilt_deg: float | None = Field(None, gt=0, le=180)
+    max_rest_tilt_deg: float | None = Field(default=None, gt=0, le=180)
     # overrides of EkfConfig (None: the platform's preset, else the EkfConfig default)
     nhc: bool | None = None
-    nhc_sd_mps: float | None = Field(None, gt=0)
-    nhc_min_speed_mps: float | None = Field(None, ge=0)
+    nhc_sd_mps: float | None = Field(default=None, gt=0)
+    nhc_min_speed_mps: float | None = Field(default=None, ge=0)
     zupt: bool | None = None
-    zupt_sd_mps: float | None = Field(None, gt=0)
-    zupt_window_s: float | None = Field(None, gt=0)
+    zupt_sd_mps: float | None = Field(default=None, gt=0)
+    zupt_window_s: float | None = Field(default=None, gt=0)
     use_gnss_velocity: bool | None = None
-    vel_sd_default_mps: float | None = Field(None, gt=0)
-    gnss_sd_scale: float | None = Field(None, gt=0)
-    gnss_correlated_fraction: float | None = Field(None, ge=0, le=1)
-    gate_chi2: float | None = Field(None, gt=0)
-    restart_after_s: float | None = Field(None, gt=0)
-    static_max_s: float | None = Field(None, ge=0)
+    vel_sd_default_mps: float | None = Field(default=None, gt=0)
+    gnss_sd_scale: float | None = Field(default=None, gt=0)
+    gnss_correlated_fraction: float | None = Field(default=None, ge=0, le=1)
+    gate_chi2: float | None = Field(default=None, gt=0)
+    restart_after_s: float | None = Field(default=None, gt=0)
+    static_max_s: float | None = Field(default=None, ge=0)
     heading_source: Literal["auto", "mag", "gnss"] | None = None
-    course_min_speed_mps: float | None = Field(None, ge=0)
+    course_min_speed_mps: float | None = Field(default=None, ge=0)
     mag_aid: bool | None = None
-    mag_declination_deg: float | None = Field(None, ge=-180, le=180)
+    mag_declination_deg: float | None = Field(default=None, ge=-180, le=180)
     hs_vel: bool | None = None
     use_ahrs_attitude: bool | None = None
     ahrs_imu: bool | None = None
-    output_rate_hz: float | None = Field(None, gt=0)
+    output_rate_hz: float | None = Field(default=None, gt=0)
     polynomial: dict[str, Any] = Field(default_factory=dict)
 
     def ekf_overrides(self) -> dict[str, Any]:
@@ -404,7 +402,14 @@ EKF_OPTION_KEYS: tuple[str, ...] = tuple(
     k
     for k in TrajectoryOptions.model_fields
     if k
-    not in ("method", "platform", "velocity_lag_s", "attitude_cov", "max_rest_tilt_deg", "polynomial")
+    not in (
+        "method",
+        "platform",
+        "velocity_lag_s",
+        "attitude_cov",
+        "max_rest_tilt_deg",
+        "polynomial",
+    )
 )
 
 # keys that moved, with where they live now (named in the error of an old project file)

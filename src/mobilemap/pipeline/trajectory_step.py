@@ -206,9 +206,7 @@ class _Inputs:
     warnings: list[str]
 
 
-def _lever_arm(
-    root: Path, cfg: ProjectConfig | None
-) -> tuple[tuple[float, float, float], str]:
+def _lever_arm(root: Path, cfg: ProjectConfig | None) -> tuple[tuple[float, float, float], str]:
     """Antenna lever arm: [sensors.rtk] lever_arm_m, else the calibration file, else zero."""
     from mobilemap.io.calibration_toml import read_calibration_toml
 
@@ -223,8 +221,13 @@ def _lever_arm(
     return (0.0, 0.0, 0.0), "nowhere (zero: no [sensors.rtk] lever_arm_m, no calibration file)"
 
 
-def _read_inputs(root: Path, cfg: ProjectConfig | None, method: str, tilt_max: float | None,
-                 velocity_lag_s: float) -> _Inputs:
+def _read_inputs(
+    root: Path,
+    cfg: ProjectConfig | None,
+    method: str,
+    tilt_max: float | None,
+    velocity_lag_s: float,
+) -> _Inputs:
     from mobilemap.io.ahrs440 import read_ahrs440
     from mobilemap.project import ImuSensor
     from mobilemap.trajectory.mounting import imu2body, level_at_rest
@@ -321,8 +324,19 @@ def _read_inputs(root: Path, cfg: ProjectConfig | None, method: str, tilt_max: f
             " mounting_rpy_deg"
         )
     return _Inputs(
-        gnss, gnss_source, hs, imu, imu_source, ahrs, ahrs_path, lever, lever_source, offset,
-        estimate, rest, warnings,
+        gnss,
+        gnss_source,
+        hs,
+        imu,
+        imu_source,
+        ahrs,
+        ahrs_path,
+        lever,
+        lever_source,
+        offset,
+        estimate,
+        rest,
+        warnings,
     )
 
 
@@ -332,7 +346,9 @@ def _polynomial_kwargs(settings: dict[str, Any]) -> dict[str, Any]:
 
     params = inspect.signature(polynomial_trajectory).parameters
     allowed = [
-        k for k, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY
+        k
+        for k, p in params.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
         and k not in ("antenna_lever_arm_b_m", "hs", "model")
     ]
     unknown = [k for k in settings if k not in allowed]

@@ -5,8 +5,9 @@ a transport delay of tens to hundreds of milliseconds. The turns date them: the 
 the gyros integrate between two instants must equal the change of the course of the GNSS track
 between the same instants. With chords of about ``chord_s`` between fixes, the course of chord
 ``k`` is the track's course at its mid-time ``m_k`` (to second order), so ``wrap(c_k - c_{k-1})``
-of two chords meeting at a fix is the heading change over ``[m_{k-1}, m_k]``; it uses the positions only, not the receiver's velocities
-(which some receivers average over the last epoch, a lag of their own).
+of two chords meeting at a fix is the heading change over ``[m_{k-1}, m_k]``. It uses the
+positions only, not the receiver's velocities (which some receivers average over the last
+epoch, a lag of their own).
 
 The IMU yaw rate is the body rate about the down direction, levelled with a 10 s moving mean of
 the specific force (``r = omega . u_down``). For a trial offset ``delta`` the IMU heading change
@@ -90,7 +91,8 @@ class TimeOffsetEstimate:
         if self.drift_applied:
             s += f", drift {self.drift * 1e6:+.1f} ppm (sd {self.sd_drift * 1e6:.1f}) applied"
         elif np.isfinite(self.sd_drift):
-            s += f", drift {self.drift * 1e6:+.1f} ppm not significant (sd {self.sd_drift * 1e6:.1f})"
+            ppm, sd = self.drift * 1e6, self.sd_drift * 1e6
+            s += f", drift {ppm:+.1f} ppm not significant (sd {sd:.1f})"
         return s
 
 
