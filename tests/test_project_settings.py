@@ -19,6 +19,7 @@ from mobilemap.pipeline.run import run_project
 from mobilemap.project import (
     ProjectConfig,
     RawFiles,
+    TrajectoryOptions,
     load_project,
     resolve_scanner_latency,
     save_project,
@@ -83,7 +84,7 @@ def test_good_settings_load_with_defaults_filled(tmp_path: Path) -> None:
     assert "latency_s" not in sync and "rtk_output_delay_s" not in sync
     assert cfg.stage_options("calibration")["antenna_lever_arm_m"] == [-0.2, 0.0, -1.1]
     assert cfg.stage_options("georeference") == {"range_sd_const_m": 0.005, "h_angle_sd_rad": 1e-4}
-    assert cfg.stage_options("trajectory") == {}
+    assert cfg.trajectory_options() == TrajectoryOptions()
     # saved as written (no defaults added to the file), read back equal
     save_project(cfg, tmp_path / "again.toml")
     assert load_project(tmp_path / "again.toml") == cfg

@@ -26,17 +26,20 @@ are relative to the folder. Layout::
     photos = "raw/photos"           # folder of the photos (IMG_0001.png ...)
     photo_times = "raw/photos/times.csv"  # file, t_pc_s: laptop-clock file time of each photo
     camera = "raw/camera.toml"      # interior orientation ([interior], mobilemap.sim.camera)
-    imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage)
+    imu = "raw/imu.csv"             # optional IMU log replacing the A1 rates (trajectory stage),
+                                    # read as [sensors.imu] says
     imu_tag = "raw/imu.csv.tag"     # its RTKLIB time tag
-    imu_format = "rtklib-csv"       # or "csv" with [options.trajectory] imu_columns = {...}
-                                    # its axes -> body: [options.trajectory] imu_to_body_rpy_deg
 
     [raw.latency_bench]             # optional: the scanner latency bench of thesis 7.5.4
     scanner = "raw/latency/scanner.pcap"    # capture of a static window scan
     ahrs = "raw/latency/ahrs.bin"           # AHRS fixed on the scanner head's front face
     ahrs_arrival = "raw/latency/ahrs_arrival.csv"
 
-    [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0
+    [sensors.rtk]   model = "Leica TP1200", format = "nmea", rate_hz = 10.0,
+                    lever_arm_m = [0.0, -0.05, 0.0]  # antenna from the IMU, body axes, m
+                    (format "nmea", "ubx", "rtklib" or "csv" with columns = {...}, units = {...})
+    [sensors.imu]   format = "rtklib-csv", mounting_rpy_deg = [180.0, 0.0, 0.0],
+                    time_offset_s = "auto"   # or a number; noise figures optional
     [sensors.hs]    model = "u-blox EVK-5", format = "ubx", rate_hz = 4.0
     [sensors.ahrs]  model = "Crossbow AHRS440", format = "ahrs440", packet = "A1", rate_hz = 20.0,
                     baud = 38400
@@ -50,10 +53,10 @@ are relative to the folder. Layout::
     source = "file"                 # "file" (a calibration TOML) or "targets" (compute, 7.4)
     path = "truth/calibration.toml"
 
-    [options.sync]                  # each stage's options: SyncOptions, CalibrationOptions,
-    [options.calibration]           # GeoreferenceOptions (validated at load: unknown keys, types
-    [options.georeference]          # and ranges refused); [options.trajectory]: EkfConfig's
-    [options.trajectory]
+    [options.sync]                  # each stage's options, validated at load (unknown keys,
+    [options.calibration]           # types and ranges refused): SyncOptions,
+    [options.georeference]          # CalibrationOptions, GeoreferenceOptions,
+    [options.trajectory]            # TrajectoryOptions (method, platform, EKF settings)
 
     [reference]                     # optional reference data for assessment (9.2, 10)
     tls = "reference/tls.laz"       # static terrestrial laser cloud
@@ -98,6 +101,7 @@ __all__ = [
     "CrsConfig",
     "GeoreferenceOptions",
     "GnssSensor",
+    "ImuSensor",
     "LatencyBenchFiles",
     "ProjectConfig",
     "RawFiles",
@@ -106,10 +110,12 @@ __all__ = [
     "Sensors",
     "SimulationInfo",
     "SyncOptions",
+    "TrajectoryOptions",
     "load_project",
     "number_option",
     "resolve_scanner_latency",
     "save_project",
+    "trajectory_options",
 ]
 
 PROJECT_FILE = "project.toml"
@@ -165,19 +171,126 @@ class RawFiles(_Model):
     photos: str | None = None
     photo_times: str | None = None
     camera: str | None = None
-    #: IMU log used by the trajectory stage instead of the A1 rates (any IMU): an RTKLIB
-    #: ``str2str`` IMU CSV with its ``.tag`` (``imu_format = "rtklib-csv"``) or a generic table
-    #: read with the column map of ``[options.trajectory] imu_columns`` (``"csv"``)
+    #: IMU log used by the trajectory stage instead of the A1 rates (any IMU), read as
+    #: ``[sensors.imu] format`` says: an RTKLIB ``str2str`` IMU CSV with its ``.tag``, a
+    #: generic table with a column map, or an AHRS440 log
     imu: str | None = None
     imu_tag: str | None = None
-    imu_format: Literal["rtklib-csv", "csv"] | None = None  # None: "rtklib-csv"
     latency_bench: LatencyBenchFiles | None = None
 
 
+def _finite3(v: Any, what: str) -> tuple[float, float, float] | None:
+    if v is None:
+        return None
+    a = tuple(float(x) for x in v)
+    if len(a) != 3 or not all(math.isfinite(x) for x in a):
+        raise ValueError(f"{what}: expected 3 finite numbers, found {v!r}")
+    return (a[0], a[1], a[2])
+
+
 class GnssSensor(_Model):
+    """A GNSS receiver: how its log is read and where its antenna is.
+
+    ``lever_arm_m``: the antenna phase centre relative to the IMU (the navigation centre) in
+    body axes (x forward, y right, z down), m. When absent the calibration file's
+    ``[antenna_lever_arm]`` is used (``products/calibration.toml``, else ``[calibration]
+    path``), else zero. ``columns``/``units``/``time`` describe a ``format = "csv"`` table
+    (:func:`mobilemap.io.csvtable.read_gnss_csv`).
+    """
+
     model: str = ""
     format: Literal["nmea", "ubx", "rtklib", "csv"] = "nmea"
     rate_hz: float = Field(10.0, gt=0)
+    lever_arm_m: tuple[float, float, float] | None = None
+    columns: dict[str, str | int] | None = None
+    units: dict[str, str] | None = None
+    time: Literal["gps", "week_tow", "tow", "unix"] = "gps"
+
+    @field_validator("lever_arm_m", mode="before")
+    @classmethod
+    def _lever3(cls, v: Any) -> Any:
+        return _finite3(v, "lever_arm_m")
+
+    @model_validator(mode="after")
+    def _csv_columns(self) -> GnssSensor:
+        if self.format == "csv" and not self.columns:
+            raise ValueError(
+                "format = 'csv' needs columns = {t = ..., lat = ..., lon = ..., h = ...}"
+            )
+        if self.format != "csv" and (self.columns or self.units):
+            raise ValueError(f"columns/units apply to format = 'csv' only, found {self.format!r}")
+        return self
+
+
+#: IMU noise keys of [sensors.imu], the same names and units as the fields of
+#: :class:`mobilemap.trajectory.ekf_config.EkfConfig`
+IMU_NOISE_KEYS: tuple[str, ...] = (
+    "gyro_arw_dpsh",
+    "accel_vrw_mpssqrth",
+    "gyro_bias_sd_dps",
+    "gyro_bias_tau_s",
+    "accel_bias_sd_mg",
+    "accel_bias_tau_s",
+    "init_gyro_bias_sd_dps",
+    "init_accel_bias_sd_mg",
+)
+
+
+class ImuSensor(_Model):
+    """The inertial unit of the trajectory stage (``[sensors.imu]``).
+
+    ``format``: "rtklib-csv" (``str2str`` CSV + ``[raw] imu_tag``), "csv" (``columns``,
+    ``units``, ``time``: :func:`mobilemap.io.csvtable.read_imu_csv`) or "ahrs440" (the A1
+    rates of ``[raw] imu``, else of ``[raw] ahrs``); default "rtklib-csv" when ``[raw] imu``
+    is given, else "ahrs440". ``mounting_rpy_deg``: roll, pitch, yaw of the IMU axes in the
+    body, ``R = Rz(yaw) Ry(pitch) Rx(roll)``, ``v_body = R v_imu``
+    (:func:`mobilemap.trajectory.mounting.imu2body`). ``time_offset_s``: added to the IMU
+    times, or "auto" (:func:`mobilemap.trajectory.time_align.estimate_imu_time_offset`).
+    Noise figures (optional): see :data:`IMU_NOISE_KEYS`.
+    """
+
+    model: str = ""
+    format: Literal["rtklib-csv", "csv", "ahrs440"] | None = None
+    mounting_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    time_offset_s: float | Literal["auto"] = 0.0
+    columns: dict[str, str | int] | None = None
+    units: dict[str, str] | None = None
+    time: Literal["gps", "week_tow", "tow", "unix"] = "gps"
+    gyro_arw_dpsh: float | None = Field(default=None, gt=0)
+    accel_vrw_mpssqrth: float | None = Field(default=None, gt=0)
+    gyro_bias_sd_dps: float | None = Field(default=None, ge=0)
+    gyro_bias_tau_s: float | None = Field(default=None, gt=0)
+    accel_bias_sd_mg: float | None = Field(default=None, ge=0)
+    accel_bias_tau_s: float | None = Field(default=None, gt=0)
+    init_gyro_bias_sd_dps: float | None = Field(default=None, ge=0)
+    init_accel_bias_sd_mg: float | None = Field(default=None, ge=0)
+
+    @field_validator("mounting_rpy_deg", mode="before")
+    @classmethod
+    def _mount3(cls, v: Any) -> Any:
+        return _finite3(v, "mounting_rpy_deg")
+
+    @field_validator("time_offset_s")
+    @classmethod
+    def _finite_offset(cls, v: float | str) -> float | str:
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"expected a finite number or 'auto', found {v!r}")
+        return v
+
+    @model_validator(mode="after")
+    def _csv_columns(self) -> ImuSensor:
+        if self.format == "csv" and not self.columns:
+            raise ValueError(
+                "format = 'csv' needs columns = {t = ..., ax = ..., ay = ..., az = ...,"
+                " gx = ..., gy = ..., gz = ...}"
+            )
+        if self.format != "csv" and (self.columns or self.units):
+            raise ValueError(f"columns/units apply to format = 'csv' only, found {self.format!r}")
+        return self
+
+    def noise(self) -> dict[str, float]:
+        """The noise figures given, by :class:`EkfConfig` field name."""
+        return {k: float(v) for k in IMU_NOISE_KEYS if (v := getattr(self, k)) is not None}
 
 
 class AhrsSensor(_Model):
@@ -209,6 +322,7 @@ class Sensors(_Model):
     rtk: GnssSensor | None = None
     hs: GnssSensor | None = None
     ahrs: AhrsSensor | None = None
+    imu: ImuSensor | None = None
     scanner: ScannerSensor | None = None
     camera: CameraSensor | None = None
 
@@ -322,7 +436,7 @@ STAGE_OPTIONS: dict[str, type[_Model] | None] = {
     "sync": SyncOptions,
     "calibration": CalibrationOptions,
     "georeference": GeoreferenceOptions,
-    "trajectory": None,
+    "trajectory": None,  # TrajectoryOptions, registered below its definition
 }
 
 
@@ -365,7 +479,8 @@ def _problems(exc: ValidationError, model: type[BaseModel], table: tuple[str, ..
         head = f"[{'.'.join(where)}] " if where else ""
         if e["type"] == "extra_forbidden":
             valid = m.model_fields if m is not None else {}
-            what, msg = f"{head}{key}", f"unknown key{_closest(key, valid)}"
+            hint = f"; it is now {_MOVED_KEYS[key]}" if key in _MOVED_KEYS else ""
+            what, msg = f"{head}{key}", f"unknown key{hint or _closest(key, valid)}"
         elif e["type"] == "missing":
             what, msg = f"{head}{key}", "missing"
         else:
@@ -443,6 +558,111 @@ def resolve_scanner_latency(
     return float(v), sd, src
 
 
+_Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
+
+
+class TrajectoryOptions(_Model):
+    """``[options.trajectory]``: the trajectory method and its settings.
+
+    ``method``: default method of ``mobilemap run``. ``platform``: preset of the constraints
+    and warnings (:mod:`mobilemap.trajectory.platform`: non-holonomic constraint on wheels,
+    none in the hand, zero-velocity updates, the plausible tilt at rest). ``velocity_lag_s``:
+    the receiver's velocities average the last ``2 velocity_lag_s`` (RTKLIB .pos: 0.125 s),
+    so they are re-timed by that lag. ``attitude_cov``: covariance source of method "ahrs".
+    ``max_rest_tilt_deg``: tilt at rest above which a warning says the mounting is likely wrong
+    (default: the platform's). The other keys override the filter settings of the same name of
+    :class:`mobilemap.trajectory.ekf_config.EkfConfig` (``mag_declination_deg`` in degrees).
+    ``polynomial``: settings of the polynomial method, passed to it unchanged.
+    """
+
+    method: _Method | None = None
+    platform: Literal["cart", "trailer", "car", "handheld"] | None = None
+    velocity_lag_s: float = Field(0.0, ge=0, le=5.0)
+    attitude_cov: Literal["auto", "model", "embedded"] = "auto"
+    max_rest_tilt_deg: float | None = Field(default=None, gt=0, le=180)
+    # overrides of EkfConfig (None: the platform's preset, else the EkfConfig default)
+    nhc: bool | None = None
+    nhc_sd_mps: float | None = Field(default=None, gt=0)
+    nhc_min_speed_mps: float | None = Field(default=None, ge=0)
+    zupt: bool | None = None
+    zupt_sd_mps: float | None = Field(default=None, gt=0)
+    zupt_window_s: float | None = Field(default=None, gt=0)
+    use_gnss_velocity: bool | None = None
+    vel_sd_default_mps: float | None = Field(default=None, gt=0)
+    gnss_sd_scale: float | None = Field(default=None, gt=0)
+    gnss_correlated_fraction: float | None = Field(default=None, ge=0, le=1)
+    gate_chi2: float | None = Field(default=None, gt=0)
+    restart_after_s: float | None = Field(default=None, gt=0)
+    static_max_s: float | None = Field(default=None, ge=0)
+    heading_source: Literal["auto", "mag", "gnss"] | None = None
+    course_min_speed_mps: float | None = Field(default=None, ge=0)
+    mag_aid: bool | None = None
+    mag_declination_deg: float | None = Field(default=None, ge=-180, le=180)
+    hs_vel: bool | None = None
+    use_ahrs_attitude: bool | None = None
+    ahrs_imu: bool | None = None
+    output_rate_hz: float | None = Field(default=None, gt=0)
+    polynomial: dict[str, Any] = Field(default_factory=dict)
+
+    def ekf_overrides(self) -> dict[str, Any]:
+        """The filter settings given, by :class:`EkfConfig` field name (SI units)."""
+        out: dict[str, Any] = {}
+        for key in EKF_OPTION_KEYS:
+            v = getattr(self, key)
+            if v is None:
+                continue
+            if key == "mag_declination_deg":
+                out["mag_declination_rad"] = math.radians(float(v))
+            else:
+                out[key] = v
+        return out
+
+
+STAGE_OPTIONS["trajectory"] = TrajectoryOptions
+
+#: keys of [options.trajectory] that override a field of EkfConfig
+EKF_OPTION_KEYS: tuple[str, ...] = tuple(
+    k
+    for k in TrajectoryOptions.model_fields
+    if k
+    not in (
+        "method",
+        "platform",
+        "velocity_lag_s",
+        "attitude_cov",
+        "max_rest_tilt_deg",
+        "polynomial",
+    )
+)
+
+# keys that moved, with where they live now (named in the error of an old project file)
+_MOVED_KEYS = {
+    "imu_format": "[sensors.imu] format",
+    "imu_to_body_rpy_deg": "[sensors.imu] mounting_rpy_deg",
+    "imu_time_offset_s": "[sensors.imu] time_offset_s",
+    "imu_columns": "[sensors.imu] columns",
+    "imu_units": "[sensors.imu] units",
+    "antenna_lever_arm_b_m": "[sensors.rtk] lever_arm_m",
+}
+
+
+def trajectory_options(table: Any, *, source: str = "project.toml") -> TrajectoryOptions:
+    """Validate an ``[options.trajectory]`` table.
+
+    Raises
+    ------
+    ConfigError
+        Not a table, an unknown key (naming the closest valid key) or a bad value.
+    """
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: [options.trajectory] must be a table, found {table!r}")
+    try:
+        return TrajectoryOptions.model_validate(table)
+    except ValidationError as exc:
+        problems = _problems(exc, TrajectoryOptions, ("options", "trajectory"))
+        raise ConfigError(f"{source}: {problems}") from None
+
+
 class ProjectConfig(_Model):
     """The content of ``project.toml`` (see the module docstring)."""
 
@@ -483,6 +703,10 @@ class ProjectConfig(_Model):
             except ValidationError as exc:
                 return _problems(exc, model, ("options", name))
         return ""
+
+    def trajectory_options(self) -> TrajectoryOptions:
+        """The validated ``[options.trajectory]`` table (defaults when absent)."""
+        return trajectory_options(self.options.get("trajectory", {}))
 
     def stage_options(self, name: str) -> dict[str, Any]:
         """The validated ``[options.<name>]`` table as a dict, with its defaults filled.
