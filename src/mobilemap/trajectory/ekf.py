@@ -46,6 +46,8 @@ and :func:`ekf_trajectory`, and re-exports the public names of the others.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from mobilemap import frames
@@ -53,6 +55,7 @@ from mobilemap.errors import EstimationError
 from mobilemap.records import AhrsSolution, FixQuality, GnssFixes, ImuSamples, Trajectory
 from mobilemap.trajectory.ekf_align import detect_stationary, level_from_accel
 from mobilemap.trajectory.ekf_config import EkfConfig
+from mobilemap.trajectory.ekf_kernel import CFG_NAMES, COUNT_NAMES, run_forward
 from mobilemap.trajectory.ekf_measurements import (
     _fix_sd,
     _fix_speed,
@@ -133,6 +136,21 @@ def ekf_forward(
     EstimationError
         No GNSS fix inside the inertial span, or too few inertial samples.
     """
+    prep = _prepare(gnss, imu, ahrs, hs, output_times_s, config)
+    if prep["cfg"].magimu is not None and prep["use_magimu"]:
+        return _ekf_forward_python(prep)
+    return _ekf_forward_compiled(prep)
+
+
+def _prepare(
+    gnss: GnssFixes,
+    imu: ImuSamples,
+    ahrs: AhrsSolution | None,
+    hs: GnssFixes | None,
+    output_times_s: np.ndarray | None,
+    config: EkfConfig | None,
+) -> dict[str, Any]:
+    """Everything the forward loop needs that does not depend on its running state."""
     cfg = config or EkfConfig()
     if len(imu) < 10:
         raise EstimationError(f"EKF: {len(imu)} inertial samples, expected at least 10")
@@ -160,6 +178,9 @@ def ekf_forward(
         gyro_factor=cfg.zupt_gyro_factor,
         accel_factor=cfg.zupt_accel_factor,
     )
+    # the centred window lags the start of motion by half its length: a ZUPT only where every
+    # window reaching the sample is stationary, so that it ends before the platform moves
+    zupt_ok = _erode(stationary, int(round(cfg.zupt_window_s / dt_imu)))
     i_start = int(np.searchsorted(t_imu, g.t_gps_s[0]))
     n_static = 0
     while (
@@ -186,6 +207,14 @@ def ekf_forward(
     else:
         yaw0, yaw_sd = cfg.init_heading_rad, np.pi / 2
         yaw_from_mag = False
+    yaw_from_course = False
+    if not yaw_from_mag and cfg.heading_source in ("auto", "gnss"):
+        c0 = _course_start(g, imu, stationary, i_start, roll0, pitch0, cfg)
+        if c0 is not None:
+            # the course at the first clear motion, carried back to the start with the yaw rate:
+            # the filter starts with the right heading, no reset to break the smoother
+            yaw0, yaw_sd = c0
+            yaw_from_course = True
     # with a magnetic start the GNSS course only resets the heading when it contradicts it
     heading_from_course = cfg.heading_source == "gnss" or (cfg.heading_source == "auto")
     r0 = frames.rpy2dcm(np.array([roll0, pitch0, yaw0]))
@@ -272,7 +301,16 @@ def ekf_forward(
                 t_last = float(tk)
         hs_sel = hs_all.select(keep_hs)
         hs_t = hs_sel.t_gps_s
-    ev_t = np.union1d(np.union1d(out_t, fix_t), hs_t)
+    # GNSS velocities that average over the previous interval describe the motion
+    # velocity_lag_s earlier: observed at their own epochs
+    vel_ok = np.all(np.isfinite(g.vel_ned_mps), axis=1) if cfg.use_gnss_velocity else np.zeros(
+        len(g), dtype=bool
+    )
+    vel_t = fix_t[vel_ok] - cfg.velocity_lag_s
+    vel_fi = np.flatnonzero(vel_ok)
+    keep_v = vel_t >= t0
+    vel_t, vel_fi = vel_t[keep_v], vel_fi[keep_v]
+    ev_t = np.union1d(np.union1d(np.union1d(out_t, fix_t), hs_t), vel_t)
     ev_t = ev_t[ev_t >= t0]
     is_out = np.isin(ev_t, out_t)
     reaid = np.zeros(ev_t.size)
@@ -283,6 +321,8 @@ def ekf_forward(
     fix_idx = np.full(ev_t.size, -1)
     pos_in = np.searchsorted(ev_t, fix_t)
     fix_idx[pos_in[pos_in < ev_t.size]] = np.arange(fix_t.size)[pos_in < ev_t.size]
+    vel_idx = np.full(ev_t.size, -1)
+    vel_idx[np.searchsorted(ev_t, vel_t)] = vel_fi
     hs_idx = np.full(ev_t.size, -1)
     if hs_t.size:
         pos_hs = np.searchsorted(ev_t, hs_t)
@@ -319,6 +359,63 @@ def ekf_forward(
         )
         last_mi_t = -np.inf
 
+    return dict(locals())
+
+
+def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
+    """The forward loop in Python: the path of the Mag/IMU heading aid (``config.magimu``),
+    which the compiled loop does not have."""
+    cfg = prep["cfg"]
+    imu = prep["imu"]
+    g = prep["g"]
+    ahrs = prep["ahrs"]
+    hs = prep["hs"]
+    t_imu = prep["t_imu"]
+    sd_fix = prep["sd_fix"]
+    speed_fix = prep["speed_fix"]
+    dt_imu = prep["dt_imu"]
+    stationary = prep["stationary"]
+    zupt_ok = prep["zupt_ok"]
+    i_start = prep["i_start"]
+    sl = prep["sl"]
+    has_mag = prep["has_mag"]
+    yaw_from_mag = prep["yaw_from_mag"]
+    yaw_from_course = prep["yaw_from_course"]
+    heading_from_course = prep["heading_from_course"]
+    r0 = prep["r0"]
+    nav = prep["nav"]
+    lever = prep["lever"]
+    flt = prep["flt"]
+    heading_done = prep["heading_done"]
+    mags = prep["mags"]
+    mag_ref_norm = prep["mag_ref_norm"]
+    mag_ref_dip = prep["mag_ref_dip"]
+    last_mag_t = prep["last_mag_t"]
+    last_nhc_t = prep["last_nhc_t"]
+    t0 = prep["t0"]
+    t_end = prep["t_end"]
+    out_t = prep["out_t"]
+    fix_t = prep["fix_t"]
+    hs_t = prep["hs_t"]
+    ev_t = prep["ev_t"]
+    is_out = prep["is_out"]
+    reaid = prep["reaid"]
+    fix_idx = prep["fix_idx"]
+    vel_idx = prep["vel_idx"]
+    hs_idx = prep["hs_idx"]
+    ahrs_idx = prep["ahrs_idx"]
+    ahrs_imu = prep["ahrs_imu"]
+    hs_sel = prep.get("hs_sel")
+    ahrs_dcm = prep.get("ahrs_dcm")
+    mag_s = prep.get("mag_s")
+    mnorm_s = prep.get("mnorm_s")
+    mcfg = prep.get("mcfg")
+    use_magimu = prep.get("use_magimu")
+    mi_m = prep.get("mi_m")
+    mi_f = prep.get("mi_f")
+    mi_ref_norm = prep.get("mi_ref_norm")
+    mi_ref_dip = prep.get("mi_ref_dip")
+    last_mi_t = prep.get("last_mi_t")
     k_ev = ev_t.size
     rec_lat = np.empty(k_ev)
     rec_lon = np.empty(k_ev)
@@ -371,6 +468,7 @@ def ekf_forward(
     eye = np.eye(N_STATES)
     for e in range(k_ev):
         te = float(ev_t[e])
+        flt.t_now = te
         # --- propagate from tc to te at the inertial rate
         while tc < te - 1e-9:
             while i + 1 < len(imu) and t_imu[i + 1] <= tc + 1e-9:
@@ -459,7 +557,7 @@ def ekf_forward(
                 reject_run = 0
             else:
                 reject_run += 1
-                if outage > cfg.restart_after_s or reject_run >= 20:
+                if outage > cfg.restart_after_s or reject_run >= cfg.reject_run_max:
                     # the free-inertial error outgrew the model: widen position and velocity
                     # by process noise sized on the innovation (recorded as part of this
                     # epoch's prediction, so the smoother still bridges the outage), then
@@ -472,38 +570,37 @@ def ekf_forward(
                     flt.update(y, h, r, "gnss_pos", gate=False)
                     flt.counts["restarts"] += 1
                     reject_run = 0
-            # velocity
-            vel = g.vel_ned_mps[fi]
-            if cfg.use_gnss_velocity and np.all(np.isfinite(vel)):
-                s_v = (
-                    float(g.sd_vel_mps[fi])
-                    if np.isfinite(g.sd_vel_mps[fi])
-                    else (cfg.vel_sd_default_mps)
-                )
-                s_v *= cfg.gnss_sd_scale
-                flt.vel_update(vel, s_v, _interp_row(t_imu, gyro, te), sd_rate_sample, "gnss_vel")
-                # heading from the course at the first motion
-                speed = float(np.hypot(vel[0], vel[1]))
-                if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
-                    course = float(np.arctan2(vel[1], vel[0]))
-                    yaw = float(frames.dcm2rpy(flt.nav.r_b_n)[2])
-                    dyaw = float(frames.wrap_angle(course - yaw))
-                    sd_c = np.hypot(s_v / speed, 3.0 * _DEG)
-                    if yaw_from_mag and abs(dyaw) < 4.0 * np.hypot(np.sqrt(flt.p[8, 8]), sd_c):
-                        # the compass start agrees: the filter refines it (NHC, GNSS), and the
-                        # smoother carries the result back to the static start
-                        heading_done = True
-                        dyaw = 0.0
-                if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
-                    flt.nav.r_b_n = _rotate_yaw(flt.nav.r_b_n, dyaw)
-                    flt.p[8, :] = 0.0
-                    flt.p[:, 8] = 0.0
-                    flt.p[8, 8] = sd_c**2
-                    heading_done = True
-                    rec_reset[e] = True
-                    flt.counts["heading_resets"] += 1
             last_fix_t = float(te)
             last_quality = q_fix
+        # --- GNSS velocity (at its own epoch when it lags, ``velocity_lag_s``)
+        vi = int(vel_idx[e])
+        if vi >= 0:
+            vel = g.vel_ned_mps[vi]
+            s_v = float(g.sd_vel_mps[vi]) if np.isfinite(g.sd_vel_mps[vi]) else cfg.vel_sd_default_mps
+            s_v *= cfg.gnss_sd_scale
+            flt.vel_update(vel, s_v, _interp_row(t_imu, gyro, te), sd_rate_sample, "gnss_vel")
+            # heading from the course at the first motion
+            speed = float(np.hypot(vel[0], vel[1]))
+            if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
+                course = float(np.arctan2(vel[1], vel[0]))
+                yaw = float(frames.dcm2rpy(flt.nav.r_b_n)[2])
+                dyaw = float(frames.wrap_angle(course - yaw))
+                sd_c = np.hypot(s_v / speed, 3.0 * _DEG)
+                if (yaw_from_mag or yaw_from_course) and abs(dyaw) < 4.0 * np.hypot(
+                    np.sqrt(flt.p[8, 8]), sd_c
+                ):
+                    # the start agrees: the filter refines it (NHC, GNSS), and the
+                    # smoother carries the result back to the static start
+                    heading_done = True
+                    dyaw = 0.0
+            if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
+                flt.nav.r_b_n = _rotate_yaw(flt.nav.r_b_n, dyaw)
+                flt.p[8, :] = 0.0
+                flt.p[:, 8] = 0.0
+                flt.p[8, 8] = sd_c**2
+                heading_done = True
+                rec_reset[e] = True
+                flt.counts["heading_resets"] += 1
         # --- velocity of the high-sensitivity receiver while RTK is absent (8.1.2)
         hi = int(hs_idx[e])
         if hi >= 0:
@@ -524,7 +621,7 @@ def ekf_forward(
         if fi >= 0 and np.isfinite(speed_fix[fi]):
             last_speed = float(speed_fix[fi])
         # the IMU window lags the start of motion: GNSS speed vetoes a stop
-        if cfg.zupt and stationary[i_now] and last_speed < 0.1:
+        if cfg.zupt and zupt_ok[i_now] and last_speed < 0.1:
             hz = np.zeros((3, N_STATES))
             hz[:, VEL] = np.eye(3)
             flt.update(
@@ -639,6 +736,241 @@ def ekf_forward(
         n_updates=dict(flt.counts),
         bias_est=rec_bias,
     )
+
+
+def _ekf_forward_compiled(prep: dict[str, Any]) -> ForwardPass:
+    """The forward loop compiled (:func:`mobilemap.trajectory.ekf_kernel.run_forward`)."""
+    cfg: EkfConfig = prep["cfg"]
+    imu: ImuSamples = prep["imu"]
+    g: GnssFixes = prep["g"]
+    t_imu = imu.t_gps_s
+    ev_t = prep["ev_t"]
+    dt_imu = prep["dt_imu"]
+    n_imu = len(imu)
+    k_ev = ev_t.size
+    stationary = prep["stationary"]
+    gyro, acc = imu.gyro_radps, imu.accel_mps2
+    # low-passed specific force (0.5 s) and rate (1 s) at the middle of each epoch interval
+    w_lp = max(int(round(0.5 / dt_imu)), 1)
+    acc_lp = _moving_mean(acc, w_lp)
+    rate_lp = _moving_mean(gyro, 2 * w_lp)
+    t_prev = np.r_[t_imu[prep["i_start"]], ev_t[:-1]]
+    j_f = np.minimum(np.searchsorted(t_imu, 0.5 * (ev_t + t_prev)), n_imu - 1)
+    i_now = np.minimum(np.searchsorted(t_imu, ev_t, side="right") - 1, n_imu - 1)
+    i_now = np.maximum(i_now, 0)
+    vib_b = _vibration(gyro, dt_imu)
+    ev_vec = np.zeros((k_ev, 19))
+    ev_vec[:, 0:3] = acc_lp[j_f]
+    ev_vec[:, 3:6] = rate_lp[j_f]
+    ev_vec[:, 6:9] = np.stack([np.interp(ev_t, t_imu, gyro[:, k]) for k in range(3)], axis=-1)
+    ev_vec[:, 9:12] = vib_b[i_now]
+    ev_flags = np.zeros((k_ev, 4), dtype=np.int8)
+    ev_flags[:, 0] = stationary[j_f]
+    ev_flags[:, 1] = ~stationary[i_now]
+    ev_flags[:, 2] = prep["zupt_ok"][i_now]
+    use_mag = bool(prep["has_mag"] and cfg.mag_aid and not prep["use_magimu"])
+    if use_mag:
+        ev_vec[:, 12:15] = prep["mag_s"][i_now]
+        ev_vec[:, 15] = prep["mnorm_s"][i_now]
+        ev_flags[:, 3] = 1
+    # per-fix arrays
+    sd_fix = prep["sd_fix"]
+    s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, cfg.vel_sd_default_mps)
+    tau = np.array([cfg.gnss_tau_s.get(int(q), 30.0) for q in g.quality], dtype=float)
+    hs_sel = prep.get("hs_sel")
+    if hs_sel is not None and len(hs_sel):
+        hs_vel, hs_sd = hs_sel.vel_ned_mps, np.nan_to_num(hs_sel.sd_vel_mps, nan=-1.0)
+    else:
+        hs_vel, hs_sd = np.zeros((0, 3)), np.zeros(0)
+    ahrs_dcm = prep["ahrs_dcm"] if prep.get("ahrs_dcm") is not None else np.zeros((0, 3, 3))
+    flt = prep["flt"]
+    cf = config_vector(
+        cfg,
+        sd_rate=cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(dt_imu),
+        ba_extra=flt.ba_rw_extra,
+        ahrs_imu=bool(prep["ahrs_imu"]),
+        heading_from_course=not prep["heading_done"],
+        yaw_known=bool(prep["yaw_from_mag"] or prep["yaw_from_course"]),
+        use_mag=use_mag,
+        mag_ref_norm=float(prep["mag_ref_norm"]) if use_mag else 1.0,
+        mag_ref_dip=float(prep["mag_ref_dip"]) if use_mag else 0.0,
+    )
+    nav = flt.nav
+    out = run_forward(
+        cf,
+        t_imu,
+        gyro,
+        acc,
+        int(prep["i_start"]),
+        ev_t,
+        prep["fix_idx"].astype(np.int64),
+        prep["vel_idx"].astype(np.int64),
+        prep["hs_idx"].astype(np.int64),
+        prep["ahrs_idx"].astype(np.int64),
+        ev_flags,
+        ev_vec,
+        np.asarray(prep["reaid"], dtype=float),
+        np.stack([g.lat_rad, g.lon_rad, g.h_m], axis=-1),
+        np.ascontiguousarray(sd_fix, dtype=float),
+        g.quality.astype(np.int64),
+        tau,
+        np.ascontiguousarray(g.vel_ned_mps, dtype=float),
+        s_v * cfg.gnss_sd_scale,
+        np.asarray(prep["speed_fix"], dtype=float),
+        np.ascontiguousarray(hs_vel, dtype=float),
+        np.asarray(hs_sd, dtype=float),
+        np.ascontiguousarray(ahrs_dcm, dtype=float),
+        np.radians(np.asarray(cfg.ahrs_sd_rpy_deg, dtype=float)),
+        np.asarray(cfg.antenna_lever_arm_b_m, dtype=float),
+        np.array([nav.lat_rad, nav.lon_rad, nav.h_m]),
+        np.ascontiguousarray(nav.r_b_n, dtype=float),
+        np.ascontiguousarray(flt.p, dtype=float),
+        np.asarray(flt.bg, dtype=float),
+    )
+    pos, vel, rr, dx, pm, pp, phi, reset, bias, counts = out
+    return ForwardPass(
+        t_gps_s=ev_t,
+        lat_rad=pos[:, 0],
+        lon_rad=pos[:, 1],
+        h_m=pos[:, 2],
+        vel_ned_mps=vel,
+        r_b_n=rr,
+        dx=dx,
+        p_prior=pm,
+        p_post=pp,
+        phi=phi,
+        reset=reset,
+        is_output=prep["is_out"],
+        n_updates={k: int(c) for k, c in zip(COUNT_NAMES, counts, strict=True)},
+        bias_est=bias,
+    )
+
+
+def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
+    """The settings of the compiled loop (:data:`~mobilemap.trajectory.ekf_kernel.CFG_NAMES`).
+
+    ``run`` gives the values that come from the data (sample rate, alignment, field).
+    """
+    v = {
+        "vrw": cfg.accel_vrw_mpssqrth / 60.0,
+        "arw": cfg.gyro_arw_dpsh / 60.0 * _DEG,
+        "ba_q": 2.0 * (cfg.accel_bias_sd_mg * _MG) ** 2 / cfg.accel_bias_tau_s,
+        "bg_q": 2.0 * (cfg.gyro_bias_sd_dps * _DEG) ** 2 / cfg.gyro_bias_tau_s,
+        "tau_a": np.inf if cfg.accel_bias_constant else cfg.accel_bias_tau_s,
+        "tau_g": cfg.gyro_bias_tau_s,
+        "scale_q": cfg.gyro_scale_sd**2 * cfg.gyro_scale_corr_s,
+        "mb_rw": (cfg.mag_bias_rw_dpsqrts * _DEG) ** 2,
+        "mb_turn": (cfg.mag_bias_per_turn_deg * _DEG) ** 2,
+        "ba_extra": 0.0,
+        "frac": cfg.gnss_correlated_fraction,
+        "gate": cfg.gate_chi2,
+        "restart_s": cfg.restart_after_s,
+        "reject_max": float(cfg.reject_run_max),
+        "vel_vf": cfg.vel_sd_vertical_factor,
+        "sd_rate": 0.0,
+        "hs_after": cfg.hs_after_s,
+        "hs_scale": cfg.hs_vel_sd_scale,
+        "zupt": float(cfg.zupt),
+        "zupt_sd": cfg.zupt_sd_mps,
+        "nhc": float(cfg.nhc),
+        "nhc_sd": cfg.nhc_sd_mps,
+        "nhc_min": cfg.nhc_min_speed_mps,
+        "nhc_dt": cfg.nhc_interval_s,
+        "ahrs_imu": 0.0,
+        "course_min": cfg.course_min_speed_mps,
+        "heading_from_course": 0.0,
+        "yaw_known": 0.0,
+        "use_mag": 0.0,
+        "mag_ref_norm": 1.0,
+        "mag_ref_dip": 0.0,
+        "mag_norm_gate": cfg.mag_norm_gate,
+        "mag_dip_gate": cfg.mag_dip_gate_deg * _DEG,
+        "mag_after": cfg.mag_aid_after_s,
+        "mag_dt": cfg.mag_interval_s,
+        "mag_sd": cfg.mag_heading_sd_deg * _DEG,
+        "mag_decl": cfg.mag_declination_rad,
+        "course_meas": float(cfg.course_update),
+        "course_speed": cfg.course_update_min_speed_mps,
+        "course_crab": cfg.course_crab_sd_deg * _DEG,
+        "course_dt": cfg.course_update_interval_s,
+        "zupt_speed": cfg.zupt_veto_speed_mps,
+    }
+    v.update({k: float(x) for k, x in run.items()})
+    return np.array([float(v[k]) for k in CFG_NAMES])
+
+
+def _moving_mean(a: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving mean over ``w`` samples of each column (zero-padded ends, as np.convolve)."""
+    kern = np.ones(w) / w
+    return np.stack([np.convolve(a[:, k], kern, mode="same") for k in range(a.shape[1])], axis=-1)
+
+
+def _vibration(gyro: np.ndarray, dt: float) -> np.ndarray:
+    """Body vibration angles (N, 3): integrated rate minus its centred 1 s moving average."""
+    theta = np.cumsum(gyro * dt, axis=0)
+    w_v = max(int(round(1.0 / dt)), 1)
+    return theta - np.stack(
+        [
+            np.convolve(
+                np.pad(theta[:, k], (w_v // 2, w_v - 1 - w_v // 2), mode="edge"),
+                np.ones(w_v) / w_v,
+                mode="valid",
+            )
+            for k in range(3)
+        ],
+        axis=-1,
+    )
+
+
+def _erode(mask: np.ndarray, w: int) -> np.ndarray:
+    """``mask`` true only where it is true over the ``w`` samples either side, (N,) bool."""
+    if w <= 0 or mask.size == 0:
+        return mask.copy()
+    bad = np.r_[0, np.cumsum(~mask)]
+    n = mask.size
+    i = np.arange(n)
+    lo = np.clip(i - w, 0, n)
+    hi = np.clip(i + w + 1, 0, n)
+    out: np.ndarray = (bad[hi] - bad[lo]) == 0
+    return out
+
+
+def _course_start(
+    g: GnssFixes,
+    imu: ImuSamples,
+    stationary: np.ndarray,
+    i_start: int,
+    roll0: float,
+    pitch0: float,
+    cfg: EkfConfig,
+) -> tuple[float, float] | None:
+    """Initial yaw (rad) and its sd from the first GNSS course of clear motion, or None.
+
+    The first velocity fix whose horizontal speed makes its course good to about 3 deg
+    (``speed > 20 sd_v``), taken at the IMU epoch it describes (``velocity_lag_s``); the yaw
+    turned between the start and that epoch (the levelled body rates' vertical component)
+    is subtracted.
+    """
+    vel = g.vel_ned_mps
+    sd_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, cfg.vel_sd_default_mps)
+    sd_v = sd_v * cfg.gnss_sd_scale
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    t_v = g.t_gps_s - cfg.velocity_lag_s
+    t_imu = imu.t_gps_s
+    ok = np.isfinite(speed) & (speed > np.maximum(cfg.course_min_speed_mps, 20.0 * sd_v))
+    ok &= (t_v > t_imu[i_start]) & (t_v < t_imu[-1])
+    for k in np.flatnonzero(ok)[:50]:
+        j = int(np.searchsorted(t_imu, t_v[k]))
+        if stationary[min(j, len(imu) - 1)]:
+            continue
+        r0 = frames.rpy2dcm(np.array([roll0, pitch0, 0.0]))
+        dt = np.diff(t_imu[i_start : j + 1])
+        w_n = imu.gyro_radps[i_start:j] @ r0.T
+        turned = float(np.sum(w_n[:, 2] * dt))
+        course = float(np.arctan2(vel[k, 1], vel[k, 0]))
+        sd = float(np.hypot(sd_v[k] / speed[k], 2.0 * _DEG))
+        return float(frames.wrap_angle(course - turned)), sd
+    return None
 
 
 def ekf_trajectory(

@@ -54,6 +54,9 @@ class EkfConfig:
     gnss_tau_s : correlation time per fix quality, s.
     default_sd_m : (horizontal, vertical) sigma per quality when a fix carries none.
     use_gnss_velocity, vel_sd_default_mps, vel_sd_vertical_factor : GNSS velocity updates.
+    velocity_lag_s : latency of the receiver's velocities, s: a velocity averaged over the
+        previous interval ``T`` describes the motion ``T / 2`` earlier (RTKLIB ``.pos``: 0.25 s,
+        lag 0.125 s) and is observed at ``t - velocity_lag_s``.
     nhc, nhc_sd_mps, nhc_min_speed_mps, nhc_interval_s : non-holonomic constraint of a wheeled
         platform while moving: the body-frame lateral and vertical velocities are zero up to
         ``nhc_sd_mps`` (vibration, crab); makes the heading observable on straight lines.
@@ -119,6 +122,13 @@ class EkfConfig:
     gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
     restart_after_s : outage length after which a fix failing the gate inflates the position and
         velocity covariances (process noise sized on the innovation) and is taken.
+    reject_run_max : consecutive rejected fixes after which the same is done (the fixes agree
+        with each other, the filter does not).
+    zupt_veto_speed_mps : GNSS speed above which no zero-velocity update is applied.
+    course_update, course_update_min_speed_mps, course_crab_sd_deg, course_update_interval_s :
+        heading from the motion: the course of the GNSS velocity as a measurement of the body
+        yaw (thesis 8.15-8.17) above a speed, with a crab (sideslip, mounting) allowance, at most
+        every interval (the velocity's error is correlated over the receiver's averaging).
     output_rate_hz : output epochs when no AHRS epochs are given.
     magimu : Mag/IMU filter of 9.4.1.2 (:mod:`mobilemap.trajectory.magimu`), default None (off).
         When set, the roll, pitch and iron-corrected magnetic heading of eq. 9.5-9.6, with the
@@ -159,6 +169,7 @@ class EkfConfig:
         }
     )
     use_gnss_velocity: bool = True
+    velocity_lag_s: float = 0.0
     vel_sd_default_mps: float = 0.03
     vel_sd_vertical_factor: float = 1.7
     nhc: bool = True
@@ -198,6 +209,12 @@ class EkfConfig:
     ahrs_imu_gap_s: float = 1.0
     gate_chi2: float = 30.0
     restart_after_s: float = 30.0
+    reject_run_max: int = 20
+    zupt_veto_speed_mps: float = 0.1
+    course_update: bool = False
+    course_update_min_speed_mps: float = 2.0
+    course_crab_sd_deg: float = 1.0
+    course_update_interval_s: float = 0.5
     output_rate_hz: float = 20.0
     magimu: MagImuConfig | None = None
 

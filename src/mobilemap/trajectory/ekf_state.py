@@ -58,6 +58,8 @@ class _Filter:
         # AHRS output (A1): horizontal bias noise of the AHRS's re-aiding after a gap of its
         # GNSS, (m/s^2)^2 / s (set per epoch)
         self.ba_reaid_h = 0.0
+        self.t_now = 0.0
+        self.log: list | None = None  # (t, kind, normalised innovation squared, dof) per update
         self.counts = {
             "gnss_pos": 0,
             "gnss_vel": 0,
@@ -113,7 +115,10 @@ class _Filter:
             s_inv = np.linalg.inv(s)
         except np.linalg.LinAlgError:
             return False
-        if gate and float(y @ s_inv @ y) > self.cfg.gate_chi2 * max(len(y) / 3.0, 1.0):
+        nis = float(y @ s_inv @ y)
+        if self.log is not None:
+            self.log.append((self.t_now, kind, nis, len(y)))
+        if gate and nis > self.cfg.gate_chi2 * max(len(y) / 3.0, 1.0):
             self.counts["rejected"] += 1
             return False
         k = self.p @ h.T @ s_inv

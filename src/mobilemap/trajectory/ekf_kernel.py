@@ -1,0 +1,680 @@
+"""Compiled forward pass of the GNSS/INS error-state filter (numba, ``cache=True``).
+
+:func:`run_forward` is the hot loop of :func:`mobilemap.trajectory.ekf.ekf_forward`: strapdown
+mechanization at the inertial rate (:func:`mechanize`), covariance propagation at every filter
+epoch (:func:`transition`, :func:`process_noise`), and the measurement updates of
+:mod:`mobilemap.trajectory.measurements` (gated Kalman update in Joseph form, :func:`kalman_update`,
+closed-loop feedback, :func:`apply_correction`). Everything that does not depend on the running
+state (event times, stationarity, low-passed signals, the fixes' sigmas) is prepared in numpy
+by the caller; the loop takes plain arrays and the settings as one float vector
+(:data:`CFG_NAMES`, :func:`config_vector`).
+
+The ``.py_func`` of :func:`run_forward` runs the same code in Python (tested to agree).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mobilemap.trajectory.measurements.attitude import attitude
+from mobilemap.trajectory.measurements.geometry import (
+    A0,
+    BA0,
+    BG0,
+    GE0,
+    MB,
+    N_STATES,
+    P0,
+    V0,
+    earth_terms,
+    exp_so3,
+    skew,
+)
+from mobilemap.trajectory.measurements.gnss_course import gnss_course
+from mobilemap.trajectory.measurements.gnss_position import gnss_position
+from mobilemap.trajectory.measurements.gnss_velocity import (
+    gnss_velocity,
+    gnss_velocity_horizontal,
+)
+from mobilemap.trajectory.measurements.mag_heading import mag_heading_measurement
+from mobilemap.trajectory.measurements.nhc import nhc
+from mobilemap.trajectory.measurements.zupt import zupt
+
+__all__ = [
+    "CFG_NAMES",
+    "COUNT_NAMES",
+    "apply_correction",
+    "kalman_update",
+    "mechanize",
+    "process_noise",
+    "run_forward",
+    "transition",
+]
+
+#: settings of the loop, in the order of the float vector it takes (radians, SI units)
+CFG_NAMES = (
+    "vrw",  # accelerometer white noise, (m/s) / sqrt(s)
+    "arw",  # gyro white noise, rad / sqrt(s)
+    "ba_q",  # accelerometer bias driving noise, (m/s^2)^2 / s
+    "bg_q",  # gyro bias driving noise, (rad/s)^2 / s
+    "tau_a",  # accelerometer bias correlation time (inf: random constant + walk), s
+    "tau_g",  # gyro bias correlation time, s
+    "scale_q",  # gyro scale factor variance times its correlation time, s
+    "mb_rw",  # magnetic bias random walk, rad^2 / s
+    "mb_turn",  # magnetic bias variance per radian turned, rad
+    "ba_extra",  # extra accelerometer bias random walk (AHRS output), (m/s^2)^2 / s
+    "frac",  # correlated share of the GNSS position variance
+    "gate",  # chi-square gate of a 3-dof innovation
+    "restart_s",  # outage after which a fix failing the gate is taken with widened covariance
+    "reject_max",  # consecutive rejected fixes after which the same happens
+    "vel_vf",  # vertical / horizontal velocity sd ratio
+    "sd_rate",  # sd of one gyro sample, rad/s (lever-arm velocity)
+    "hs_after",  # RTK age after which the high-sensitivity velocities are used, s
+    "hs_scale",  # factor on their sigmas
+    "zupt",  # 1: zero-velocity updates
+    "zupt_sd",  # m/s
+    "nhc",  # 1: non-holonomic constraint
+    "nhc_sd",  # m/s
+    "nhc_min",  # minimum speed of the NHC, m/s
+    "nhc_dt",  # interval of the NHC, s
+    "ahrs_imu",  # 1: samples are interval means (AHRS output)
+    "course_min",  # speed above which a course resets the heading, m/s
+    "heading_from_course",  # 1: reset the heading from the first course
+    "yaw_known",  # 1: the start heading (compass or course) only needs checking
+    "use_mag",  # 1: magnetic heading aid
+    "mag_ref_norm",  # reference field norm
+    "mag_ref_dip",  # reference dip, rad
+    "mag_norm_gate",  # relative gate on the norm
+    "mag_dip_gate",  # rad
+    "mag_after",  # GNSS gap after which the compass is used, s
+    "mag_dt",  # interval of the compass updates, s
+    "mag_sd",  # sd of one compass heading, rad
+    "mag_decl",  # declination, rad
+    "course_meas",  # 1: the GNSS course is a measurement of the yaw (heading from motion)
+    "course_speed",  # minimum speed of that measurement, m/s
+    "course_crab",  # sd of the crab angle, rad
+    "course_dt",  # interval of the course measurements, s
+    "zupt_speed",  # GNSS speed above which no ZUPT is applied, m/s
+)
+_C = {name: k for k, name in enumerate(CFG_NAMES)}
+(
+    _VRW,
+    _ARW,
+    _BAQ,
+    _BGQ,
+    _TAUA,
+    _TAUG,
+    _SCALEQ,
+    _MBRW,
+    _MBTURN,
+    _BAEXTRA,
+    _FRAC,
+    _GATE,
+    _RESTART,
+    _REJMAX,
+    _VELVF,
+    _SDRATE,
+    _HSAFTER,
+    _HSSCALE,
+    _ZUPT,
+    _ZUPTSD,
+    _NHC,
+    _NHCSD,
+    _NHCMIN,
+    _NHCDT,
+    _AHRSIMU,
+    _COURSEMIN,
+    _HCOURSE,
+    _YAWKNOWN,
+    _USEMAG,
+    _MREFN,
+    _MREFD,
+    _MNGATE,
+    _MDGATE,
+    _MAFTER,
+    _MDT,
+    _MSD,
+    _MDECL,
+    _CMEAS,
+    _CSPEED,
+    _CCRAB,
+    _CDT,
+    _ZSPEED,
+) = range(len(CFG_NAMES))
+
+#: update counters returned by :func:`run_forward`, in this order
+COUNT_NAMES = (
+    "gnss_pos",
+    "gnss_vel",
+    "zupt",
+    "mag",
+    "ahrs",
+    "rejected",
+    "restarts",
+    "heading_resets",
+    "nhc",
+    "hs_vel",
+    "magimu",
+    "course",
+)
+_N_GP, _N_GV, _N_ZU, _N_MAG, _N_AH, _N_REJ, _N_RST, _N_HR, _N_NHC, _N_HS, _N_MI, _N_CRS = range(12)
+
+
+@njit(cache=True)
+def mechanize(
+    pos: np.ndarray,
+    v: np.ndarray,
+    r: np.ndarray,
+    w_b: np.ndarray,
+    f_b: np.ndarray,
+    dt: float,
+    w_ie: np.ndarray,
+    w_en: np.ndarray,
+    g: float,
+    m: float,
+    n: float,
+) -> tuple:
+    """One strapdown step (:func:`mobilemap.trajectory.mechanization.mechanize_step`).
+
+    ``pos`` is (lat, lon, h); returns the new (pos, v, r).
+    """
+    r_new = exp_so3(-(w_ie + w_en) * dt) @ r @ exp_so3(w_b * dt)
+    half = 0.5 * w_b * dt
+    f_mid = f_b + np.cross(half, f_b)
+    f_n = r @ f_mid
+    acc = f_n - np.cross(2.0 * w_ie + w_en, v)
+    acc[2] += g
+    v_new = v + acc * dt
+    vm = 0.5 * (v + v_new)
+    h = pos[2]
+    out = np.empty(3)
+    out[0] = pos[0] + vm[0] / (m + h) * dt
+    out[1] = pos[1] + vm[1] / ((n + h) * math.cos(pos[0])) * dt
+    out[2] = h - vm[2] * dt
+    return out, v_new, r_new
+
+
+@njit(cache=True)
+def transition(
+    r: np.ndarray,
+    f_b: np.ndarray,
+    dt: float,
+    w_ie: np.ndarray,
+    w_en: np.ndarray,
+    g: float,
+    tau_a: float,
+    tau_g: float,
+    tau_ge: float,
+) -> np.ndarray:
+    """Transition matrix ``I + F dt + (F dt)^2 / 2`` of the error state over ``dt``.
+
+    ``F`` is :func:`mobilemap.trajectory.mechanization.error_dynamics` plus the Gauss-Markov
+    GNSS error block.
+    """
+    f = np.zeros((N_STATES, N_STATES))
+    f_n = r @ f_b
+    s1 = skew(2.0 * w_ie + w_en)
+    s2 = skew(f_n)
+    s3 = skew(w_ie + w_en)
+    for i in range(3):
+        f[P0 + i, V0 + i] = 1.0
+        for j in range(3):
+            f[V0 + i, V0 + j] = -s1[i, j]
+            f[V0 + i, A0 + j] = -s2[i, j]
+            f[V0 + i, BA0 + j] = -r[i, j]
+            f[A0 + i, A0 + j] = -s3[i, j]
+            f[A0 + i, BG0 + j] = -r[i, j]
+        f[BA0 + i, BA0 + i] = -1.0 / tau_a
+        f[BG0 + i, BG0 + i] = -1.0 / tau_g
+        f[GE0 + i, GE0 + i] = -1.0 / tau_ge
+    f[5, 2] = 2.0 * g / 6378137.0
+    fd = f * dt
+    return np.eye(N_STATES) + fd + 0.5 * (fd @ fd)
+
+
+@njit(cache=True)
+def process_noise(
+    cf: np.ndarray, sd_ge: np.ndarray, tau_ge: float, omega_b: np.ndarray, reaid: float
+) -> np.ndarray:
+    """Diagonal of the process noise spectral density (N_STATES,), per second."""
+    q = np.zeros(N_STATES)
+    for i in range(3):
+        q[V0 + i] = cf[_VRW] ** 2
+        q[A0 + i] = cf[_ARW] ** 2 + (omega_b[i] ** 2) * cf[_SCALEQ]
+        q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
+        q[BG0 + i] = cf[_BGQ]
+        q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
+    q[BA0] += reaid
+    q[BA0 + 1] += reaid
+    q[MB] = cf[_MBRW] + cf[_MBTURN] * abs(omega_b[2])
+    return q
+
+
+@njit(cache=True)
+def kalman_update(
+    p: np.ndarray, y: np.ndarray, h: np.ndarray, r: np.ndarray, gate_chi2: float, gate: bool
+) -> tuple:
+    """Gated Kalman update (Joseph form): (accepted, nis, dx, p_new).
+
+    The gate is ``nis > gate_chi2 * max(m / 3, 1)`` for an innovation of ``m`` components.
+    """
+    m = y.size
+    ph = p @ h.T
+    s = h @ ph + r
+    s_inv = np.linalg.inv(s)
+    nis = float(y @ (s_inv @ y))
+    if gate and nis > gate_chi2 * max(m / 3.0, 1.0):
+        return False, nis, np.zeros(N_STATES), p
+    k = ph @ s_inv
+    dx = k @ y
+    ikh = np.eye(N_STATES) - k @ h
+    p_new = ikh @ p @ ikh.T + k @ r @ k.T
+    return True, nis, dx, p_new
+
+
+@njit(cache=True)
+def apply_correction(
+    pos: np.ndarray,
+    v: np.ndarray,
+    r: np.ndarray,
+    ba: np.ndarray,
+    bg: np.ndarray,
+    ge: np.ndarray,
+    mb: float,
+    dx: np.ndarray,
+) -> tuple:
+    """Feed the estimated errors back into the nominal state (closed loop): new (pos, ..., mb)."""
+    _, _, _, m, n = earth_terms(pos[0], pos[2], v)
+    p2 = pos.copy()
+    p2[0] = pos[0] - dx[0] / (m + pos[2])
+    p2[1] = pos[1] - dx[1] / ((n + pos[2]) * math.cos(p2[0]))
+    p2[2] = pos[2] + dx[2]
+    return (
+        p2,
+        v - dx[V0 : V0 + 3],
+        exp_so3(-dx[A0 : A0 + 3]) @ r,
+        ba - dx[BA0 : BA0 + 3],
+        bg - dx[BG0 : BG0 + 3],
+        ge - dx[GE0 : GE0 + 3],
+        mb - dx[MB],
+    )
+
+
+@njit(cache=True)
+def _offset_ned(pos: np.ndarray, lat: float, lon: float, h: float) -> np.ndarray:
+    """NED offset (m) of a geodetic point from ``pos`` (first order)."""
+    s2 = math.sin(pos[0]) ** 2
+    w2 = 1.0 - 6.69437999014e-3 * s2
+    n = 6378137.0 / math.sqrt(w2)
+    m = 6378137.0 * (1.0 - 6.69437999014e-3) / (w2 * math.sqrt(w2))
+    dlon = (lon - pos[1] + math.pi) % (2.0 * math.pi) - math.pi
+    out = np.empty(3)
+    out[0] = (lat - pos[0]) * (m + pos[2])
+    out[1] = dlon * (n + pos[2]) * math.cos(pos[0])
+    out[2] = -(h - pos[2])
+    return out
+
+
+@njit(cache=True)
+def _orthonormalise(r: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(r)
+    return u @ vt
+
+
+@njit(cache=True)
+def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
+    cf: np.ndarray,
+    t_imu: np.ndarray,
+    gyro: np.ndarray,
+    acc: np.ndarray,
+    i_start: int,
+    ev_t: np.ndarray,
+    ev_fix: np.ndarray,
+    ev_vel: np.ndarray,
+    ev_hs: np.ndarray,
+    ev_ahrs: np.ndarray,
+    ev_flags: np.ndarray,
+    ev_vec: np.ndarray,
+    ev_reaid: np.ndarray,
+    fix_pos: np.ndarray,
+    fix_sd: np.ndarray,
+    fix_q: np.ndarray,
+    fix_tau: np.ndarray,
+    fix_vel: np.ndarray,
+    fix_sdv: np.ndarray,
+    fix_speed: np.ndarray,
+    hs_vel: np.ndarray,
+    hs_sd: np.ndarray,
+    ahrs_dcm: np.ndarray,
+    ahrs_sd: np.ndarray,
+    lever: np.ndarray,
+    pos0: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    bg0: np.ndarray,
+) -> tuple:
+    """The forward pass over the events ``ev_t`` (K,).
+
+    Parameters
+    ----------
+    cf : settings, :data:`CFG_NAMES`
+    t_imu, gyro, acc : (N,), (N, 3), (N, 3) inertial samples (rad/s, m/s^2)
+    i_start : first inertial sample
+    ev_t : (K,) event epochs, s
+    ev_fix, ev_vel, ev_hs, ev_ahrs : (K,) index of the position fix, the velocity fix, the HS
+        velocity and the AHRS attitude observed at each epoch, -1 for none
+    ev_flags : (K, 4) int8: stationary at the mid-interval sample, moving, ZUPT allowed,
+        magnetic field available
+    ev_vec : (K, 19): low-passed specific force at mid-interval (3), low-passed rate there
+        (3), raw rate at the epoch (3), vibration angle (3), smoothed field (3), its norm (1),
+        unused (3)
+    ev_reaid : (K,) extra horizontal accelerometer bias noise of the interval, (m/s^2)^2/s
+    fix_pos : (F, 3) lat, lon (rad), h (m); fix_sd (F, 3) NED sigmas, m; fix_q (F,) quality;
+        fix_tau (F,) correlation time of its error, s; fix_vel (F, 3) NED velocity (NaN down:
+        horizontal only); fix_sdv (F,) m/s; fix_speed (F,) speed for the ZUPT veto
+    hs_vel, hs_sd : (H, 3), (H,) velocities of the high-sensitivity receiver
+    ahrs_dcm, ahrs_sd : (A, 3, 3) AHRS attitudes, (3,) their roll/pitch/yaw sds, rad
+    lever : (3,) antenna lever arm, body, m
+    pos0, r0, p0, bg0 : initial position (lat, lon, h), attitude, covariance, gyro bias
+
+    Returns
+    -------
+    tuple of arrays: pos (K, 3), vel (K, 3), r (K, 3, 3), dx (K, N_STATES), p_prior, p_post,
+    phi (K, N_STATES, N_STATES), reset (K,), bias (K, 7), counts (len(COUNT_NAMES),)
+    """
+    n_imu = t_imu.size
+    k_ev = ev_t.size
+    ns = N_STATES
+    rec_pos = np.empty((k_ev, 3))
+    rec_v = np.empty((k_ev, 3))
+    rec_r = np.empty((k_ev, 3, 3))
+    rec_dx = np.zeros((k_ev, ns))
+    rec_pm = np.empty((k_ev, ns, ns))
+    rec_pp = np.empty((k_ev, ns, ns))
+    rec_phi = np.empty((k_ev, ns, ns))
+    rec_reset = np.zeros(k_ev, dtype=np.bool_)
+    rec_bias = np.zeros((k_ev, 7))
+    counts = np.zeros(len(COUNT_NAMES), dtype=np.int64)
+
+    pos = pos0.copy()
+    v = np.zeros(3)
+    r = r0.copy()
+    p = p0.copy()
+    ba = np.zeros(3)
+    bg = bg0.copy()
+    ge = np.zeros(3)
+    mb = 0.0
+    tau_ge = 2.0
+    sd_ge = np.zeros(3)
+    eye = np.eye(ns)
+    phi_acc = eye.copy()
+    last_fix_t = -np.inf
+    if fix_q.size > 0:
+        last_quality = fix_q[0]
+    else:
+        last_quality = -1
+    have_fix = False
+    reject_run = 0
+    last_speed = 0.0
+    last_nhc_t = -np.inf
+    last_mag_t = -np.inf
+    last_course_t = -np.inf
+    heading_done = cf[_HCOURSE] < 0.5
+    i = i_start
+    tc = t_imu[i_start]
+    w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
+    terms_t = tc
+    t_prev_ep = tc
+    ahrs_imu = cf[_AHRSIMU] > 0.5
+    for e in range(k_ev):
+        te = ev_t[e]
+        # --- mechanization at the inertial rate from tc to te
+        while tc < te - 1e-9:
+            while i + 1 < n_imu and t_imu[i + 1] <= tc + 1e-9:
+                i += 1
+            t_next = t_imu[i + 1] if i + 1 < n_imu else te
+            t_step = min(te, t_next)
+            dt = t_step - tc
+            if i + 1 < n_imu:
+                # point samples: interpolated at mid-step; interval means (AHRS output): the
+                # sample at t[i+1] is the mean over (t[i], t[i+1]]
+                if ahrs_imu:
+                    a_w = 1.0
+                else:
+                    a_w = (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+                w_b = (1.0 - a_w) * gyro[i] + a_w * gyro[i + 1] - bg
+                f_b = (1.0 - a_w) * acc[i] + a_w * acc[i + 1] - ba
+            else:
+                w_b = gyro[i] - bg
+                f_b = acc[i] - ba
+            if tc - terms_t > 0.1:
+                w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
+                terms_t = tc
+            pos, v, r = mechanize(pos, v, r, w_b, f_b, dt, w_ie, w_en, g, m_r, n_r)
+            ge = ge * math.exp(-dt / tau_ge)
+            tc = t_step
+        # --- covariance over the epoch interval, with the low-passed specific force (the white
+        # noise of single samples would make the heading spuriously observable)
+        dt_ep = te - t_prev_ep
+        if dt_ep > 0:
+            if ev_flags[e, 0]:
+                # at rest the specific force is gravity alone
+                f_model = r.T @ np.array([0.0, 0.0, -g])
+            else:
+                f_model = ev_vec[e, 0:3] - ba
+            omega_b = ev_vec[e, 3:6] - bg
+            phi = transition(r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge)
+            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e])
+            p = phi @ p @ phi.T
+            for k in range(ns):
+                p[k, k] += q[k] * dt_ep
+            phi_acc = phi
+        t_prev_ep = te
+        r = _orthonormalise(r)
+        p = 0.5 * (p + p.T)
+        rec_pm[e] = p
+        rec_phi[e] = phi_acc
+        phi_acc = eye.copy()
+        dx_ep = np.zeros(ns)
+        moving = ev_flags[e, 1] != 0
+        rate_b = ev_vec[e, 6:9] - bg
+        # --- GNSS position
+        fi = ev_fix[e]
+        if fi >= 0:
+            q_fix = fix_q[fi]
+            outage = te - last_fix_t if have_fix else 0.0
+            sd = fix_sd[fi]
+            tau = fix_tau[fi]
+            if q_fix != last_quality or outage > tau or not have_fix:
+                # a new error process: restart the correlated GNSS error state (part of the
+                # prediction, so the smoother's prior stays consistent)
+                for k in range(ns):
+                    for kk in range(3):
+                        p[GE0 + kk, k] = 0.0
+                        p[k, GE0 + kk] = 0.0
+                for kk in range(3):
+                    p[GE0 + kk, GE0 + kk] = cf[_FRAC] * sd[kk] ** 2
+                    for k in range(ns):
+                        rec_phi[e, GE0 + kk, k] = 0.0
+                ge = np.zeros(3)
+                rec_pm[e] = p
+            tau_ge = tau
+            sd_ge = math.sqrt(cf[_FRAC]) * sd
+            meas = _offset_ned(pos, fix_pos[fi, 0], fix_pos[fi, 1], fix_pos[fi, 2])
+            y, hm, rm = gnss_position(meas, r, lever, ge, sd, cf[_FRAC])
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+            if ok:
+                pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                dx_ep += dx
+                counts[_N_GP] += 1
+                reject_run = 0
+            else:
+                counts[_N_REJ] += 1
+                reject_run += 1
+                if outage > cf[_RESTART] or reject_run >= cf[_REJMAX]:
+                    # consistent fixes keep failing: the inertial error outgrew the model.
+                    # Widen position and velocity by process noise sized on the innovation
+                    # (recorded as part of this epoch's prediction, so that the smoother spreads
+                    # the jump consistently), then take the fix
+                    span = max(outage, 1.0)
+                    for kk in range(3):
+                        p[P0 + kk, P0 + kk] += 4.0 * y[kk] ** 2 + sd[kk] ** 2
+                        p[V0 + kk, V0 + kk] += (2.0 * abs(y[kk]) / span) ** 2 + 0.01
+                    rec_pm[e] = p
+                    ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], False)
+                    pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                    dx_ep += dx
+                    counts[_N_GP] += 1
+                    counts[_N_RST] += 1
+                    reject_run = 0
+            last_fix_t = te
+            have_fix = True
+            last_quality = q_fix
+            if not math.isnan(fix_speed[fi]):
+                last_speed = fix_speed[fi]
+        # --- GNSS velocity (at the epoch it describes)
+        vi = ev_vel[e]
+        if vi >= 0:
+            vm = fix_vel[vi]
+            s_v = fix_sdv[vi]
+            if math.isnan(vm[2]):
+                y, hm, rm = gnss_velocity_horizontal(vm[:2].copy(), v, r, rate_b, lever, s_v, cf[_SDRATE])
+            else:
+                y, hm, rm = gnss_velocity(vm, v, r, rate_b, lever, s_v, cf[_VELVF], cf[_SDRATE])
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+            if ok:
+                pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                dx_ep += dx
+                counts[_N_GV] += 1
+            else:
+                counts[_N_REJ] += 1
+            speed = math.hypot(vm[0], vm[1])
+            if not heading_done and speed > cf[_COURSEMIN] and moving:
+                course = math.atan2(vm[1], vm[0])
+                yaw = math.atan2(r[1, 0], r[0, 0])
+                dyaw = (course - yaw + math.pi) % (2.0 * math.pi) - math.pi
+                sd_c = math.hypot(s_v / speed, 3.0 * math.pi / 180.0)
+                if cf[_YAWKNOWN] > 0.5 and abs(dyaw) < 4.0 * math.hypot(math.sqrt(p[8, 8]), sd_c):
+                    heading_done = True  # the start heading agrees: the filter refines it
+                else:
+                    r = exp_so3(np.array([0.0, 0.0, dyaw])) @ r
+                    for k in range(ns):
+                        p[8, k] = 0.0
+                        p[k, 8] = 0.0
+                    p[8, 8] = sd_c**2
+                    heading_done = True
+                    rec_reset[e] = True
+                    counts[_N_HR] += 1
+            # heading from the motion: the course of the track is the body yaw (no crab)
+            if (
+                cf[_CMEAS] > 0.5
+                and heading_done
+                and moving
+                and speed > cf[_CSPEED]
+                and te - last_course_t >= cf[_CDT] - 1e-6
+            ):
+                y, hm, rm = gnss_course(vm[:2].copy(), r, s_v, cf[_CCRAB])
+                ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+                if ok:
+                    pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                    dx_ep += dx
+                    counts[_N_CRS] += 1
+                    last_course_t = te
+        # --- velocity of the high-sensitivity receiver while RTK is absent (8.1.2)
+        hi = ev_hs[e]
+        if hi >= 0 and te - last_fix_t > cf[_HSAFTER]:
+            s_hs = hs_sd[hi]
+            if not (s_hs > 0):
+                s_hs = 0.1
+            y, hm, rm = gnss_velocity(
+                hs_vel[hi], v, r, rate_b, lever, s_hs * cf[_HSSCALE], cf[_VELVF], cf[_SDRATE]
+            )
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+            if ok:
+                pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                dx_ep += dx
+                counts[_N_HS] += 1
+            else:
+                counts[_N_REJ] += 1
+            last_speed = math.sqrt(hs_vel[hi, 0] ** 2 + hs_vel[hi, 1] ** 2 + hs_vel[hi, 2] ** 2)
+        # --- zero-velocity update (the IMU at rest over the whole window; a GNSS speed vetoes)
+        if cf[_ZUPT] > 0.5 and ev_flags[e, 2] and last_speed < cf[_ZSPEED]:
+            y, hm, rm = zupt(v, cf[_ZUPTSD])
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], False)
+            pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+            dx_ep += dx
+            counts[_N_ZU] += 1
+        # --- non-holonomic constraint while rolling
+        if (
+            cf[_NHC] > 0.5
+            and moving
+            and te - last_nhc_t >= cf[_NHCDT] - 1e-6
+            and math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) > cf[_NHCMIN]
+        ):
+            y, hm, rm = nhc(v, r, ev_vec[e, 9:12].copy(), cf[_NHCSD])
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+            if ok:
+                pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                dx_ep += dx
+                counts[_N_NHC] += 1
+            else:
+                counts[_N_REJ] += 1
+            last_nhc_t = te
+        # --- AHRS attitude
+        ai = ev_ahrs[e]
+        if ai >= 0:
+            y, hm, rm = attitude(r, ahrs_dcm[ai], ahrs_sd)
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+            if ok:
+                pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                dx_ep += dx
+                counts[_N_AH] += 1
+            else:
+                counts[_N_REJ] += 1
+        # --- magnetic heading (gated on an undisturbed field)
+        if cf[_USEMAG] > 0.5 and ev_flags[e, 3]:
+            m_s = ev_vec[e, 12:15].copy()
+            norm_ok = abs(ev_vec[e, 15] / cf[_MREFN] - 1.0) < cf[_MNGATE]
+            m_n = r @ m_s
+            dip = math.atan2(m_n[2], math.hypot(m_n[0], m_n[1]))
+            dip_ok = abs(dip - cf[_MREFD]) < cf[_MDGATE]
+            if (
+                norm_ok
+                and dip_ok
+                and (heading_done or cf[_YAWKNOWN] > 0.5)
+                and te - last_fix_t >= cf[_MAFTER]
+                and te - last_mag_t >= cf[_MDT] - 1e-6
+            ):
+                y, hm, rm = mag_heading_measurement(r, m_s, mb, cf[_MDECL], cf[_MSD])
+                ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+                if ok:
+                    pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                    dx_ep += dx
+                    counts[_N_MAG] += 1
+                else:
+                    counts[_N_REJ] += 1
+                last_mag_t = te
+        # --- record
+        rec_pos[e] = pos
+        rec_v[e] = v
+        rec_r[e] = r
+        rec_dx[e] = dx_ep
+        rec_pp[e] = p
+        rec_bias[e, 0:3] = ba
+        rec_bias[e, 3:6] = bg
+        rec_bias[e, 6] = mb
+    return (
+        rec_pos,
+        rec_v,
+        rec_r,
+        rec_dx,
+        rec_pm,
+        rec_pp,
+        rec_phi,
+        rec_reset,
+        rec_bias,
+        counts,
+    )

@@ -1,0 +1,78 @@
+"""GNSS antenna velocity ``v_ant = v + R (omega x a^b)``, 3D or horizontal only."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mobilemap.trajectory.measurements.geometry import A0, BG0, N_STATES, V0, skew
+
+__all__ = ["gnss_velocity", "gnss_velocity_horizontal"]
+
+
+@njit(cache=True)
+def gnss_velocity(
+    meas_ned_mps: np.ndarray,
+    vel_ned_mps: np.ndarray,
+    r_b_n: np.ndarray,
+    rate_b_radps: np.ndarray,
+    lever_b_m: np.ndarray,
+    sd_mps: float,
+    vertical_factor: float,
+    sd_rate_radps: float,
+) -> tuple:
+    """Innovation (3,), H (3, N_STATES), R (3, 3) of a 3D velocity (GNSS or HS receiver).
+
+    ``rate_b_radps`` is the bias-corrected raw rate at the fix (vibration makes ``omega x a``
+    reach dm/s); the noise of one rate sample, ``sd_rate_radps``, enters R through the lever arm.
+    The vertical sd is ``vertical_factor * sd_mps``.
+    """
+    wl = np.cross(rate_b_radps, lever_b_m)
+    rwl = r_b_n @ wl
+    y = vel_ned_mps + rwl - meas_ned_mps
+    h = np.zeros((3, N_STATES))
+    sk = skew(rwl)
+    rl = r_b_n @ skew(lever_b_m)
+    for i in range(3):
+        h[i, V0 + i] = 1.0
+        for j in range(3):
+            h[i, A0 + j] = -sk[i, j]
+            h[i, BG0 + j] = rl[i, j]
+    lev = math.sqrt(lever_b_m[0] ** 2 + lever_b_m[1] ** 2 + lever_b_m[2] ** 2)
+    extra = (sd_rate_radps * lev) ** 2
+    r = np.zeros((3, 3))
+    r[0, 0] = sd_mps**2 + extra
+    r[1, 1] = sd_mps**2 + extra
+    r[2, 2] = (vertical_factor * sd_mps) ** 2 + extra
+    return y, h, r
+
+
+@njit(cache=True)
+def gnss_velocity_horizontal(
+    meas_ne_mps: np.ndarray,
+    vel_ned_mps: np.ndarray,
+    r_b_n: np.ndarray,
+    rate_b_radps: np.ndarray,
+    lever_b_m: np.ndarray,
+    sd_mps: float,
+    sd_rate_radps: float,
+) -> tuple:
+    """Innovation (2,), H (2, N_STATES), R (2, 2) of a horizontal velocity (north, east).
+
+    NMEA VTG gives course and speed over ground, no down component: the horizontal rows of
+    :func:`gnss_velocity`. With the platform moving, the east/north split of the velocity
+    observes the heading through the NHC and the velocity-attitude coupling.
+    """
+    y3, h3, r3 = gnss_velocity(
+        np.array([meas_ne_mps[0], meas_ne_mps[1], 0.0]),
+        vel_ned_mps,
+        r_b_n,
+        rate_b_radps,
+        lever_b_m,
+        sd_mps,
+        1.0,
+        sd_rate_radps,
+    )
+    return y3[:2].copy(), h3[:2].copy(), r3[:2, :2].copy()

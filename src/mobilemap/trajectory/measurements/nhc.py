@@ -1,0 +1,30 @@
+"""Non-holonomic constraint: no lateral and vertical velocity of a wheeled body."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from mobilemap.trajectory.measurements.geometry import A0, N_STATES, V0, exp_so3, skew
+
+__all__ = ["nhc"]
+
+
+@njit(cache=True)
+def nhc(vel_ned_mps: np.ndarray, r_b_n: np.ndarray, vib_b_rad: np.ndarray, sd_mps: float) -> tuple:
+    """Innovation (2,), H (2, N_STATES), R (2, 2) of ``v_y^b = v_z^b = 0``.
+
+    ``vib_b_rad`` is the body vibration angle (integrated rate minus its 1 s average): the
+    constraint holds in the vibration-free body axes. Projecting on the vibrating axes would
+    shorten the velocity by ``v (1 - cos(vibration))`` at every update, a systematic
+    deceleration that builds up metres in an outage.
+    """
+    r_nb = (r_b_n @ exp_so3(-vib_b_rad)).T
+    v_b = r_nb @ vel_ned_mps
+    hv = r_nb @ skew(vel_ned_mps)
+    h = np.zeros((2, N_STATES))
+    for i in range(2):
+        for j in range(3):
+            h[i, V0 + j] = r_nb[i + 1, j]
+            h[i, A0 + j] = hv[i + 1, j]
+    return v_b[1:].copy(), h, np.eye(2) * sd_mps**2
