@@ -33,7 +33,10 @@ DRIVE = REAL / "gnss-imu-drive"
 MOUNTING_RPY_DEG = (-179.36394952, 6.76028246, -174.61243248)
 LEVER_ARM_B_M = (0.0, -0.05, 0.0)
 SCHEDULE = (11, 15.0, 45.0, 40.0)  # n, length, every, first (s)
-IMU_TIME_OFFSET_S = -0.13  # IMU stamps 0.12-0.14 s late (issue 11)
+# the reader stamps the IMU 0.138 s after the tag opens; the data authors add -0.125 s in their
+# base, and the IMU yaw rate still lags the GNSS course rate by 0.12-0.14 s (issue 11): in total
+# about -0.255 s (the best drive scores: -0.13 alone leaves 0.54 m of smoothed drift)
+IMU_TIME_OFFSET_S = -0.255
 CHI2_2D_95 = 5.991464547107979
 
 

@@ -738,8 +738,11 @@ def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
     )
 
 
-def _ekf_forward_compiled(prep: dict[str, Any]) -> ForwardPass:
-    """The forward loop compiled (:func:`mobilemap.trajectory.ekf_kernel.run_forward`)."""
+def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> ForwardPass:
+    """The forward loop compiled (:func:`mobilemap.trajectory.ekf_kernel.run_forward`).
+
+    ``kernel`` may be ``run_forward.py_func``: the same loop run in Python (tests).
+    """
     cfg: EkfConfig = prep["cfg"]
     imu: ImuSamples = prep["imu"]
     g: GnssFixes = prep["g"]
@@ -796,7 +799,7 @@ def _ekf_forward_compiled(prep: dict[str, Any]) -> ForwardPass:
         mag_ref_dip=float(prep["mag_ref_dip"]) if use_mag else 0.0,
     )
     nav = flt.nav
-    out = run_forward(
+    out = kernel(
         cf,
         t_imu,
         gyro,

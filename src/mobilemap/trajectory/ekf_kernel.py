@@ -3,7 +3,7 @@
 :func:`run_forward` is the hot loop of :func:`mobilemap.trajectory.ekf.ekf_forward`: strapdown
 mechanization at the inertial rate (:func:`mechanize`), covariance propagation at every filter
 epoch (:func:`transition`, :func:`process_noise`), and the measurement updates of
-:mod:`mobilemap.trajectory.measurements` (gated Kalman update in Joseph form, :func:`kalman_update`,
+:mod:`mobilemap.trajectory.measurements` (gated Kalman update, :func:`kalman_update`,
 closed-loop feedback, :func:`apply_correction`). Everything that does not depend on the running
 state (event times, stationarity, low-passed signals, the fixes' sigmas) is prepared in numpy
 by the caller; the loop takes plain arrays and the settings as one float vector
@@ -50,6 +50,7 @@ __all__ = [
     "kalman_update",
     "mechanize",
     "process_noise",
+    "propagate",
     "run_forward",
     "transition",
 ]
@@ -232,7 +233,35 @@ def transition(
         f[GE0 + i, GE0 + i] = -1.0 / tau_ge
     f[5, 2] = 2.0 * g / 6378137.0
     fd = f * dt
-    return np.eye(N_STATES) + fd + 0.5 * (fd @ fd)
+    phi = np.eye(N_STATES) + fd
+    # the second-order term block by block: the GNSS error and magnetic states do not couple
+    f15 = fd[:15, :15].copy()
+    phi[:15, :15] += 0.5 * (f15 @ f15)
+    for i in range(3):
+        phi[GE0 + i, GE0 + i] += 0.5 * fd[GE0 + i, GE0 + i] ** 2
+    return phi
+
+
+@njit(cache=True)
+def propagate(p: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """``Phi P Phi^T`` for the block structure of :func:`transition` (INS block dense, the
+    other states diagonal and uncoupled in ``Phi``)."""
+    ns = N_STATES
+    ph15 = phi[:15, :15].copy()
+    d = np.empty(ns - 15)
+    for i in range(ns - 15):
+        d[i] = phi[15 + i, 15 + i]
+    a = ph15 @ p[:15, :]
+    out = np.empty((ns, ns))
+    out[:15, :15] = a[:, :15] @ ph15.T
+    for i in range(15):
+        for j in range(ns - 15):
+            out[i, 15 + j] = a[i, 15 + j] * d[j]
+            out[15 + j, i] = out[i, 15 + j]
+    for i in range(ns - 15):
+        for j in range(ns - 15):
+            out[15 + i, 15 + j] = d[i] * p[15 + i, 15 + j] * d[j]
+    return out
 
 
 @njit(cache=True)
@@ -257,7 +286,7 @@ def process_noise(
 def kalman_update(
     p: np.ndarray, y: np.ndarray, h: np.ndarray, r: np.ndarray, gate_chi2: float, gate: bool
 ) -> tuple:
-    """Gated Kalman update (Joseph form): (accepted, nis, dx, p_new).
+    """Gated Kalman update: (accepted, nis, dx, p_new).
 
     The gate is ``nis > gate_chi2 * max(m / 3, 1)`` for an innovation of ``m`` components.
     """
@@ -270,8 +299,10 @@ def kalman_update(
         return False, nis, np.zeros(N_STATES), p
     k = ph @ s_inv
     dx = k @ y
-    ikh = np.eye(N_STATES) - k @ h
-    p_new = ikh @ p @ ikh.T + k @ r @ k.T
+    # P - K S K^T = P - K (P H^T)^T, symmetrised: m (N_STATES)^2 operations instead of the
+    # Joseph form's 2 (N_STATES)^3, the same to rounding for a gain computed in double
+    p_new = p - k @ ph.T
+    p_new = 0.5 * (p_new + p_new.T)
     return True, nis, dx, p_new
 
 
@@ -320,8 +351,13 @@ def _offset_ned(pos: np.ndarray, lat: float, lon: float, h: float) -> np.ndarray
 
 @njit(cache=True)
 def _orthonormalise(r: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(r)
-    return u @ vt
+    """``R (3 I - R^T R) / 2``: removes the first-order drift of repeated products (1e-15 per
+    step), as the SVD would, at a fraction of its cost."""
+    e = r.T @ r
+    a = -0.5 * e
+    for i in range(3):
+        a[i, i] += 1.5
+    return r @ a
 
 
 @njit(cache=True)
@@ -468,7 +504,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             omega_b = ev_vec[e, 3:6] - bg
             phi = transition(r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge)
             q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e])
-            p = phi @ p @ phi.T
+            p = propagate(p, phi)
             for k in range(ns):
                 p[k, k] += q[k] * dt_ep
             phi_acc = phi

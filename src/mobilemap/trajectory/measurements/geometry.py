@@ -75,8 +75,17 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     else:
         a = math.sqrt(a2)
         s, c = math.sin(a) / a, (1.0 - math.cos(a)) / a2
-    k = skew(phi)
-    return np.eye(3) + s * k + c * (k @ k)
+    out = np.empty((3, 3))
+    out[0, 0] = 1.0 - c * (y * y + z * z)
+    out[1, 1] = 1.0 - c * (x * x + z * z)
+    out[2, 2] = 1.0 - c * (x * x + y * y)
+    out[0, 1] = -s * z + c * x * y
+    out[1, 0] = s * z + c * x * y
+    out[0, 2] = s * y + c * x * z
+    out[2, 0] = -s * y + c * x * z
+    out[1, 2] = -s * x + c * y * z
+    out[2, 1] = s * x + c * y * z
+    return out
 
 
 @njit(cache=True)
