@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from drive_fixture import DRIVE, LEVER_ARM_B_M, load_drive, score_drive
 
+from drive_fixture import DRIVE, LEVER_ARM_B_M, load_drive, score_drive
 from mobilemap.trajectory import ekf
 from mobilemap.trajectory.ekf_config import platform_settings
 from mobilemap.trajectory.rts import rts_smooth
@@ -46,18 +46,22 @@ def test_drive_outages_forward_and_smoother() -> None:
 
 
 @needs_real
-def test_zupt_ends_before_the_pull_away() -> None:
+def test_zupt_never_while_the_gnss_positions_move() -> None:
     d = load_drive()
     prep = ekf._prepare(d.gnss, d.imu, None, None, None, _config())
-    g = d.gnss
-    # the pull-away from the GNSS positions (not the lagging velocities): 5 cm from the parked
-    # position
+    g = d.gnss_all
+    # motion from the RTK positions themselves (not the lagging velocities): more than 5 cm
+    # in the 0.5 s around a fix (4 Hz fixes: the neighbours on either side)
     m = 6.37e6
-    dn = (g.lat_rad - g.lat_rad[0]) * m
-    de = (g.lon_rad - g.lon_rad[0]) * m * np.cos(g.lat_rad[0])
-    t_move = float(g.t_gps_s[np.argmax(np.hypot(dn, de) > 0.05)])
+    dn = (g.lat_rad[2:] - g.lat_rad[:-2]) * m
+    de = (g.lon_rad[2:] - g.lon_rad[:-2]) * m * np.cos(g.lat_rad[0])
+    moving_t = g.t_gps_s[1:-1][np.hypot(dn, de) > 0.05]
     t = d.imu.t_gps_s
+    i = np.clip(np.searchsorted(t, moving_t), 0, t.size - 1)
     zupt = prep["zupt_ok"]
-    first = t < t_move + 5.0
-    assert zupt[(t > t[0] + 5.0) & (t < t_move - 3.0)].mean() > 0.9  # parked: ZUPT on
-    assert not zupt[first & (t >= t_move - 0.2)].any()  # none from the pull-away on
+    assert zupt.sum() > 1000  # there are stops (200-208 s, 265 s, the end)
+    assert not zupt[i].any()
+    # and it ends before each pull-away: none in the 0.5 s before the first moving fix
+    starts = moving_t[np.r_[True, np.diff(moving_t) > 1.0]]
+    for ts in starts:
+        assert not zupt[(t >= ts - 0.5) & (t <= ts)].any()

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from drive_fixture import DRIVE, LEVER_ARM_B_M, load_drive
 
+from drive_fixture import DRIVE, LEVER_ARM_B_M, load_drive
 from mobilemap.trajectory import ekf
 from mobilemap.trajectory.ekf_kernel import run_forward
 from mobilemap.trajectory.measurements.geometry import A0, V0, exp_so3

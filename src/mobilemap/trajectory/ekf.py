@@ -303,8 +303,10 @@ def _prepare(
         hs_t = hs_sel.t_gps_s
     # GNSS velocities that average over the previous interval describe the motion
     # velocity_lag_s earlier: observed at their own epochs
-    vel_ok = np.all(np.isfinite(g.vel_ned_mps), axis=1) if cfg.use_gnss_velocity else np.zeros(
-        len(g), dtype=bool
+    vel_ok = (
+        np.all(np.isfinite(g.vel_ned_mps), axis=1)
+        if cfg.use_gnss_velocity
+        else np.zeros(len(g), dtype=bool)
     )
     vel_t = fix_t[vel_ok] - cfg.velocity_lag_s
     vel_fi = np.flatnonzero(vel_ok)
@@ -368,8 +370,6 @@ def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
     cfg = prep["cfg"]
     imu = prep["imu"]
     g = prep["g"]
-    ahrs = prep["ahrs"]
-    hs = prep["hs"]
     t_imu = prep["t_imu"]
     sd_fix = prep["sd_fix"]
     speed_fix = prep["speed_fix"]
@@ -377,26 +377,19 @@ def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
     stationary = prep["stationary"]
     zupt_ok = prep["zupt_ok"]
     i_start = prep["i_start"]
-    sl = prep["sl"]
     has_mag = prep["has_mag"]
     yaw_from_mag = prep["yaw_from_mag"]
     yaw_from_course = prep["yaw_from_course"]
-    heading_from_course = prep["heading_from_course"]
-    r0 = prep["r0"]
     nav = prep["nav"]
     lever = prep["lever"]
     flt = prep["flt"]
     heading_done = prep["heading_done"]
-    mags = prep["mags"]
     mag_ref_norm = prep["mag_ref_norm"]
     mag_ref_dip = prep["mag_ref_dip"]
     last_mag_t = prep["last_mag_t"]
     last_nhc_t = prep["last_nhc_t"]
     t0 = prep["t0"]
-    t_end = prep["t_end"]
-    out_t = prep["out_t"]
     fix_t = prep["fix_t"]
-    hs_t = prep["hs_t"]
     ev_t = prep["ev_t"]
     is_out = prep["is_out"]
     reaid = prep["reaid"]
@@ -405,17 +398,17 @@ def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
     hs_idx = prep["hs_idx"]
     ahrs_idx = prep["ahrs_idx"]
     ahrs_imu = prep["ahrs_imu"]
-    hs_sel = prep.get("hs_sel")
-    ahrs_dcm = prep.get("ahrs_dcm")
-    mag_s = prep.get("mag_s")
-    mnorm_s = prep.get("mnorm_s")
-    mcfg = prep.get("mcfg")
-    use_magimu = prep.get("use_magimu")
-    mi_m = prep.get("mi_m")
-    mi_f = prep.get("mi_f")
-    mi_ref_norm = prep.get("mi_ref_norm")
-    mi_ref_dip = prep.get("mi_ref_dip")
-    last_mi_t = prep.get("last_mi_t")
+    hs_sel: Any = prep.get("hs_sel")
+    ahrs_dcm: Any = prep.get("ahrs_dcm")
+    mag_s: Any = prep.get("mag_s")
+    mnorm_s: Any = prep.get("mnorm_s")
+    mcfg: Any = prep.get("mcfg")
+    use_magimu: Any = prep.get("use_magimu")
+    mi_m: Any = prep.get("mi_m")
+    mi_f: Any = prep.get("mi_f")
+    mi_ref_norm: Any = prep.get("mi_ref_norm")
+    mi_ref_dip: Any = prep.get("mi_ref_dip")
+    last_mi_t: Any = prep.get("last_mi_t")
     k_ev = ev_t.size
     rec_lat = np.empty(k_ev)
     rec_lon = np.empty(k_ev)
@@ -576,7 +569,9 @@ def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
         vi = int(vel_idx[e])
         if vi >= 0:
             vel = g.vel_ned_mps[vi]
-            s_v = float(g.sd_vel_mps[vi]) if np.isfinite(g.sd_vel_mps[vi]) else cfg.vel_sd_default_mps
+            s_v = (
+                float(g.sd_vel_mps[vi]) if np.isfinite(g.sd_vel_mps[vi]) else cfg.vel_sd_default_mps
+            )
             s_v *= cfg.gnss_sd_scale
             flt.vel_update(vel, s_v, _interp_row(t_imu, gyro, te), sd_rate_sample, "gnss_vel")
             # heading from the course at the first motion
@@ -780,7 +775,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
     sd_fix = prep["sd_fix"]
     s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, cfg.vel_sd_default_mps)
     tau = np.array([cfg.gnss_tau_s.get(int(q), 30.0) for q in g.quality], dtype=float)
-    hs_sel = prep.get("hs_sel")
+    hs_sel: Any = prep.get("hs_sel")
     if hs_sel is not None and len(hs_sel):
         hs_vel, hs_sd = hs_sel.vel_ned_mps, np.nan_to_num(hs_sel.sd_vel_mps, nan=-1.0)
     else:

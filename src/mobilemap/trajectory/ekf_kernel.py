@@ -577,7 +577,9 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             vm = fix_vel[vi]
             s_v = fix_sdv[vi]
             if math.isnan(vm[2]):
-                y, hm, rm = gnss_velocity_horizontal(vm[:2].copy(), v, r, rate_b, lever, s_v, cf[_SDRATE])
+                y, hm, rm = gnss_velocity_horizontal(
+                    vm[:2].copy(), v, r, rate_b, lever, s_v, cf[_SDRATE]
+                )
             else:
                 y, hm, rm = gnss_velocity(vm, v, r, rate_b, lever, s_v, cf[_VELVF], cf[_SDRATE])
             ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)

@@ -12,7 +12,7 @@ __all__ = ["attitude"]
 
 @njit(cache=True)
 def attitude(r_b_n: np.ndarray, r_meas_b_n: np.ndarray, sd_rpy_rad: np.ndarray) -> tuple:
-    """Innovation (3,) ``vee(R R_meas^T)``, H (3, N_STATES), R (3, 3) from the roll/pitch/yaw sds."""
+    """Innovation (3,) ``vee(R R_meas^T)``, H (3, N_STATES), R (3, 3) from the rpy sds."""
     y = vee(r_b_n @ r_meas_b_n.T)
     h = np.zeros((3, N_STATES))
     for i in range(3):
