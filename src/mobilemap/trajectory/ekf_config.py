@@ -12,7 +12,7 @@ from mobilemap.errors import ValidationError
 from mobilemap.records import FixQuality
 from mobilemap.trajectory.magimu import MagImuConfig
 
-__all__ = ["EkfConfig"]
+__all__ = ["EkfConfig", "platform_settings"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +54,9 @@ class EkfConfig:
     gnss_tau_s : correlation time per fix quality, s.
     default_sd_m : (horizontal, vertical) sigma per quality when a fix carries none.
     use_gnss_velocity, vel_sd_default_mps, vel_sd_vertical_factor : GNSS velocity updates.
+    velocity_lag_s : latency of the receiver's velocities, s: a velocity averaged over the
+        previous interval ``T`` describes the motion ``T / 2`` earlier (RTKLIB ``.pos``: 0.25 s,
+        lag 0.125 s) and is observed at ``t - velocity_lag_s``.
     nhc, nhc_sd_mps, nhc_min_speed_mps, nhc_interval_s : non-holonomic constraint of a wheeled
         platform while moving: the body-frame lateral and vertical velocities are zero up to
         ``nhc_sd_mps`` (vibration, crab); makes the heading observable on straight lines.
@@ -119,6 +122,13 @@ class EkfConfig:
     gate_chi2 : innovation gate (chi-square of the 3-dof innovation).
     restart_after_s : outage length after which a fix failing the gate inflates the position and
         velocity covariances (process noise sized on the innovation) and is taken.
+    reject_run_max : consecutive rejected fixes after which the same is done (the fixes agree
+        with each other, the filter does not).
+    zupt_veto_speed_mps : GNSS speed above which no zero-velocity update is applied.
+    course_update, course_update_min_speed_mps, course_crab_sd_deg, course_update_interval_s :
+        heading from the motion: the course of the GNSS velocity as a measurement of the body
+        yaw (thesis 8.15-8.17) above a speed, with a crab (sideslip, mounting) allowance, at most
+        every interval (the velocity's error is correlated over the receiver's averaging).
     output_rate_hz : output epochs when no AHRS epochs are given.
     magimu : Mag/IMU filter of 9.4.1.2 (:mod:`mobilemap.trajectory.magimu`), default None (off).
         When set, the roll, pitch and iron-corrected magnetic heading of eq. 9.5-9.6, with the
@@ -159,6 +169,7 @@ class EkfConfig:
         }
     )
     use_gnss_velocity: bool = True
+    velocity_lag_s: float = 0.0
     vel_sd_default_mps: float = 0.03
     vel_sd_vertical_factor: float = 1.7
     nhc: bool = True
@@ -198,6 +209,12 @@ class EkfConfig:
     ahrs_imu_gap_s: float = 1.0
     gate_chi2: float = 30.0
     restart_after_s: float = 30.0
+    reject_run_max: int = 20
+    zupt_veto_speed_mps: float = 0.1
+    course_update: bool = False
+    course_update_min_speed_mps: float = 2.0
+    course_crab_sd_deg: float = 1.0
+    course_update_interval_s: float = 0.5
     output_rate_hz: float = 20.0
     magimu: MagImuConfig | None = None
 
@@ -227,3 +244,37 @@ class EkfConfig:
                 "ahrs_imu_accel_bias_rw_mgsqrts: found"
                 f" {self.ahrs_imu_accel_bias_rw_mgsqrts!r}, expected >= 0"
             )
+
+
+#: EkfConfig fields per platform. "car": a consumer MEMS IMU on a vehicle with engine vibration
+#: (the real drive of ../shared/realdata/gnss-imu-drive: sample noise 15-90 times the data
+#: sheet's, an accelerometer reading 1.013 g at rest, sideslip in tight turns), tuned there on the
+#: 11 x 15 s outage schedule. The data-sheet defaults (AHRS440, simulator) stay for the others.
+_PLATFORM_SETTINGS: dict[str, dict[str, float]] = {
+    "car": {
+        "nhc_sd_mps": 0.2,
+        "gyro_arw_dpsh": 12.0,
+        "accel_vrw_mpssqrth": 2.0,
+        "init_accel_bias_sd_mg": 15.0,
+        "gyro_bias_sd_dps": 0.1,
+        "gyro_scale_sd": 0.02,
+    },
+    "cart": {},
+    "trailer": {},
+    "handheld": {},
+}
+
+
+def platform_settings(platform: str) -> dict[str, float]:
+    """EkfConfig fields for a platform (``[options.trajectory] platform``), to pass as keywords.
+
+    Raises
+    ------
+    ValidationError
+        An unknown platform.
+    """
+    if platform not in _PLATFORM_SETTINGS:
+        raise ValidationError(
+            f"platform: found {platform!r}, expected one of {', '.join(sorted(_PLATFORM_SETTINGS))}"
+        )
+    return dict(_PLATFORM_SETTINGS[platform])
