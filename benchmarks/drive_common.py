@@ -105,7 +105,9 @@ def t_ms(t_gps_s: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t_gps_s) * 1000.0).astype(np.int64)
 
 
-def outage_windows_ms(t0_ms: int, schedule: tuple[int, float, float, float]) -> list[tuple[int, int]]:
+def outage_windows_ms(
+    t0_ms: int, schedule: tuple[int, float, float, float]
+) -> list[tuple[int, int]]:
     """Outage windows ``[start, end)`` in ms since the GPS epoch, as 08-trajectory.py."""
     n, length, every, first = schedule
     out = []

@@ -24,9 +24,9 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import drive_common as dc  # noqa: E402
 import numpy as np  # noqa: E402
 
+import drive_common as dc  # noqa: E402
 from mobilemap.trajectory.ekf import ekf_forward  # noqa: E402
 from mobilemap.trajectory.rts import rts_smooth  # noqa: E402
 

@@ -8,6 +8,7 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
+from mobilemap import frames
 from mobilemap.errors import EstimationError
 from mobilemap.records import GnssFixes, ImuSamples
 from mobilemap.sim.gnss import simulate_rtk
@@ -17,7 +18,7 @@ from mobilemap.sim.scenario import get_scenario
 from mobilemap.trajectory.time_align import (
     apply_time_offset,
     estimate_imu_time_offset,
-    retime_gnss_velocity,
+    estimate_velocity_lag,
 )
 from realdata import REAL
 
@@ -84,25 +85,60 @@ def test_no_turns_is_an_error() -> None:
         estimate_imu_time_offset(part, gnss)
 
 
-def test_velocity_lag_retimed() -> None:
-    """Velocities averaged over the last 2 lag: the one reported at t + lag is that of t."""
-    t = np.arange(0.0, 10.0, 0.25)
-    v_true = np.column_stack([np.sin(t), np.cos(t), 0.1 * t])
-    lag = 0.125
-    reported = np.column_stack([np.sin(t - lag), np.cos(t - lag), 0.1 * (t - lag)])
-    g = GnssFixes(
-        t_gps_s=t,
-        lat_rad=np.zeros_like(t),
-        lon_rad=np.zeros_like(t),
+def _track_fixes(lag_s: float, seed: int) -> GnssFixes:
+    """4 Hz fixes of a winding track (1 cm noise) whose velocities lag by ``lag_s``."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 300.0, 0.25)
+
+    def pos(tt: np.ndarray) -> np.ndarray:  # m north, east
+        return np.column_stack([60.0 * np.sin(tt / 20.0), 5.0 * tt + 30.0 * np.cos(tt / 13.0)])
+
+    def vel(tt: np.ndarray) -> np.ndarray:
+        return np.column_stack([3.0 * np.cos(tt / 20.0), 5.0 - 30.0 / 13.0 * np.sin(tt / 13.0)])
+
+    p = pos(t) + rng.normal(0.0, 0.01, (t.size, 2))
+    v = vel(t - lag_s) + rng.normal(0.0, 0.02, (t.size, 2))
+    lat0 = 0.7
+    m, n = frames.radii_of_curvature(lat0)
+    return GnssFixes(
+        t_gps_s=1e9 + t,
+        lat_rad=lat0 + p[:, 0] / m,
+        lon_rad=p[:, 1] / (n * np.cos(lat0)),
         h_m=np.zeros_like(t),
-        vel_ned_mps=reported,
+        vel_ned_mps=np.column_stack([v, np.zeros_like(t)]),
     )
-    out = retime_gnss_velocity(g, lag)
-    ok = np.all(np.isfinite(out.vel_ned_mps), axis=1)
-    assert ok[:-1].all() and not ok[-1]  # nothing after the last fix to re-time from
-    # linear interpolation of a sine sampled at 4 Hz: within 0.01
-    np.testing.assert_allclose(out.vel_ned_mps[ok], v_true[ok], atol=0.01)
-    assert np.abs(reported[ok] - v_true[ok]).max() > 0.1  # the lag mattered
+
+
+@pytest.mark.parametrize(("lag", "seed"), [(0.125, 1), (0.0, 2), (0.3, 3)])
+def test_velocity_lag_recovered(lag: float, seed: int) -> None:
+    """The lag of averaged velocities is found from the positions, within 3 sd and 5 ms."""
+    est = estimate_velocity_lag(_track_fixes(lag, seed))
+    assert abs(est.lag_s - lag) < max(3.0 * est.sd_s, 0.002), est.summary()
+    assert est.sd_s < 0.005
+    assert est.significant() == (lag > 0)
+
+
+def test_velocity_lag_needs_motion() -> None:
+    """A platform at rest: nothing dates the velocities, a clear error."""
+    g = _track_fixes(0.1, 4)
+    still = dataclasses.replace(
+        g,
+        lat_rad=np.full(len(g), g.lat_rad[0]),
+        lon_rad=np.full(len(g), g.lon_rad[0]),
+        vel_ned_mps=np.zeros_like(g.vel_ned_mps),
+    )
+    with pytest.raises(EstimationError, match="moving windows"):
+        estimate_velocity_lag(still)
+
+
+@pytest.mark.slow
+def test_real_drive_velocity_lag() -> None:
+    """The drive's .pos velocities average the previous 0.25 s (realdata README): 0.125 s."""
+    from mobilemap.io.rtklib import read_rtklib_pos
+
+    est = estimate_velocity_lag(read_rtklib_pos(REAL / "gnss-imu-drive" / "gnss_1934_sf.pos").data)
+    # measured: 127.7 ms, sd 0.4 ms
+    assert 0.115 < est.lag_s < 0.14 and est.sd_s < 0.005, est.summary()
 
 
 @pytest.mark.slow

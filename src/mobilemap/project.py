@@ -567,8 +567,10 @@ class TrajectoryOptions(_Model):
     ``method``: default method of ``mobilemap run``. ``platform``: preset of the constraints
     and warnings (:mod:`mobilemap.trajectory.platform`: non-holonomic constraint on wheels,
     none in the hand, zero-velocity updates, the plausible tilt at rest). ``velocity_lag_s``:
-    the receiver's velocities average the last ``2 velocity_lag_s`` (RTKLIB .pos: 0.125 s),
-    so they are re-timed by that lag. ``attitude_cov``: covariance source of method "ahrs".
+    the receiver's velocities average the last ``2 velocity_lag_s`` (the drive's RTKLIB .pos:
+    0.125 s), so each is observed at its epoch minus the lag; "auto" (default) estimates the lag
+    from the fixes' own positions and uses it when it is significant. ``attitude_cov``:
+    covariance source of method "ahrs".
     ``max_rest_tilt_deg``: tilt at rest above which a warning says the mounting is likely wrong
     (default: the platform's). The other keys override the filter settings of the same name of
     :class:`mobilemap.trajectory.ekf_config.EkfConfig` (``mag_declination_deg`` in degrees).
@@ -577,7 +579,7 @@ class TrajectoryOptions(_Model):
 
     method: _Method | None = None
     platform: Literal["cart", "trailer", "car", "handheld"] | None = None
-    velocity_lag_s: float = Field(0.0, ge=0, le=5.0)
+    velocity_lag_s: Annotated[float, Field(ge=0, le=5.0)] | Literal["auto"] = "auto"
     attitude_cov: Literal["auto", "model", "embedded"] = "auto"
     max_rest_tilt_deg: float | None = Field(default=None, gt=0, le=180)
     # overrides of EkfConfig (None: the platform's preset, else the EkfConfig default)

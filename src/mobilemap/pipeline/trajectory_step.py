@@ -28,7 +28,7 @@ from mobilemap.records import AhrsSolution, GnssFixes, ImuSamples, Trajectory
 if TYPE_CHECKING:
     from mobilemap.project import GnssSensor, ImuSensor, ProjectConfig
     from mobilemap.trajectory.mounting import RestAttitude
-    from mobilemap.trajectory.time_align import TimeOffsetEstimate
+    from mobilemap.trajectory.time_align import TimeOffsetEstimate, VelocityLagEstimate
 
 __all__ = ["METHODS", "TrajectoryRun", "compute_trajectory", "read_imu_log", "run_trajectory"]
 
@@ -66,6 +66,8 @@ class TrajectoryRun:
     time_offset: TimeOffsetEstimate | None
     rest: RestAttitude | None
     warnings: list[str] = field(default_factory=list)
+    velocity_lag_s: float = 0.0
+    velocity_lag: VelocityLagEstimate | None = None
 
     def summary_lines(self) -> list[str]:
         """Human-readable lines: epochs, inputs, time offset, rest attitude, warnings."""
@@ -80,6 +82,11 @@ class TrajectoryRun:
             lines.append(self.time_offset.summary())
         else:
             lines.append(f"IMU time offset {self.time_offset_s * 1e3:+.1f} ms (given)")
+        if self.velocity_lag is not None:
+            used = "used" if self.velocity_lag_s else "not significant, not used"
+            lines.append(f"{self.velocity_lag.summary()}: {used}")
+        elif self.velocity_lag_s:
+            lines.append(f"GNSS velocity lag {self.velocity_lag_s * 1e3:.1f} ms (given)")
         if self.rest is not None:
             lines.append(
                 f"attitude at rest: roll {np.degrees(self.rest.roll_rad):+.2f} deg, pitch"
@@ -103,6 +110,8 @@ class TrajectoryRun:
             "lever_arm_source": self.lever_arm_source,
             "time_offset_s": self.time_offset_s,
             "time_offset_estimated": est is not None,
+            "velocity_lag_s": self.velocity_lag_s,
+            "velocity_lag_sd_s": None if self.velocity_lag is None else self.velocity_lag.sd_s,
             "warnings": list(self.warnings),
         }
         if est is not None:
@@ -204,6 +213,8 @@ class _Inputs:
     estimate: TimeOffsetEstimate | None
     rest: RestAttitude | None
     warnings: list[str]
+    velocity_lag_s: float
+    velocity_lag: VelocityLagEstimate | None
 
 
 def _lever_arm(root: Path, cfg: ProjectConfig | None) -> tuple[tuple[float, float, float], str]:
@@ -226,7 +237,7 @@ def _read_inputs(
     cfg: ProjectConfig | None,
     method: str,
     tilt_max: float | None,
-    velocity_lag_s: float,
+    velocity_lag_s: float | str,
 ) -> _Inputs:
     from mobilemap.io.ahrs440 import read_ahrs440
     from mobilemap.project import ImuSensor
@@ -234,7 +245,7 @@ def _read_inputs(
     from mobilemap.trajectory.time_align import (
         apply_time_offset,
         estimate_imu_time_offset,
-        retime_gnss_velocity,
+        estimate_velocity_lag,
     )
 
     warnings: list[str] = []
@@ -250,9 +261,19 @@ def _read_inputs(
     rtk_fmt = _gnss_format(rtk_path, rtk_sensor, "nmea")
     gnss = _read_gnss(rtk_path, rtk_sensor, rtk_fmt, week or 0)
     gnss_source = f"{rtk_path.name} ({rtk_fmt}, {len(gnss)} fixes)"
-    if velocity_lag_s > 0:
-        gnss = retime_gnss_velocity(gnss, velocity_lag_s)
-        gnss_source += f", velocities re-timed by {velocity_lag_s:g} s"
+    lag_est = None
+    if velocity_lag_s == "auto":
+        lag_s = 0.0
+        has_vel = gnss.vel_ned_mps is not None and np.isfinite(gnss.vel_ned_mps[:, :2]).any()
+        if has_vel:
+            try:
+                lag_est = estimate_velocity_lag(gnss)
+            except EstimationError as exc:
+                warnings.append(f"GNSS velocity lag not estimated ({exc}): taken as 0")
+            else:
+                lag_s = lag_est.lag_s if lag_est.significant() else 0.0
+    else:
+        lag_s = float(velocity_lag_s)
     hs = None
     if hs_path.exists():
         hs_sensor = sensors.hs if sensors else None
@@ -337,6 +358,8 @@ def _read_inputs(
         estimate,
         rest,
         warnings,
+        lag_s,
+        lag_est,
     )
 
 
@@ -432,7 +455,13 @@ def compute_trajectory(
     else:
         imu_sensor = cfg.sensors.imu if cfg is not None else None
         noise = imu_sensor.noise() if imu_sensor is not None else {}
-        kw = {**preset.ekf, **noise, **topts.ekf_overrides(), "antenna_lever_arm_b_m": inp.lever}
+        kw = {
+            **preset.ekf,
+            **noise,
+            **topts.ekf_overrides(),
+            "antenna_lever_arm_b_m": inp.lever,
+            "velocity_lag_s": inp.velocity_lag_s,
+        }
         traj = ekf_trajectory(
             inp.gnss,
             inp.imu,
@@ -460,6 +489,8 @@ def compute_trajectory(
         time_offset=inp.estimate,
         rest=inp.rest,
         warnings=inp.warnings,
+        velocity_lag_s=inp.velocity_lag_s,
+        velocity_lag=inp.velocity_lag,
     )
     (out / f"trajectory-{chosen}.json").write_text(json.dumps(run.to_dict(), indent=1) + "\n")
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from mobilemap.trajectory.ekf_config import platform_settings
+
 __all__ = ["PLATFORMS", "PlatformPreset", "platform_preset"]
 
 
@@ -33,8 +35,10 @@ PLATFORMS: dict[str, PlatformPreset] = {
     # the simulated thesis platforms: the EkfConfig defaults are theirs
     "cart": PlatformPreset({"nhc": True, "zupt": True}, 10.0),
     "trailer": PlatformPreset({"nhc": True, "zupt": True}, 10.0),
-    # a car rolls and pitches on its springs more than a cart: a looser NHC
-    "car": PlatformPreset({"nhc": True, "zupt": True, "nhc_sd_mps": 0.05}, 8.0),
+    # a car rolls and pitches on its springs more than a cart (a looser NHC), and its engine
+    # makes the IMU noise 15-90 times the data sheet's: the filter settings tuned on the real
+    # drive (mobilemap.trajectory.ekf_config.platform_settings)
+    "car": PlatformPreset({"nhc": True, "zupt": True, **platform_settings("car")}, 8.0),
     "handheld": PlatformPreset({"nhc": False, "zupt": True}, None),
 }
 

@@ -42,9 +42,10 @@ MAX_SD_RAD = np.radians(5.0)  # heading changes noisier than this are not used
 
 __all__ = [
     "TimeOffsetEstimate",
+    "VelocityLagEstimate",
     "apply_time_offset",
     "estimate_imu_time_offset",
-    "retime_gnss_velocity",
+    "estimate_velocity_lag",
 ]
 
 
@@ -364,24 +365,140 @@ def estimate_imu_time_offset(
     )
 
 
-def retime_gnss_velocity(gnss: GnssFixes, lag_s: float) -> GnssFixes:
-    """Velocities of a receiver that averages them over its last ``2 lag_s``, at their epochs.
+@dataclass(frozen=True)
+class VelocityLagEstimate:
+    """Lag of a receiver's velocities behind its positions.
 
-    The velocity reported at ``t`` is the mean over ``[t - 2 lag, t]``, i.e. the velocity at
-    ``t - lag``: the velocity at ``t`` is the one reported at ``t + lag``, interpolated
-    linearly between neighbouring fixes. Where no fix follows within 1.5 epoch intervals
-    (an outage, the end) the velocity becomes unknown (NaN) rather than extrapolated.
+    Attributes
+    ----------
+    lag_s, sd_s : the reported velocity at ``t`` is the velocity at ``t - lag_s``; one-sigma, s
+    n : velocity epochs compared
+    rms_mps : RMS horizontal difference at the optimum, m/s
     """
-    if lag_s == 0.0 or gnss.vel_ned_mps is None or len(gnss) < 2:
-        return gnss
-    t = gnss.t_gps_s
-    v = gnss.vel_ned_mps
-    tq = t + lag_s
-    j = np.clip(np.searchsorted(t, tq, side="right"), 1, len(t) - 1)
-    t0, t1 = t[j - 1], t[j]
-    w = np.clip((tq - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
-    out = v[j - 1] * (1.0 - w)[:, None] + v[j] * w[:, None]
+
+    lag_s: float
+    sd_s: float
+    n: int
+    rms_mps: float
+
+    def significant(self) -> bool:
+        """The lag is more than three sds from zero."""
+        return bool(self.lag_s > 3.0 * self.sd_s)
+
+    def summary(self) -> str:
+        """One line for logs."""
+        return (
+            f"GNSS velocity lag {self.lag_s * 1e3:.1f} ms (sd {self.sd_s * 1e3:.1f} ms) from"
+            f" {self.n} epochs (residual {self.rms_mps * 1e3:.0f} mm/s)"
+        )
+
+
+def _cumulative(t: np.ndarray, v: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """Integral from ``t[0]`` to ``tq`` of the piecewise-linear interpolant of ``v`` on ``t``."""
+    h = np.diff(t)[:, None]
+    c = np.vstack([np.zeros((1, v.shape[1])), np.cumsum(0.5 * h * (v[1:] + v[:-1]), axis=0)])
+    j = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    d = (tq - t[j])[:, None]
+    slope = (v[j + 1] - v[j]) / h[j]
+    return c[j] + v[j] * d + 0.5 * slope * d**2
+
+
+def estimate_velocity_lag(
+    gnss: GnssFixes,
+    *,
+    window_s: float = 2.0,
+    max_lag_s: float = 0.5,
+    step_s: float = 0.005,
+    min_speed_mps: float = 1.0,
+    block_s: float = 20.0,
+    n_boot: int = 100,
+    seed: int = 0,
+) -> VelocityLagEstimate:
+    """How late a receiver's velocities are, from its own positions.
+
+    A receiver that reports the mean velocity of its last ``2 L`` seconds reports at ``t`` the
+    velocity of ``t - L``, so the displacement between fixes ``a`` and ``b`` is the integral of
+    the reported velocities over ``[t_a + L, t_b + L]``. The lag minimises the mean squared
+    horizontal difference between the displacements of windows of ``window_s`` and those
+    integrals (piecewise-linear velocities), on a grid of ``step_s`` refined by a parabola;
+    ``d/dL`` of the integral is the velocity change over the window, so turns and speed changes
+    date the velocities. Integrating, rather than comparing velocities with interpolated
+    position differences, keeps the noise of the comparison nearly the same for every trial lag
+    (an interpolated noisy value has less variance half-way between samples, which would pull
+    the estimate there). The sd is a block bootstrap over blocks of ``block_s`` (overlapping
+    windows share fixes).
+
+    Parameters
+    ----------
+    gnss : fixes with horizontal velocities (``vel_ned_mps``), m/s
+    window_s : length of the displacement windows, s
+    max_lag_s : largest lag searched, s (the search is over ``[0, max_lag_s]``)
+    min_speed_mps : windows slower than this on average are left out
+
+    Raises
+    ------
+    EstimationError
+        Fewer than 20 usable moving windows.
+    """
+    t = np.asarray(gnss.t_gps_s, dtype=np.float64)
+    vel = gnss.vel_ned_mps
+    ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.lon_rad)
+    if vel is not None:
+        ok &= np.all(np.isfinite(vel[:, :2]), axis=1)
+    if vel is None or ok.sum() < 20:
+        raise EstimationError(
+            "GNSS velocity lag: fewer than 20 fixes with positions and velocities"
+        )
+    t, v = t[ok], vel[ok, :2]
+    lat0 = float(np.median(gnss.lat_rad[ok]))
+    m, n = frames.radii_of_curvature(lat0)
+    p = np.column_stack(
+        [
+            (gnss.lat_rad[ok] - lat0) * (m + gnss.h_m[ok]),
+            (gnss.lon_rad[ok] - float(np.median(gnss.lon_rad[ok])))
+            * (n + gnss.h_m[ok])
+            * np.cos(lat0),
+        ]
+    )
     nominal = float(np.median(np.diff(t)))
-    bad = (t1 - t0 > 1.5 * nominal) | (tq > t[-1]) | (tq < t0)
-    out[bad] = np.nan
-    return dataclasses.replace(gnss, vel_ned_mps=out)
+    k = max(int(round(window_s / nominal)), 1)
+    # a window [a, b] and the lagged integration interval stay on evenly spaced fixes: no gap
+    # from a to b + the largest lag
+    reach = k + int(np.ceil(max_lag_s / nominal)) + 1
+    a = np.arange(max(t.size - reach, 0))
+    b = a + k
+    gap = np.concatenate([(np.diff(t) > 1.5 * nominal).astype(int), [0]])
+    cum = np.concatenate([[0], np.cumsum(gap)])
+    even = cum[a + reach] - cum[a] == 0
+    disp = p[b] - p[a]
+    speed = np.hypot(disp[:, 0], disp[:, 1]) / (t[b] - t[a])
+    cols = np.flatnonzero(even & (speed > min_speed_mps))
+    if cols.size < 20:
+        raise EstimationError(
+            f"GNSS velocity lag: {cols.size} moving windows of {window_s:g} s (faster than"
+            f" {min_speed_mps:g} m/s, no gap); at least 20 are needed"
+        )
+    lags = np.arange(0.0, max_lag_s + 0.5 * step_s, step_s)
+    d2 = np.empty((lags.size, cols.size))
+    for i, lag in enumerate(lags):
+        pred = _cumulative(t, v, t[b[cols]] + lag) - _cumulative(t, v, t[a[cols]] + lag)
+        d2[i] = np.sum((disp[cols] - pred) ** 2, axis=1)
+
+    def best(sel: np.ndarray) -> float:
+        return _argmin_parabola(d2[:, sel].mean(axis=1), lags)
+
+    lag = best(np.arange(cols.size))
+    blocks = np.floor((t[a[cols]] - t[a[cols[0]]]) / block_s).astype(int)
+    ids = np.unique(blocks)
+    rng = np.random.default_rng(seed)
+    boot = []
+    for _ in range(n_boot):
+        pick = rng.choice(ids, size=ids.size, replace=True)
+        boot.append(best(np.concatenate([np.flatnonzero(blocks == q) for q in pick])))
+    i_best = int(np.clip(np.round(lag / step_s), 0, lags.size - 1))
+    return VelocityLagEstimate(
+        lag_s=float(lag),
+        sd_s=float(np.std(boot, ddof=1)) if ids.size > 1 else float("inf"),
+        n=int(cols.size),
+        rms_mps=float(np.sqrt(d2[i_best].mean())) / (k * nominal),
+    )
