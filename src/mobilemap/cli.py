@@ -546,6 +546,124 @@ def init(
 
 
 @app.command()
+def assess(
+    target: Annotated[
+        Path, typer.Argument(help="Project folder, or a cloud file (LAS/LAZ, E57, PLY).")
+    ],
+    reference: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--reference", help="[reference] key or file (repeatable); a file for a cloud target."
+        ),
+    ] = None,
+    methods: Annotated[
+        list[str] | None,
+        typer.Option(help="c2c, c2m, m3c2, icp, plan, normalised (repeatable or comma list)."),
+    ] = None,
+    core_points: Annotated[
+        Path | None, typer.Option(help="M3C2 core points: LAS or an x,y,z text file.")
+    ] = None,
+    m3c2: Annotated[
+        tuple[float, float, float] | None,
+        typer.Option(
+            metavar="NORMAL_RADIUS CYLINDER_RADIUS HALF_LENGTH", help="M3C2 settings, m."
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="CSV of x,y,z,distance_m,sd_m,significant (cloud target).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
+    plot: Annotated[bool, typer.Option("--plot", help="Write the figures.")] = False,
+    write_cloud: Annotated[
+        bool,
+        typer.Option(
+            "--write-cloud", help="Also write the cloud with c2c_m, c2m_m ... as extra bytes."
+        ),
+    ] = False,
+) -> None:
+    """Compare a cloud with reference data (TLS, ALS, plan): distances, ICP, normalised."""
+    from mobilemap.pipeline.assess_step import assess_files, assess_project, parse_methods
+
+    meths = parse_methods(methods)
+    if target.is_dir():
+        _project_dir(target)
+        doc = assess_project(
+            target, references=reference, methods=meths, plot=plot, write_cloud=write_cloud
+        )
+    else:
+        _check_readable(target)
+        if not reference:
+            _fail(f"{target}: a cloud file needs --reference FILE", EXIT_USAGE)
+        for r in reference or []:
+            _check_readable(Path(r))
+        doc = assess_files(
+            target,
+            list(reference or []),
+            methods=meths,
+            core_points=core_points,
+            m3c2_params=m3c2,
+            out_csv=out,
+            plot_dir=(out.parent if out else Path(".")) / "assessment" if plot else None,
+        )
+    if as_json:
+        _print_json(doc)
+        return
+    _print_assessment(doc)
+
+
+def _print_assessment(doc: dict[str, Any]) -> None:
+    def f(v: Any, scale: float = 100.0, nd: int = 2) -> str:
+        return "-" if v is None else f"{v * scale:.{nd}f}"
+
+    console = Console(width=None if sys.stdout.isatty() else 200)
+    for name, blocks in doc.get("references", {}).items():
+        nb = blocks.get("normalised")
+        if nb and nb.get("mean_square") is not None:
+            verdict = (
+                "calibrated"
+                if 0.7 <= nb["mean_square"] <= 1.5
+                else ("over-cautious" if nb["mean_square"] < 0.7 else "over-confident")
+            )
+            console.print(
+                f"[bold]{name}: distance / stated sigma along {nb.get('along', '?')}: mean square"
+                f" {nb['mean_square']:.2f} (1 if honest), {100 * nb['coverage_95']:.1f} % inside"
+                f" the 95 % interval, n {nb['n']}: {verdict}[/bold]"
+            )
+        table = Table(title=f"{name} (distances in cm)")
+        for c in ("method", "n", "mean", "median", "rms", "p95", "max", "mean h", "mean v"):
+            table.add_column(c)
+        for m in ("c2c", "c2m", "m3c2", "plan"):
+            b = blocks.get(m)
+            if b:
+                table.add_row(
+                    m,
+                    str(b.get("n")),
+                    *(f(b.get(k)) for k in ("mean_m", "median_m", "rms_m", "p95_m", "max_m")),
+                    f(b.get("mean_h_m")),
+                    f(b.get("mean_v_m")),
+                )
+        if table.row_count:
+            console.print(table)
+        icp = blocks.get("icp")
+        if icp:
+            rot = ", ".join(f"{v:+.4f}" for v in icp["rotation_deg"])
+            tr = ", ".join(f"{v * 100:+.2f}" for v in icp["translation_m"])
+            sdt = ", ".join(f"{v * 100:.2f}" for v in icp.get("sd_translation_m", []))
+            typer.echo(
+                f"{name} ICP (cloud onto reference): rotation [{rot}] deg, translation [{tr}] cm"
+                f" (sd [{sdt}] cm), {icp['n_pairs']} pairs, rms {icp['rms_m'] * 100:.2f} cm"
+            )
+            w = icp.get("weakest_translation")
+            if w:
+                typer.echo(
+                    f"  weakest translation direction {[round(x, 3) for x in w['direction']]}:"
+                    f" sd {w['sd_m'] * 100:.2f} cm ({w['ratio']:.0f} x the best constrained)"
+                )
+        if blocks.get("skipped"):
+            typer.echo(f"{name}: skipped: {blocks['skipped']}")
+
+
+@app.command()
 def version() -> None:
     """Print the version."""
     typer.echo(__version__)

@@ -389,3 +389,19 @@ class Calibration:
                 object.__setattr__(self, f.name, tuple(float(x) for x in v))
             else:
                 object.__setattr__(self, f.name, float(v))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Footprints:
+    """Building footprints of a 2D plan (thesis 9.2.1): closed rings in ``crs_wkt``.
+
+    ``rings`` holds one (K, 2) array of x, y vertices (m, the closing vertex not repeated) per
+    ring (exteriors and holes alike: every edge is a wall); ``ids`` the feature of each ring.
+    """
+
+    rings: list[np.ndarray]
+    ids: list[str]
+    crs_wkt: str = ""
+
+    def __len__(self) -> int:
+        return len(self.rings)
