@@ -565,9 +565,7 @@ def assess(
     ] = None,
     m3c2: Annotated[
         tuple[float, float, float] | None,
-        typer.Option(
-            metavar="NORMAL_RADIUS CYLINDER_RADIUS HALF_LENGTH", help="M3C2 settings, m."
-        ),
+        typer.Option(metavar="NORMAL_RADIUS CYLINDER_RADIUS HALF_LENGTH", help="M3C2 settings, m."),
     ] = None,
     out: Annotated[
         Path | None, typer.Option(help="CSV of x,y,z,distance_m,sd_m,significant (cloud target).")

@@ -54,7 +54,9 @@ def read_dxf_plan(
         if not closed or pts.shape[0] < 3:
             report.reject(
                 "open polyline",
-                ParseError(f"{kind} {e.dxf.handle}: not a closed ring of >= 3 vertices", source=path),
+                ParseError(
+                    f"{kind} {e.dxf.handle}: not a closed ring of >= 3 vertices", source=path
+                ),
             )
             continue
         if np.allclose(pts[0], pts[-1]):

@@ -66,7 +66,9 @@ def read_geojson_plan(path: str | Path, *, on_error: OnError = "raise") -> ReadR
         else:
             report.reject(
                 "geometry",
-                ParseError(f"feature {i}: geometry {g.get('type')!r}, expected Polygon", source=path),
+                ParseError(
+                    f"feature {i}: geometry {g.get('type')!r}, expected Polygon", source=path
+                ),
             )
             continue
         for poly in polys:

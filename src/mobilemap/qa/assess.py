@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from mobilemap.errors import EstimationError
 from mobilemap.qa.c2c import cloud2cloud
 from mobilemap.qa.icp import icp_first_iteration, icp_point_to_plane
 from mobilemap.qa.m3c2 import m3c2
@@ -138,7 +137,9 @@ def assess_against_cloud(
         nb = normalised_summary(z)
         nb["along"] = "normal of the reference's local plane (c2m)"
         nb["reference_sd_m"] = float(np.median(sd_ref)) if sd_ref.size else None
-        nb |= _groups(z, None, None, None if rl is None else rl[sel], None if sg is None else sg[sel])
+        nb |= _groups(
+            z, None, None, None if rl is None else rl[sel], None if sg is None else sg[sel]
+        )
         for grp in ("bands", "segments"):
             for k, v in nb.get(grp, {}).items():
                 nb[grp][k] = normalised_summary(z[_mask(grp, k, rl, sg, sel)])
@@ -212,9 +213,7 @@ def assess_against_plan(
     out = Assessment()
     a, b = footprint_edges(plan.rings)
     verts = np.vstack([np.asarray(r, float)[:, :2] for r in plan.rings])
-    ov = crop_to_overlap(
-        cloud.xyz_m, verts, margin_m=opts.plan_max_distance_m, horizontal=True
-    )
+    ov = crop_to_overlap(cloud.xyz_m, verts, margin_m=opts.plan_max_distance_m, horizontal=True)
     ip = np.flatnonzero(ov.cloud)
     r = points2edges(cloud.xyz_m[ip], a, b, max_distance_m=opts.plan_max_distance_m)
     ok = r.edge >= 0
@@ -245,9 +244,7 @@ def assess_against_plan(
     out.per_point["plan_m"] = full
     cov = cloud.cov6_m2[ip[ok]]
     has = np.isfinite(cov).all(axis=1)
-    z = normalised_distances(
-        r.signed_m[ok][has], cov[has], r.normal[ok][has], opts.plan_sd_m**2
-    )
+    z = normalised_distances(r.signed_m[ok][has], cov[has], r.normal[ok][has], opts.plan_sd_m**2)
     nb = normalised_summary(z)
     nb["along"] = "horizontal normal of the nearest footprint edge (plan)"
     nb["reference_sd_m"] = opts.plan_sd_m

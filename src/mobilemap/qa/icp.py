@@ -113,7 +113,10 @@ def _kabsch(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np
 
 
 def icp_first_iteration(
-    xyz_m: np.ndarray, ref_xyz_m: np.ndarray, *, max_distance_m: float = 1.0,
+    xyz_m: np.ndarray,
+    ref_xyz_m: np.ndarray,
+    *,
+    max_distance_m: float = 1.0,
     ref_tree: cKDTree | None = None,
 ) -> RigidTransform:
     """The thesis' one-step ICP: nearest-point pairs within ``max_distance_m``, closed form."""

@@ -103,7 +103,9 @@ def _cylinder(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Count, mean and population variance along the normal of the points in each cylinder."""
     c = core.shape[0]
-    owner, idx = _flat(tree.query_ball_point(core, float(np.hypot(radius, half)), return_sorted=False))
+    owner, idx = _flat(
+        tree.query_ball_point(core, float(np.hypot(radius, half)), return_sorted=False)
+    )
     X = pts[idx] - core[owner]
     along = np.einsum("ni,ni->n", X, normal[owner])
     perp2 = np.einsum("ni,ni->n", X, X) - along**2

@@ -50,9 +50,7 @@ class VoxelIndex:
     def __len__(self) -> int:
         return int(self.order.size)
 
-    def nearest(
-        self, xyz_m: np.ndarray, max_distance_m: float
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def nearest(self, xyz_m: np.ndarray, max_distance_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Nearest reference point of each query point within ``max_distance_m``.
 
         Parameters

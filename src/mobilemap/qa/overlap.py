@@ -15,7 +15,9 @@ def same_crs(a_wkt: str, b_wkt: str) -> bool:
     """Both CRS describe the same system (pyproj's equality, ignoring names)."""
     import pyproj
 
-    return bool(pyproj.CRS.from_wkt(a_wkt).equals(pyproj.CRS.from_wkt(b_wkt), ignore_axis_order=True))
+    return bool(
+        pyproj.CRS.from_wkt(a_wkt).equals(pyproj.CRS.from_wkt(b_wkt), ignore_axis_order=True)
+    )
 
 
 def to_crs(xyz_m: np.ndarray, src_wkt: str, dst_wkt: str, *, what: str = "reference") -> np.ndarray:
