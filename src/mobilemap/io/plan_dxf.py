@@ -7,6 +7,7 @@ compared with a georeferenced cloud. Open polylines and other entities are count
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,15 +40,18 @@ def read_dxf_plan(
     rings: list[np.ndarray] = []
     ids: list[str] = []
     for e in doc.modelspace():
+        ent: Any = e
         kind = e.dxftype()
         if layer is not None and e.dxf.get("layer") != layer:
             continue
         if kind == "LWPOLYLINE":
-            pts = np.array([(x, y) for x, y, *_ in e.get_points("xy")], float)
-            closed = bool(e.closed)
+            pts = np.array([(x, y) for x, y, *_ in ent.get_points("xy")], dtype=np.float64)
+            closed = bool(ent.closed)
         elif kind == "POLYLINE":
-            pts = np.array([(v.dxf.location.x, v.dxf.location.y) for v in e.vertices], float)
-            closed = bool(e.is_closed)
+            pts = np.array(
+                [(v.dxf.location.x, v.dxf.location.y) for v in ent.vertices], dtype=np.float64
+            )
+            closed = bool(ent.is_closed)
         else:
             report.rejected_by_reason[f"entity {kind}"] += 1
             continue

@@ -124,7 +124,9 @@ def read_points_text(path: str | Path) -> ReadResult[np.ndarray]:
                 if i == 1 and not rows:
                     report.extra["header"] = s
                     continue
-                raise ParseError(f"expected x, y, z numbers, found {s[:60]!r}", source=path, line=i)
+                raise ParseError(
+                    f"expected x, y, z numbers, found {s[:60]!r}", source=path, line=i
+                ) from None
             report.accept("point")
     if not rows:
         raise ParseError("holds no point", source=path)

@@ -176,8 +176,9 @@ def _write_figures(folder: Path, name: str, cloud: Cloud, a: Assessment) -> list
         figs[f"{name}-c2m-plan"] = plot.plan_view(
             cloud.xyz_m, f["c2m"], f"{name}: signed distance to the reference surface"
         )
+        d_s, sig_s = f["c2m_sigma"]
         figs[f"{name}-distance-vs-sigma"] = plot.distance_vs_sigma(
-            *f["c2m_sigma"], f"{name}: distance against the stated sigma"
+            d_s, sig_s, f"{name}: distance against the stated sigma"
         )
     if "plan" in f:
         figs[f"{name}-plan-histogram"] = plot.distance_histogram(
@@ -295,7 +296,7 @@ def assess_files(
     """Two (or more) files without a project: ``cloud_path`` against each reference."""
     cloud_path = Path(cloud_path)
     cloud = _read_cloud(cloud_path)
-    opts = AssessOptions()
+    opts = AssessOptions.model_validate({})
     if m3c2_params is not None:
         nr, cr, hl = m3c2_params
         opts = opts.model_copy(

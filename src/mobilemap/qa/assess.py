@@ -141,7 +141,7 @@ def assess_against_cloud(
             z, None, None, None if rl is None else rl[sel], None if sg is None else sg[sel]
         )
         for grp in ("bands", "segments"):
-            for k, v in nb.get(grp, {}).items():
+            for k in list(nb.get(grp, {})):
                 nb[grp][k] = normalised_summary(z[_mask(grp, k, rl, sg, sel)])
         out.block["normalised"] = nb
         out.figures["c2m"] = full

@@ -179,7 +179,7 @@ def icp_point_to_plane(
     it = 0
     jtj = np.zeros((6, 6))
     resid = np.zeros(0)
-    for it in range(1, max_iterations + 1):
+    for it in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
         pt = (p - c) @ r_tot.T + c + t_tot
         d, j = tree.query(pt, distance_upper_bound=dmax)
         ok = np.flatnonzero(np.isfinite(d))
