@@ -75,7 +75,14 @@ def assess_against_cloud(
     out = Assessment()
     p_all = cloud.xyz_m
     n = p_all.shape[0]
-    ov = crop_to_overlap(p_all, ref.xyz_m, margin_m=max(opts.max_distance_m, opts.c2m_radius_m))
+    margin = max(opts.max_distance_m, opts.c2m_radius_m)
+    if "m3c2" in methods:  # the cylinders reach this far from the core points
+        margin = max(
+            margin,
+            float(np.hypot(opts.m3c2_cylinder_radius_m, opts.m3c2_half_length_m))
+            + opts.m3c2_normal_radius_m,
+        )
+    ov = crop_to_overlap(p_all, ref.xyz_m, margin_m=margin)
     out.block["overlap"] = ov.counts()
     ip = np.flatnonzero(ov.cloud)
     p = p_all[ip]
