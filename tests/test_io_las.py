@@ -9,7 +9,7 @@ import numpy as np
 import pyproj
 import pytest
 
-from mobilemap.errors import FormatNotSupported, ValidationError
+from mobilemap.errors import EmptyFileError, FormatNotSupported, ParseError, ValidationError
 from mobilemap.io.las import (
     CLOUD_EXTRA_BYTES,
     LasChunkWriter,
@@ -120,3 +120,56 @@ def test_scale_grows_for_wide_extent_and_errors(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match="int32"):
         with LasChunkWriter(tmp_path / "y.las", scales=[1e-4] * 3, offsets=[0, 0, 0]) as w:
             w.write(c)
+
+
+@pytest.mark.parametrize("suffix", [".las", ".laz"])
+@pytest.mark.parametrize("keep", [0.02, 0.5, 0.999])
+def test_truncated_cloud_is_named(tmp_path: Path, suffix: str, keep: float) -> None:
+    """A cloud cut short raises an error naming the file, never a lazrs/laspy internal error."""
+    p = tmp_path / f"cloud{suffix}"
+    write_las(p, _cloud(3000))
+    blob = p.read_bytes()
+    p.write_bytes(blob[: int(len(blob) * keep)])
+    with pytest.raises(ParseError, match=rf"cloud\{suffix}.*(truncated|not a readable)"):
+        read_las(p)
+    res = read_las(p, on_error="skip") if keep > 0.1 else None
+    if res is not None:  # the points before the cut, counted as a truncation
+        assert res.report.rejected_by_reason["truncated"] == 1
+        assert len(res.data) < 3000
+
+
+def test_unfinished_laz_header_is_refused(tmp_path: Path) -> None:
+    """laspy writes the point count at close: a header of 0 points before point data is a cut write."""
+    p = tmp_path / "cloud.laz"
+    write_las(p, _cloud(3000))
+    b = bytearray(p.read_bytes())
+    b[107:111] = bytes(4)  # legacy point count
+    b[247:255] = bytes(8)  # LAS 1.4 point count
+    p.write_bytes(bytes(b))
+    with pytest.raises(ParseError, match="unfinished write: the header announces 0 points"):
+        read_las(p)
+    empty = tmp_path / "empty.laz"
+    write_las(empty, Cloud.empty())
+    assert len(read_las(empty).data) == 0  # a finished empty cloud is fine
+
+
+def test_empty_las_file_is_named(tmp_path: Path) -> None:
+    p = tmp_path / "zero.las"
+    p.write_bytes(b"")
+    with pytest.raises(EmptyFileError, match="zero.las.*empty file"):
+        read_las(p)
+
+
+def test_writer_failure_keeps_previous_file(tmp_path: Path) -> None:
+    """An exception mid-write leaves the previous cloud readable and no temporary file."""
+    p = tmp_path / "cloud.laz"
+    old = _cloud(500)
+    write_las(p, old)
+    before = p.read_bytes()
+    with pytest.raises(RuntimeError), LasChunkWriter(p) as w:
+        w.write(_cloud(500, seed=9))
+        assert p.read_bytes() == before  # nothing visible under the name while writing
+        raise RuntimeError("killed")
+    assert p.read_bytes() == before
+    assert [x.name for x in tmp_path.iterdir()] == ["cloud.laz"]
+    np.testing.assert_array_equal(read_las(p).data.t_gps_s, old.t_gps_s)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mobilemap.errors import ConfigError, MobilemapError, ParseError, ValidationError
+from mobilemap.errors import DamagedProductError, ConfigError, MobilemapError, ParseError, ValidationError
 from mobilemap.io.report import ReadReport
 from mobilemap.records import (
     AhrsSolution,
@@ -82,8 +82,39 @@ def test_load_wrong_container(tmp_path):
 def test_load_not_npz(tmp_path):
     p = tmp_path / "x.npz"
     p.write_bytes(b"not a zip")
-    with pytest.raises(ValidationError, match="not a saved Trajectory"):
+    with pytest.raises(DamagedProductError, match="x.npz is truncated or damaged.*rerun") as ei:
         Trajectory.load(p)
+    assert ei.value.path == str(p)
+
+
+@pytest.mark.parametrize("keep", [0, 0.5, 0.99])
+def test_load_truncated_names_the_file(tmp_path, keep):
+    """A save cut short (what an in-place write killed mid-way leaves) is named, not a BadZipFile."""
+    p = tmp_path / "shots.npz"
+    _traj().save(p)
+    blob = p.read_bytes()
+    p.write_bytes(blob[: int(len(blob) * keep)])
+    with pytest.raises(DamagedProductError, match="shots.npz is truncated"):
+        Trajectory.load(p)
+
+
+def test_save_is_atomic(tmp_path, monkeypatch):
+    """A save that fails half-way leaves the previous file intact and no temporary behind."""
+    p = tmp_path / "traj.npz"
+    old = _traj()
+    old.save(p)
+    before = p.read_bytes()
+
+    def boom(fh, **arrays):
+        fh.write(b"PK\x03\x04 half a zip")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez_compressed", boom)
+    with pytest.raises(KeyboardInterrupt):
+        old.save(p)
+    assert p.read_bytes() == before
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["traj.npz"]
+    assert Trajectory.load(p) == old
 
 
 def test_time_must_increase():

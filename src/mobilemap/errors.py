@@ -80,3 +80,28 @@ class ValidationError(MobilemapError):
 
 class EstimationError(MobilemapError):
     """An estimator that cannot produce a meaningful result (degenerate or insufficient data)."""
+
+
+class EmptyFileError(ParseError):
+    """An input file of zero bytes (named, so the blame never falls on a file read with it)."""
+
+
+class DamagedProductError(MobilemapError):
+    """A product file that is truncated or unreadable, usually left by an interrupted run.
+
+    Parameters
+    ----------
+    path : str or Path
+        The product file.
+    detail : str
+        What was found (the underlying library's message).
+    remedy : str
+        What to do about it.
+    """
+
+    def __init__(
+        self, path: str | Path, detail: str, remedy: str = "rerun mobilemap run to rewrite it"
+    ) -> None:
+        self.path = str(path)
+        self.detail = detail
+        super().__init__(f"{path} is truncated or damaged ({detail}): {remedy}")

@@ -21,7 +21,7 @@ from typing import Any, ClassVar, Self
 
 import numpy as np
 
-from mobilemap.errors import ConfigError, ValidationError
+from mobilemap.errors import ConfigError, DamagedProductError, ValidationError
 
 
 def column(
@@ -156,26 +156,54 @@ class ArrayContainer:
         return dataclasses.replace(self, **changes)
 
     def save(self, path: str | Path) -> None:
-        """Save to an ``.npz`` file (arrays plus a JSON header of the scalar attributes)."""
+        """Save to an ``.npz`` file (arrays plus a JSON header of the scalar attributes).
+
+        The file is written under a temporary name in the same folder and renamed, so an
+        interrupted save leaves the previous file or none, never a truncated one.
+        """
+        from mobilemap.io.atomic import atomic_path
+
         arrays = {f.name: getattr(self, f.name) for f in self._array_fields()}
         attrs = {f.name: getattr(self, f.name) for f in self._attr_fields()}
         header = json.dumps({"container": type(self).__name__, "attrs": attrs})
-        np.savez_compressed(Path(path), __header__=np.array(header), **arrays)  # type: ignore[arg-type]
+        path = Path(path)
+        if path.suffix != ".npz":  # what numpy does with a name
+            path = path.with_name(path.name + ".npz")
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, __header__=np.array(header), **arrays)  # type: ignore[arg-type]
 
     @classmethod
     def load(cls, path: str | Path) -> Self:
-        """Load a container saved by :meth:`save`."""
+        """Load a container saved by :meth:`save`.
+
+        Raises
+        ------
+        FileNotFoundError
+            No such file.
+        DamagedProductError
+            A file cut short or corrupted (an interrupted write by an older version, a disk
+            error): named, with what to do.
+        ValidationError
+            A readable ``.npz`` that is not a saved container of this class.
+        """
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as z:
-                header = json.loads(str(z["__header__"]))
-                if header.get("container") != cls.__name__:
+                try:
+                    header = json.loads(str(z["__header__"]))
+                except KeyError as exc:
                     raise ValidationError(
-                        f"{path}: holds a {header.get('container')}, expected a {cls.__name__}"
-                    )
+                        f"{path}: an .npz without the mobilemap header, expected a saved"
+                        f" {cls.__name__}"
+                    ) from exc
+                if not isinstance(header, dict) or header.get("container") != cls.__name__:
+                    got = header.get("container") if isinstance(header, dict) else header
+                    raise ValidationError(f"{path}: holds a {got}, expected a {cls.__name__}")
                 kw: dict[str, Any] = {f.name: z[f.name] for f in cls._array_fields() if f.name in z}
-        except (OSError, KeyError, ValueError) as exc:
-            raise ValidationError(f"{path}: not a saved {cls.__name__} ({exc})") from exc
+        except (FileNotFoundError, IsADirectoryError, PermissionError, ValidationError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - zipfile, zlib, numpy and json all raise here
+            raise DamagedProductError(path, f"{type(exc).__name__}: {exc}") from exc
         kw.update(header.get("attrs", {}))
         return cls(**kw)
 

@@ -19,6 +19,7 @@ from mobilemap.io.ahrs440_tables import (
     crc16_ccitt_rows,
 )
 from mobilemap.records import AhrsSolution, ImuSamples
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.timebase import gps2week_tow
 
 __all__ = ["write_ahrs440"]
@@ -133,5 +134,5 @@ def write_ahrs440(
     pk[:, 6 + L] = crc & 0xFF
     data = pk.tobytes()
     if dest is not None:
-        Path(dest).write_bytes(data)
+        atomic_write_bytes(dest, data)
     return data

@@ -23,6 +23,7 @@ from typing import Any
 import tomli_w
 
 from mobilemap.errors import ConfigError
+from mobilemap.io.atomic import atomic_write_text
 from mobilemap.records import Calibration
 
 ANGLE_KEYS = ("omega_deg", "phi_deg", "kappa_deg")
@@ -83,7 +84,7 @@ def write_calibration_toml(
     head = ""
     if comment:
         head = "".join(f"# {line}\n" for line in comment.splitlines()) + "\n"
-    Path(path).write_text(head + tomli_w.dumps(doc), encoding="utf-8")
+    atomic_write_text(path, head + tomli_w.dumps(doc))
 
 
 def _get(doc: dict[str, Any], path: Path, section: str, key: str) -> float:

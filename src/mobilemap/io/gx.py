@@ -74,6 +74,7 @@ import numpy as np
 from mobilemap.errors import ConfigError, ParseError, TruncatedRecordError, ValidationError
 from mobilemap.io.binlayout import BinField, FieldTable
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import ScanShots
 
 __all__ = [
@@ -739,5 +740,5 @@ def write_gx(
         out.append(layout.end_marker)
     blob = b"".join(out)
     if dest is not None:
-        Path(dest).write_bytes(blob)
+        atomic_write_bytes(dest, blob)
     return blob

@@ -19,6 +19,7 @@ seconds of week, kept as is unless ``week`` is given. ``report.extra["gps_time"]
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,7 +29,8 @@ from typing import Any
 import laspy
 import numpy as np
 
-from mobilemap.errors import FormatNotSupported, ParseError, ValidationError
+from mobilemap.errors import EmptyFileError, FormatNotSupported, ParseError, ValidationError
+from mobilemap.io.atomic import commit, discard, temporary_for
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
 from mobilemap.records import Cloud
 
@@ -146,10 +148,18 @@ def _points2cloud(
 
 
 def _open_reader(path: Path) -> Any:
+    if path.stat().st_size == 0:
+        raise EmptyFileError("empty file (0 bytes), expected a LAS/LAZ file", source=path)
     try:
         return laspy.open(path)
-    except laspy.errors.LaspyException as exc:
+    except OSError as exc:
+        if isinstance(exc, FileNotFoundError | PermissionError | IsADirectoryError):
+            raise
         raise ParseError(f"not a readable LAS/LAZ file ({exc})", source=path, offset=0) from exc
+    except Exception as exc:  # noqa: BLE001 - laspy and lazrs raise many types on bad headers
+        raise ParseError(
+            f"not a readable LAS/LAZ file ({type(exc).__name__}: {exc})", source=path, offset=0
+        ) from exc
 
 
 def iter_las_chunks(
@@ -214,13 +224,24 @@ def read_las(
                     kind = _gps_time_kind(header, np.asarray(pts.gps_time))
                 parts.append(_points2cloud(pts, names, wkt, kind, week))
                 got += len(pts)
-        except (laspy.errors.LaspyException, ValueError, OSError) as exc:
+        except Exception as exc:  # noqa: BLE001 - laspy, lazrs and numpy all raise here
             report.reject(
                 "truncated",
-                ParseError(f"read {got} of {expected} points ({exc})", source=path),
+                ParseError(
+                    f"truncated or damaged: read {got} of the {expected} points its header"
+                    f" announces ({type(exc).__name__}: {exc})",
+                    source=path,
+                ),
             )
         if got < expected and not report.rejected:
-            report.reject("truncated", ParseError(f"read {got} of {expected} points", source=path))
+            report.reject(
+                "truncated",
+                ParseError(
+                    f"truncated: read {got} of the {expected} points its header announces",
+                    source=path,
+                ),
+            )
+        _check_unfinished(path, header, expected, report)
     cloud = Cloud.concatenate(parts) if parts else Cloud.empty(crs_wkt=wkt)
     report.accept("point", len(cloud))
     report.bytes_read = path.stat().st_size
@@ -231,6 +252,29 @@ def read_las(
         extra_dimensions=list(header.point_format.extra_dimension_names),
     )
     return ReadResult(cloud, report)
+
+
+def _check_unfinished(path: Path, header: Any, expected: int, report: ReadReport) -> None:
+    """A header that announces no point in front of point bytes: a write that never finished.
+
+    laspy writes the point count into the header when it closes the file, so a file cut
+    during its write holds points behind a header that says 0.
+    """
+    if expected:
+        return
+    size = path.stat().st_size
+    start = int(header.offset_to_point_data)
+    # a closed empty LAZ file holds its 8-byte chunk table offset and a small chunk table
+    slack = 64 if header.point_format.id >= 0 and path.suffix.lower() == ".laz" else 0
+    if size > start + slack + int(header.point_format.size):
+        report.reject(
+            "truncated",
+            ParseError(
+                f"unfinished write: the header announces 0 points but {size - start} bytes"
+                " of point data follow it",
+                source=path,
+            ),
+        )
 
 
 def _choose_scale_offset(xyz: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -298,6 +342,7 @@ class LasChunkWriter:
         self.creation_date = creation_date
         self._writer: Any = None
         self._header: laspy.LasHeader | None = None
+        self._tmp: Path | None = None
         self.points_written = 0
 
     def _open(self, first: Cloud) -> None:
@@ -316,7 +361,9 @@ class LasChunkWriter:
         if self.crs_wkt:
             header.add_crs(pyproj.CRS.from_wkt(self.crs_wkt), keep_compatibility=False)
         self._header = header
-        self._writer = laspy.open(self.path, mode="w", header=header, do_compress=self.laz)
+        # written under a temporary name, renamed by close(): never a half-written product
+        self._tmp = temporary_for(self.path)
+        self._writer = laspy.open(self._tmp, mode="w", header=header, do_compress=self.laz)
 
     def write(self, cloud: Cloud) -> None:
         """Append the points of ``cloud``."""
@@ -357,9 +404,22 @@ class LasChunkWriter:
         self.points_written += n
 
     def close(self) -> None:
+        """Finish the file and move it onto ``path`` (the previous file stays until then)."""
         if self._writer is None:
             self._open(Cloud.empty(crs_wkt=self.crs_wkt))
         self._writer.close()
+        assert self._tmp is not None
+        commit(self._tmp, self.path)
+        self._tmp = None
+
+    def abort(self) -> None:
+        """Drop what was written; ``path`` keeps its previous content."""
+        if self._writer is not None:
+            with contextlib.suppress(Exception):
+                self._writer.close()
+        if self._tmp is not None:
+            discard(self._tmp)
+            self._tmp = None
 
     def __enter__(self) -> LasChunkWriter:
         return self
@@ -370,7 +430,10 @@ class LasChunkWriter:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        self.close()
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def write_las(

@@ -65,6 +65,7 @@ from mobilemap import timebase
 from mobilemap.errors import ChecksumError, ConfigError, ParseError, TruncatedRecordError
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
 from mobilemap.io.ubx import read_source, scan_frames
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import GnssFixes
 
 __all__ = [
@@ -647,7 +648,7 @@ def write_nmea(
                 out.write(msg.render(checksum=True, dollar=True, newline=False) + "\r\n")
     blob = out.getvalue().encode("ascii")
     if isinstance(dest, str | Path):
-        Path(dest).write_bytes(blob)
+        atomic_write_bytes(dest, blob)
     else:
         dest.write(blob)
     return len(blob)

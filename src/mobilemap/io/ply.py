@@ -17,6 +17,7 @@ import numpy as np
 from plyfile import PlyData, PlyElement, PlyParseError
 
 from mobilemap.errors import ParseError
+from mobilemap.io.atomic import atomic_path
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
 from mobilemap.records import Cloud
 
@@ -116,7 +117,8 @@ def write_ply(path: str | Path, cloud: Cloud, *, binary: bool = True) -> None:
     if cloud.crs_wkt:
         comments.append(_WKT_COMMENT + " ".join(cloud.crs_wkt.split()))
     el = PlyElement.describe(rec, "vertex")
-    PlyData([el], text=not binary, byte_order="<", comments=comments).write(str(path))
+    with atomic_path(path) as tmp:
+        PlyData([el], text=not binary, byte_order="<", comments=comments).write(str(tmp))
 
 
 __all__ = ["CLOUD_PROPERTIES", "PLY_TO_CLOUD", "read_ply", "write_ply"]

@@ -26,6 +26,7 @@ import numpy as np
 
 from mobilemap.errors import ParseError, TruncatedRecordError, ValidationError
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import Trajectory
 
 SBET_FIELDS: tuple[str, ...] = (
@@ -226,7 +227,7 @@ def write_sbet(
         rec["wander_angle"] = alpha
         rec["x_acceleration"], rec["y_acceleration"], rec["z_acceleration"] = acc.T
         rec["x_angular_rate"], rec["y_angular_rate"], rec["z_angular_rate"] = rate.T
-    Path(path).write_bytes(rec.tobytes())
+    atomic_write_bytes(path, rec.tobytes())
 
 
 __all__ = [

@@ -34,6 +34,7 @@ from typing import Literal
 import dpkt
 import numpy as np
 
+from mobilemap.io.atomic import atomic_write
 from mobilemap.io.pcapframing import ACK, FIN, PSH, SYN
 from mobilemap.io.scannerlink_reader import FTP_CONTROL_PORT, FTP_DATA_PORT
 
@@ -394,7 +395,7 @@ class ScannerLinkWriter:
     def _write(self) -> None:
         frames = sorted(self._frames, key=lambda f: (f[0], f[1]))
         self.dest_path.parent.mkdir(parents=True, exist_ok=True)
-        with self.dest_path.open("wb") as f:
+        with atomic_write(self.dest_path, "wb") as f:
             if self.fmt == "pcap":
                 f.write(bytes(dpkt.pcap.LEFileHdr(snaplen=65535, linktype=dpkt.pcap.DLT_EN10MB)))
                 rec = struct.Struct("<IIII")

@@ -21,6 +21,7 @@ import numpy as np
 from mobilemap.errors import ParseError
 from mobilemap.io.csvtable import read_csv_table
 from mobilemap.io.report import OnError, ReadResult
+from mobilemap.io.atomic import atomic_write_text
 from mobilemap.records import Trajectory
 
 TRAJECTORY_COLUMNS: tuple[str, ...] = (
@@ -98,7 +99,7 @@ def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
     lines = [",".join(TRAJECTORY_COLUMNS)]
     if len(traj):
         lines.extend(",".join(row) for row in zip(*text_cols, strict=True))
-    Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
+    atomic_write_text(path, "\n".join(lines) + "\n", encoding="ascii")
 
 
 def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Trajectory]:

@@ -66,6 +66,7 @@ from mobilemap.errors import (
     ValidationError,
 )
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import FixQuality, GnssFixes
 
 __all__ = [
@@ -766,7 +767,7 @@ def write_ubx(
                 out.write(frame)
     blob = out.getvalue()
     if isinstance(dest, str | Path):
-        Path(dest).write_bytes(blob)
+        atomic_write_bytes(dest, blob)
     else:
         dest.write(blob)
     return len(blob)
