@@ -91,7 +91,7 @@ def test_gnss_csv_rejects_time_going_back() -> None:
         io.StringIO(text), {"t": "t", "lat": "lat", "lon": "lon", "h": "h"}, on_error="skip"
     )
     np.testing.assert_array_equal(res.data.t_gps_s, [10.0, 11.0])
-    assert res.report.rejected_by_reason["time_backwards"] == 1
+    assert res.report.rejected_by_reason["time_order"] == 1
     assert res.report.records == 2
     assert "line 3" in res.report.issues[0]
 

@@ -156,3 +156,32 @@ def test_walk_imu_cut_lines_and_duration() -> None:
     # rows at ~152 Hz but the IMU updates at 100 Hz: repeated rows are kept and counted
     distinct = len(imu) - rep.extra["repeated_samples"]
     assert distinct / span == pytest.approx(100.0, rel=0.02)
+
+
+@pytest.mark.parametrize("shift", [1, 40, 200])
+def test_swapped_pos_epochs_rejected_alone(tmp_path: Path, shift: int) -> None:
+    """Two real epochs that change places cost those two epochs, counted as time_order.
+
+    The reader once rejected every epoch earlier than the latest time so far: one epoch from
+    20 s in the future then dropped the 80 after it (503 of 536 with a larger swap), silently.
+    """
+    src = WALK / "gnss_1730_sf.pos"
+    lines = src.read_text().splitlines(keepends=True)
+    data = [i for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("%")]
+    a, b = data[len(data) // 2 - shift], data[len(data) // 2 + shift]
+    lines[a], lines[b] = lines[b], lines[a]
+    p = tmp_path / "swapped.pos"
+    p.write_text("".join(lines))
+    ref = read_rtklib_pos(src).data
+    res = read_rtklib_pos(p, on_error="skip")
+    rep = res.report
+    want = 2
+    assert rep.rejected_by_reason == {"time_order": want}
+    assert rep.records == len(data) - want == len(res.data)
+    assert np.all(np.diff(res.data.t_gps_s) >= 0)
+    # every kept epoch is one of the original file, at its own time
+    assert np.isin(res.data.t_gps_s, ref.t_gps_s).all()
+    j = np.searchsorted(ref.t_gps_s, res.data.t_gps_s)
+    np.testing.assert_array_equal(res.data.lat_rad, ref.lat_rad[j])
+    with pytest.raises(ParseError, match="out of time order"):
+        read_rtklib_pos(p)

@@ -90,5 +90,5 @@ def test_sbet_truncated_and_backwards(tmp_path: Path) -> None:
         read_sbet(p)
     assert ei.value.offset == 3 * 136
     res = read_sbet(p, on_error="skip")
-    assert res.report.rejected_by_reason == {"truncated": 1, "time_backwards": 1}
+    assert res.report.rejected_by_reason == {"truncated": 1, "time_order": 1}
     np.testing.assert_array_equal(res.data.trajectory.t_gps_s, [10.0, 11.0])

@@ -20,7 +20,14 @@ from typing import IO, Any, Literal
 import numpy as np
 
 from mobilemap.errors import ConfigError, ParseError
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_on_error,
+    in_time_order,
+    source_name,
+)
 from mobilemap.records import GnssFixes, ImuSamples
 
 #: Standard gravity (m/s^2), used for accelerations given in g.
@@ -263,22 +270,20 @@ def _check_required(column_map: Mapping[str, Any], need: Iterable[str], name: st
         raise ConfigError(f"{name}: column map lacks {missing}")
 
 
-def _drop_backwards(t: np.ndarray, lines: np.ndarray, report: ReadReport, name: str) -> np.ndarray:
-    """Mask of rows kept: a row whose time is earlier than a previous one is rejected."""
-    prev = np.maximum.accumulate(np.where(np.isfinite(t), t, -np.inf))
+def _drop_out_of_order(t: np.ndarray, lines: np.ndarray, report: ReadReport, name: str) -> np.ndarray:
+    """Mask of rows kept: non-finite times, and rows out of time order, rejected alone."""
     keep = np.isfinite(t)
     for i in np.flatnonzero(~keep):
         report.reject(
             "non_numeric",
             ParseError("time is empty or not finite", source=name, line=int(lines[i])),
         )
-    back = np.zeros_like(keep)
-    back[1:] = t[1:] < prev[:-1]
-    for i in np.flatnonzero(back & keep):
+    back = keep & ~in_time_order(t)
+    for i in np.flatnonzero(back):
         report.reject(
-            "time_backwards",
+            "time_order",
             ParseError(
-                f"time {t[i]!r} s earlier than a previous row ({prev[i - 1]!r} s)",
+                f"time {t[i]!r} s out of order (the rows around it are kept)",
                 source=name,
                 line=int(lines[i]),
             ),
@@ -338,7 +343,7 @@ def read_gnss_csv(
     d, report = res.data, res.report
     report.format = "gnss-csv"
     t = _times_to_gps(d, time, week, name)
-    keep = _drop_backwards(t, d["line"], report, name)
+    keep = _drop_out_of_order(t, d["line"], report, name)
 
     def opt(key: str) -> Any:
         return d[key][keep] if key in d else None
@@ -415,7 +420,7 @@ def read_imu_csv(
     d, report = res.data, res.report
     report.format = "imu-csv"
     t = _times_to_gps(d, time, week, name) + time_offset_s
-    keep = _drop_backwards(t, d["line"], report, name)
+    keep = _drop_out_of_order(t, d["line"], report, name)
     finite = np.all(np.isfinite(np.column_stack([d[k] for k in axes])), axis=1)
     for i in np.flatnonzero(keep & ~finite):
         keep[i] = False

@@ -63,7 +63,14 @@ import pynmea2
 
 from mobilemap import timebase
 from mobilemap.errors import ChecksumError, ConfigError, ParseError, TruncatedRecordError
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_on_error,
+    in_time_order,
+    source_name,
+)
 from mobilemap.io.ubx import read_source, scan_frames
 from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import GnssFixes

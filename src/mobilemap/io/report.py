@@ -118,3 +118,61 @@ class ReadResult(Generic[T]):
 
 def source_name(src: str | Path | Any) -> str:
     return str(src) if isinstance(src, str | Path) else getattr(src, "name", "<stream>")
+
+
+def in_time_order(t: Any, *, strict: bool = False) -> Any:
+    """Mask of the records to keep so that time never goes back, rejecting as few as possible.
+
+    The kept records are a longest non-decreasing (``strict``: increasing) subsequence of
+    ``t``, so one misplaced epoch costs itself alone, not every record after it (which is what
+    "reject what is earlier than the latest time so far" does after one epoch from the future).
+    Between equally long subsequences the one that keeps the earlier records wins (in
+    ``10, 9, 11`` the 9 is rejected, as a reader going forward would).
+
+    Parameters
+    ----------
+    t : array_like of shape (N,)
+        Times; non-finite ones are never kept (the caller counts them under its own reason).
+    strict : bool
+        Require increasing time (no two records at one time).
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    import bisect
+
+    import numpy as np
+
+    t = np.asarray(t, dtype=np.float64)
+    finite = np.isfinite(t)
+    idx = np.flatnonzero(finite)
+    keep = np.zeros(t.shape, dtype=bool)
+    if idx.size == 0:
+        return keep
+    v = t[idx]
+    d = np.diff(v)
+    if np.all(d > 0) or (not strict and np.all(d >= 0)):
+        keep[idx] = True
+        return keep
+    # patience sorting on the reversed, negated times (so that ties favour the earlier
+    # records): tails[k] = smallest tail of an ordered subsequence of length k + 1
+    find = bisect.bisect_left if strict else bisect.bisect_right
+    tails: list[float] = []
+    tail_at: list[int] = []
+    w = -v[::-1]
+    parent = np.full(w.size, -1, dtype=np.int64)
+    for i, x in enumerate(w.tolist()):
+        k = find(tails, x)
+        if k == len(tails):
+            tails.append(x)
+            tail_at.append(i)
+        else:
+            tails[k] = x
+            tail_at[k] = i
+        parent[i] = tail_at[k - 1] if k else -1
+    j = tail_at[-1]
+    while j >= 0:
+        keep[idx[w.size - 1 - j]] = True
+        j = int(parent[j])
+    return keep

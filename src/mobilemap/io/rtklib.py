@@ -48,7 +48,7 @@ import numpy as np
 
 from mobilemap.errors import FormatNotSupported, ParseError, TruncatedRecordError
 from mobilemap.io.csvtable import G0_MPS2
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, in_time_order
 from mobilemap.records import FixQuality, GnssFixes, ImuSamples
 
 #: Seconds from 1970-01-01 to the GPS epoch 1980-01-06, in a scale without leap seconds.
@@ -93,7 +93,8 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     path : path
         The ``.pos`` file.
     on_error : {"raise", "warn", "skip"}
-        Policy for bad rows (``"malformed"``, ``"non_numeric"``, ``"time_backwards"``).
+        Policy for bad rows (``"malformed"``, ``"non_numeric"``, ``"time_order"``:
+        an epoch out of time order, rejected alone, see :func:`~mobilemap.io.report.in_time_order`).
 
     Returns
     -------
@@ -180,19 +181,18 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     t = _pos_times(dates, weektow, time_kind, time_system)
     arr = np.array(rows, dtype=np.float64).reshape(len(rows), len(columns))
     col = {_base_name(c): arr[:, j] for j, c in enumerate(columns)}
-    keep = np.ones(len(t), dtype=bool)
-    if len(t) > 1:
-        prev = np.maximum.accumulate(t)
-        back = np.r_[False, t[1:] < prev[:-1]]
-        for i in np.flatnonzero(back):
-            report.reject(
-                "time_backwards",
-                ParseError(
-                    f"time {t[i]!r} earlier than a previous epoch", source=name, line=line_no[i]
-                ),
-            )
-        keep = ~back
-        report.records -= int(back.sum())
+    keep = in_time_order(t)
+    for i in np.flatnonzero(~keep):
+        report.reject(
+            "time_order",
+            ParseError(
+                f"epoch {_pos_stamp(dates, weektow, time_kind, i)} out of time order (the"
+                " epochs around it are kept); expected non-decreasing time",
+                source=name,
+                line=line_no[i],
+            ),
+        )
+    report.records -= int((~keep).sum())
     col = {k: v[keep] for k, v in col.items()}
     t = t[keep]
     n = len(t)
@@ -230,6 +230,14 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     report.by_type["solution"] = n
     report.extra.update(time_system=time_system, columns=col, header=header)
     return ReadResult(fixes, report)
+
+
+def _pos_stamp(
+    dates: list[str], weektow: list[tuple[float, float]], kind: str | None, i: int
+) -> str:
+    if kind == "date":
+        return dates[i]
+    return f"week {weektow[i][0]:.0f} tow {weektow[i][1]:.3f}"
 
 
 def _check_position_format(columns: list[str], name: str, lineno: int) -> None:
@@ -385,7 +393,7 @@ def read_imu_csv_rtklib(
     exceed the file size by exactly one byte per line) are detected and their byte positions
     restored. Lines with another field count are ``"malformed"`` (a capture usually starts
     mid-line); an unterminated last line is ``"truncated"``; a counter going backwards is
-    ``"time_backwards"``; lines after the last tag record are ``"untimed"``.
+    ``"time_order"``; lines after the last tag record are ``"untimed"``.
 
     Returns
     -------
@@ -473,14 +481,12 @@ def read_imu_csv_rtklib(
             ParseError("line written after the last time tag record", source=name, line=lines[j]),
         )
     tick = a[:, 6]
-    back = np.zeros(len(a), dtype=bool)
-    if len(a) > 1:
-        back[1:] = tick[1:] <= np.maximum.accumulate(tick)[:-1]
+    back = ~in_time_order(tick, strict=True)
     for j in np.flatnonzero(back & timed):
         report.reject(
-            "time_backwards",
+            "time_order",
             ParseError(
-                f"IMU tick {int(tick[j])} ms not after the previous ones",
+                f"IMU tick {int(tick[j])} ms out of order (the ticks around it are kept)",
                 source=name,
                 line=lines[j],
                 offset=offsets[j],

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mobilemap.errors import ParseError, TruncatedRecordError, ValidationError
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, in_time_order
 from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import Trajectory
 
@@ -108,7 +108,7 @@ def read_sbet(
         of week unchanged and ``report.extra["time"] == "tow"``.
     on_error : {"raise", "warn", "skip"}
         Policy for a trailing partial record (``"truncated"``) and epochs not after the
-        previous one (``"time_backwards"``).
+        previous one (``"time_order"``, rejected alone).
 
     Returns
     -------
@@ -137,20 +137,16 @@ def read_sbet(
     raw = np.frombuffer(buf, SBET_DTYPE, n).copy()
     tow = raw["time"]
     t = np.asarray(timebase.unwrap_tow(tow), dtype=np.float64) if week is not None else tow
-    keep = np.ones(n, dtype=bool)
-    if n > 1:
-        prev = np.maximum.accumulate(t)
-        back = np.r_[False, t[1:] <= prev[:-1]]
-        for i in np.flatnonzero(back):
-            report.reject(
-                "time_backwards",
-                ParseError(
-                    f"time {t[i]!r} s not after the previous epochs",
-                    source=name,
-                    offset=int(i) * SBET_DTYPE.itemsize,
-                ),
-            )
-        keep = ~back
+    keep = in_time_order(t, strict=True) | ~np.isfinite(t)
+    for i in np.flatnonzero(~keep):
+        report.reject(
+            "time_order",
+            ParseError(
+                f"time {t[i]!r} s out of order (the epochs around it are kept)",
+                source=name,
+                offset=int(i) * SBET_DTYPE.itemsize,
+            ),
+        )
     raw, t = raw[keep], t[keep]
     if week is not None:
         t = np.asarray(timebase.week_tow2gps(week, t), dtype=np.float64)

@@ -65,7 +65,14 @@ from mobilemap.errors import (
     TruncatedRecordError,
     ValidationError,
 )
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_on_error,
+    in_time_order,
+    source_name,
+)
 from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import FixQuality, GnssFixes
 
