@@ -10,7 +10,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mobilemap.errors import ChecksumError, MobilemapError, ParseError, TruncatedRecordError
+from mobilemap.errors import (
+    ChecksumError,
+    EmptyFileError,
+    MobilemapError,
+    ParseError,
+    TruncatedRecordError,
+)
 from mobilemap.io.ahrs440 import (
     A1,
     G0,
@@ -453,7 +459,9 @@ def test_columns_no_packet_carries_are_constant_read_only(tmp_path):
     r = read_ahrs440(data, on_error="skip")
     assert len(r.data) == 5 and r.data.solution.lon_rad.shape == (5,)
     (tmp_path / "empty.bin").write_bytes(b"")
-    assert len(read_ahrs440(tmp_path / "empty.bin").data) == 0
+    with pytest.raises(EmptyFileError, match="empty.bin: empty file"):  # named, never 0 records
+        read_ahrs440(tmp_path / "empty.bin", on_error="skip")
+    assert len(read_ahrs440(b"").data) == 0  # an empty buffer is no file
 
 
 def test_int_layout_of_tables():

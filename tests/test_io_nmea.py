@@ -299,9 +299,16 @@ def test_real_capture_counts_match_independent_walk(path):
     assert rep.rejected_by_reason["garbage"] == kinds["garbage"]
     ubx = rep.extra["ubx_frames_ignored"] + rep.extra["ubx_frames_damaged"]
     assert ubx == kinds["ubx"] + kinds["ubx_truncated"]
-    ignored = sum(rep.extra["ignored_by_type"].values())
-    content = sum(rep.rejected_by_reason[r] for r in ("malformed", "duplicate"))
+    by_type = rep.extra["ignored_by_type"]
+    # the UBX frames are ignored by name (damaged ones under one key), not silently
+    ubx_keys = sum(v for k, v in by_type.items() if "-" in k or k.startswith("UBX"))
+    assert ubx_keys == ubx
+    ignored = sum(by_type.values()) - ubx_keys
+    content = sum(rep.rejected_by_reason[r] for r in ("malformed", "duplicate", "time_order"))
     assert rep.records + ignored + content + bad_ck == len(sentences)
+    # every piece of the stream is read, rejected by reason, or ignored by type
+    pieces = sum(v for k, v in kinds.items() if k != "blank")
+    assert rep.records + rep.rejected + sum(by_type.values()) == pieces
     gga = [r for r in sentences if checksum_ok(r) and r[3:6] == b"GGA"]
     assert rep.by_type["GGA"] == len(gga)
     assert [o for _, o, _ in iter_nmea_sentences(path)] == [o for k, o, _ in frames if k == "nmea"]

@@ -138,13 +138,22 @@ def test_real_capture_counts_match_independent_walk(path):
     assert rep.rejected_by_reason["checksum"] == kinds["ubx_checksum"]
     assert rep.rejected_by_reason["truncated"] == kinds["ubx_truncated"]
     assert rep.rejected_by_reason["garbage"] == kinds["garbage"]
+    ignored = rep.extra["ignored_by_type"]
+    # every frame and sentence is read, rejected by reason or ignored by type, once
+    pieces = sum(v for k, v in kinds.items() if k != "blank")
+    assert rep.records + rep.rejected + sum(ignored.values()) == pieces
+    if rep.extra.get("fixes_from") == "nmea":  # no UBX position: the NMEA sentences are read
+        assert rep.records > 0 and len(res.data) == rep.by_type["GGA"]
+        assert sum(v for k, v in ignored.items() if "-" in k) == kinds["ubx"]
+        return
     assert rep.extra["nmea_sentences_ignored"] == kinds["nmea"]
     assert rep.extra["nmea_sentences_truncated"] == kinds["nmea_truncated"]
+    nmea_keys = sum(v for k, v in ignored.items() if k.startswith("NMEA"))
+    assert nmea_keys == kinds["nmea"] + kinds["nmea_truncated"]
     # every good UBX frame is read, ignored by type, or rejected for its content
     content_rejects = rep.rejected_by_reason["malformed"] + rep.rejected_by_reason["duplicate"]
-    assert (
-        rep.records + sum(rep.extra["ignored_by_type"].values()) + content_rejects == kinds["ubx"]
-    )
+    content_rejects += rep.rejected_by_reason["time_order"]
+    assert rep.records + sum(ignored.values()) - nmea_keys + content_rejects == kinds["ubx"]
     ids = Counter(r[2:4] for k, _, r in frames if k == "ubx")
     assert rep.by_type["NAV-PVT"] == ids[b"\x01\x07"]
     assert rep.by_type["NAV-POSLLH"] == ids[b"\x01\x02"]

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mobilemap.errors import DamagedProductError, ConfigError, MobilemapError, ParseError, ValidationError
+from mobilemap.errors import (
+    DamagedProductError,
+    ConfigError,
+    MobilemapError,
+    ParseError,
+    ValidationError,
+)
 from mobilemap.io.report import ReadReport
 from mobilemap.records import (
     AhrsSolution,

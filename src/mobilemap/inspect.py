@@ -86,6 +86,8 @@ class FileSummary:
             "longest_gap_s": max((b - a for a, b in gaps), default=0.0),
             "fix_types": self.fix_types,
             "by_type": dict(self.report.by_type),
+            # frames and sentences of a known type that this reader does not use
+            "ignored_by_type": dict(self.report.extra.get("ignored_by_type") or {}),
             **self.details,
         }
 
@@ -286,14 +288,19 @@ def _inspect_container(path: Path, on_error: OnError) -> FileSummary:
     import json
 
     from mobilemap import records
-    from mobilemap.errors import FormatNotSupported
+    from mobilemap.errors import DamagedProductError, FormatNotSupported
     from mobilemap.sim.motion import Motion
 
     try:
         with np.load(path, allow_pickle=False) as z:
-            name = json.loads(str(z["__header__"])).get("container", "")
-    except (OSError, KeyError, ValueError) as exc:
-        raise FormatNotSupported(f"{path}: an .npz that is not a mobilemap container") from exc
+            if "__header__" not in z.files:
+                raise FormatNotSupported(f"{path}: an .npz that is not a mobilemap container")
+            header = json.loads(str(z["__header__"]))
+            name = header.get("container", "") if isinstance(header, dict) else ""
+    except (FileNotFoundError, PermissionError, IsADirectoryError, FormatNotSupported):
+        raise
+    except Exception as exc:  # noqa: BLE001 - zipfile, zlib, numpy and json all raise here
+        raise DamagedProductError(path, f"{type(exc).__name__}: {exc}") from exc
     classes: tuple[type[records.ArrayContainer], ...] = (
         records.ScanShots,
         records.Trajectory,

@@ -62,7 +62,14 @@ from mobilemap.io.ahrs440_tables import (
     crc16_ccitt,
 )
 from mobilemap.io.binlayout import find_all, report_events
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_not_empty,
+    check_on_error,
+    source_name,
+)
 from mobilemap.records import AhrsSolution, ImuSamples
 from mobilemap.timebase import week_tow2gps
 
@@ -110,8 +117,7 @@ def _load(source: str | Path | bytes | bytearray | memoryview) -> tuple[np.ndarr
         return np.frombuffer(source, dtype=np.uint8), "<bytes>"
     path = Path(source)
     with path.open("rb") as fh:
-        if os.fstat(fh.fileno()).st_size == 0:
-            return np.zeros(0, dtype=np.uint8), str(path)
+        check_not_empty(os.fstat(fh.fileno()).st_size, path, "an AHRS440 binary log")
         mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     return np.frombuffer(mm, dtype=np.uint8), str(path)
 

@@ -18,8 +18,8 @@ from mobilemap.io.ahrs440_tables import (
     PACKET_TABLES,
     crc16_ccitt_rows,
 )
-from mobilemap.records import AhrsSolution, ImuSamples
 from mobilemap.io.atomic import atomic_write_bytes
+from mobilemap.records import AhrsSolution, ImuSamples
 from mobilemap.timebase import gps2week_tow
 
 __all__ = ["write_ahrs440"]

@@ -82,9 +82,7 @@ def atomic_path(path: str | Path, *, keep_suffix: bool = False) -> Iterator[Path
 
 
 @contextlib.contextmanager
-def atomic_write(
-    path: str | Path, mode: str = "w", **open_kw: Any
-) -> Iterator[IO[Any]]:
+def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[IO[Any]]:
     """``open(path, mode)`` that writes a temporary file and renames it on success.
 
     Parameters

@@ -24,6 +24,7 @@ from mobilemap.io.report import (
     OnError,
     ReadReport,
     ReadResult,
+    check_not_empty,
     check_on_error,
     in_time_order,
     source_name,
@@ -80,6 +81,7 @@ def unit_factor(unit: str) -> float:
 
 def _open_text(source: str | Path | IO[str] | IO[bytes]) -> tuple[Iterable[str], Any]:
     if isinstance(source, str | Path):
+        check_not_empty(Path(source).stat().st_size, source, "a CSV table")
         fh = open(source, encoding="utf-8", errors="replace", newline="")
         return fh, fh
     data = source.read()
@@ -270,7 +272,9 @@ def _check_required(column_map: Mapping[str, Any], need: Iterable[str], name: st
         raise ConfigError(f"{name}: column map lacks {missing}")
 
 
-def _drop_out_of_order(t: np.ndarray, lines: np.ndarray, report: ReadReport, name: str) -> np.ndarray:
+def _drop_out_of_order(
+    t: np.ndarray, lines: np.ndarray, report: ReadReport, name: str
+) -> np.ndarray:
     """Mask of rows kept: non-finite times, and rows out of time order, rejected alone."""
     keep = np.isfinite(t)
     for i in np.flatnonzero(~keep):

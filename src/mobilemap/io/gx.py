@@ -72,9 +72,16 @@ from typing import Any
 import numpy as np
 
 from mobilemap.errors import ConfigError, ParseError, TruncatedRecordError, ValidationError
-from mobilemap.io.binlayout import BinField, FieldTable
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, source_name
 from mobilemap.io.atomic import atomic_write_bytes
+from mobilemap.io.binlayout import BinField, FieldTable
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_not_empty,
+    check_on_error,
+    source_name,
+)
 from mobilemap.records import ScanShots
 
 __all__ = [
@@ -325,7 +332,9 @@ def _load(source: str | Path | bytes | bytearray | memoryview) -> tuple[bytes, s
         return source, "<bytes>"
     if isinstance(source, bytearray | memoryview):
         return bytes(source), "<bytes>"
-    return Path(source).read_bytes(), source_name(source)
+    data = Path(source).read_bytes()
+    check_not_empty(len(data), source, "a GX scanner file")
+    return data, source_name(source)
 
 
 def read_gx(

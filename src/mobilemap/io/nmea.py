@@ -34,12 +34,14 @@ epoch's day (beyond 86400 after a midnight) and ``report.extra["time_scale"]`` i
 
 Problems and how they are reported (reason in ``report.rejected_by_reason``):
 ``checksum`` (``*hh`` missing or not the XOR of the characters between ``$`` and ``*``),
+``not_ascii`` (a sentence holding bytes that are not printable ASCII text),
 ``malformed`` (unparseable address or fields in a sentence we read), ``truncated`` (a sentence
 cut by the end of the data or by binary bytes), ``garbage`` (one per run of bytes that are
 neither NMEA nor UBX), ``duplicate`` (a second sentence of one type in one epoch; the first is
 kept), ``time_order`` (an epoch earlier than the previous row). Valid sentences of other types
-are counted in ``report.extra["ignored_by_type"]``, UBX frames in a mixed stream in
-``extra["ubx_frames_ignored"]`` (damaged ones in ``extra["ubx_frames_damaged"]``), blank bytes
+are counted in ``report.extra["ignored_by_type"]``, and so are the UBX frames of a mixed stream,
+by name (``"NAV-PVT"``; damaged ones as ``"UBX (damaged)"``; their totals also in
+``extra["ubx_frames_ignored"]`` and ``extra["ubx_frames_damaged"]``), blank bytes
 between sentences in ``extra["blank_bytes"]``; none of these is a rejection.
 
 :func:`read_zda` gives the ZDA sentences' GPS times with their byte offsets and the start of
@@ -63,6 +65,7 @@ import pynmea2
 
 from mobilemap import timebase
 from mobilemap.errors import ChecksumError, ConfigError, ParseError, TruncatedRecordError
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.io.report import (
     OnError,
     ReadReport,
@@ -71,8 +74,7 @@ from mobilemap.io.report import (
     in_time_order,
     source_name,
 )
-from mobilemap.io.ubx import read_source, scan_frames
-from mobilemap.io.atomic import atomic_write_bytes
+from mobilemap.io.ubx import UBX_DAMAGED_KEY, read_source, scan_frames, ubx_name
 from mobilemap.records import GnssFixes
 
 __all__ = [
@@ -285,9 +287,14 @@ def read_nmea(
     ConfigError
         Under ``"raise"``, GGA epochs but no date (no RMC/ZDA and ``date`` is None).
     """
+    return read_nmea_data(read_source(source), source_name(source), on_error, date)
+
+
+def read_nmea_data(
+    data: bytes, name: str, on_error: OnError = "raise", date: _dt.date | None = None
+) -> ReadResult[GnssFixes]:
+    """:func:`read_nmea` of bytes already read, ``name`` being their source in messages."""
     pol = check_on_error(on_error)
-    name = source_name(source)
-    data = read_source(source)
     report = ReadReport(source=name, format="nmea", on_error=pol)
     ignored: Counter[str] = Counter()
     talkers: Counter[str] = Counter()
@@ -304,11 +311,13 @@ def read_nmea(
     for fr in scan_frames(data):
         k = fr.kind
         where: dict[str, Any] = {"source": name, "offset": fr.offset, "line": fr.line}
-        if k in ("ubx", "ubx_checksum"):
-            extra["ubx_frames_ignored" if k == "ubx" else "ubx_frames_damaged"] += 1
+        if k == "ubx":
+            extra["ubx_frames_ignored"] += 1
+            ignored[ubx_name(fr.raw)] += 1
             continue
-        if k == "ubx_truncated":
+        if k in ("ubx_checksum", "ubx_truncated"):
             extra["ubx_frames_damaged"] += 1
+            ignored[UBX_DAMAGED_KEY] += 1
             continue
         if k == "blank":
             skipped += len(fr.raw)
@@ -324,6 +333,9 @@ def read_nmea(
                 ),
                 len(fr.raw),
             )
+            continue
+        if k == "nmea_bad_bytes":
+            reject("not_ascii", _not_ascii(fr.raw, fr.offset, where), len(fr.raw))
             continue
         text = fr.raw.rstrip(b"\r\n").decode("ascii")
         if k == "nmea_truncated":
@@ -426,6 +438,19 @@ def read_nmea(
     return ReadResult(fixes, report)
 
 
+def _not_ascii(raw: bytes, offset: int, where: dict[str, Any]) -> ParseError:
+    """The error of a sentence holding bytes that are not printable ASCII."""
+    bad = [i for i, b in enumerate(raw.rstrip(b"\r\n")) if not 0x20 <= b <= 0x7E]
+    first = bad[0] if bad else 0
+    text = raw.rstrip(b"\r\n").decode("ascii", errors="backslashreplace")
+    return ParseError(
+        f"NMEA sentence with {len(bad)} byte(s) that are not ASCII text (first 0x{raw[first]:02X}"
+        f" at byte {offset + first}; NMEA 0183 is printable ASCII, is the log re-encoded?):"
+        f" '{text[:60]}'",
+        **where,
+    )
+
+
 def _assign_dates(epochs: list[_Epoch], first_date: _dt.date | None) -> list[_dt.date] | None:
     """A UTC date for every epoch (see the module docstring), or None if none is known."""
     n = len(epochs)
@@ -481,24 +506,28 @@ def _epochs2fixes(
             [float(timebase.utc_tod2gps(d, _tod_of(e))) for d, e in zip(dates, epochs, strict=True)]
         )
     rows: list[dict[str, Any]] = []
-    last = -math.inf
     missing_sep = 0
-    for e, t in zip(epochs, t_all.tolist(), strict=True):
+    has_gga = np.array(["GGA" in e.fields for e in epochs], dtype=bool)
+    in_order = np.zeros(len(epochs), dtype=bool)
+    in_order[has_gga] = in_time_order(t_all[has_gga]) if has_gga.any() else []
+    for e, t, ok in zip(epochs, t_all.tolist(), in_order.tolist(), strict=True):
         gga = e.fields.get("GGA")
         if gga is None:
             continue
-        if t < last:
+        if not ok:
+            # the GGA was counted as read; it is rejected instead (its epoch-mates stay read)
+            report.records -= 1
+            report.by_type["GGA"] -= 1
             report.reject(
                 "time_order",
                 ParseError(
-                    f"GGA epoch at {t:.3f} s after one at {last:.3f} s; expected"
-                    " non-decreasing time",
+                    f"GGA epoch at {t:.3f} s out of time order (the epochs around it are"
+                    " kept); expected non-decreasing time",
                     source=name,
                     line=e.lines["GGA"],
                 ),
             )
             continue
-        last = t
         sep = gga["sep"]
         if not math.isfinite(sep) and math.isfinite(gga["alt"]):
             missing_sep += 1
@@ -795,7 +824,9 @@ def read_zda(
         kind = ""
         text = fr.raw.rstrip(b"\r\n").decode("ascii", errors="replace")
         star = text.rfind("*")
-        if k == "garbage":
+        if k == "nmea_bad_bytes":
+            err = ("not_ascii", _not_ascii(fr.raw, fr.offset, where))
+        elif k == "garbage":
             msg = f"{len(fr.raw)} bytes that are not an NMEA sentence (starting {fr.raw[:16]!r})"
             err = ("garbage", ParseError(msg, **where))
         elif k == "nmea_truncated":

@@ -33,7 +33,7 @@ from typing import Any
 import dpkt
 
 from mobilemap.errors import FormatNotSupported, ParseError, TruncatedRecordError
-from mobilemap.io.report import ReadReport
+from mobilemap.io.report import ReadReport, check_not_empty
 
 __all__ = [
     "ACK",
@@ -104,9 +104,7 @@ def _open_source(source: CaptureSource) -> tuple[Any, memoryview, Any]:
         return source, mv, None
     path = Path(source)
     with path.open("rb") as f:
-        size = path.stat().st_size
-        if size == 0:
-            return b"", memoryview(b""), None
+        check_not_empty(path.stat().st_size, path, "a pcap or pcapng capture")
         mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
     return mm, memoryview(mm), mm
 

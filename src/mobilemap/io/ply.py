@@ -18,7 +18,7 @@ from plyfile import PlyData, PlyElement, PlyParseError
 
 from mobilemap.errors import ParseError
 from mobilemap.io.atomic import atomic_path
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.io.report import OnError, ReadReport, ReadResult, check_not_empty, check_on_error
 from mobilemap.records import Cloud
 
 #: Property name(s) in a PLY file -> Cloud array.
@@ -64,6 +64,7 @@ def read_ply(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Clo
     on_error = check_on_error(on_error)
     path = Path(path)
     report = ReadReport(source=str(path), format="ply", on_error=on_error)
+    check_not_empty(path.stat().st_size, path, "a PLY file")
     try:
         ply = PlyData.read(str(path))
     except (PlyParseError, ValueError, OSError) as exc:

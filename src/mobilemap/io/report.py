@@ -176,3 +176,15 @@ def in_time_order(t: Any, *, strict: bool = False) -> Any:
         keep[idx[w.size - 1 - j]] = True
         j = int(parent[j])
     return keep
+
+
+def check_not_empty(size: int, source: str | Path, expected: str) -> None:
+    """Raise :class:`~mobilemap.errors.EmptyFileError` for a file of 0 bytes.
+
+    An empty file is never "0 records, 0 rejected": it is named, so that the error is not
+    blamed later on another file read with it (the arrival stamps of an empty log).
+    """
+    if size == 0:
+        from mobilemap.errors import EmptyFileError
+
+        raise EmptyFileError(f"empty file (0 bytes), expected {expected}", source=source)

@@ -48,7 +48,14 @@ import numpy as np
 
 from mobilemap.errors import FormatNotSupported, ParseError, TruncatedRecordError
 from mobilemap.io.csvtable import G0_MPS2
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, in_time_order
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_not_empty,
+    check_on_error,
+    in_time_order,
+)
 from mobilemap.records import FixQuality, GnssFixes, ImuSamples
 
 #: Seconds from 1970-01-01 to the GPS epoch 1980-01-06, in a scale without leap seconds.
@@ -110,6 +117,7 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     name = str(path)
     report = ReadReport(source=name, format="rtklib-pos", on_error=on_error)
     raw = path.read_bytes()
+    check_not_empty(len(raw), path, "an RTKLIB solution (.pos)")
     report.bytes_read = len(raw)
     header: list[str] = []
     columns: list[str] | None = None
@@ -322,6 +330,7 @@ def read_rtklib_tag(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     name = str(path)
     report = ReadReport(source=name, format="rtklib-tag", on_error=on_error)
     buf = path.read_bytes()
+    check_not_empty(len(buf), path, "an RTKLIB time tag (.tag)")
     report.bytes_read = len(buf)
     hlen = TAG_HEADER_DTYPE.itemsize
     if len(buf) < hlen or not buf.startswith(b"TIMETAG RTKLIB"):
@@ -411,6 +420,7 @@ def read_imu_csv_rtklib(
     tag = read_rtklib_tag(tag_path, on_error=on_error).data
     report = ReadReport(source=name, format="rtklib-imu-csv", on_error=on_error)
     buf = csv_path.read_bytes()
+    check_not_empty(len(buf), csv_path, "an IMU CSV log")
     report.bytes_read = len(buf)
     nl = np.flatnonzero(np.frombuffer(buf, np.uint8) == 10)
     n_lines = len(nl)

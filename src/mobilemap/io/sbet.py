@@ -25,8 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from mobilemap.errors import ParseError, TruncatedRecordError, ValidationError
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error, in_time_order
 from mobilemap.io.atomic import atomic_write_bytes
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_not_empty,
+    check_on_error,
+    in_time_order,
+)
 from mobilemap.records import Trajectory
 
 SBET_FIELDS: tuple[str, ...] = (
@@ -121,6 +128,7 @@ def read_sbet(
     name = str(path)
     report = ReadReport(source=name, format="sbet", on_error=on_error)
     buf = path.read_bytes()
+    check_not_empty(len(buf), path, "an SBET file")
     report.bytes_read = len(buf)
     n = len(buf) // SBET_DTYPE.itemsize
     rest = len(buf) - n * SBET_DTYPE.itemsize

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from mobilemap.errors import ParseError
-from mobilemap.io.csvtable import read_csv_table
-from mobilemap.io.report import OnError, ReadResult
 from mobilemap.io.atomic import atomic_write_text
+from mobilemap.io.csvtable import read_csv_table
+from mobilemap.io.report import OnError, ReadResult, check_not_empty
 from mobilemap.records import Trajectory
 
 TRAJECTORY_COLUMNS: tuple[str, ...] = (
@@ -112,6 +112,7 @@ def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> Rea
         listed in ``report.extra["extra_columns"]``).
     """
     path = Path(path)
+    check_not_empty(path.stat().st_size, path, "a trajectory CSV")
     with open(path, encoding="utf-8") as fh:
         first = fh.readline().strip().lstrip("\ufeff")
     names = [c.strip() for c in first.split(",")]

@@ -5,8 +5,9 @@ uint16 payload length, payload, two-byte Fletcher checksum over class..payload) 
 text sentences (``$...*hh\\r\\n``). :func:`scan_frames` walks such a stream once and classifies
 every byte: a complete UBX frame, a UBX frame with a bad checksum, a UBX frame cut at the end
 of the data, an NMEA sentence, an NMEA sentence cut short, a run of garbage, or a run of blank
-bytes (CR, LF, space, tab) between frames. The UBX reader here and the NMEA reader in
-:mod:`mobilemap.io.nmea` both use it, so the other protocol's frames are recognised and
+bytes (CR, LF, space, tab) between frames; a sentence with bytes that are not printable ASCII
+inside it but a ``*hh`` checksum and a line end after them is one ``nmea_bad_bytes`` frame.
+The UBX reader here and the NMEA reader in :mod:`mobilemap.io.nmea` both use it, so the other protocol's frames are recognised and
 counted, never mistaken for garbage. Payloads are decoded with pyubx2.
 
 Resynchronisation. A frame whose checksum fails is skipped by its length field only when the
@@ -65,15 +66,16 @@ from mobilemap.errors import (
     TruncatedRecordError,
     ValidationError,
 )
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.io.report import (
     OnError,
     ReadReport,
     ReadResult,
+    check_not_empty,
     check_on_error,
     in_time_order,
     source_name,
 )
-from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import FixQuality, GnssFixes
 
 __all__ = [
@@ -96,6 +98,7 @@ FRAME_KINDS = (
     "ubx_truncated",
     "nmea",
     "nmea_truncated",
+    "nmea_bad_bytes",
     "garbage",
     "blank",
 )
@@ -104,6 +107,7 @@ _START = re.compile(rb"\xb5\x62|\xb5\Z|\$")
 _PRINTABLE = re.compile(rb"[\x20-\x7e]*")
 _NMEA_DONE = re.compile(rb"\$[\x20-\x7e]*\*[0-9A-Fa-f]{2}\Z")
 _NMEA_ADDRESS = re.compile(rb"\$[A-Z][A-Z0-9]{1,9},")
+_NMEA_END = re.compile(rb"\*[0-9A-Fa-f]{2}\r?\n")
 _BLANK = frozenset(b" \t\r\n")
 _NEXT_FRAME_BYTES = frozenset(b"\xb5$\r\n")
 
@@ -133,13 +137,17 @@ class Frame:
 def read_source(source: str | Path | bytes | bytearray | memoryview | BinaryIO) -> bytes:
     """All bytes of a path, a bytes-like object or a binary file object."""
     if isinstance(source, str | Path):
-        return Path(source).read_bytes()
+        data = Path(source).read_bytes()
+        check_not_empty(len(data), source, "a UBX or NMEA log")
+        return data
     if isinstance(source, bytes | bytearray | memoryview):
         return bytes(source)
     if hasattr(source, "read"):
         data = source.read()
         if not isinstance(data, bytes | bytearray):
             raise TypeError(f"expected a binary file object, its read() gave {type(data).__name__}")
+        if hasattr(source, "name"):  # a file, not an in-memory buffer
+            check_not_empty(len(data), source_name(source), "a UBX or NMEA log")
         return bytes(data)
     raise TypeError(f"expected a path, bytes or a binary file, got {type(source).__name__}")
 
@@ -188,9 +196,16 @@ def _try_nmea(data: bytes, i: int, n: int) -> tuple[str, int] | None:
     # A non-printable byte before any line terminator.
     if _NMEA_DONE.match(data, i, j):
         return "nmea", j
-    if _NMEA_ADDRESS.match(data, i, j):
-        return "nmea_truncated", j
-    return None
+    if not _NMEA_ADDRESS.match(data, i, j):
+        return None
+    # Bytes that are not ASCII text inside a sentence that still ends in '*hh' and a line end
+    # (an encoding slip, a flipped bit): one damaged sentence, not a cut one plus garbage.
+    eol = data.find(b"\n", j, min(n, i + MAX_SENTENCE + 1))
+    if eol > 0 and data.find(b"$", j, eol) < 0 and data.find(SYNC, j, eol) < 0:
+        star = data.rfind(b"*", j, eol)
+        if star > 0 and _NMEA_END.match(data, star, eol + 1):
+            return "nmea_bad_bytes", eol + 1
+    return "nmea_truncated", j
 
 
 def scan_frames(data: bytes) -> Iterator[Frame]:
@@ -244,6 +259,17 @@ def scan_frames(data: bytes) -> Iterator[Frame]:
         yield make(kind, cand, end)
         pos = end
     yield from flush(n)
+
+
+#: ``ignored_by_type`` key of an NMEA sentence (or a UBX frame) too damaged to be typed.
+NMEA_DAMAGED_KEY = "NMEA (damaged)"
+UBX_DAMAGED_KEY = "UBX (damaged)"
+
+
+def nmea_type_key(address: str) -> str:
+    """``ignored_by_type`` key of an NMEA sentence in a UBX stream (``"NMEA-GGA"``)."""
+    kind = address if address.startswith("P") or len(address) < 3 else address[2:]
+    return f"NMEA-{kind}"
 
 
 def ubx_name(raw: bytes) -> str:
@@ -392,14 +418,17 @@ def _walk_ubx(
                 ),
             )
         elif k == "nmea":
+            text = fr.raw.rstrip(b"\r\n").decode("ascii")
+            addr = text[1:].split(",", 1)[0].split("*", 1)[0]
             if nmea_out is None:
                 nmea_ignored += 1
+                ignored[nmea_type_key(addr)] += 1
             else:
-                text = fr.raw.rstrip(b"\r\n").decode("ascii")
-                addr = text[1:].split(",", 1)[0].split("*", 1)[0]
                 nmea_out.append(_Msg(fr.offset, addr, text))
-        elif k == "nmea_truncated":
+        elif k in ("nmea_truncated", "nmea_bad_bytes"):
+            # the other protocol's damage: counted, not a UBX rejection
             nmea_damaged += 1
+            ignored[NMEA_DAMAGED_KEY] += 1
         elif k == "garbage":
             skipped += len(fr.raw)
             report.reject(
@@ -495,7 +524,14 @@ def read_ubx(
     on_error: OnError = "raise",
     week: int | None = None,
 ) -> ReadResult[GnssFixes]:
-    """Read GNSS fixes from a u-blox UBX stream (NMEA sentences in it are counted, not read).
+    """Read GNSS fixes from a u-blox UBX stream.
+
+    NMEA sentences in the stream are counted by type in ``report.extra["ignored_by_type"]``
+    (``"NMEA-GGA"``...) when UBX navigation messages give the positions; when none does and
+    the stream holds GGA sentences (a receiver set to output NMEA, its UBX traffic being
+    configuration), the fixes are read from the NMEA sentences as
+    :func:`mobilemap.io.nmea.read_nmea` does, ``report.extra["fixes_from"] == "nmea"``, and
+    every UBX frame is counted by name in ``ignored_by_type``.
 
     Messages with the same ``iTOW`` form one epoch, and every epoch with a position
     (NAV-PVT or NAV-POSLLH) gives one row, in stream order. Where an epoch has both, NAV-PVT's
@@ -538,7 +574,8 @@ def read_ubx(
     name = source_name(source)
     data = read_source(source)
     report = ReadReport(source=name, format="ubx", on_error=pol)
-    msgs = _walk_ubx(data, report, name, frozenset(_NAV_LENGTHS))
+    nmea: list[_Msg] = []
+    msgs = _walk_ubx(data, report, name, frozenset(_NAV_LENGTHS), nmea)
 
     timed = [m for m in msgs if isinstance(getattr(m.msg, "iTOW", None), int)]
     if timed:
@@ -585,6 +622,13 @@ def read_ubx(
         report.extra["week_argument_ignored"] = int(week)
 
     rows = [ep for ep in epochs.values() if any(p in ep.msgs for p in _POSITION_MSGS)]
+    if not rows and any(m.name[2:] == "GGA" for m in nmea):
+        # a .ubx log whose positions are NMEA sentences (u-blox receivers interleave both)
+        return _read_nmea_inside(data, name, pol, report)
+    ignored = Counter(report.extra["ignored_by_type"])
+    ignored.update(nmea_type_key(m.name) for m in nmea)
+    report.extra["ignored_by_type"] = dict(ignored)
+    report.extra["nmea_sentences_ignored"] += len(nmea)
     report.extra["epochs_without_position"] = len(epochs) - len(rows)
     if week0 is None:
         if rows and pol == "raise":
@@ -600,26 +644,52 @@ def read_ubx(
         base = float(week0) * _WEEK_S
 
     kept: list[dict[str, Any]] = []
-    last_key: int | None = None
-    for ep in rows:
-        if last_key is not None and ep.key < last_key:
+    in_order = in_time_order(np.array([ep.key for ep in rows], dtype=np.float64))
+    for ep, ok in zip(rows, in_order.tolist(), strict=True):
+        if not ok:
+            # its messages were read; the epoch as a whole is what is rejected
+            report.records -= len(ep.msgs)
+            report.by_type.subtract(ep.msgs.keys())
             report.reject(
                 "time_order",
                 ParseError(
-                    f"epoch at tow {ep.key / 1000.0:.3f} s after one at {last_key / 1000.0:.3f} s;"
-                    " expected non-decreasing time",
+                    f"epoch at tow {ep.key / 1000.0:.3f} s out of time order (the epochs around"
+                    " it are kept); expected non-decreasing time",
                     source=name,
                     offset=ep.first_offset,
                 ),
+                n=len(ep.msgs),
             )
             continue
-        last_key = ep.key
         row = _epoch2row(ep)
         row["t_gps_s"] = base + ep.key / 1000.0
         kept.append(row)
+    report.by_type = +report.by_type  # drop the types whose every message was rejected
 
     fixes = _rows2fixes(kept, name)
     return ReadResult(fixes, report)
+
+
+def _read_nmea_inside(
+    data: bytes, name: str, pol: OnError, ubx_report: ReadReport
+) -> ReadResult[GnssFixes]:
+    """The fixes of the NMEA sentences of a UBX log, with the UBX frames' damage counted."""
+    from mobilemap.io.nmea import read_nmea_data
+
+    res = read_nmea_data(data, name, pol)
+    rep = res.report
+    rep.format = "ubx"
+    rep.extra["fixes_from"] = "nmea"
+    # damaged UBX frames are rejections of a .ubx file; the NMEA reader only counted them
+    ignored = Counter(rep.extra.get("ignored_by_type", {}))
+    ignored.pop(UBX_DAMAGED_KEY, None)
+    rep.extra["ignored_by_type"] = dict(ignored)
+    for reason in ("checksum", "truncated"):
+        n = ubx_report.rejected_by_reason.get(reason, 0)
+        if n:
+            rep.rejected_by_reason[reason] += n
+    rep.issues.extend(i for i in ubx_report.issues if "UBX" in i and "neither" not in i)
+    return ReadResult(res.data, rep)
 
 
 def _epoch2row(ep: _Epoch) -> dict[str, Any]:
