@@ -139,7 +139,7 @@ def test_truncated_cloud_is_named(tmp_path: Path, suffix: str, keep: float) -> N
 
 
 def test_unfinished_laz_header_is_refused(tmp_path: Path) -> None:
-    """laspy writes the point count at close: a header of 0 points before point data is a cut write."""
+    """laspy writes the point count at close: 0 points before point data is a cut write."""
     p = tmp_path / "cloud.laz"
     write_las(p, _cloud(3000))
     b = bytearray(p.read_bytes())

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mobilemap.errors import (
-    DamagedProductError,
     ConfigError,
+    DamagedProductError,
     MobilemapError,
     ParseError,
     ValidationError,
@@ -95,7 +95,7 @@ def test_load_not_npz(tmp_path):
 
 @pytest.mark.parametrize("keep", [0, 0.5, 0.99])
 def test_load_truncated_names_the_file(tmp_path, keep):
-    """A save cut short (what an in-place write killed mid-way leaves) is named, not a BadZipFile."""
+    """A save cut short (an in-place write killed mid-way) is named, not a BadZipFile."""
     p = tmp_path / "shots.npz"
     _traj().save(p)
     blob = p.read_bytes()

@@ -7,8 +7,9 @@ every byte: a complete UBX frame, a UBX frame with a bad checksum, a UBX frame c
 of the data, an NMEA sentence, an NMEA sentence cut short, a run of garbage, or a run of blank
 bytes (CR, LF, space, tab) between frames; a sentence with bytes that are not printable ASCII
 inside it but a ``*hh`` checksum and a line end after them is one ``nmea_bad_bytes`` frame.
-The UBX reader here and the NMEA reader in :mod:`mobilemap.io.nmea` both use it, so the other protocol's frames are recognised and
-counted, never mistaken for garbage. Payloads are decoded with pyubx2.
+The UBX reader here and the NMEA reader in :mod:`mobilemap.io.nmea` both use it, so the other
+protocol's frames are recognised and counted, never mistaken for garbage. Payloads are decoded
+with pyubx2.
 
 Resynchronisation. A frame whose checksum fails is skipped by its length field only when the
 byte after it starts another frame (``0xB5``, ``$``, CR or LF) or the data ends there;
