@@ -36,16 +36,19 @@ def _fail(message: str, code: int) -> None:
     raise typer.Exit(code)
 
 
-def _check_readable(path: Path) -> None:
+def _unreadable(path: Path) -> str | None:
+    """Why ``path`` cannot be read, or None."""
     if not path.exists():
-        _fail(f"{path}: no such file", EXIT_USAGE)
+        return f"{path}: no such file"
     if path.is_dir():
-        _fail(f"{path}: is a directory, expected a file", EXIT_USAGE)
+        return f"{path}: is a directory, expected a file"
     try:
         with path.open("rb"):
             pass
     except OSError as exc:
-        _fail(f"{path}: cannot be read ({exc.strerror})", EXIT_USAGE)
+        return f"{path}: cannot be read ({exc.strerror})"
+    return None
+
 
 
 def _fmt_time(t: float | None, scale: str = "") -> str:
@@ -73,29 +76,41 @@ def inspect(
     """Detect each file's format, read it and summarise records, rejections, times and gaps."""
     from mobilemap.inspect import inspect_file
 
-    for f in files:
-        _check_readable(f)
     summaries = []
     failures: list[dict[str, str]] = []
+    code = 0
     for f in files:
+        # one file missing or bad must not hide the others: report it and go on
+        problem = _unreadable(f)
+        if problem is not None:
+            _print_error(problem)
+            failures.append({"path": str(f), "error": problem})
+            code = EXIT_USAGE
+            continue
         try:
             summaries.append(inspect_file(f, on_error="raise" if strict else "skip", week=week))
         except MobilemapError as exc:
-            # one file's bad content must not hide the others: report it and go on
             _print_error(str(exc))
             failures.append({"path": str(f), "error": " ".join(str(exc).split())})
+            code = code or EXIT_ERROR
+        except OSError as exc:
+            msg = f"{f}: cannot be read ({exc.strerror or exc})"
+            _print_error(msg)
+            failures.append({"path": str(f), "error": msg})
+            code = EXIT_USAGE
     if as_json:
         doc: dict[str, Any] = {"files": [s.to_dict() for s in summaries], "errors": failures}
         _print_json(doc)
-    else:
+    elif summaries:
         _print_table(summaries)
-    if failures:
-        raise typer.Exit(EXIT_ERROR)
+    if code:
+        raise typer.Exit(code)
 
 
 def _print_table(summaries: list[Any]) -> None:
     table = Table(title="mobilemap inspect")
-    for col in ("file", "format", "records", "rejected", "time span", "rate", "gaps", "fix types"):
+    cols = ("file", "format", "records", "rejected", "ignored", "time span", "rate", "gaps")
+    for col in (*cols, "fix types"):
         table.add_column(col)
     for s in summaries:
         d = s.to_dict()
@@ -114,6 +129,7 @@ def _print_table(summaries: list[Any]) -> None:
             d["format"],
             str(d["records"]),
             f"{d['rejected']}" + (f" ({rej})" if rej else ""),
+            str(sum(d["ignored_by_type"].values())),
             span,
             rate,
             gaps,
