@@ -1,0 +1,230 @@
+"""Every frame accounted for, empty and damaged inputs named, products written atomically.
+
+Figures are counted here, independently of the readers (a regex and a Fletcher checksum for
+the real u-blox captures), and compared with what the readers and ``inspect --json`` report.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mobilemap.errors import EmptyFileError, MobilemapError
+from mobilemap.inspect import inspect_file
+from mobilemap.io import atomic
+from mobilemap.io.nmea import nmea_checksum, read_nmea, read_zda
+from mobilemap.io.trajectory_csv import read_trajectory_csv, write_trajectory_csv
+from mobilemap.io.ubx import read_ubx, write_ubx
+from mobilemap.records import GnssFixes, Trajectory
+from realdata import REAL
+
+PYUBX2 = REAL / "ublox-pyubx2"
+needs_real = pytest.mark.skipif(not PYUBX2.is_dir(), reason="realdata not available")
+
+
+def ubx_frames(b: bytes) -> list[bytes]:
+    """Valid UBX frames (sync, length, Fletcher checksum), found by a plain loop."""
+    out, i = [], 0
+    while (j := b.find(b"\xb5\x62", i)) >= 0 and j + 8 <= len(b):
+        end = j + 8 + (b[j + 4] | b[j + 5] << 8)
+        if end <= len(b):
+            ca = cb = 0
+            for x in b[j + 2 : end - 2]:
+                ca = (ca + x) & 0xFF
+                cb = (cb + ca) & 0xFF
+            if bytes((ca, cb)) == b[end - 2 : end]:
+                out.append(b[j:end])
+                i = end
+                continue
+        i = j + 1
+    return out
+
+
+def nmea_sentences(b: bytes) -> list[bytes]:
+    return re.findall(rb"\$[A-Z]{5}[^\r\n$]*\*[0-9A-F]{2}", b)
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "mobilemap", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
+    )
+
+
+@needs_real
+def test_nav_log_every_ubx_frame_read_or_ignored_by_type():
+    """pygpsdata-NAV.log: 28 valid frames, 6 used; inspect once said nothing of the other 22."""
+    path = PYUBX2 / "pygpsdata-NAV.log"
+    frames = ubx_frames(path.read_bytes())
+    d = inspect_file(path).to_dict()
+    ignored = d["ignored_by_type"]
+    assert d["records"] + d["rejected"] + sum(ignored.values()) == len(frames) == 28
+    assert d["records"] == 6 and sum(ignored.values()) == 22
+    assert ignored["NAV-SAT"] == 1 and ignored["NAV-TIMEUTC"] == 1
+
+
+@needs_real
+def test_ubx_log_of_nmea_is_read_as_nmea():
+    """COM3: NMEA positions among UBX configuration traffic; once '0 records, 0 rejected'."""
+    path = PYUBX2 / "2023-4-17_82912_serial-COM3.ubx"
+    data = path.read_bytes()
+    sentences = nmea_sentences(data)
+    frames = ubx_frames(data)
+    gga = [s for s in sentences if s[3:6] == b"GGA"]
+    res = read_ubx(path, on_error="skip")
+    rep = res.report
+    assert rep.extra["fixes_from"] == "nmea"
+    assert len(res.data) == len(gga) == 81
+    # times of the GGA sentences, counted here: hhmmss.ss of day
+    tod = [float(s.split(b",")[1][:2]) * 3600 + float(s.split(b",")[1][2:4]) * 60
+           + float(s.split(b",")[1][4:]) for s in gga]  # fmt: skip
+    got = np.mod(res.data.t_gps_s - 18.0, 86400.0)  # GPS - UTC = 18 s in 2023
+    np.testing.assert_allclose(got, tod, atol=1e-6)
+    ign = rep.extra["ignored_by_type"]
+    assert sum(v for k, v in ign.items() if "-" in k) == len(frames) == 160
+    assert rep.records + rep.rejected + sum(ign.values()) == len(frames) + len(sentences)
+    d = inspect_file(path).to_dict()
+    assert d["records"] == rep.records and d["ignored_by_type"] == ign
+
+
+@needs_real
+def test_nmea_in_a_ubx_stream_counted_by_type():
+    """MIXED.log: UBX positions, its NMEA TXT sentences ignored by type, not silently."""
+    path = PYUBX2 / "pygpsdata-MIXED.log"
+    data = path.read_bytes()
+    rep = read_ubx(path, on_error="skip").report
+    n_nmea = len(nmea_sentences(data))
+    assert n_nmea > 0
+    ign = rep.extra["ignored_by_type"]
+    assert sum(v for k, v in ign.items() if k.startswith("NMEA-")) == n_nmea
+    assert rep.records + rep.rejected + sum(ign.values()) == len(ubx_frames(data)) + n_nmea
+
+
+def _ubx_epochs(n: int) -> tuple[GnssFixes, list[bytes]]:
+    t0 = 2200 * 604800.0 + 1000.0
+    f = GnssFixes(
+        t_gps_s=t0 + np.arange(n, dtype=float),
+        lat_rad=np.full(n, 0.8),
+        lon_rad=np.full(n, 0.1),
+        h_m=np.arange(n, dtype=float),
+    )
+    bursts = []
+    for i in range(n):
+        buf = io.BytesIO()
+        write_ubx(buf, f.select(slice(i, i + 1)), messages=("NAV-POSLLH", "NAV-STATUS"))
+        bursts.append(buf.getvalue())
+    return f, bursts
+
+
+@pytest.mark.parametrize("late", [True, False])
+def test_ubx_epoch_out_of_order_rejected_alone(late):
+    """One epoch moved 10 s later (or earlier) in the stream costs itself only."""
+    f, bursts = _ubx_epochs(30)
+    moved = bursts.pop(5 if late else 25)
+    bursts.insert(15, moved)
+    res = read_ubx(b"".join(bursts), on_error="skip", week=2200)
+    assert res.report.rejected_by_reason == {"time_order": 2}  # its two messages
+    assert len(res.data) == 29
+    assert res.report.records == 58
+    missing = 5 if late else 25
+    np.testing.assert_array_equal(res.data.t_gps_s, np.delete(f.t_gps_s, missing))
+
+
+def test_non_ascii_bytes_in_nmea_are_named_as_such():
+    def sentence(body: str) -> bytes:
+        return f"${body}*{nmea_checksum(body):02X}\r\n".encode()
+
+    good = sentence("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+    later = sentence("GPGGA,123520,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+    bad = b"$GPZDA,12351\xe9.00,23,03,1994,00,00*4A\r\n"
+    for reader in (read_nmea, read_zda):
+        res = reader(good + bad + later, on_error="skip")
+        assert res.report.rejected_by_reason == {"not_ascii": 1}, reader
+        assert "not ASCII" in res.report.issues[0] and "0xE9" in res.report.issues[0]
+        assert "cut short" not in res.report.issues[0]
+    at = len(good) + bad.index(b"\xe9")
+    with pytest.raises(MobilemapError, match=f"not ASCII text.*0xE9 at byte {at}"):
+        read_nmea(good + bad)
+
+
+@pytest.mark.parametrize("name", ["rtk.nmea", "hs.ubx", "ahrs.bin", "scan.pcap", "x.pos", "x.out"])
+def test_empty_file_is_an_error_naming_it(tmp_path, name):
+    p = tmp_path / name
+    p.write_bytes(b"")
+    from mobilemap.io.ahrs440 import read_ahrs440
+    from mobilemap.io.pcap import read_scanner_capture
+    from mobilemap.io.rtklib import read_rtklib_pos
+    from mobilemap.io.sbet import read_sbet
+
+    reader = {
+        ".nmea": read_nmea,
+        ".ubx": read_ubx,
+        ".bin": read_ahrs440,
+        ".pcap": read_scanner_capture,
+        ".pos": read_rtklib_pos,
+        ".out": read_sbet,
+    }[p.suffix]
+    with pytest.raises(EmptyFileError, match=re.escape(str(p)) + ": empty file"):
+        reader(p, on_error="skip")
+
+
+@needs_real
+def test_inspect_good_and_missing_file(tmp_path):
+    good = tmp_path / "good.ubx"
+    good.write_bytes((PYUBX2 / "pygpsdata-NAV.log").read_bytes())
+    solo = run("inspect", "--json", "good.ubx", cwd=tmp_path)
+    both = run("inspect", "--json", "good.ubx", "missing.nmea", cwd=tmp_path)
+    table = run("inspect", "good.ubx", "missing.nmea", cwd=tmp_path)
+    assert solo.returncode == 0 and both.returncode == 2 and table.returncode == 2
+    d_solo, d_both = json.loads(solo.stdout), json.loads(both.stdout)
+    assert d_both["files"] == d_solo["files"]
+    assert [e["path"] for e in d_both["errors"]] == ["missing.nmea"]
+    assert both.stderr.strip().splitlines() == ["mobilemap: error: missing.nmea: no such file"]
+    assert "good.ubx" in table.stdout and "missing.nmea" in table.stderr
+
+
+def _traj(n: int, h: float) -> Trajectory:
+    return Trajectory(
+        t_gps_s=np.arange(n, dtype=float),
+        lat_rad=np.full(n, 0.8),
+        lon_rad=np.full(n, 0.1),
+        h_m=np.full(n, h),
+        rpy_rad=np.zeros((n, 3)),
+    )
+
+
+def test_interrupted_product_write_leaves_previous_file(tmp_path, monkeypatch):
+    """A write killed before its rename leaves the previous product (here: an exception)."""
+    p = tmp_path / "trajectory-ekf.csv"
+    write_trajectory_csv(p, _traj(50, 1.0))
+
+    def killed(tmp, path):
+        raise KeyboardInterrupt  # the moment between writing and renaming
+
+    monkeypatch.setattr(atomic, "commit", killed)
+    with pytest.raises(KeyboardInterrupt):
+        write_trajectory_csv(p, _traj(80, 2.0))
+    back = read_trajectory_csv(p).data
+    assert len(back) == 50 and np.all(back.h_m == 1.0)
+    assert [x.name for x in tmp_path.iterdir()] == [p.name]
+
+
+def test_atomic_write_replaces_whole_file(tmp_path):
+    p = tmp_path / "a.json"
+    atomic.atomic_write_text(p, json.dumps({"n": 1}))
+    atomic.atomic_write_text(p, json.dumps({"n": 2}))
+    assert json.loads(p.read_text()) == {"n": 2}
+    stray = atomic.temporary_for(p)  # what a kill -9 between write and rename leaves
+    assert stray.parent == tmp_path and stray.name.startswith(".a.json.")
+    assert atomic.remove_stale_temporaries(tmp_path) == 1
+    assert [x.name for x in tmp_path.iterdir()] == ["a.json"]
