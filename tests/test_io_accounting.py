@@ -224,6 +224,10 @@ def test_atomic_write_replaces_whole_file(tmp_path):
     atomic.atomic_write_text(p, json.dumps({"n": 1}))
     atomic.atomic_write_text(p, json.dumps({"n": 2}))
     assert json.loads(p.read_text()) == {"n": 2}
+    plain = tmp_path / "plain.json"
+    plain.write_text("{}")  # the mode an ordinary write gives, not mkstemp's 0600
+    assert p.stat().st_mode == plain.stat().st_mode
+    plain.unlink()
     stray = atomic.temporary_for(p)  # what a kill -9 between write and rename leaves
     assert stray.parent == tmp_path and stray.name.startswith(".a.json.")
     assert atomic.remove_stale_temporaries(tmp_path) == 1

@@ -26,13 +26,20 @@ __all__ = [
 ]
 
 _TMP_SUFFIX = ".tmp"
+# mkstemp makes 0600 files; a product gets the mode an ordinary open() would give it
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+_MODE = 0o666 & ~_UMASK
 
 
 def temporary_for(path: str | Path) -> Path:
     """A new empty temporary file in the folder of ``path`` (for writers kept open a while)."""
     path = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TMP_SUFFIX, dir=path.parent)
-    os.close(fd)
+    try:
+        os.fchmod(fd, _MODE)
+    finally:
+        os.close(fd)
     return Path(name)
 
 
