@@ -95,3 +95,16 @@ def test_e57_round_trip_with_pose(tmp_path: Path) -> None:
     expect = a.xyz_m @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + t
     np.testing.assert_allclose(glob, expect, atol=1e-6)
     np.testing.assert_allclose(read_e57(p).data[1].xyz_m, b.xyz_m, atol=1e-6)
+
+
+def test_ply_keeps_a_non_ascii_crs(tmp_path):
+    """The real leeward CRS has degree signs; PLY comments are ASCII (the write once failed)."""
+    from mobilemap.io.las import read_las
+    from realdata import REAL
+
+    cloud = read_las(REAL / "leeward" / "points.las").data
+    assert any(ord(c) > 127 for c in cloud.crs_wkt)
+    for binary in (True, False):
+        p = tmp_path / f"c{binary}.ply"
+        write_ply(p, cloud, binary=binary)
+        assert read_ply(p).data.crs_wkt == " ".join(cloud.crs_wkt.split())

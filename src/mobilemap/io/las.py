@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -147,9 +148,48 @@ def _points2cloud(
     )
 
 
+#: LAS public header fields read before laspy: (header size u2, offset to points u4, VLR count u4).
+_HEADER_FIELDS = struct.Struct("<HII")
+_VLR_HEADER_BYTES = 54
+_EVLR_HEADER_BYTES = 60
+
+
+def _check_header(path: Path) -> None:
+    """Refuse a header whose sizes cannot fit the file (laspy would read millions of VLRs)."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(375)
+    if len(head) < 227 or head[:4] != b"LASF":
+        what = "no 'LASF' signature" if head[:4] != b"LASF" else f"only {len(head)} bytes"
+        raise ParseError(
+            f"not a LAS/LAZ file: {what}, expected a 227-byte or longer header starting 'LASF'",
+            source=path,
+            offset=0,
+        )
+    hsize, start, n_vlr = _HEADER_FIELDS.unpack_from(head, 94)
+    need = hsize + _VLR_HEADER_BYTES * n_vlr
+    if hsize < 227 or start < need or start > size:
+        raise ParseError(
+            f"truncated or damaged LAS header: header size {hsize}, {n_vlr} VLRs (at least {need} bytes) and"
+            f" point data at byte {start} of a {size}-byte file",
+            source=path,
+            offset=94,
+        )
+    if head[25] >= 4 and hsize >= 375 and len(head) >= 247:  # LAS 1.4: extended VLRs
+        evlr_start, n_evlr = struct.unpack_from("<QI", head, 235)
+        if n_evlr and evlr_start + _EVLR_HEADER_BYTES * n_evlr > size:
+            raise ParseError(
+                f"truncated or damaged LAS header: {n_evlr} extended VLRs from byte {evlr_start}"
+                f" do not fit a {size}-byte file",
+                source=path,
+                offset=235,
+            )
+
+
 def _open_reader(path: Path) -> Any:
     if path.stat().st_size == 0:
         raise EmptyFileError("empty file (0 bytes), expected a LAS/LAZ file", source=path)
+    _check_header(path)
     try:
         return laspy.open(path)
     except OSError as exc:
@@ -214,7 +254,10 @@ def read_las(
         names = set(header.point_format.dimension_names)
         wkt = _header_crs_wkt(header, report)
         expected = int(header.point_count)
-        step = chunk_size or max(expected, 1)
+        if header.are_points_compressed:
+            _check_laz_chunk_table(path, header)
+        # bounded chunks: a damaged point count never asks for terabytes at once
+        step = chunk_size or min(max(expected, 1), _MAX_CHUNK)
         parts: list[Cloud] = []
         kind: str | None = None
         got = 0
@@ -224,7 +267,10 @@ def read_las(
                     kind = _gps_time_kind(header, np.asarray(pts.gps_time))
                 parts.append(_points2cloud(pts, names, wkt, kind, week))
                 got += len(pts)
-        except Exception as exc:  # noqa: BLE001 - laspy, lazrs and numpy all raise here
+        except BaseException as exc:  # noqa: BLE001 - laspy, lazrs and numpy all raise here
+            # lazrs turns a Rust panic into pyo3's PanicException, a BaseException
+            if not isinstance(exc, Exception) and type(exc).__name__ != "PanicException":
+                raise
             report.reject(
                 "truncated",
                 ParseError(
@@ -252,6 +298,80 @@ def read_las(
         extra_dimensions=list(header.point_format.extra_dimension_names),
     )
     return ReadResult(cloud, report)
+
+
+#: Points decoded at a time when the caller gives no chunk size.
+_MAX_CHUNK = 2_000_000
+
+
+def _check_laz_chunk_table(path: Path, header: Any) -> None:
+    """Refuse a LAZ whose chunk table is not one (lazrs would allocate what it claims, and a
+    failed allocation in Rust aborts the process instead of raising)."""
+    size = path.stat().st_size
+    start = int(header.offset_to_point_data)
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        head = fh.read(8)
+        if len(head) < 8:
+            raise ParseError(
+                f"truncated: LAZ point data announced at byte {start} of a {size}-byte file",
+                source=path,
+                offset=start,
+            )
+        table = int.from_bytes(head, "little", signed=True)
+        if table == -1:  # written at the end by a streaming writer
+            fh.seek(max(size - 8, 0))
+            table = int.from_bytes(fh.read(8), "little", signed=True)
+        if not start + 8 <= table <= size - 8:
+            return  # no table in the file (cut short): lazrs reads the chunks in sequence
+        fh.seek(table)
+        version, n_chunks = struct.unpack("<II", fh.read(8))
+    most = max(int(header.point_count), 1)
+    if version != 0 or n_chunks > most:
+        raise ParseError(
+            f"damaged LAZ chunk table: version {version}, {n_chunks} chunks for"
+            f" {header.point_count} points (expected version 0, at most one chunk a point)",
+            source=path,
+            offset=table,
+        )
+    _check_laz_layers(path, header, start + 8, table, n_chunks)
+
+
+#: Layers of the LAZ 1.4 (item version 3) items: POINT14, RGB14, RGBNIR14, WAVEPACKET14.
+_LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
+
+
+def _check_laz_layers(path: Path, header: Any, first: int, table: int, n_chunks: int) -> None:
+    """Each layered chunk's layer sizes must fit before the chunk table (lazrs allocates and
+    reads what they say: a flipped bit there costs seconds and gigabytes)."""
+    vlr = next((v for v in header.vlrs if getattr(v, "user_id", "") == "laszip encoded"), None)
+    data = bytes(getattr(vlr, "record_data", b"") or b"")
+    if len(data) < 34:
+        return
+    n_items = struct.unpack_from("<H", data, 32)[0]
+    items = [struct.unpack_from("<HHH", data, 34 + 6 * k) for k in range(n_items)
+             if 34 + 6 * k + 6 <= len(data)]  # fmt: skip
+    if not items or any(ver < 3 for _, _, ver in items):
+        return  # not layered: lazrs streams it
+    n_layers = sum(size if typ == 14 else _LAYERS.get(typ, 0) for typ, size, _ in items)
+    raw = int(header.point_format.size)
+    pos = first
+    with open(path, "rb") as fh:
+        for k in range(max(n_chunks, 1)):
+            fh.seek(pos + raw)
+            head = fh.read(4 + 4 * n_layers)
+            if len(head) < 4 + 4 * n_layers:
+                return  # cut short: lazrs reports the truncation
+            sizes = struct.unpack_from(f"<{n_layers}I", head, 4)
+            end = pos + raw + len(head) + sum(sizes)
+            if end > table:
+                raise ParseError(
+                    f"damaged LAZ chunk {k}: its layers claim {sum(sizes)} bytes, the chunk"
+                    f" table starts {table - pos} bytes after the chunk",
+                    source=path,
+                    offset=pos,
+                )
+            pos = end
 
 
 def _check_unfinished(path: Path, header: Any, expected: int, report: ReadReport) -> None:

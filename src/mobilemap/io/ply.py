@@ -67,8 +67,13 @@ def read_ply(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Clo
     check_not_empty(path.stat().st_size, path, "a PLY file")
     try:
         ply = PlyData.read(str(path))
-    except (PlyParseError, ValueError, OSError) as exc:
-        raise ParseError(f"not a readable PLY file ({exc})", source=path) from exc
+    except (FileNotFoundError, PermissionError, IsADirectoryError):
+        raise
+    except (PlyParseError, ValueError, OSError, OverflowError, MemoryError) as exc:
+        # plyfile trusts the header's element counts and property types
+        raise ParseError(
+            f"not a readable PLY file ({type(exc).__name__}: {exc})", source=path
+        ) from exc
     if "vertex" not in ply:
         raise ParseError(
             f"elements {[e.name for e in ply.elements]}, expected a 'vertex' element", source=path
@@ -91,13 +96,23 @@ def read_ply(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Clo
     wkt = ""
     for c in ply.comments:
         if c.startswith(_WKT_COMMENT):
-            wkt = c[len(_WKT_COMMENT) :]
+            wkt = _unescape(c[len(_WKT_COMMENT) :])
     xyz = np.column_stack([props["x"], props["y"], props["z"]]).astype(np.float64)
     cloud = Cloud(xyz_m=xyz, crs_wkt=wkt, **kw)
     report.accept("vertex", len(cloud))
     report.bytes_read = path.stat().st_size
     report.extra.update(properties=props, binary=ply.text is False, comments=list(ply.comments))
     return ReadResult(cloud, report)
+
+
+def _unescape(text: str) -> str:
+    """The WKT of a comment written by :func:`write_ply` (``\\uXXXX`` escapes undone)."""
+    if "\\" not in text:
+        return text
+    try:
+        return text.encode("ascii", "backslashreplace").decode("unicode_escape")
+    except UnicodeDecodeError:
+        return text  # not one of ours: as it stands
 
 
 def write_ply(path: str | Path, cloud: Cloud, *, binary: bool = True) -> None:
@@ -116,7 +131,9 @@ def write_ply(path: str | Path, cloud: Cloud, *, binary: bool = True) -> None:
     rec["classification"] = cloud.classification
     comments = ["written by mobilemap"]
     if cloud.crs_wkt:
-        comments.append(_WKT_COMMENT + " ".join(cloud.crs_wkt.split()))
+        # PLY comments are ASCII: other characters of the WKT (a degree sign) as \uXXXX
+        wkt = " ".join(cloud.crs_wkt.split()).replace("\\", "\\\\")
+        comments.append(_WKT_COMMENT + wkt.encode("ascii", "backslashreplace").decode("ascii"))
     el = PlyElement.describe(rec, "vertex")
     with atomic_path(path) as tmp:
         PlyData([el], text=not binary, byte_order="<", comments=comments).write(str(tmp))

@@ -215,9 +215,9 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
         quality = np.array([int(RTKLIB_Q_TO_FIX.get(int(v), FixQuality.INVALID)) for v in qi])
     vel: Any = None
     sd_vel: Any = None
-    if "vn" in col:
+    if {"vn", "ve", "vu"} <= col.keys():
         vel = np.column_stack([col["vn"], col["ve"], -col["vu"]])
-        if "sdvn" in col:
+        if {"sdvn", "sdve", "sdvu"} <= col.keys():
             sd_vel = np.sqrt((col["sdvn"] ** 2 + col["sdve"] ** 2 + col["sdvu"] ** 2) / 3.0)
     ns = get("ns")
     ns_arr: Any = ns if ns is None else ns.astype(np.int64)
