@@ -1,13 +1,13 @@
 """Fuzzing of every binary reader and of the project.toml loader (issue 10, item 8).
 
-Each reader gets ``--inputs`` inputs (default 1,000,000) made by a seeded mutator from small seed
-files: real captures of ``../shared/realdata`` where there are some (u-blox logs, RTKLIB .pos and
-.tag, SBET, LAS) and files written by mobilemap's own writers from a short simulated survey (AHRS440,
-GX, pcap/pcapng of the scanner link, NMEA, UBX, LAZ, PLY, project.toml). A mutation is one to
-eight of: bit flip, byte set to a random or a boundary value, truncation, insertion of random
-bytes, duplication, deletion or swap of a slice, an integer field overwritten with a boundary value,
-splicing with another seed; for the text formats also a number replaced by another token and lines
-duplicated, deleted or swapped.
+Each reader gets ``--inputs`` inputs (default 1,000,000) made by a seeded mutator from small
+seed files: real captures of ``../shared/realdata`` where there are some (u-blox logs, RTKLIB
+.pos and .tag, SBET, LAS) and files written by mobilemap's own writers from a short simulated
+survey (AHRS440, GX, pcap/pcapng of the scanner link, NMEA, UBX, LAZ, PLY, project.toml). A
+mutation is one to eight of: bit flip, byte set to a random or a boundary value, truncation,
+insertion of random bytes, duplication, deletion or swap of a slice, an integer field
+overwritten with a boundary value, splicing with another seed; for the text formats also a
+number replaced by another token and lines duplicated, deleted or swapped.
 
 A failure is an input on which the reader raises anything other than a
 :class:`mobilemap.errors.MobilemapError` (what a reader raises on purpose for bad input), or takes
@@ -64,14 +64,14 @@ _NUMBER = re.compile(rb"-?\d+(?:\.\d+)?(?:[eE][+-]?\d+)?")
 
 
 class _Hang(BaseException):
-    """Raised by the timer in a reader that runs too long (a BaseException: no reader catches it)."""
+    """Raised by the timer in a reader that runs too long (a BaseException: none catches it)."""
 
 
 def _on_alarm(signum: int, frame: Any) -> None:
     raise _Hang
 
 
-# --- seeds -----------------------------------------------------------------------------------------
+# --- seeds ---
 
 
 def _sim_survey(work: Path) -> Path:
@@ -155,7 +155,7 @@ def build_seeds(work: Path) -> dict[str, list[tuple[str, bytes]]]:
     return seeds
 
 
-# --- readers ---------------------------------------------------------------------------------------
+# --- readers ---
 
 
 def _readers() -> dict[str, tuple[bool, Callable[[Any, str], Any]]]:
@@ -196,7 +196,7 @@ def _readers() -> dict[str, tuple[bool, Callable[[Any, str], Any]]]:
 TEXT_READERS = frozenset({"nmea", "rtklib_pos", "project", "ply"})
 
 
-# --- mutator ---------------------------------------------------------------------------------------
+# --- mutator ---
 
 
 def mutate(rng: random.Random, data: bytes, pool: list[bytes], text: bool) -> bytes:
@@ -258,7 +258,7 @@ def mutate(rng: random.Random, data: bytes, pool: list[bytes], text: bool) -> by
     return bytes(b)
 
 
-# --- the run ---------------------------------------------------------------------------------------
+# --- the run ---
 
 
 @dataclass

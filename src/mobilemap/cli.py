@@ -50,7 +50,6 @@ def _unreadable(path: Path) -> str | None:
     return None
 
 
-
 def _fmt_time(t: float | None, scale: str = "") -> str:
     if t is None or not math.isfinite(t):
         return "-"

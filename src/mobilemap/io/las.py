@@ -170,8 +170,8 @@ def _check_header(path: Path) -> None:
     need = hsize + _VLR_HEADER_BYTES * n_vlr
     if hsize < 227 or start < need or start > size:
         raise ParseError(
-            f"truncated or damaged LAS header: header size {hsize}, {n_vlr} VLRs (at least {need} bytes) and"
-            f" point data at byte {start} of a {size}-byte file",
+            f"truncated or damaged LAS header: header size {hsize}, {n_vlr} VLRs (at least"
+            f" {need} bytes) and point data at byte {start} of a {size}-byte file",
             source=path,
             offset=94,
         )

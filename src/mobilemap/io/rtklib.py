@@ -194,7 +194,7 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
         report.reject(
             "time_order",
             ParseError(
-                f"epoch {_pos_stamp(dates, weektow, time_kind, i)} out of time order (the"
+                f"epoch {_pos_stamp(dates, weektow, time_kind, int(i))} out of time order (the"
                 " epochs around it are kept); expected non-decreasing time",
                 source=name,
                 line=line_no[i],
