@@ -19,6 +19,7 @@ import pytest
 from mobilemap.errors import EmptyFileError, MobilemapError
 from mobilemap.inspect import inspect_file
 from mobilemap.io import atomic
+from mobilemap.io.gnss_log import read_gnss_log
 from mobilemap.io.nmea import nmea_checksum, read_nmea, read_zda
 from mobilemap.io.trajectory_csv import read_trajectory_csv, write_trajectory_csv
 from mobilemap.io.ubx import read_ubx, write_ubx
@@ -81,7 +82,9 @@ def test_ubx_log_of_nmea_is_read_as_nmea():
     sentences = nmea_sentences(data)
     frames = ubx_frames(data)
     gga = [s for s in sentences if s[3:6] == b"GGA"]
-    res = read_ubx(path, on_error="skip")
+    alone = read_ubx(path, on_error="skip").report  # the UBX reader counts what it does not read
+    assert alone.records == 0 and alone.extra["ignored_by_type"]["NMEA-GGA"] == 81
+    res = read_gnss_log(path, on_error="skip")
     rep = res.report
     assert rep.extra["fixes_from"] == "nmea"
     assert len(res.data) == len(gga) == 81

@@ -131,9 +131,9 @@ def _inspect_nmea(path: Path, on_error: OnError) -> FileSummary:
 
 
 def _inspect_ubx(path: Path, on_error: OnError) -> FileSummary:
-    from mobilemap.io.ubx import read_ubx
+    from mobilemap.io.gnss_log import read_gnss_log
 
-    return _gnss(read_ubx, week=_WEEK.get())(path, on_error)
+    return _gnss(read_gnss_log, week=_WEEK.get())(path, on_error)
 
 
 def _inspect_rtklib_pos(path: Path, on_error: OnError) -> FileSummary:

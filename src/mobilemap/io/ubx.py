@@ -527,12 +527,9 @@ def read_ubx(
 ) -> ReadResult[GnssFixes]:
     """Read GNSS fixes from a u-blox UBX stream.
 
-    NMEA sentences in the stream are counted by type in ``report.extra["ignored_by_type"]``
-    (``"NMEA-GGA"``...) when UBX navigation messages give the positions; when none does and
-    the stream holds GGA sentences (a receiver set to output NMEA, its UBX traffic being
-    configuration), the fixes are read from the NMEA sentences as
-    :func:`mobilemap.io.nmea.read_nmea` does, ``report.extra["fixes_from"] == "nmea"``, and
-    every UBX frame is counted by name in ``ignored_by_type``.
+    NMEA sentences in the stream are not read but counted by type in
+    ``report.extra["ignored_by_type"]`` (``"NMEA-GGA"``...); for a log whose positions are NMEA
+    sentences among UBX traffic, :func:`mobilemap.io.gnss_log.read_gnss_log` reads them.
 
     Messages with the same ``iTOW`` form one epoch, and every epoch with a position
     (NAV-PVT or NAV-POSLLH) gives one row, in stream order. Where an epoch has both, NAV-PVT's
@@ -623,9 +620,6 @@ def read_ubx(
         report.extra["week_argument_ignored"] = int(week)
 
     rows = [ep for ep in epochs.values() if any(p in ep.msgs for p in _POSITION_MSGS)]
-    if not rows and any(m.name[2:] == "GGA" for m in nmea):
-        # a .ubx log whose positions are NMEA sentences (u-blox receivers interleave both)
-        return _read_nmea_inside(data, name, pol, report)
     ignored = Counter(report.extra["ignored_by_type"])
     ignored.update(nmea_type_key(m.name) for m in nmea)
     report.extra["ignored_by_type"] = dict(ignored)
@@ -669,28 +663,6 @@ def read_ubx(
 
     fixes = _rows2fixes(kept, name)
     return ReadResult(fixes, report)
-
-
-def _read_nmea_inside(
-    data: bytes, name: str, pol: OnError, ubx_report: ReadReport
-) -> ReadResult[GnssFixes]:
-    """The fixes of the NMEA sentences of a UBX log, with the UBX frames' damage counted."""
-    from mobilemap.io.nmea import read_nmea_data
-
-    res = read_nmea_data(data, name, pol)
-    rep = res.report
-    rep.format = "ubx"
-    rep.extra["fixes_from"] = "nmea"
-    # damaged UBX frames are rejections of a .ubx file; the NMEA reader only counted them
-    ignored = Counter(rep.extra.get("ignored_by_type", {}))
-    ignored.pop(UBX_DAMAGED_KEY, None)
-    rep.extra["ignored_by_type"] = dict(ignored)
-    for reason in ("checksum", "truncated"):
-        n = ubx_report.rejected_by_reason.get(reason, 0)
-        if n:
-            rep.rejected_by_reason[reason] += n
-    rep.issues.extend(i for i in ubx_report.issues if "UBX" in i and "neither" not in i)
-    return ReadResult(res.data, rep)
 
 
 def _epoch2row(ep: _Epoch) -> dict[str, Any]:
