@@ -235,3 +235,43 @@ def test_atomic_write_replaces_whole_file(tmp_path):
     assert stray.parent == tmp_path and stray.name.startswith(".a.json.")
     assert atomic.remove_stale_temporaries(tmp_path) == 1
     assert [x.name for x in tmp_path.iterdir()] == ["a.json"]
+
+
+def test_pos_with_a_second_column_header_is_refused(tmp_path):
+    """Found by benchmarks/fuzz.py: rows of two widths once ended in a numpy reshape error."""
+    src = REAL / "gnss-imu-walk" / "gnss_1730_sf.pos"
+    lines = src.read_text().splitlines(keepends=True)
+    head = [ln for ln in lines if ln.startswith("%")]
+    rows = [ln for ln in lines if not ln.startswith("%")][:6]
+    short_head = " ".join(head[-1].split()[:12]) + "\n"  # the last header with fewer columns
+    short_rows = [" ".join(r.split()[:13]) + "\n" for r in rows[3:]]
+    p = tmp_path / "two.pos"
+    p.write_text("".join(head + rows[:3] + [short_head] + short_rows))
+    from mobilemap.io.rtklib import read_rtklib_pos
+
+    with pytest.raises(MobilemapError, match="second column header"):
+        read_rtklib_pos(p, on_error="skip")
+
+
+def test_laz_with_impossible_layer_sizes_is_refused_fast(tmp_path):
+    """Found by benchmarks/fuzz.py: one flipped byte in a chunk's layer sizes made lazrs read
+    600 MB for 25 points (2-3 s); a chunk table count made it allocate 50 GB and abort."""
+    import struct
+    import time
+
+    from mobilemap.io.las import read_las, write_las
+    from mobilemap.records import Cloud
+
+    n = 25
+    cloud = Cloud(xyz_m=np.arange(3.0 * n).reshape(n, 3), t_gps_s=np.arange(float(n)) + 1e9)
+    p = tmp_path / "c.laz"
+    write_las(p, cloud)
+    b = bytearray(p.read_bytes())
+    start = struct.unpack_from("<I", b, 96)[0]
+    first_layer = start + 8 + 67 + 4  # chunk table offset, raw first point, point count
+    b[first_layer + 3] = 0x24  # the first layer now claims ~600 MB
+    p.write_bytes(bytes(b))
+    t0 = time.perf_counter()
+    with pytest.raises(MobilemapError, match="damaged LAZ chunk 0"):
+        read_las(p)
+    assert time.perf_counter() - t0 < 0.5

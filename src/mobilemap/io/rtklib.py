@@ -135,6 +135,13 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
             header.append(text)
             tokens = text.lstrip("%").split()
             if tokens and tokens[0] in ("GPST", "UTC", "JST"):
+                if rows and tokens[1:] != columns:
+                    raise ParseError(
+                        f"a second column header with other columns after {len(rows)} rows;"
+                        " expected one solution per file",
+                        source=name,
+                        line=lineno,
+                    )
                 time_system = tokens[0]
                 columns = tokens[1:]
                 _check_position_format(columns, name, lineno)
