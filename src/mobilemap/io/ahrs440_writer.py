@@ -18,6 +18,7 @@ from mobilemap.io.ahrs440_tables import (
     PACKET_TABLES,
     crc16_ccitt_rows,
 )
+from mobilemap.io.atomic import atomic_write_bytes
 from mobilemap.records import AhrsSolution, ImuSamples
 from mobilemap.timebase import gps2week_tow
 
@@ -133,5 +134,5 @@ def write_ahrs440(
     pk[:, 6 + L] = crc & 0xFF
     data = pk.tobytes()
     if dest is not None:
-        Path(dest).write_bytes(data)
+        atomic_write_bytes(dest, data)
     return data

@@ -48,7 +48,14 @@ import numpy as np
 
 from mobilemap.errors import FormatNotSupported, ParseError, TruncatedRecordError
 from mobilemap.io.csvtable import G0_MPS2
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_not_empty,
+    check_on_error,
+    in_time_order,
+)
 from mobilemap.records import FixQuality, GnssFixes, ImuSamples
 
 #: Seconds from 1970-01-01 to the GPS epoch 1980-01-06, in a scale without leap seconds.
@@ -93,7 +100,8 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     path : path
         The ``.pos`` file.
     on_error : {"raise", "warn", "skip"}
-        Policy for bad rows (``"malformed"``, ``"non_numeric"``, ``"time_backwards"``).
+        Policy for bad rows (``"malformed"``, ``"non_numeric"``, ``"time_order"``:
+        an epoch out of time order, rejected alone, see :func:`~mobilemap.io.report.in_time_order`).
 
     Returns
     -------
@@ -109,6 +117,7 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     name = str(path)
     report = ReadReport(source=name, format="rtklib-pos", on_error=on_error)
     raw = path.read_bytes()
+    check_not_empty(len(raw), path, "an RTKLIB solution (.pos)")
     report.bytes_read = len(raw)
     header: list[str] = []
     columns: list[str] | None = None
@@ -126,6 +135,13 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
             header.append(text)
             tokens = text.lstrip("%").split()
             if tokens and tokens[0] in ("GPST", "UTC", "JST"):
+                if rows and tokens[1:] != columns:
+                    raise ParseError(
+                        f"a second column header with other columns after {len(rows)} rows;"
+                        " expected one solution per file",
+                        source=name,
+                        line=lineno,
+                    )
                 time_system = tokens[0]
                 columns = tokens[1:]
                 _check_position_format(columns, name, lineno)
@@ -180,19 +196,18 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     t = _pos_times(dates, weektow, time_kind, time_system)
     arr = np.array(rows, dtype=np.float64).reshape(len(rows), len(columns))
     col = {_base_name(c): arr[:, j] for j, c in enumerate(columns)}
-    keep = np.ones(len(t), dtype=bool)
-    if len(t) > 1:
-        prev = np.maximum.accumulate(t)
-        back = np.r_[False, t[1:] < prev[:-1]]
-        for i in np.flatnonzero(back):
-            report.reject(
-                "time_backwards",
-                ParseError(
-                    f"time {t[i]!r} earlier than a previous epoch", source=name, line=line_no[i]
-                ),
-            )
-        keep = ~back
-        report.records -= int(back.sum())
+    keep = in_time_order(t)
+    for i in np.flatnonzero(~keep):
+        report.reject(
+            "time_order",
+            ParseError(
+                f"epoch {_pos_stamp(dates, weektow, time_kind, int(i))} out of time order (the"
+                " epochs around it are kept); expected non-decreasing time",
+                source=name,
+                line=line_no[i],
+            ),
+        )
+    report.records -= int((~keep).sum())
     col = {k: v[keep] for k, v in col.items()}
     t = t[keep]
     n = len(t)
@@ -207,9 +222,9 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
         quality = np.array([int(RTKLIB_Q_TO_FIX.get(int(v), FixQuality.INVALID)) for v in qi])
     vel: Any = None
     sd_vel: Any = None
-    if "vn" in col:
+    if {"vn", "ve", "vu"} <= col.keys():
         vel = np.column_stack([col["vn"], col["ve"], -col["vu"]])
-        if "sdvn" in col:
+        if {"sdvn", "sdve", "sdvu"} <= col.keys():
             sd_vel = np.sqrt((col["sdvn"] ** 2 + col["sdve"] ** 2 + col["sdvu"] ** 2) / 3.0)
     ns = get("ns")
     ns_arr: Any = ns if ns is None else ns.astype(np.int64)
@@ -230,6 +245,14 @@ def read_rtklib_pos(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     report.by_type["solution"] = n
     report.extra.update(time_system=time_system, columns=col, header=header)
     return ReadResult(fixes, report)
+
+
+def _pos_stamp(
+    dates: list[str], weektow: list[tuple[float, float]], kind: str | None, i: int
+) -> str:
+    if kind == "date":
+        return dates[i]
+    return f"week {weektow[i][0]:.0f} tow {weektow[i][1]:.3f}"
 
 
 def _check_position_format(columns: list[str], name: str, lineno: int) -> None:
@@ -314,6 +337,7 @@ def read_rtklib_tag(path: str | Path, *, on_error: OnError = "raise") -> ReadRes
     name = str(path)
     report = ReadReport(source=name, format="rtklib-tag", on_error=on_error)
     buf = path.read_bytes()
+    check_not_empty(len(buf), path, "an RTKLIB time tag (.tag)")
     report.bytes_read = len(buf)
     hlen = TAG_HEADER_DTYPE.itemsize
     if len(buf) < hlen or not buf.startswith(b"TIMETAG RTKLIB"):
@@ -385,7 +409,7 @@ def read_imu_csv_rtklib(
     exceed the file size by exactly one byte per line) are detected and their byte positions
     restored. Lines with another field count are ``"malformed"`` (a capture usually starts
     mid-line); an unterminated last line is ``"truncated"``; a counter going backwards is
-    ``"time_backwards"``; lines after the last tag record are ``"untimed"``.
+    ``"time_order"``; lines after the last tag record are ``"untimed"``.
 
     Returns
     -------
@@ -403,6 +427,7 @@ def read_imu_csv_rtklib(
     tag = read_rtklib_tag(tag_path, on_error=on_error).data
     report = ReadReport(source=name, format="rtklib-imu-csv", on_error=on_error)
     buf = csv_path.read_bytes()
+    check_not_empty(len(buf), csv_path, "an IMU CSV log")
     report.bytes_read = len(buf)
     nl = np.flatnonzero(np.frombuffer(buf, np.uint8) == 10)
     n_lines = len(nl)
@@ -473,14 +498,12 @@ def read_imu_csv_rtklib(
             ParseError("line written after the last time tag record", source=name, line=lines[j]),
         )
     tick = a[:, 6]
-    back = np.zeros(len(a), dtype=bool)
-    if len(a) > 1:
-        back[1:] = tick[1:] <= np.maximum.accumulate(tick)[:-1]
+    back = ~in_time_order(tick, strict=True)
     for j in np.flatnonzero(back & timed):
         report.reject(
-            "time_backwards",
+            "time_order",
             ParseError(
-                f"IMU tick {int(tick[j])} ms not after the previous ones",
+                f"IMU tick {int(tick[j])} ms out of order (the ticks around it are kept)",
                 source=name,
                 line=lines[j],
                 offset=offsets[j],

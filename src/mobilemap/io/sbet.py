@@ -25,7 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from mobilemap.errors import ParseError, TruncatedRecordError, ValidationError
-from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.io.atomic import atomic_write_bytes
+from mobilemap.io.report import (
+    OnError,
+    ReadReport,
+    ReadResult,
+    check_not_empty,
+    check_on_error,
+    in_time_order,
+)
 from mobilemap.records import Trajectory
 
 SBET_FIELDS: tuple[str, ...] = (
@@ -107,7 +115,7 @@ def read_sbet(
         of week unchanged and ``report.extra["time"] == "tow"``.
     on_error : {"raise", "warn", "skip"}
         Policy for a trailing partial record (``"truncated"``) and epochs not after the
-        previous one (``"time_backwards"``).
+        previous one (``"time_order"``, rejected alone).
 
     Returns
     -------
@@ -120,6 +128,7 @@ def read_sbet(
     name = str(path)
     report = ReadReport(source=name, format="sbet", on_error=on_error)
     buf = path.read_bytes()
+    check_not_empty(len(buf), path, "an SBET file")
     report.bytes_read = len(buf)
     n = len(buf) // SBET_DTYPE.itemsize
     rest = len(buf) - n * SBET_DTYPE.itemsize
@@ -136,20 +145,16 @@ def read_sbet(
     raw = np.frombuffer(buf, SBET_DTYPE, n).copy()
     tow = raw["time"]
     t = np.asarray(timebase.unwrap_tow(tow), dtype=np.float64) if week is not None else tow
-    keep = np.ones(n, dtype=bool)
-    if n > 1:
-        prev = np.maximum.accumulate(t)
-        back = np.r_[False, t[1:] <= prev[:-1]]
-        for i in np.flatnonzero(back):
-            report.reject(
-                "time_backwards",
-                ParseError(
-                    f"time {t[i]!r} s not after the previous epochs",
-                    source=name,
-                    offset=int(i) * SBET_DTYPE.itemsize,
-                ),
-            )
-        keep = ~back
+    keep = in_time_order(t, strict=True) | ~np.isfinite(t)
+    for i in np.flatnonzero(~keep):
+        report.reject(
+            "time_order",
+            ParseError(
+                f"time {t[i]!r} s out of order (the epochs around it are kept)",
+                source=name,
+                offset=int(i) * SBET_DTYPE.itemsize,
+            ),
+        )
     raw, t = raw[keep], t[keep]
     if week is not None:
         t = np.asarray(timebase.week_tow2gps(week, t), dtype=np.float64)
@@ -226,7 +231,7 @@ def write_sbet(
         rec["wander_angle"] = alpha
         rec["x_acceleration"], rec["y_acceleration"], rec["z_acceleration"] = acc.T
         rec["x_angular_rate"], rec["y_angular_rate"], rec["z_angular_rate"] = rate.T
-    Path(path).write_bytes(rec.tobytes())
+    atomic_write_bytes(path, rec.tobytes())
 
 
 __all__ = [

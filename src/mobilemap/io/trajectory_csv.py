@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from mobilemap.errors import ParseError
+from mobilemap.io.atomic import atomic_write_text
 from mobilemap.io.csvtable import read_csv_table
-from mobilemap.io.report import OnError, ReadResult
+from mobilemap.io.report import OnError, ReadResult, check_not_empty
 from mobilemap.records import Trajectory
 
 TRAJECTORY_COLUMNS: tuple[str, ...] = (
@@ -106,7 +107,7 @@ def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
     lines = [",".join(TRAJECTORY_COLUMNS)]
     if len(traj):
         lines.extend(",".join(row) for row in zip(*text_cols, strict=True))
-    Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
+    atomic_write_text(path, "\n".join(lines) + "\n", encoding="ascii")
 
 
 def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Trajectory]:
@@ -120,6 +121,7 @@ def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> Rea
         ``report.extra["extra_columns"]``).
     """
     path = Path(path)
+    check_not_empty(path.stat().st_size, path, "a trajectory CSV")
     with open(path, encoding="utf-8") as fh:
         first = fh.readline().strip().lstrip("\ufeff")
     names = [c.strip() for c in first.split(",")]
