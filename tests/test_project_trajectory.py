@@ -70,7 +70,7 @@ def test_drive_project_loads(tmp_path: Path) -> None:
     assert imu is not None and imu.format == "rtklib-csv" and imu.time_offset_s == "auto"
     assert imu.mounting_rpy_deg == pytest.approx((-179.36394952, 6.76028246, -174.61243248))
     opts = cfg.trajectory_options()
-    assert opts.platform == "car" and opts.method is None and opts.velocity_lag_s == 0.0
+    assert opts.platform == "car" and opts.method is None and opts.velocity_lag_s == "auto"
 
 
 @pytest.mark.parametrize(
