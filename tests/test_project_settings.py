@@ -214,3 +214,16 @@ def test_latency_precedence_table() -> None:
     # the default: a uniform over 10-20 ms (thesis 7.5.2), the same as Calibration's
     assert sd == pytest.approx(0.01 / math.sqrt(12.0))
     assert Calibration().sd_scanner_latency_s == sd
+
+
+@pytest.mark.parametrize("crs", ["EP.csv", "Lambert 93", "EPSG:9999999"])
+def test_crs_not_a_definition_refused_quickly(tmp_path: Path, crs: str) -> None:
+    """A guessed name is refused by its form, before pyproj searches its database (fuzz: 1.2 s
+    for "EP.csv"); an unknown code by pyproj."""
+    import time
+
+    text = f'version = 1\ngps_week = 1580\n[crs]\noutput = "{crs}"\n'
+    t0 = time.process_time()
+    msg = _error(tmp_path, text)
+    assert time.process_time() - t0 < 0.5
+    assert "crs" in msg and crs in msg

@@ -73,6 +73,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 import types
 import typing
@@ -138,11 +139,28 @@ class CrsConfig(_Model):
     def _known_crs(cls, v: str) -> str:
         import pyproj
 
+        if not _CRS_FORM.match(v):
+            # a guessed name makes pyproj search its database for a second or more
+            raise ValueError(
+                f"CRS {v!r}: expected AUTHORITY:CODE (EPSG:2154), a URN, WKT, PROJJSON or a PROJ"
+                " string (+proj=...)"
+            )
         try:
             pyproj.CRS.from_user_input(v)
         except pyproj.exceptions.CRSError as exc:
             raise ValueError(f"CRS {v!r} unknown to pyproj ({exc})") from None
         return v
+
+
+#: the forms of a CRS definition accepted without a database search
+_CRS_FORM = re.compile(
+    r"^\s*(?:[A-Za-z][A-Za-z0-9_]*:[A-Za-z0-9_.+-]+(?:\+[A-Za-z0-9_.]+)*"  # EPSG:2154, +5773
+    r"|urn:ogc:def:crs:.+"
+    r"|\+proj=.+|proj=.+"
+    r"|[A-Z_]+(?:CRS|CS)\s*\[.+"  # WKT1 / WKT2
+    r"|\{.+)\s*$",  # PROJJSON
+    re.S,
+)
 
 
 class LatencyBenchFiles(_Model):
