@@ -19,7 +19,7 @@ from mobilemap.pipeline.calibrate_step import (
 )
 from mobilemap.project import load_project, save_project
 from mobilemap.records import FixQuality, GnssFixes
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.project import simulate_project
 
 DURATION_S = 240.0  # 4 static AHRS runs of 60 s, 2400 RTK epochs

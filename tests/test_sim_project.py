@@ -18,7 +18,7 @@ from mobilemap.io.pcap import read_scanner_capture
 from mobilemap.io.trajectory_csv import read_trajectory_csv
 from mobilemap.io.ubx import read_ubx
 from mobilemap.project import load_project
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.project import simulate_project, to_output_crs
 from mobilemap.sim.scanner import true_pose
 

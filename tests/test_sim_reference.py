@@ -12,7 +12,7 @@ from mobilemap import frames
 from mobilemap.io.las import read_las
 from mobilemap.project import load_project
 from mobilemap.sim.dxf import read_dxf_polygons, write_dxf_polygons
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.project import simulate_project
 from mobilemap.sim.reference import TLS_MATERIALS
 from mobilemap.sim.scenario import ReferenceConfig

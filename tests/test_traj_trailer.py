@@ -16,7 +16,7 @@ import pytest
 
 from mobilemap.pipeline.evaluate_step import truth_outages, truth_trajectory
 from mobilemap.pipeline.trajectory_step import run_trajectory
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.project import simulate_project
 from mobilemap.trajectory.evaluate import errors_vs_truth
 

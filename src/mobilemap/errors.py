@@ -80,3 +80,23 @@ class ValidationError(MobilemapError):
 
 class EstimationError(MobilemapError):
     """An estimator that cannot produce a meaningful result (degenerate or insufficient data)."""
+
+
+class MissingInputError(ConfigError):
+    """A file the project names (or a product a step needs) that does not exist.
+
+    Parameters
+    ----------
+    message : str
+        The file, the ``project.toml`` key naming it, what to do.
+    source : str, optional
+        The missing path.
+    """
+
+    def __init__(self, message: str, *, source: str | None = None) -> None:
+        self.source = source
+        super().__init__(message)
+
+
+class ProductError(MobilemapError):
+    """A product of ``products/`` that is damaged or truncated (named, with what to do)."""

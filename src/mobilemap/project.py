@@ -241,10 +241,30 @@ class ProjectConfig(_Model):
             raise ConfigError(f"project.toml: [options.{name}] must be a table, found {opt!r}")
         return opt
 
-    def resolve(self, relative: str, root: str | Path) -> Path:
-        """A path of the file resolved against the project folder ``root``."""
+    def resolve(
+        self, relative: str, root: str | Path, *, key: str = "", confine: bool = False
+    ) -> Path:
+        """A path of the file resolved against the project folder ``root``.
+
+        With ``confine`` the path, symlinks resolved, must lie inside ``root`` (``key``, the
+        ``project.toml`` key naming it, goes into the message).
+
+        Raises
+        ------
+        ConfigError
+            ``confine`` and the path resolves outside the project folder.
+        """
         p = Path(relative)
-        return p if p.is_absolute() else Path(root) / p
+        out = p if p.is_absolute() else Path(root) / p
+        if confine:
+            base = Path(root).resolve()
+            if not out.resolve().is_relative_to(base):
+                raise ConfigError(
+                    f"project.toml {key or 'path'} = {relative!r} resolves to {out.resolve()},"
+                    f" outside the project folder {base}; move the file into the project or"
+                    " pass --allow-outside-paths"
+                )
+        return out
 
 
 def number_option(

@@ -389,3 +389,107 @@ class Calibration:
                 object.__setattr__(self, f.name, tuple(float(x) for x in v))
             else:
                 object.__setattr__(self, f.name, float(v))
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Motion(ArrayContainer):
+    """True kinematics of the navigation centre (the AHRS/IMU), on a uniform time grid.
+
+    The simulator's spine (every sensor model samples it) and the format of a simulated
+    project's ``truth/trajectory.npz``.
+
+    Attributes
+    ----------
+    t_gps_s : (N,) s, GPS time.
+    lat_rad, lon_rad, h_m : (N,) geodetic WGS84 position, ellipsoidal height.
+    pos_ned_m : (N, 3) m, position in the local NED frame at (lat0, lon0, h0).
+    vel_ned_mps : (N, 3) m/s, velocity in the local navigation frame at the current position.
+    acc_ned_mps2 : (N, 3) m/s^2, kinematic acceleration in NED.
+    rpy_rad : (N, 3) rad, roll, pitch, yaw; ``R_b^n = Rz(yaw) Ry(pitch) Rx(roll)``.
+    omega_ib_b_radps : (N, 3) rad/s, angular rate of the body w.r.t. inertial space, body axes
+        (what an ideal gyro reads; includes Earth rate and transport rate).
+    f_b_mps2 : (N, 3) m/s^2, specific force in body axes (what an ideal accelerometer reads).
+    moving : (N,) bool, whether the platform is in motion (False in static periods).
+    """
+
+    t_gps_s: np.ndarray = column(np.float64, unit="s")
+    lat_rad: np.ndarray = column(np.float64, unit="rad")
+    lon_rad: np.ndarray = column(np.float64, unit="rad")
+    h_m: np.ndarray = column(np.float64, unit="m")
+    pos_ned_m: np.ndarray = column(np.float64, (3,), "m")
+    vel_ned_mps: np.ndarray = column(np.float64, (3,), "m/s")
+    acc_ned_mps2: np.ndarray = column(np.float64, (3,), "m/s^2")
+    rpy_rad: np.ndarray = column(np.float64, (3,), "rad")
+    omega_ib_b_radps: np.ndarray = column(np.float64, (3,), "rad/s")
+    f_b_mps2: np.ndarray = column(np.float64, (3,), "m/s^2")
+    moving: np.ndarray = column(np.bool_)
+    lat0_rad: float = 0.0
+    lon0_rad: float = 0.0
+    h0_m: float = 0.0
+
+    def to_trajectory(self, method: str = "truth") -> Trajectory:
+        """The motion as a :class:`~mobilemap.records.Trajectory` (no covariance: it is exact)."""
+        return Trajectory(
+            t_gps_s=self.t_gps_s,
+            lat_rad=self.lat_rad,
+            lon_rad=self.lon_rad,
+            h_m=self.h_m,
+            vel_ned_mps=self.vel_ned_mps,
+            rpy_rad=self.rpy_rad,
+            method=method,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class TargetObservations:
+    """Targets of a calibration station (``raw/targets.csv``, thesis 7.4).
+
+    Attributes
+    ----------
+    target_id : list of str
+    xyz_s_m : ndarray of shape (N, 3), m
+        Observed in the scanner frame.
+    xyz_crs_m : ndarray of shape (N, 3), m
+        Known coordinates in the output CRS (easting, northing, height).
+    sd_s_m, sd_known_m : ndarray of shape (N,), m
+        Per-target sd from the optional ``sd_s_m`` / ``sd_m`` columns (NaN when absent).
+    line : ndarray of shape (N,), int
+        1-based line number of every target in the file.
+    source : str
+    """
+
+    target_id: list[str]
+    xyz_s_m: np.ndarray
+    xyz_crs_m: np.ndarray
+    sd_s_m: np.ndarray
+    sd_known_m: np.ndarray
+    line: np.ndarray
+    source: str = ""
+
+    def __len__(self) -> int:
+        return len(self.target_id)
+
+
+@dataclass(frozen=True, eq=False)
+class PhotoTimes:
+    """GPS exposure time of N photos (``products/photos.csv``, thesis 11.2).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Photo file names (no folder).
+    t_gps_s, sd_t_s : ndarray of shape (N,), s
+    source : tuple of str
+        ``"file_time"`` or ``"exif"`` per photo.
+    resolution_s : ndarray of shape (N,), s
+        Resolution of each photo's stamp (NaN when unknown).
+    """
+
+    names: tuple[str, ...]
+    t_gps_s: np.ndarray
+    sd_t_s: np.ndarray
+    source: tuple[str, ...]
+    resolution_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)

@@ -1,7 +1,10 @@
 """Stage cache: a product is rebuilt only when the hash of its inputs and settings changes.
 
-The manifest ``products/cache.json`` maps each stage to the key it was built with and the files
-it wrote. A stage is fresh when its key is unchanged and every file it wrote still exists with the
+The manifest ``products/cache.json`` maps each stage to the key it was built with, the
+dependencies that key was derived from (every file, option, setting, argument and upstream
+product :class:`~mobilemap.pipeline.inputs.ProjectInputs` handed the stage while it ran, with
+their values) and the files it wrote. Before a stage runs, its recorded dependencies are valued
+again (:func:`deps_key`): any changed file or setting changes the key. A stage is fresh when its key is unchanged and every file it wrote still exists with the
 size recorded. Keys hash file contents (SHA-256, streamed), so touching a file does not invalidate
 a stage but editing one does.
 """
@@ -50,6 +53,11 @@ def stage_key(
     return h.hexdigest()
 
 
+def deps_key(stage: str, deps: Mapping[str, str]) -> str:
+    """The key of a stage from its dependencies' values (``{"file:rtk": digest, ...}``)."""
+    return stage_key(stage, settings={"deps": dict(sorted(deps.items()))})
+
+
 @dataclass
 class StageCache:
     """Read and update the manifest of a project's ``products/`` folder."""
@@ -76,7 +84,19 @@ class StageCache:
                 return False
         return True
 
-    def record(self, stage: str, key: str, outputs: Iterable[str | Path]) -> None:
+    def deps_of(self, stage: str) -> dict[str, str] | None:
+        """The dependencies a stage was last built with (None: never recorded)."""
+        entry = self._load().get(stage)
+        deps = entry.get("deps") if entry else None
+        return dict(deps) if isinstance(deps, dict) else None
+
+    def record(
+        self,
+        stage: str,
+        key: str,
+        outputs: Iterable[str | Path],
+        deps: Mapping[str, str] | None = None,
+    ) -> None:
         doc = self._load()
         root = self.products.parent.resolve()
         outs = {}
@@ -85,6 +105,8 @@ class StageCache:
             rel = p.relative_to(root)
             outs[rel.as_posix()] = p.stat().st_size
         doc[stage] = {"key": key, "outputs": outs}
+        if deps is not None:
+            doc[stage]["deps"] = dict(deps)
         self.products.mkdir(parents=True, exist_ok=True)
         tmp = self.products / (MANIFEST + ".tmp")
         tmp.write_text(json.dumps(doc, indent=2, sort_keys=True))

@@ -23,139 +23,25 @@ Option sources, first found wins:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from mobilemap.errors import ConfigError, EstimationError, ParseError
-from mobilemap.io.report import OnError, ReadReport, check_on_error
-from mobilemap.pipeline.clock_step import fit_ahrs_arrivals
+from mobilemap.errors import ConfigError, EstimationError
+from mobilemap.io.gx_stream import column_structure
+from mobilemap.io.pcap import read_scanner_capture
+from mobilemap.io.report import OnError, check_on_error
+from mobilemap.pipeline.clock_step import fit_ahrs_files
+from mobilemap.pipeline.inputs import ProjectInputs
+from mobilemap.pipeline.latency_result import LatencyBenchResult
 from mobilemap.project import ProjectConfig, load_project
-from mobilemap.sync.clock import ClockFit
-from mobilemap.sync.latency import LatencyEstimate, estimate_latency
+from mobilemap.sync.latency import estimate_latency
 
 __all__ = ["LatencyBenchResult", "run_latency_bench"]
 
 
-@dataclass(frozen=True, eq=False)
-class LatencyBenchResult:
-    """What :func:`run_latency_bench` produced.
-
-    Attributes
-    ----------
-    project_dir : Path
-    estimate : LatencyEstimate
-    clock_fit : ClockFit
-        The bench's laptop clock against GPS time.
-    shot_period_s, turn_time_s : float, s
-    shots_per_column, columns_per_file : int
-    sources : dict of str to str
-        Where the shot period, column structure and logger delay came from.
-    t_sample_gps_s, accel_y_mps2 : ndarray of shape (N,)
-        The AHRS samples the estimate used (for plots).
-    announce_gps_s : ndarray of shape (F,), s
-        The announcements in GPS time.
-    products : dict of str to Path
-        Files written (``"plot"``).
-    warnings : list of str
-    reports : dict of str to ReadReport
-        ``"scanner"``, ``"ahrs"``.
-    """
-
-    project_dir: Path
-    estimate: LatencyEstimate
-    clock_fit: ClockFit
-    shot_period_s: float
-    turn_time_s: float
-    shots_per_column: int
-    columns_per_file: int
-    sources: dict[str, str]
-    t_sample_gps_s: np.ndarray
-    accel_y_mps2: np.ndarray
-    announce_gps_s: np.ndarray
-    products: dict[str, Path] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    reports: dict[str, ReadReport] = field(default_factory=dict)
-
-    @property
-    def latency_s(self) -> float:
-        return self.estimate.latency_s
-
-    @property
-    def sd_latency_s(self) -> float:
-        return self.estimate.sd_latency_s
-
-    def summary_lines(self) -> list[str]:
-        """Lines for the CLI."""
-        e = self.estimate
-        lines = [
-            e.summary(),
-            self.clock_fit.summary(),
-            f"bench scan: {e.n_announcements} files of {self.columns_per_file} columns of"
-            f" {self.shots_per_column} shots, shot period {self.shot_period_s * 1e6:.3f} us"
-            f" ({self.sources['shot_period']}), turn {self.turn_time_s * 1e3:.3f} ms; AHRS y"
-            f" noise {e.noise_sd_mps2:.3f} m/s^2, threshold {e.threshold_mps2:.3f} m/s^2",
-        ]
-        lines += [f"warning: {w}" for w in self.warnings]
-        lines += [f"wrote {p}" for p in self.products.values()]
-        return lines
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly summary (for ``--json``)."""
-        e = self.estimate
-        return {
-            "project_dir": str(self.project_dir),
-            "scanner_latency_s": e.latency_s,
-            "sd_scanner_latency_s": e.sd_latency_s,
-            "sd_random_s": e.sd_random_s,
-            "sd_clock_s": e.sd_clock_s,
-            "sd_turn_offset_s": e.sd_turn_offset_s,
-            "scatter_s": e.scatter_s,
-            "n_turns_detected": e.n_turns_detected,
-            "n_pairs_used": e.n_pairs_used,
-            "n_rejected": e.n_rejected,
-            "n_announcements": e.n_announcements,
-            "intra_file_delay_s": float(np.mean(e.intra_delay_s)) if e.intra_delay_s.size else None,
-            "shot_period_s": self.shot_period_s,
-            "turn_time_s": self.turn_time_s,
-            "shots_per_column": self.shots_per_column,
-            "columns_per_file": self.columns_per_file,
-            "sources": dict(self.sources),
-            "clock": self.clock_fit.model.to_dict(),
-            "warnings": list(self.warnings),
-            "products": {k: str(v) for k, v in self.products.items()},
-        }
-
-
-def _column_structure(cap: Any, warnings: list[str]) -> tuple[int, int] | None:
-    """(shots per column, columns per file) from the first complete transferred files."""
-    from mobilemap.io.gx import read_gx
-
-    n_col: list[int] = []
-    n_shot: list[int] = []
-    for f in cap.files:
-        if not f.complete or not f.name.lower().endswith(".bin"):
-            continue
-        try:
-            gx = read_gx(f.data, on_error="raise").data
-        except ParseError as exc:
-            warnings.append(f"bench file {f.name} not decoded: {exc}")
-            continue
-        n_col.append(len(gx.columns))
-        n_shot.extend(c.n_records for c in gx.columns)
-        if len(n_col) >= 5:
-            break
-    if not n_col:
-        return None
-    vals, cnt = np.unique(np.asarray(n_shot), return_counts=True)
-    cvals, ccnt = np.unique(np.asarray(n_col), return_counts=True)
-    return int(vals[np.argmax(cnt)]), int(cvals[np.argmax(ccnt)])
-
-
 def run_latency_bench(
-    cfg_or_project_dir: ProjectConfig | str | Path,
+    cfg_or_project_dir: ProjectConfig | ProjectInputs | str | Path,
     root: str | Path | None = None,
     *,
     logger_delay_s: float | None = None,
@@ -191,10 +77,11 @@ def run_latency_bench(
     ParseError
         Damaged records (under ``on_error="raise"``).
     """
-    from mobilemap.io.pcap import read_scanner_capture
-
     policy = check_on_error(on_error)
-    if isinstance(cfg_or_project_dir, ProjectConfig):
+    if isinstance(cfg_or_project_dir, ProjectInputs):
+        inputs = cfg_or_project_dir
+        cfg, base = inputs.cfg, inputs.root
+    elif isinstance(cfg_or_project_dir, ProjectConfig):
         cfg = cfg_or_project_dir
         base = Path(root) if root is not None else Path.cwd()
     else:
@@ -202,6 +89,8 @@ def run_latency_bench(
         cfg = load_project(cfg_or_project_dir)
         if Path(cfg_or_project_dir).is_file() and root is None:
             base = Path(cfg_or_project_dir).parent
+    if not isinstance(cfg_or_project_dir, ProjectInputs):
+        inputs = ProjectInputs(cfg, base, policy)
     bench = cfg.raw.latency_bench
     if bench is None:
         raise ConfigError(
@@ -209,26 +98,20 @@ def run_latency_bench(
             " latency bench of thesis 7.5.4); expected the three files of the bench"
         )
     warnings: list[str] = []
-    reports: dict[str, ReadReport] = {}
     sources: dict[str, str] = {}
-    opt = cfg.stage_options("sync")
+    opt = inputs.options("sync")
 
     # --- the bench's laptop clock from the AHRS arrivals -----------------------------------------
-    clock_fit, sources["logger_delay"], d = fit_ahrs_arrivals(
-        cfg,
-        cfg.resolve(bench.ahrs, base),
-        cfg.resolve(bench.ahrs_arrival, base),
-        policy,
+    clock_fit, sources["logger_delay"], d = fit_ahrs_files(
+        inputs,
+        "latency_bench.ahrs",
+        "latency_bench.ahrs_arrival",
         logger_delay_s,
         sd_logger_delay_s,
-        reports,
     )
 
     # --- the announcements and the scan's structure ---------------------------------------------
-    scan_path = cfg.resolve(bench.scanner, base)
-    cap_res = read_scanner_capture(scan_path, on_error=policy)
-    reports["scanner"] = cap_res.report
-    cap = cap_res.data
+    cap = inputs.read("latency_bench.scanner", read_scanner_capture, need="packets")
     ann = cap.announcements
     if len(ann) == 0:
         raise EstimationError(
@@ -240,8 +123,8 @@ def run_latency_bench(
     sd_clock = float(
         np.asarray(clock_fit.model.sd_at(float(np.mean(t_ann_pc)), include_scatter=False))
     )
-    sc = cfg.sensors.scanner
-    found = _column_structure(cap, warnings)
+    sc = inputs.setting("sensors.scanner")
+    found = column_structure(cap, warnings)
     if found is not None:
         n_v, n_cf = found
         sources["columns"] = "capture"
@@ -304,7 +187,11 @@ def run_latency_bench(
         announce_gps_s=ann_gps,
         products=products,
         warnings=warnings,
-        reports=reports,
+        reports={
+            k.removeprefix("latency_bench."): r
+            for k, r in inputs.reports.items()
+            if k.startswith("latency_bench.")
+        },
     )
     if plot_path is not None:
         from mobilemap.sync.plot import plot_latency_bench

@@ -51,7 +51,7 @@ from mobilemap.frames import (
 from mobilemap.records import AhrsSolution, ImuSamples
 from mobilemap.sim.gnss import GnssSim
 from mobilemap.sim.imu import ImuSim, epoch_grid
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 
 __all__ = ["AhrsConfig", "AhrsSim", "simulate_ahrs"]
 

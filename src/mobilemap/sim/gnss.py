@@ -42,7 +42,7 @@ from mobilemap.frames import (
 )
 from mobilemap.records import FixQuality, GnssFixes
 from mobilemap.sim.imu import _interp_rows, epoch_grid, gauss_markov
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 
 __all__ = [
     "GnssSim",

@@ -33,7 +33,7 @@ from scipy.signal import lfilter
 from mobilemap.errors import ConfigError, ValidationError
 from mobilemap.frames import rpy2dcm, slerp_rpy
 from mobilemap.records import ImuSamples
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 
 __all__ = [
     "ImuConfig",

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mobilemap import frames
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.scenario import Scenario
 
 __all__ = ["Track", "build_motion", "make_track", "moving_distance_m", "origin_rad", "t0_gps_s"]

@@ -33,7 +33,7 @@ def plot_simulation(source: str | Path | Any, path_png: str | Path) -> Path:
 
     from mobilemap import frames
     from mobilemap.io.nmea import read_nmea
-    from mobilemap.sim.motion import Motion
+    from mobilemap.records import Motion
 
     root = Path(getattr(source, "out_dir", source))
     scene = np.load(root / "truth" / "scene.npz")

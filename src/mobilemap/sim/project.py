@@ -18,7 +18,7 @@ Files written (mobile scenarios ``boulevard`` and ``trailer``)::
     raw/scanner.pcap             the scanner link: login, one PSH announcing every .bin file and
                                  its FTP-DATA transfer, laptop-clock timestamps
     truth/trajectory.csv         true navigation-centre trajectory at the motion rate (100 Hz)
-    truth/trajectory.npz         the same, full precision (mobilemap.sim.motion.Motion.save)
+    truth/trajectory.npz         the same, full precision (mobilemap.records.Motion.save)
     truth/calibration.toml       true boresight, lever arms, scanner latency
     truth/shots.csv.gz           shot_id, t_gps_s, x, y, z, is_zero: every shot, zero shots
                                  included, x y z in the output CRS (easting, northing, ellipsoidal

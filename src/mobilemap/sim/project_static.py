@@ -18,7 +18,7 @@ import numpy as np
 from mobilemap import frames
 from mobilemap.records import Calibration
 from mobilemap.sim.clocks import LaptopClock
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.project_common import (
     SD_LOGGER_DELAY_S,
     ProgressFn,

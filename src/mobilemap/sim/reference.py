@@ -42,7 +42,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.records import Cloud
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.scenario import ReferenceConfig
 from mobilemap.sim.scene import _MID, MATERIALS, REFLECTIVITY, Scene
 
@@ -295,7 +295,7 @@ def building_footprints(scene: Scene) -> list[dict[str, Any]]:
 
 
 def _ned2crs(motion: Motion, p: np.ndarray, crs: str) -> np.ndarray:
-    from mobilemap.sim.project import to_output_crs
+    from mobilemap.sim.project_common import to_output_crs
 
     lat, lon, h = frames.ned2geodetic(
         p[:, 0], p[:, 1], p[:, 2], motion.lat0_rad, motion.lon0_rad, motion.h0_m

@@ -8,7 +8,7 @@ the pair's last shot (7.5.2: 0.01-0.02 s). Now and then the scanner stops betwee
 0.5-5 s (7.5.2's random pauses).
 
 Every shot is cast from the true scanner pose: the navigation centre's pose interpolated from the
-:class:`~mobilemap.sim.motion.Motion` samples at the shot's true time (:func:`true_pose`: linear
+:class:`~mobilemap.records.Motion` samples at the shot's true time (:func:`true_pose`: linear
 in latitude, longitude and height, spherical-linear in attitude), then the true lever arm and
 boresight. Georeferencing the true scanner-frame measurement with that same interpolated pose
 (eq. 7.14) gives the true point exactly.
@@ -27,7 +27,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.records import Calibration, ScanShots
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Motion
 from mobilemap.sim.scenario import ScannerConfig, Scenario
 from mobilemap.sim.scene import _KIND, GLASS, REFLECTIVITY, Scene
 

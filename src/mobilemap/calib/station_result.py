@@ -1,10 +1,10 @@
 """Results of the calibrate step (thesis 7.4) and their reports.
 
-:class:`CalibrationResult` is what :func:`mobilemap.pipeline.calibrate_step.run_calibration`
-returns: the calibration with its covariance, the target fit, the static GNSS and AHRS
+:class:`CalibrationResult` is what :func:`mobilemap.calib.station.calibrate_station` (and the
+pipeline's :func:`mobilemap.pipeline.calibrate_step.run_calibration`) returns: the calibration with its covariance, the target fit, the static GNSS and AHRS
 statistics, tables 7.1 and 7.2, rendered as ``products/calibration-report.md``
 (:meth:`CalibrationResult.report_markdown`), CLI lines and a JSON summary.
-:class:`StaticScanCheck` is table 7.3 (7.4.1), computed by :func:`_static_scan_offset` from a
+:class:`StaticScanCheck` is table 7.3 (7.4.1), computed by :func:`mobilemap.calib.static_scan.static_scan_check` from a
 static scan georeferenced both by the station fit and by GNSS/AHRS.
 """
 
@@ -22,11 +22,9 @@ from mobilemap.calib.attitude_average import AttitudeAverage
 from mobilemap.calib.boresight import BoresightResult
 from mobilemap.calib.lever_arm import LeverArmJoin
 from mobilemap.calib.rigid import RigidFit
-from mobilemap.calib.validation import CloudOffset, TargetResiduals, cloud_offset, scanner2nav
-from mobilemap.errors import ConfigError, EstimationError
-from mobilemap.pipeline.calibrate_inputs import Float, StaticGnss, TargetObservations
-from mobilemap.pipeline.latency_step import LatencyBenchResult
-from mobilemap.records import Calibration, FixQuality, GnssFixes
+from mobilemap.calib.static import Float, StaticGnss
+from mobilemap.calib.validation import CloudOffset, TargetResiduals
+from mobilemap.records import Calibration, FixQuality, TargetObservations
 
 __all__ = ["CalibrationResult", "StaticScanCheck"]
 
@@ -78,6 +76,7 @@ class CalibrationResult:
     static_scan : StaticScanCheck or None
         Table 7.3, when the project has a static validation scan.
     latency_bench : LatencyBenchResult or None
+        (:class:`mobilemap.pipeline.latency_step.LatencyBenchResult`)
         The scanner latency measured on the bench of 7.5.4, when the project has one
         (``[raw.latency_bench]``) and ``[options.calibration] scanner_latency_s`` is not set.
     """
@@ -106,7 +105,25 @@ class CalibrationResult:
     warnings: list[str] = field(default_factory=list)
     lever_arm_check: LeverArmJoin | None = None
     static_scan: StaticScanCheck | None = None
-    latency_bench: LatencyBenchResult | None = None
+    latency_bench: Any = None
+
+    @property
+    def failed_checks(self) -> list[str]:
+        """The statistical cross-checks that failed: the target fit's chi-square test, the
+        measured scanner lever arm against the station's."""
+        out = []
+        if not self.fit.chi2_passed():
+            out.append(
+                f"calibration: target fit sigma0 {math.sqrt(self.fit.sigma0_sq):.2f} fails the"
+                f" chi-square test (p {self.fit.chi2_pvalue:.3g})"
+            )
+        j = self.lever_arm_check
+        if j is not None and not j.passed():
+            out.append(
+                f"calibration: measured scanner lever arm and the station's differ (chi2"
+                f" {j.chi2:.1f}, p {j.pvalue:.2g})"
+            )
+        return out
 
     def _lever_arm_check_line(self) -> str:
         j = self.lever_arm_check
@@ -385,74 +402,3 @@ class StaticScanCheck:
             "rms_before_m": o.rms_before_m,
             "rms_after_m": o.rms_after_m,
         }
-
-
-def _static_scan_offset(
-    path: Path,
-    fit: RigidFit,
-    cal: Calibration,
-    fixes: GnssFixes,
-    gnss: StaticGnss,
-    a_ant: Float,
-    rpy_station: Float,
-    run_spans: list[tuple[float, float]],
-    run_rpy: Float,
-    run_names: list[str],
-    warnings: list[str],
-) -> StaticScanCheck:
-    """Table 7.3 from the static scan file (see :class:`StaticScanCheck`)."""
-    from mobilemap.io.gx import read_gx
-    from mobilemap.timebase import datetime2gps
-
-    if not path.is_file():
-        raise ConfigError(f"{path}: static scan not found ([raw] static_scan)")
-    gx = read_gx(path).data
-    shots = gx.shots
-    ok = ~np.asarray(shots.is_zero, dtype=bool)
-    if int(np.sum(ok)) < 3:
-        raise EstimationError(
-            f"{path}: {int(np.sum(ok))} shots with a return, at least 3 needed for table 7.3"
-        )
-    xyz = np.asarray(shots.xyz_s_m, dtype=np.float64)[ok]
-    t_cols = [datetime2gps(c.scan_datetime) for c in gx.columns if c.scan_datetime is not None]
-    rpy = np.asarray(rpy_station, dtype=np.float64)
-    att_src = "the station's attitude"
-    r_ant = np.zeros(3)
-    if t_cols:
-        t0, t1 = min(t_cols), max(t_cols) + 1.0  # header times are whole seconds
-        # the run logged during the scan, else the station's attitude (said so)
-        hit = [k for k, (a, b) in enumerate(run_spans) if a - 1.0 <= t0 and t1 <= b + 1.0]
-        if hit:
-            rpy = np.asarray(run_rpy[hit[0]], dtype=np.float64)
-            att_src = f"AHRS run {run_names[hit[0]]}"
-        elif run_spans:
-            warnings.append(
-                f"{path.name}: no static AHRS run covers the scan ({t0:.0f}-{t1:.0f} GPS s); "
-                "its GNSS/AHRS cloud uses the station's averaged attitude"
-            )
-        # static GNSS during the scan, about the station origin
-        sel = (fixes.t_gps_s >= t0) & (fixes.t_gps_s <= t1) & np.isfinite(fixes.lat_rad)
-        if np.any(sel):
-            n, e, d = frames.geodetic2ned(
-                fixes.lat_rad[sel],
-                fixes.lon_rad[sel],
-                fixes.h_m[sel],
-                gnss.lat_rad,
-                gnss.lon_rad,
-                gnss.h_m,
-            )
-            r_ant = np.array([np.mean(n), np.mean(e), np.mean(d)])
-    r_nav = r_ant - frames.rpy2dcm(rpy) @ a_ant
-    station = xyz @ fit.rotation.T + fit.translation
-    computed = scanner2nav(xyz, r_nav, rpy, cal)
-    return StaticScanCheck(
-        source=path.name,
-        n_points=int(xyz.shape[0]),
-        n_shots=len(shots),
-        attitude_source=att_src,
-        rpy_rad=rpy,
-        nav_position_ned_m=r_nav,
-        offset=cloud_offset(station, computed),
-        sample_station_ned_m=station[:: max(1, station.shape[0] // 20000)].copy(),
-        sample_computed_ned_m=computed[:: max(1, computed.shape[0] // 20000)].copy(),
-    )
