@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mobilemap import __version__
-from mobilemap.errors import MobilemapError
+from mobilemap.errors import MissingInputError, MobilemapError
 
 app = typer.Typer(
     name="mobilemap",
@@ -340,7 +340,7 @@ def trajectory(
 
 def _trajectory_errors(traj: Any, truth_npz: Path) -> dict[str, dict[str, float]]:
     """RMS errors against a simulated project's truth, inside and outside its GNSS outages."""
-    from mobilemap.pipeline.evaluate_step import truth_outages, truth_trajectory
+    from mobilemap.io.truth import truth_outages, truth_trajectory
     from mobilemap.trajectory.evaluate import compare_trajectories
 
     truth = truth_trajectory(truth_npz)
@@ -373,8 +373,22 @@ def run(
         bool, typer.Option("--shares", help="Also compute each error source's share.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    strict: Annotated[
+        bool,
+        typer.Option("--strict", help="A failed cross-check (clock, chi-square) is an error."),
+    ] = False,
+    allow_outside_paths: Annotated[
+        bool,
+        typer.Option(
+            "--allow-outside-paths", help="Read project.toml paths outside the project folder."
+        ),
+    ] = False,
 ) -> None:
-    """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz."""
+    """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz.
+
+    Every stage's warnings and the records read and rejected per file go to products/run.log;
+    the warnings also go to stderr, with one line counting what --on-error skip left out.
+    """
     from mobilemap.io.report import check_on_error
     from mobilemap.pipeline.run import METHODS, run_project
 
@@ -393,6 +407,23 @@ def run(
             on_error=policy,
             shares=shares,
             progress=progress,
+            strict=strict,
+            allow_outside_paths=allow_outside_paths,
+        )
+    for w in result.failed_checks:
+        _print_warning(w)
+    if policy == "skip":
+        rej = result.rejected()
+        n = sum(rej.values())
+        what = ", ".join(f"{k} {v}" for k, v in rej.items()) or "none"
+        _print_warning(
+            f"--on-error skip: {n} records rejected and skipped ({what}); counted in"
+            f" {project / 'products' / 'run.log'}"
+        )
+    elif result.warnings:
+        _print_warning(
+            f"{len(result.warnings)} warnings (first: {result.warnings[0]});"
+            f" see {project / 'products' / 'run.log'}"
         )
     if as_json:
         _print_json(result.to_dict())
@@ -501,6 +532,9 @@ def main() -> None:
     """Entry point: run the app, turning any escaped error into one line and an exit code."""
     try:
         app()  # standalone: usage errors print one line and exit 2
+    except MissingInputError as exc:  # a file the project names is missing: like a bad path
+        _print_error(str(exc))
+        sys.exit(EXIT_USAGE)
     except MobilemapError as exc:
         _print_error(str(exc))
         sys.exit(EXIT_ERROR)
@@ -519,6 +553,10 @@ def _print_json(doc: Any) -> None:
 
 def _print_error(message: str) -> None:
     sys.stderr.write(f"mobilemap: error: {' '.join(message.split())}\n")
+
+
+def _print_warning(message: str) -> None:
+    sys.stderr.write(f"mobilemap: warning: {' '.join(message.split())}\n")
 
 
 if __name__ == "__main__":

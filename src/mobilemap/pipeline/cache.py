@@ -4,7 +4,8 @@ The manifest ``products/cache.json`` maps each stage to the key it was built wit
 dependencies that key was derived from (every file, option, setting, argument and upstream
 product :class:`~mobilemap.pipeline.inputs.ProjectInputs` handed the stage while it ran, with
 their values) and the files it wrote. Before a stage runs, its recorded dependencies are valued
-again (:func:`deps_key`): any changed file or setting changes the key. A stage is fresh when its key is unchanged and every file it wrote still exists with the
+again (:func:`deps_key`): any changed file or setting changes the key. A stage is fresh when
+its key is unchanged and every file it wrote still exists with the
 size recorded. Keys hash file contents (SHA-256, streamed), so touching a file does not invalidate
 a stage but editing one does.
 """
@@ -96,6 +97,7 @@ class StageCache:
         key: str,
         outputs: Iterable[str | Path],
         deps: Mapping[str, str] | None = None,
+        report: Mapping[str, Any] | None = None,
     ) -> None:
         doc = self._load()
         root = self.products.parent.resolve()
@@ -107,10 +109,18 @@ class StageCache:
         doc[stage] = {"key": key, "outputs": outs}
         if deps is not None:
             doc[stage]["deps"] = dict(deps)
+        if report is not None:
+            doc[stage]["report"] = dict(report)
         self.products.mkdir(parents=True, exist_ok=True)
         tmp = self.products / (MANIFEST + ".tmp")
         tmp.write_text(json.dumps(doc, indent=2, sort_keys=True))
         tmp.replace(self.products / MANIFEST)
+
+    def report_of(self, stage: str) -> dict[str, Any]:
+        """What the stage reported when it was built (its warnings and accounting)."""
+        entry = self._load().get(stage) or {}
+        rep = entry.get("report")
+        return dict(rep) if isinstance(rep, dict) else {}
 
     def key_of(self, stage: str) -> str | None:
         entry = self._load().get(stage)

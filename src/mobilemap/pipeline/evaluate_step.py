@@ -6,8 +6,7 @@ Each product is optional: what exists is evaluated, what is missing is listed un
 
 from __future__ import annotations
 
-import gzip
-import tomllib
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -15,66 +14,24 @@ import numpy as np
 
 from mobilemap.errors import ConfigError
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.io.las import read_las
+from mobilemap.io.truth import (
+    read_truth_photos,
+    read_truth_shots,
+    truth_latency,
+    truth_outages,
+    truth_trajectory,
+)
+from mobilemap.pipeline import products as prod
 from mobilemap.qa.truth import calibration_errors, cloud_errors, shot_time_errors
-from mobilemap.records import ScanShots, Trajectory
-from mobilemap.sim.motion import Motion
+from mobilemap.records import ScanShots
 from mobilemap.trajectory.evaluate import compare_trajectories
 
-__all__ = [
-    "evaluate_project",
-    "photo_time_errors",
-    "read_truth_photos",
-    "read_truth_shots",
-    "truth_outages",
-    "truth_trajectory",
-]
-
-
-def read_truth_shots(path: str | Path) -> dict[str, np.ndarray]:
-    """Read ``truth/shots.csv.gz``: shot_id, t_gps_s, x, y, z (NaN for zero shots), is_zero."""
-    path = Path(path)
-    with gzip.open(path, "rt") as fh:
-        header = fh.readline().strip().split(",")
-        want = ["shot_id", "t_gps_s", "x", "y", "z", "is_zero"]
-        if header != want:
-            raise ConfigError(f"{path}: header {header}, expected {want}")
-        data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    return {
-        "shot_id": data[:, 0].astype(np.int64),
-        "t_gps_s": data[:, 1],
-        "xyz_m": data[:, 2:5],
-        "is_zero": data[:, 5].astype(bool),
-    }
-
-
-def truth_trajectory(path: str | Path) -> Trajectory:
-    """The true trajectory of a simulated project (``truth/trajectory.npz``)."""
-    return Motion.load(path).to_trajectory()
-
-
-def truth_outages(truth: str | Path) -> list[tuple[float, float]]:
-    """GNSS outage spans (GPS s) of a simulated project's ``truth/`` folder, if recorded."""
-    clocks = Path(truth) / "clocks.toml"
-    if not clocks.exists():
-        return []
-    gnss = tomllib.loads(clocks.read_text()).get("gnss", {})
-    return [(float(a), float(b)) for a, b in gnss.get("outages_gps_s", [])]
-
-
-def read_truth_photos(path: str | Path) -> dict[str, float]:
-    """``truth/photos.csv``: the true exposure GPS time of every photo, by file name."""
-    import csv
-
-    with Path(path).open(encoding="ascii") as fh:
-        return {r["file"]: float(r["t_gps_s"]) for r in csv.DictReader(fh)}
+__all__ = ["evaluate_project", "photo_time_errors"]
 
 
 def photo_time_errors(photos_csv: str | Path, truth_csv: str | Path) -> dict[str, Any]:
     """``products/photos.csv`` against ``truth/photos.csv``, joined on the file name."""
-    from mobilemap.pipeline.photo_step import read_photos_csv
-
-    est = read_photos_csv(photos_csv)
+    est = prod.read_photos(Path(photos_csv))
     truth = read_truth_photos(truth_csv)
     idx = [i for i, n in enumerate(est.names) if n in truth]
     e = np.array([est.t_gps_s[i] - truth[est.names[i]] for i in idx])
@@ -115,9 +72,11 @@ def evaluate_project(project_dir: str | Path) -> dict[str, Any]:
 
     cal_p, cal_t = products / "calibration.toml", truth / "calibration.toml"
     if cal_p.exists() and cal_t.exists():
-        out["calibration"] = calibration_errors(
-            read_calibration_toml(cal_p), read_calibration_toml(cal_t)
-        )
+        true_cal = read_calibration_toml(cal_t)
+        base = truth_latency(truth)
+        if base is not None:  # the latency the sync removes is the scanner's base latency
+            true_cal = dataclasses.replace(true_cal, scanner_latency_s=base)
+        out["calibration"] = calibration_errors(prod.read_calibration(cal_p), true_cal)
     else:
         out["missing"].append("products/calibration.toml")
 
@@ -126,7 +85,7 @@ def evaluate_project(project_dir: str | Path) -> dict[str, Any]:
     shots_p = products / "shots.npz"
     shots: ScanShots | None = None
     if shots_p.exists() and truth_shots is not None:
-        shots = ScanShots.load(shots_p)
+        shots = prod.read_shots(shots_p)
         out["shot_times"] = shot_time_errors(
             shots.shot_id,
             shots.t_gps_s,
@@ -148,14 +107,14 @@ def evaluate_project(project_dir: str | Path) -> dict[str, Any]:
         outages = truth_outages(truth)
         for f in sorted(products.glob("trajectory-*.npz")):
             method = f.stem.removeprefix("trajectory-")
-            est = Trajectory.load(f)
+            est = prod.read_trajectory(f)
             out["trajectories"][method] = compare_trajectories(est, truth_traj, intervals=outages)
     if not out["trajectories"]:
         out["missing"].append("products/trajectory-<method>.npz")
 
     cloud_p = products / "cloud.laz"
     if cloud_p.exists() and truth_shots is not None:
-        cloud = read_las(cloud_p).data
+        cloud = prod.read_cloud(cloud_p)
         rng = (shots.shot_id, shots.range_m) if shots is not None else None
         out["cloud"] = cloud_errors(
             cloud, truth_shots["shot_id"], truth_shots["xyz_m"], range_by_shot=rng

@@ -1,28 +1,27 @@
 """``mobilemap run``: project files -> calibration -> sync -> trajectory -> georeference -> cloud.
 
-Each stage's product is cached by the hash of its inputs and settings
-(:mod:`mobilemap.pipeline.cache`), so a second run redoes only what changed. Every run appends
-to ``products/run.log`` what each stage did (ran or cached), how long it took and its summary.
+Each stage's product is cached (:mod:`mobilemap.pipeline.cache`) under a key derived from what
+:class:`~mobilemap.pipeline.inputs.ProjectInputs` handed the stage (files, options, settings,
+upstream products), so a second run redoes only what changed. Every run appends to
+``products/run.log`` what each stage did (ran or cached), its time, summary, warnings and
+accounting (:mod:`mobilemap.pipeline.runlog`); the failed cross-checks (clock INCONSISTENT,
+calibration chi-square) are warnings, or errors with ``strict``.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
-
-from mobilemap.errors import ConfigError
-from mobilemap.io.calibration_toml import read_calibration_toml, write_calibration_toml
-from mobilemap.io.las import write_las
+from mobilemap.errors import ConfigError, EstimationError
+from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.report import OnError
-from mobilemap.pipeline.cache import StageCache, stage_key
-from mobilemap.project import ProjectConfig, load_project
-from mobilemap.records import ScanShots, Trajectory
+from mobilemap.pipeline import products
+from mobilemap.pipeline.cache import StageCache, deps_key
+from mobilemap.pipeline.inputs import ProjectInputs
+from mobilemap.pipeline.runlog import RunResult, StageRun, append_log, report_accounting
 
 __all__ = ["METHODS", "RunResult", "StageRun", "run_project"]
 
@@ -30,56 +29,14 @@ Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
 ProgressFn = Callable[[str, float], None]
 STAGES: tuple[str, ...] = ("calibration", "sync", "trajectory", "georeference")
-
-
-@dataclass
-class StageRun:
-    """One stage of a run: whether it ran or was cached, its time and summary."""
-
-    stage: str
-    cached: bool
-    elapsed_s: float
-    summary: str
-    outputs: list[Path] = field(default_factory=list)
-
-
-@dataclass
-class RunResult:
-    """What :func:`run_project` did, stage by stage."""
-
-    project_dir: Path
-    method: str
-    stages: list[StageRun] = field(default_factory=list)
-
-    @property
-    def cloud_path(self) -> Path:
-        return self.project_dir / "products" / "cloud.laz"
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "project": str(self.project_dir),
-            "method": self.method,
-            "cloud": str(self.cloud_path),
-            "stages": [
-                {
-                    "stage": s.stage,
-                    "cached": s.cached,
-                    "elapsed_s": s.elapsed_s,
-                    "summary": s.summary,
-                    "outputs": [str(p) for p in s.outputs],
-                }
-                for s in self.stages
-            ],
-        }
-
-
-def _raw(cfg: ProjectConfig, root: Path, *names: str) -> list[Path]:
-    out = []
-    for n in names:
-        rel = getattr(cfg.raw, n)
-        if rel:
-            out.append(cfg.resolve(rel, root))
-    return out
+#: What the trajectory step reads (it loads the project itself: its reads are not tracked).
+_TRAJECTORY_DEPS = (
+    "file:rtk", "file:hs", "file:ahrs", "file:imu", "file:imu_tag", "file:calibration.path",
+    "options:trajectory", "setting:gps_week", "setting:sensors.rtk", "setting:raw.imu_format",
+    "product:calibration.toml", "arg:method",
+)  # fmt: skip
+_SCANNER_KEYS = ("range_sd_const_m", "range_sd_per_m", "h_angle_sd_rad", "v_angle_sd_rad")
+Built = tuple[str, list[str], list[str], dict[str, Any]]  # summary, warnings, checks, accounting
 
 
 def run_project(
@@ -90,6 +47,8 @@ def run_project(
     on_error: OnError = "raise",
     shares: bool = False,
     progress: ProgressFn | None = None,
+    strict: bool = False,
+    allow_outside_paths: bool = False,
 ) -> RunResult:
     """Run every stage of a project and write ``products/cloud.laz``.
 
@@ -98,151 +57,144 @@ def run_project(
     project_dir : path
         Survey folder with ``project.toml``.
     method : {"ahrs", "polynomial", "ekf", "ekf-rts"}, optional
-        Trajectory method; default ``[options.trajectory] method`` of the project, else
-        ``"ekf-rts"``.
+        Trajectory method; default ``[options.trajectory] method``, else ``"ekf-rts"``.
     force : bool
         Rebuild every stage even when its cached product is fresh.
     on_error : {"raise", "warn", "skip"}
-        Reader policy for the raw logs.
+        The readers' policy for bad records of the raw logs (every one counted in run.log).
     shares : bool
         Also compute each error source's share of every point's uncertainty.
     progress : callable(stage, fraction), optional
+    strict : bool
+        A failed cross-check stops the run (EstimationError) instead of being a warning.
+    allow_outside_paths : bool
+        Accept ``project.toml`` paths that resolve outside the project folder.
 
     Returns
     -------
     RunResult
     """
-    from mobilemap.georef import georeference_cloud
-    from mobilemap.pipeline.sync_step import run_sync
-    from mobilemap.pipeline.trajectory_step import run_trajectory
-
     root = Path(project_dir)
-    cfg = load_project(root)
-    products = root / "products"
-    products.mkdir(exist_ok=True)
-    cache = StageCache(products)
-    traj_opts = cfg.stage_options("trajectory")
+    inputs = ProjectInputs.load(root, on_error, allow_outside_paths=allow_outside_paths)
+    traj_opts = inputs.cfg.stage_options("trajectory")
     chosen = method or traj_opts.get("method", "ekf-rts")
     if chosen not in METHODS:
         raise ConfigError(f"trajectory method {chosen!r}: expected one of {', '.join(METHODS)}")
+    inputs.args.update(method=chosen, shares=shares, on_error=on_error)
+    out = root / "products"
+    out.mkdir(exist_ok=True)
+    cache = StageCache(out)
     result = RunResult(root, str(chosen))
 
-    def step(stage: str, frac: float) -> None:
+    def step(name: str, frac: float) -> None:
         if progress is not None:
-            i = STAGES.index(stage)
-            progress(stage, (i + min(max(frac, 0.0), 1.0)) / len(STAGES))
+            progress(name, (STAGES.index(name) + min(max(frac, 0.0), 1.0)) / len(STAGES))
 
-    def stage(name: str, key: str, outputs: list[Path], build: Callable[[], str]) -> None:
+    def stage(name: str, outputs: list[Path], build: Callable[[], Built], fixed=()) -> None:
         step(name, 0.0)
         t0 = time.perf_counter()
-        if not force and cache.fresh(name, key):
+        recorded = None if force else cache.deps_of(name)
+        now = None if recorded is None else {d: _value(inputs, d) for d in recorded}
+        if now is not None and cache.fresh(name, deps_key(name, now)):
+            rep = cache.report_of(name)
             run = StageRun(name, True, time.perf_counter() - t0, "cached", outputs)
+            run.warnings, run.accounting = rep.get("warnings", []), rep.get("accounting", {})
+            run.failed_checks = rep.get("failed_checks", [])
         else:
-            summary = build()
-            cache.record(name, key, outputs)
+            with inputs.tracking() as deps:
+                summary, warns, checks, acc = build()
+                for d in fixed:
+                    deps.setdefault(d, _value(inputs, d))
+            rep = {"warnings": warns, "failed_checks": checks, "accounting": acc}
+            cache.record(name, deps_key(name, deps), outputs, deps, rep)
             run = StageRun(name, False, time.perf_counter() - t0, summary, outputs)
+            run.warnings, run.failed_checks, run.accounting = warns, checks, acc
         result.stages.append(run)
-        _log(products, run)
+        append_log(out, run)
+        if strict and run.failed_checks:
+            raise EstimationError("; ".join(run.failed_checks) + " (--strict)")
         step(name, 1.0)
 
-    # 1. calibration: the file the project names, or computed from the targets (7.4)
-    cal_out = products / "calibration.toml"
-    if cfg.calibration.source == "file":
-        if not cfg.calibration.path:
-            raise ConfigError("project.toml [calibration] source = 'file' needs a path")
-        cal_src = cfg.resolve(cfg.calibration.path, root)
-        if not cal_src.exists():
-            raise ConfigError(f"project.toml [calibration] path: {cal_src} does not exist")
-        key_cal = stage_key("calibration", files=[cal_src])
+    def build_cal() -> Built:
+        cal_src = inputs.setting("calibration")
+        if cal_src.source == "file":
+            if not cal_src.path:
+                raise ConfigError("project.toml [calibration] source = 'file' needs a path")
+            src = inputs.path("calibration.path")
+            cal = read_calibration_toml(src)
+            products.write_calibration(out / products.CALIBRATION, cal, f"copied from {src}")
+            return f"calibration from {inputs.rel(src)}", [], [], {}
+        from mobilemap.pipeline.calibrate_step import run_calibration
 
-        def build_cal() -> str:
-            cal = read_calibration_toml(cal_src)
-            write_calibration_toml(cal_out, cal, comment=f"copied from {cal_src}")
-            return f"calibration from {cal_src}"
+        res = run_calibration(root, write=True, inputs=inputs)
+        return "; ".join(res.summary_lines()[:2]), res.warnings, res.failed_checks, {}
 
-    else:
-        cal_files = _raw(cfg, root, "targets", "rtk") + [
-            cfg.resolve(p, root) for p in cfg.raw.ahrs_runs
-        ]
-        key_cal = stage_key("calibration", files=cal_files)
+    stage("calibration", [out / products.CALIBRATION], build_cal)
 
-        def build_cal() -> str:
-            from mobilemap.pipeline.calibrate_step import run_calibration
+    def build_sync() -> Built:
+        from mobilemap.pipeline.sync_step import run_sync
 
-            res = run_calibration(root, write=True)
-            return "; ".join(res.summary_lines()[:2])
+        res = run_sync(root, inputs=inputs)
+        acc = {**res.accounting(), **report_accounting(inputs.reports)}
+        return res.summary_lines()[0], res.warnings, res.failed_checks, acc
 
-    stage("calibration", key_cal, [cal_out], build_cal)
+    sync_out = [out / products.SHOTS, out / products.SYNC]
+    if inputs.cfg.raw.photos or inputs.cfg.raw.photo_times:
+        sync_out.append(out / products.PHOTOS)
+    stage("sync", sync_out, build_sync)
 
-    # 2. synchronisation: a GPS time for every shot (7.5)
-    shots_out = products / "shots.npz"
-    key_sync = stage_key(
-        "sync",
-        files=_raw(cfg, root, "scanner", "ahrs", "ahrs_arrival"),
-        settings={"options": cfg.stage_options("sync"), "on_error": on_error},
-        upstream=[key_cal],
-    )
+    traj_npz, traj_csv = (out / n for n in products.trajectory_names(chosen))
 
-    def build_sync() -> str:
-        res = run_sync(root, on_error=on_error)
-        return "; ".join(res.summary_lines()[:1])
+    def build_traj() -> Built:
+        from mobilemap.pipeline.trajectory_step import run_trajectory
 
-    stage("sync", key_sync, [shots_out], build_sync)
-
-    # 3. trajectory with covariance (8.1, 9.4.1, 13.1)
-    traj_npz = products / f"trajectory-{chosen}.npz"
-    traj_csv = products / f"trajectory-{chosen}.csv"
-    key_traj = stage_key(
-        "trajectory",
-        files=_raw(cfg, root, "rtk", "hs", "ahrs"),
-        settings={"method": chosen, "options": traj_opts},
-        upstream=[key_cal],
-    )
-
-    def build_traj() -> str:
         traj, _ = run_trajectory(root, method=chosen)
-        return f"{chosen}: {len(traj)} epochs"
+        return f"{chosen}: {len(traj)} epochs", [], [], {}
 
-    stage("trajectory", key_traj, [traj_npz, traj_csv], build_traj)
+    stage("trajectory", [traj_npz, traj_csv], build_traj, _TRAJECTORY_DEPS)
 
-    # 4. direct georeferencing with per-point covariance (7.6-7.7, 9.3-9.5)
-    cloud_out = products / "cloud.laz"
-    geo_opts = cfg.stage_options("georeference")
-    key_geo = stage_key(
-        "georeference",
-        settings={"crs": cfg.crs.model_dump(), "options": geo_opts, "shares": shares},
-        upstream=[key_cal, key_sync, key_traj],
-    )
+    cloud_out, shares_out = out / products.CLOUD, out / "shares.npz"
 
-    scanner_errors = _scanner_errors(geo_opts)
+    def build_geo() -> Built:
+        from mobilemap.georef import georeference_cloud
 
-    def build_geo() -> str:
-        shots = ScanShots.load(shots_out)
-        traj = Trajectory.load(traj_npz)
-        cal = read_calibration_toml(cal_out)
+        shots = products.read_shots(inputs.product(products.SHOTS))
+        traj = products.read_trajectory(inputs.product(traj_npz.name))
+        cal = products.read_calibration(inputs.product(products.CALIBRATION))
+        crs = inputs.setting("crs")
         cloud, report = georeference_cloud(
             shots,
             traj,
             cal,
-            crs=cfg.crs.output,
-            height=cfg.crs.height,
-            scanner_errors=scanner_errors,
-            shares=shares,
+            crs=crs.output,
+            height=crs.height,
+            scanner_errors=_scanner_errors(inputs.options("georeference")),
+            shares=inputs.arg("shares", False),
             progress=lambda s, f: step("georeference", 0.9 * f),
         )
-        write_las(cloud_out, cloud, crs_wkt=cloud.crs_wkt or None)
-        if shares:
-            # each source's share of every point's sigma_3d (thesis fig. 9.8, 10.14)
-            arrays: dict[str, Any] = {"shot_id": cloud.shot_id, **report.shares}
-            np.savez_compressed(shares_out, **arrays)
-        return report.summary()
+        products.write_cloud(cloud_out, cloud)
+        if shares:  # each source's share of every point's sigma_3d (thesis fig. 9.8, 10.14)
+            products.write_arrays(shares_out, {"shot_id": cloud.shot_id, **report.shares})
+        acc = {
+            "shots": report.n_shots,
+            "shots_zero": report.n_zero,
+            "shots_untimed": report.n_untimed,
+            "shots_outside_trajectory": report.n_outside,
+            "points_written": report.n_points,
+        }
+        return report.summary(), [], [], acc
 
-    shares_out = products / "shares.npz"
-    stage("georeference", key_geo, [cloud_out, *([shares_out] if shares else [])], build_geo)
+    outs = [cloud_out, *([shares_out] if shares else [])]
+    stage("georeference", outs, build_geo)
+    result.reports = {k: r.to_dict() for k, r in inputs.reports.items()}
     return result
 
 
-_SCANNER_KEYS = ("range_sd_const_m", "range_sd_per_m", "h_angle_sd_rad", "v_angle_sd_rad")
+def _value(inputs: ProjectInputs, dep: str) -> str:
+    try:
+        return inputs.dep_value(dep)
+    except (AttributeError, ValueError, ConfigError):
+        return "<unknown>"  # a dependency that no longer exists: never equal to a recorded value
 
 
 def _scanner_errors(opts: dict[str, Any]) -> Any:
@@ -257,10 +209,3 @@ def _scanner_errors(opts: dict[str, Any]) -> Any:
             f" expected some of {list(_SCANNER_KEYS)}"
         )
     return ScannerErrorModel(**given) if given else None
-
-
-def _log(products: Path, run: StageRun) -> None:
-    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    what = "cached" if run.cached else "ran"
-    with (products / "run.log").open("a") as fh:
-        fh.write(f"{stamp} {run.stage:<13} {what:<6} {run.elapsed_s:8.2f} s  {run.summary}\n")
