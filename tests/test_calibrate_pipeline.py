@@ -10,16 +10,13 @@ import numpy as np
 import pytest
 
 from mobilemap import frames
+from mobilemap.calib.static import static_gnss_mean
 from mobilemap.errors import ConfigError, EstimationError, ParseError
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.pipeline.calibrate_step import (
-    read_targets_csv,
-    run_calibration,
-    static_gnss_mean,
-)
+from mobilemap.io.targets_csv import read_targets_csv
+from mobilemap.pipeline.calibrate_step import run_calibration
 from mobilemap.project import load_project, save_project
-from mobilemap.records import FixQuality, GnssFixes
-from mobilemap.records import Motion
+from mobilemap.records import FixQuality, GnssFixes, Motion
 from mobilemap.sim.project import simulate_project
 
 DURATION_S = 240.0  # 4 static AHRS runs of 60 s, 2400 RTK epochs

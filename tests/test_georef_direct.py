@@ -13,8 +13,7 @@ from mobilemap.georef import OutputFrame, georeference, georeference_cloud
 from mobilemap.georef.direct import georeference_rows
 from mobilemap.georef.interpolate import pose_at, traj_table
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.records import Calibration, ScanShots, Trajectory
-from mobilemap.records import Motion
+from mobilemap.records import Calibration, Motion, ScanShots, Trajectory
 from mobilemap.sim.project import simulate_project
 
 

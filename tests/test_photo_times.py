@@ -29,15 +29,10 @@ from mobilemap.io.exif import (
     read_exif,
     read_exif_times,
 )
+from mobilemap.io.photos_csv import read_file_times, read_photos_csv, write_photos_csv
 from mobilemap.io.report import ReadWarning
-from mobilemap.pipeline.evaluate_step import read_truth_photos
-from mobilemap.pipeline.photo_step import (
-    PHOTOS_CSV,
-    photo_times_for_project,
-    read_file_times,
-    read_photos_csv,
-    write_photos_csv,
-)
+from mobilemap.io.truth import read_truth_photos
+from mobilemap.pipeline.photo_step import PHOTOS_CSV, photo_times_for_project
 from mobilemap.project import ProjectConfig, RawFiles, load_project
 from mobilemap.sim.camera import ExifSettings, draw_camera_calibration, write_photos, write_png
 from mobilemap.sim.clocks import LaptopClock, draw_clock
@@ -394,9 +389,9 @@ def test_project_photo_times_both_sources(projects: list[tuple[Path, ClockModel]
 def test_photos_csv_round_trip(projects: list[tuple[Path, ClockModel]], tmp_path: Path) -> None:
     root, clock = projects[0]
     r = photo_times_for_project(load_project(root), root, clock, source="exif")
-    p = write_photos_csv(tmp_path / PHOTOS_CSV, r)
+    p = write_photos_csv(tmp_path / PHOTOS_CSV, r.times)
     assert p.read_text().splitlines()[0] == "file,t_gps_s,sd_t_s,source,resolution_s"
-    back = read_photos_csv(p)
+    back = read_photos_csv(p).data
     assert back.names == r.names and back.source == r.source
     np.testing.assert_allclose(back.t_gps_s, r.t_gps_s, atol=5e-7, rtol=0)
     np.testing.assert_allclose(back.sd_t_s, r.sd_t_s, atol=5e-8, rtol=0)
@@ -406,7 +401,7 @@ def test_photos_csv_round_trip(projects: list[tuple[Path, ClockModel]], tmp_path
     p.write_text("\n".join(lines) + "\n")
     with pytest.raises(ParseError, match="line 3.*source 'gps'"):
         read_photos_csv(p)
-    assert len(read_photos_csv(p, on_error="skip")) == len(r) - 1
+    assert len(read_photos_csv(p, on_error="skip").data) == len(r) - 1
 
 
 def test_project_damaged_photo_under_policies(
@@ -458,7 +453,7 @@ def test_run_sync_writes_the_photo_times(
     root = shutil.copytree(projects[0][0], tmp_path / "p")
     res = run_sync(root)
     assert res.products["photos"] == root / PHOTOS_CSV
-    back = read_photos_csv(root / PHOTOS_CSV)
+    back = read_photos_csv(root / PHOTOS_CSV).data
     truth = _truth_times(root)
     assert back.names == tuple(truth)
     z = (back.t_gps_s - np.array(list(truth.values()))) / back.sd_t_s

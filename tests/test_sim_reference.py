@@ -11,8 +11,8 @@ import pytest
 from mobilemap import frames
 from mobilemap.io.las import read_las
 from mobilemap.project import load_project
-from mobilemap.sim.dxf import read_dxf_polygons, write_dxf_polygons
 from mobilemap.records import Motion
+from mobilemap.sim.dxf import read_dxf_polygons, write_dxf_polygons
 from mobilemap.sim.project import simulate_project
 from mobilemap.sim.reference import TLS_MATERIALS
 from mobilemap.sim.scenario import ReferenceConfig

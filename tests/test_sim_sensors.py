@@ -17,11 +17,10 @@ from mobilemap.frames import (
     rpy2dcm,
     transport_rate_ned,
 )
-from mobilemap.records import FixQuality
+from mobilemap.records import FixQuality, Motion
 from mobilemap.sim.ahrs_filter import AhrsConfig, simulate_ahrs
 from mobilemap.sim.gnss import HsConfig, RtkConfig, antenna_truth, simulate_hs, simulate_rtk
 from mobilemap.sim.imu import ImuConfig, gauss_markov, simulate_imu
-from mobilemap.records import Motion
 
 LAT0, LON0, H0 = np.deg2rad(48.58), np.deg2rad(7.75), 190.0
 T0 = 1.0e9  # GPS seconds, a round epoch

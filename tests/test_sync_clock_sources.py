@@ -12,13 +12,10 @@ import pytest
 
 from mobilemap import timebase
 from mobilemap.errors import ChecksumError, ConfigError, ParseError
+from mobilemap.io.arrival_csv import read_arrival_csv
 from mobilemap.io.nmea import read_zda, write_nmea
-from mobilemap.pipeline.clock_step import (
-    DEFAULT_RTK_OUTPUT_DELAY_S,
-    DEFAULT_SD_RTK_OUTPUT_DELAY_S,
-    laptop_clock,
-    read_arrival_csv,
-)
+from mobilemap.pipeline.clock_step import laptop_clock
+from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.sync_step import run_sync
 from mobilemap.project import (
     GnssSensor,
@@ -33,6 +30,7 @@ from mobilemap.sim.clocks import LaptopClock
 from mobilemap.sim.nmea_link import nmea_epochs, write_rtk_arrival
 from mobilemap.sim.project import simulate_project
 from mobilemap.sim.scenario import ClockConfig
+from mobilemap.sync.clock_sources import DEFAULT_RTK_OUTPUT_DELAY_S, DEFAULT_SD_RTK_OUTPUT_DELAY_S
 
 T0 = timebase.datetime2gps(dt.datetime(2010, 4, 21, 10, 0, 0, tzinfo=dt.UTC))
 
@@ -145,7 +143,7 @@ def test_zda_clock_normalised_error_over_seeds(tmp_path: Path) -> None:
         d = tmp_path / f"p{seed}"
         clock, d_out = _zda_project(d, seed)
         cfg = load_project(d)
-        r = laptop_clock(cfg, d)  # auto: no AHRS, so ZDA
+        r = laptop_clock(ProjectInputs(cfg, d))  # auto: no AHRS, so ZDA
         assert r.source == "zda" and r.cross_check is None and set(r.fits) == {"zda"}
         m = r.fit.model
         assert m.sd_offset_s == pytest.approx(np.hypot(DEFAULT_SD_RTK_OUTPUT_DELAY_S, 5e-4), 1e-3)
@@ -154,7 +152,9 @@ def test_zda_clock_normalised_error_over_seeds(tmp_path: Path) -> None:
         z_all.append(e / m.sd_at(t, include_scatter=False))
         # the error is the default delay's error (plus the envelope's ~0.2 ms)
         assert e[2] == pytest.approx(DEFAULT_RTK_OUTPUT_DELAY_S - d_out, abs=1e-3)
-        known = laptop_clock(cfg, d, rtk_output_delay_s=d_out, sd_rtk_output_delay_s=0.0).fit
+        known = laptop_clock(
+            ProjectInputs(cfg, d), rtk_output_delay_s=d_out, sd_rtk_output_delay_s=0.0
+        ).fit
         err_known.append(known.model.pc2gps(t[2]) - clock.pc2gps(t[2]))
     z = np.concatenate(z_all)
     rms = float(np.sqrt(np.mean(z**2)))
@@ -193,7 +193,7 @@ def test_ahrs_and_zda_fits_against_truth_and_cross_check(projects: list[Path]) -
     for d in projects:
         truth = tomllib.loads((d / "truth" / "clocks.toml").read_text())
         clock = _clock_of(truth)
-        r = laptop_clock(load_project(d), d)
+        r = laptop_clock(ProjectInputs(load_project(d), d))
         assert r.source == "ahrs" and set(r.fits) == {"ahrs", "zda"}
         x = r.cross_check
         assert x is not None and x.sources == ("ahrs", "zda")
@@ -244,19 +244,19 @@ def _edit_project(d: Path, old: str, new: str) -> None:
 def test_clock_source_choice_and_missing_files(projects: list[Path], tmp_path: Path) -> None:
     d = _copy(projects[1], tmp_path / "p")
     cfg = load_project(d)
-    assert laptop_clock(cfg, d, clock_source="zda").source == "zda"
+    assert laptop_clock(ProjectInputs(cfg, d), clock_source="zda").source == "zda"
     with pytest.raises(ConfigError, match="clock_source 'gps'"):
-        laptop_clock(cfg, d, clock_source="gps")
+        laptop_clock(ProjectInputs(cfg, d), clock_source="gps")
     _edit_project(d, "[options.sync]\n", '[options.sync]\nclock_source = "zda"\n')
-    assert laptop_clock(load_project(d), d).source == "zda"
+    assert laptop_clock(ProjectInputs(load_project(d), d)).source == "zda"
     # the AHRS arrival log named but absent: auto falls back to ZDA, "ahrs" says what is missing
     (d / "raw" / "ahrs_arrival.csv").unlink()
     _edit_project(d, 'clock_source = "zda"\n', "")
     cfg = load_project(d)
-    r = laptop_clock(cfg, d)
+    r = laptop_clock(ProjectInputs(cfg, d))
     assert r.source == "zda" and r.cross_check is None
     with pytest.raises(ConfigError, match=r"missing: the file raw/ahrs_arrival\.csv"):
-        laptop_clock(cfg, d, clock_source="ahrs")
+        laptop_clock(ProjectInputs(cfg, d), clock_source="ahrs")
     # neither source: the error says what each needs
     (d / "raw" / "rtk_arrival.csv").unlink()
     with pytest.raises(ConfigError, match=r"AHRS needs .*ahrs_arrival.*ZDA sentences need .*rtk"):
@@ -277,11 +277,11 @@ def test_damaged_rtk_arrival_is_a_clear_error(projects: list[Path], tmp_path: Pa
     for lines, pattern in cases:
         p.write_text("\n".join(lines) + "\n")
         with pytest.raises(ParseError, match=pattern):
-            laptop_clock(load_project(d), d, clock_source="zda")
+            laptop_clock(ProjectInputs(load_project(d), d), clock_source="zda")
         # as the cross-check's source under "raise" too; under "warn" only the check is lost
         with pytest.raises(ParseError, match=pattern):
-            laptop_clock(load_project(d), d)
-        r = laptop_clock(load_project(d), d, on_error="skip")
+            laptop_clock(ProjectInputs(load_project(d), d))
+        r = laptop_clock(ProjectInputs(load_project(d), d, "skip"))
         assert r.source == "ahrs" and r.cross_check is None
         assert any("from zda not fitted" in w for w in r.warnings)
     p.write_bytes(b"sentence_index,byte_offset,t_pc_s\n0,0,1.5\xff\n")

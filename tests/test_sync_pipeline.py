@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import tomllib
 from pathlib import Path
@@ -55,11 +56,13 @@ def test_run_sync_on_simulated_project(project: Path) -> None:
     _check_against_truth(project, plot=True)
     z = np.load(project / "products" / "shots.npz")
     for k in ("shot_id", "t_gps_s", "sd_t_s", "column_id", "xyz_s_m", "h_angle_rad",
-              "v_angle_rad", "range_m", "intensity", "is_zero", "file_index", "latency_s",
-              "clock_offset_s", "clock_drift", "clock_cov", "pauses_gps_s"):  # fmt: skip
+              "v_angle_rad", "range_m", "intensity", "file_index"):  # fmt: skip
         assert k in z.files, k
+    timing = json.loads((project / "products" / "sync.json").read_text())
+    for k in ("latency_s", "clock_offset_s", "clock_drift", "clock_cov", "pauses_gps_s"):
+        assert k in timing, k
     loaded = ScanShots.load(project / "products" / "shots.npz")
-    np.testing.assert_array_equal(loaded.is_zero, z["is_zero"])
+    np.testing.assert_array_equal(loaded.is_zero, z["range_m"] == 0.0)
     assert (project / "products" / "sync.png").stat().st_size > 10_000
 
 

@@ -85,8 +85,8 @@ def boulevard(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.mark.slow
 def test_embedded_covariance_on_boulevard(boulevard: Path) -> None:
     from mobilemap.io.ahrs440 import read_ahrs440
+    from mobilemap.io.truth import truth_trajectory
     from mobilemap.io.ubx import read_ubx
-    from mobilemap.pipeline.evaluate_step import truth_trajectory
     from mobilemap.pipeline.trajectory_step import run_trajectory
     from mobilemap.trajectory.embedded import simulate_embedded_filter
     from mobilemap.trajectory.evaluate import compare_trajectories

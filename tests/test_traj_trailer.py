@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mobilemap.pipeline.evaluate_step import truth_outages, truth_trajectory
+from mobilemap.io.truth import truth_outages, truth_trajectory
 from mobilemap.pipeline.trajectory_step import run_trajectory
 from mobilemap.records import Motion
 from mobilemap.sim.project import simulate_project

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from mobilemap.io.las import read_las
-from mobilemap.pipeline.evaluate_step import read_truth_shots
+from mobilemap.io.truth import read_truth_shots
 from mobilemap.pipeline.run import run_project
 from mobilemap.qa.truth import CHI2_3_95, cov6_to_matrix
 from mobilemap.sim.project import simulate_project

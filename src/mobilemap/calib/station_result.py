@@ -1,11 +1,11 @@
-"""Results of the calibrate step (thesis 7.4) and their reports.
+"""Results of the calibration of a station (thesis 7.4) and their reports.
 
-:class:`CalibrationResult` is what :func:`mobilemap.calib.station.calibrate_station` (and the
-pipeline's :func:`mobilemap.pipeline.calibrate_step.run_calibration`) returns: the calibration with its covariance, the target fit, the static GNSS and AHRS
-statistics, tables 7.1 and 7.2, rendered as ``products/calibration-report.md``
-(:meth:`CalibrationResult.report_markdown`), CLI lines and a JSON summary.
-:class:`StaticScanCheck` is table 7.3 (7.4.1), computed by :func:`mobilemap.calib.static_scan.static_scan_check` from a
-static scan georeferenced both by the station fit and by GNSS/AHRS.
+:class:`CalibrationResult` is what :func:`mobilemap.calib.station.calibrate_station` returns
+(and the pipeline's :func:`mobilemap.pipeline.calibrate_step.run_calibration`): the calibration
+with its covariance, the target fit, the static GNSS and AHRS statistics, tables 7.1 and 7.2,
+rendered as ``products/calibration-report.md`` (:meth:`CalibrationResult.report_markdown`), CLI
+lines and a JSON summary. :class:`StaticScanCheck` is table 7.3 (7.4.1), computed by
+:func:`mobilemap.calib.static_scan.static_scan_check`.
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ _SHOT_COLUMNS = ["shot_id", "t_gps_s", "x", "y", "z", "is_zero"]
 
 
 def read_truth_shots(path: str | Path) -> dict[str, np.ndarray]:
-    """``truth/shots.csv.gz``: ``shot_id`` (N,), ``t_gps_s`` (N,) s, ``xyz_m`` (N, 3) m, ``is_zero``.
+    """``truth/shots.csv.gz``: ``shot_id`` (N,), ``t_gps_s`` (N,) s, ``xyz_m`` (N, 3), ``is_zero``.
 
     Raises
     ------

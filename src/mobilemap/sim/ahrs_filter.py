@@ -48,10 +48,9 @@ from mobilemap.frames import (
     slerp_rpy,
     wrap_angle,
 )
-from mobilemap.records import AhrsSolution, ImuSamples
+from mobilemap.records import AhrsSolution, ImuSamples, Motion
 from mobilemap.sim.gnss import GnssSim
 from mobilemap.sim.imu import ImuSim, epoch_grid
-from mobilemap.records import Motion
 
 __all__ = ["AhrsConfig", "AhrsSim", "simulate_ahrs"]
 

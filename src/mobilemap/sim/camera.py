@@ -56,9 +56,8 @@ import tomli_w
 from mobilemap import frames
 from mobilemap.errors import ConfigError
 from mobilemap.io.exif import build_exif, parse_offset_time
-from mobilemap.records import Calibration
+from mobilemap.records import Calibration, Motion
 from mobilemap.sim.clocks import LaptopClock
-from mobilemap.records import Motion
 from mobilemap.sim.scanner import true_pose
 from mobilemap.sim.scenario import CameraConfig
 from mobilemap.sim.scene import MATERIALS, Scene

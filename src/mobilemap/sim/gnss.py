@@ -40,9 +40,8 @@ from mobilemap.frames import (
     rpy2dcm,
     slerp_rpy,
 )
-from mobilemap.records import FixQuality, GnssFixes
+from mobilemap.records import FixQuality, GnssFixes, Motion
 from mobilemap.sim.imu import _interp_rows, epoch_grid, gauss_markov
-from mobilemap.records import Motion
 
 __all__ = [
     "GnssSim",

@@ -32,8 +32,7 @@ from scipy.signal import lfilter
 
 from mobilemap.errors import ConfigError, ValidationError
 from mobilemap.frames import rpy2dcm, slerp_rpy
-from mobilemap.records import ImuSamples
-from mobilemap.records import Motion
+from mobilemap.records import ImuSamples, Motion
 
 __all__ = [
     "ImuConfig",

@@ -62,9 +62,8 @@ import numpy as np
 import tomli_w
 
 from mobilemap import frames
-from mobilemap.records import AhrsSolution, ScanShots
+from mobilemap.records import AhrsSolution, Motion, ScanShots
 from mobilemap.sim.clocks import LaptopClock
-from mobilemap.records import Motion
 from mobilemap.sim.scanner import ScanFile, draw_latencies, range_sd_m, scan_schedule
 from mobilemap.sim.scenario import Scenario
 

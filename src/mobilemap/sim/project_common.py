@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from mobilemap.records import Calibration
-from mobilemap.records import Motion
+from mobilemap.records import Calibration, Motion
 from mobilemap.sim.platform import t0_gps_s
 from mobilemap.sim.scenario import Scenario
 from mobilemap.sim.scene import Scene

@@ -20,9 +20,8 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
-from mobilemap.records import Calibration, ScanShots
+from mobilemap.records import Calibration, Motion, ScanShots
 from mobilemap.sim.clocks import LaptopClock, quantise_us
-from mobilemap.records import Motion
 from mobilemap.sim.project_common import (
     SD_LATENCY_S,
     SD_LOGGER_DELAY_S,

@@ -16,9 +16,8 @@ from typing import Any
 import numpy as np
 
 from mobilemap import frames
-from mobilemap.records import Calibration
+from mobilemap.records import Calibration, Motion
 from mobilemap.sim.clocks import LaptopClock
-from mobilemap.records import Motion
 from mobilemap.sim.project_common import (
     SD_LOGGER_DELAY_S,
     ProgressFn,

@@ -41,8 +41,7 @@ from typing import Any
 import numpy as np
 
 from mobilemap import frames
-from mobilemap.records import Cloud
-from mobilemap.records import Motion
+from mobilemap.records import Cloud, Motion
 from mobilemap.sim.scenario import ReferenceConfig
 from mobilemap.sim.scene import _MID, MATERIALS, REFLECTIVITY, Scene
 

@@ -26,8 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mobilemap import frames
-from mobilemap.records import Calibration, ScanShots
-from mobilemap.records import Motion
+from mobilemap.records import Calibration, Motion, ScanShots
 from mobilemap.sim.scenario import ScannerConfig, Scenario
 from mobilemap.sim.scene import _KIND, GLASS, REFLECTIVITY, Scene
 

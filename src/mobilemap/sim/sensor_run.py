@@ -10,11 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mobilemap.records import Trajectory
+from mobilemap.records import Motion, Trajectory
 from mobilemap.sim.ahrs_filter import AhrsSim, simulate_ahrs
 from mobilemap.sim.gnss import GnssSim, simulate_hs, simulate_rtk
 from mobilemap.sim.imu import ImuSim, simulate_imu
-from mobilemap.records import Motion
 from mobilemap.sim.platform import build_motion
 from mobilemap.sim.scenario import get_scenario
 

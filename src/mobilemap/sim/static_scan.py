@@ -18,8 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mobilemap.records import Calibration
-from mobilemap.records import Motion
+from mobilemap.records import Calibration, Motion
 from mobilemap.sim.scanner import simulate_scanner
 from mobilemap.sim.scenario import Scenario
 from mobilemap.sim.scene import Scene
