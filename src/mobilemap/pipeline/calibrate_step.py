@@ -213,11 +213,11 @@ def run_calibration(
         if result.static_scan is not None:
             from mobilemap.calib.report import plot_static_scan
 
-            static = result.static_scan
-            o = static.offset
+            scan = result.static_scan
+            o = scan.offset
             fig = plot_static_scan(
-                static.sample_station_ned_m,
-                static.sample_computed_ned_m,
+                scan.sample_station_ned_m,
+                scan.sample_computed_ned_m,
                 title="static scan (fig. 7.7): mean offset "
                 + "/".join(f"{v * 1e2:.1f}" for v in o.mean_offset_m)
                 + f" cm N/E/D, RMS {o.rms_before_m * 1e2:.1f} cm",

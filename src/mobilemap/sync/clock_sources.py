@@ -26,6 +26,7 @@ Defaults of the delays (used where the project gives none):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -86,7 +87,7 @@ def _fit(
     record_offset: ArrayLike,
     record_t_gps_s: ArrayLike,
     record_bytes: ArrayLike,
-    **delays: float,
+    **delays: Any,
 ) -> ClockFit:
     hit, j = join_arrivals(arrival_offset, record_offset)
     n = int(np.sum(hit))
