@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from mobilemap.errors import ConfigError, ParseError
+from mobilemap.errors import ConfigError, MissingInputError, ParseError
 from mobilemap.io.exif import (
     build_exif,
     parse_exif,
@@ -427,7 +427,7 @@ def test_project_damaged_photo_under_policies(
     # the file times still cover it
     assert "IMG_0002.png" in photo_times_for_project(cfg, root, clock).names
     (root / "raw" / "photos" / "times.csv").unlink()
-    with pytest.raises(ParseError, match="no such photo-times file"):
+    with pytest.raises(MissingInputError, match=r"times.csv \(named by \[raw\] photo_times"):
         photo_times_for_project(cfg, root, clock)
     with pytest.raises(ConfigError, match="neither photo_times nor photos"):
         photo_times_for_project(ProjectConfig(gps_week=1580, leap_seconds=15), root, clock)

@@ -1,4 +1,4 @@
-"""ProjectInputs: paths confined to the project, missing files named by key, tracked dependencies."""
+"""ProjectInputs: confined paths, missing files named by key, tracked dependencies."""
 
 from __future__ import annotations
 

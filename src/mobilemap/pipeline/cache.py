@@ -32,6 +32,17 @@ def file_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def path_digest(p: Path) -> str:
+    """SHA-256 of a file, of a folder's files (names and contents), or ``<absent>``."""
+    if p.is_dir():
+        h = hashlib.sha256()
+        for f in sorted(q for q in p.rglob("*") if q.is_file()):
+            h.update(f.relative_to(p).as_posix().encode())
+            h.update(path_digest(f).encode())
+        return "dir:" + h.hexdigest()
+    return file_digest(p) if p.is_file() else "<absent>"
+
+
 def stage_key(
     stage: str,
     *,

@@ -12,7 +12,6 @@ required input that reads as empty is blamed on itself, not on what joins it.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -20,11 +19,10 @@ from typing import Any
 
 from mobilemap.errors import ConfigError, MissingInputError, ParseError
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
+from mobilemap.pipeline.cache import path_digest
 from mobilemap.project import ProjectConfig, load_project
 
 __all__ = ["ProjectInputs", "key_label"]
-
-_CHUNK = 1 << 20
 
 
 def key_label(key: str) -> str:
@@ -37,23 +35,6 @@ def key_label(key: str) -> str:
     if table == "latency_bench":
         return f"[raw.latency_bench] {name}"
     return f"[{table}] {name}"
-
-
-def _digest(p: Path) -> str:
-    """SHA-256 of a file, of a folder's files (names and contents), or ``<absent>``."""
-    if p.is_dir():
-        h = hashlib.sha256()
-        for f in sorted(q for q in p.rglob("*") if q.is_file()):
-            h.update(f.relative_to(p).as_posix().encode())
-            h.update(_digest(f).encode())
-        return "dir:" + h.hexdigest()
-    if not p.is_file():
-        return "<absent>"
-    h = hashlib.sha256()
-    with p.open("rb") as fh:
-        while block := fh.read(_CHUNK):
-            h.update(block)
-    return h.hexdigest()
 
 
 class ProjectInputs:
@@ -69,7 +50,7 @@ class ProjectInputs:
     allow_outside_paths : bool
         Accept paths that resolve outside the project folder.
     args : dict, optional
-        Run arguments that change products (trajectory method, ...), tracked like settings.
+        Run arguments that change products (trajectory method...), tracked like settings.
 
     Raises
     ------
@@ -136,8 +117,6 @@ class ProjectInputs:
                 if isinstance(v, str):
                     yield f"reference.{name}", v
 
-    # --- what a stage is handed (tracked) ------------------------------------------------------
-
     @contextlib.contextmanager
     def tracking(self) -> Iterator[dict[str, str]]:
         """Record every dependency handed out inside the block: ``{dep: value}``."""
@@ -155,7 +134,7 @@ class ProjectInputs:
         """The current value of a dependency (a file's digest, a setting's JSON)."""
         kind, _, name = dep.partition(":")
         if kind == "file":
-            return _digest(self.paths[name]) if name in self.paths else "<unset>"
+            return path_digest(self.paths[name]) if name in self.paths else "<unset>"
         if kind == "product":
             p = self.root / "products" / name
             st = p.stat() if p.is_file() else None
@@ -163,7 +142,7 @@ class ProjectInputs:
                 return "<absent>"
             k = (str(p), st.st_size, st.st_mtime_ns)
             if k not in self._digests:
-                self._digests[k] = _digest(p)
+                self._digests[k] = path_digest(p)
             return self._digests[k]
         if kind == "options":
             v: Any = self.cfg.stage_options(name)
@@ -205,7 +184,7 @@ class ProjectInputs:
         return p
 
     def rel(self, p: Path) -> str:
-        """A path relative to the project folder when inside it (for messages)."""
+        """A path relative to the project folder when inside it."""
         try:
             return Path(p).resolve().relative_to(self.root.resolve()).as_posix()
         except ValueError:
@@ -233,8 +212,6 @@ class ProjectInputs:
         """``products/<name>`` as an input of the current stage (tracked by its digest)."""
         self._use(f"product:{name}")
         return self.root / "products" / name
-
-    # --- readers, each called once ---------------------------------------------------------
 
     def read(
         self,
@@ -271,5 +248,5 @@ class ProjectInputs:
         return self._memo[memo]
 
     def keep(self, key: str, report: ReadReport) -> None:
-        """Keep the report of a read made by a step (a folder of photos, a product)."""
+        """Keep the report of a read made by a step (a folder of photos)."""
         self.reports[key] = report
