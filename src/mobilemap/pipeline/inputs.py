@@ -165,12 +165,8 @@ class ProjectInputs:
     def path(self, key: str) -> Path:
         """The resolved path of the input ``key``.
 
-        Raises
-        ------
-        ConfigError
-            ``project.toml`` does not name it.
-        MissingInputError
-            It names a file that does not exist.
+        Raises ConfigError when ``project.toml`` does not name it, MissingInputError when the
+        file it names does not exist.
         """
         self._use(f"file:{key}")
         if key not in self.paths:
@@ -203,8 +199,7 @@ class ProjectInputs:
             v = getattr(v, part)
         return v
 
-    def arg(self, name: str, default: Any = None) -> Any:
-        """A run argument (tracked)."""
+    def arg(self, name: str, default: Any = None) -> Any:  # tracked
         self._use(f"arg:{name}")
         return self.args.get(name, default)
 
