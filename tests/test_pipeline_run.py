@@ -60,7 +60,8 @@ def test_run_products_and_cache(project):
     second = run_project(project, method="ekf-rts")
     assert all(s.cached for s in second.stages)
     log = (project / "products" / "run.log").read_text().splitlines()
-    assert len(log) == 8 and all("cached" in ln for ln in log[4:])
+    stage_lines = [ln for ln in log if not ln.startswith(" ")]  # indented: warnings, accounting
+    assert len(stage_lines) == 8 and all("cached" in ln for ln in stage_lines[4:])
 
     # a georeferencing option changes only the last stage
     cfg = tomllib.loads((project / "project.toml").read_text())

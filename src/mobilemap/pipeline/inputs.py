@@ -181,6 +181,8 @@ class ProjectInputs:
 
     def rel(self, p: Path) -> str:
         """A path relative to the project folder when inside it."""
+        if not Path(p).is_absolute():
+            return Path(p).as_posix()  # already relative (to the project folder)
         try:
             return Path(p).resolve().relative_to(self.root.resolve()).as_posix()
         except ValueError:

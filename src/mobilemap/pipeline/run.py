@@ -135,7 +135,7 @@ def run_project(
         from mobilemap.pipeline.sync_step import run_sync
 
         res = run_sync(root, inputs=inputs)
-        acc = {**res.accounting(), **report_accounting(inputs.reports)}
+        acc = {**res.accounting(), **report_accounting(inputs.reports, inputs.rel)}
         return res.summary_lines()[0], res.warnings, res.failed_checks, acc
 
     sync_out = [out / products.SHOTS, out / products.SYNC]

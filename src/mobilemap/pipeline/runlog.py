@@ -10,6 +10,7 @@ stage repeats what it reported when it was built.
 from __future__ import annotations
 
 import datetime as _dt
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,11 +90,16 @@ class RunResult:
         }
 
 
-def report_accounting(reports: dict[str, ReadReport]) -> dict[str, Any]:
-    """``{"files": {source: {records, rejected_by_reason, ...}}}`` of the readers' reports."""
+def report_accounting(
+    reports: dict[str, ReadReport], rel: Callable[[Path], str] = str
+) -> dict[str, Any]:
+    """``{"files": {source: {records, rejected_by_reason, ...}}}`` of the readers' reports.
+
+    ``rel`` spells each source (relative to the project folder in a run).
+    """
     files = {}
     for key, r in reports.items():
-        files[f"{r.source} ({key})"] = {
+        files[f"{rel(Path(r.source))} ({key})"] = {
             "records": r.records,
             "rejected": r.rejected,
             "rejected_by_reason": dict(r.rejected_by_reason),
