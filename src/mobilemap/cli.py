@@ -210,6 +210,12 @@ def _project_dir(project: Path) -> Path:
 
 
 _ON_ERROR_HELP = "raise (stop at the first bad record), warn, or skip (count and go on)."
+AllowOutside = Annotated[
+    bool,
+    typer.Option(
+        "--allow-outside-paths", help="Read project.toml paths outside the project folder."
+    ),
+]
 
 
 @app.command()
@@ -238,6 +244,7 @@ def calibrate(
     ] = False,
     write: Annotated[bool, typer.Option(help="Write products/calibration.toml.")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Boresight and lever arm with their uncertainty; write products/calibration.toml."""
     from mobilemap.pipeline.calibrate_step import run_calibration
@@ -253,6 +260,7 @@ def calibrate(
         scanner_lever_arm_m=None if scanner_lever_arm is None else list(scanner_lever_arm),
         plot=plot,
         write=write,
+        allow_outside_paths=allow_outside_paths,
     )
     if as_json:
         _print_json(result.to_dict())
@@ -277,6 +285,7 @@ def sync(
     on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
     plot: Annotated[bool, typer.Option("--plot", help="Also write products/sync.png.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Give every laser shot and photo a GPS time: products/shots.npz, photos.csv (7.5, 11.2)."""
     from mobilemap.io.report import check_on_error
@@ -290,7 +299,12 @@ def sync(
     if clock_source is not None and clock_source not in ("auto", "ahrs", "zda"):
         _fail(f"--clock-source {clock_source!r}: expected auto, ahrs or zda", EXIT_USAGE)
     result = run_sync(
-        project, latency_s=latency, on_error=policy, plot=plot, clock_source=clock_source
+        project,
+        latency_s=latency,
+        on_error=policy,
+        plot=plot,
+        clock_source=clock_source,
+        allow_outside_paths=allow_outside_paths,
     )
     if as_json:
         _print_json(result.to_dict())
@@ -308,14 +322,18 @@ def trajectory(
         bool, typer.Option("--plot", help="Also write products/trajectory-<method>.png.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Compute the trajectory with its covariance; write products/trajectory-<method>.csv."""
+    from mobilemap.pipeline.inputs import ProjectInputs
     from mobilemap.pipeline.trajectory_step import run_trajectory
 
     methods = ("ahrs", "polynomial", "ekf", "ekf-rts")
     if method not in methods:
         _fail(f"--method {method!r}: expected one of {', '.join(methods)}", EXIT_USAGE)
     _project_dir(project)
+    # the step loads the project itself: its paths are confined here, before it reads them
+    ProjectInputs.load(project, allow_outside_paths=allow_outside_paths)
     with _Progress("trajectory", enabled=not as_json) as progress:
         progress(method, 0.0)
         traj, path = run_trajectory(project, method=method, plot=plot)  # type: ignore[arg-type]
@@ -377,12 +395,7 @@ def run(
         bool,
         typer.Option("--strict", help="A failed cross-check (clock, chi-square) is an error."),
     ] = False,
-    allow_outside_paths: Annotated[
-        bool,
-        typer.Option(
-            "--allow-outside-paths", help="Read project.toml paths outside the project folder."
-        ),
-    ] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz.
 

@@ -31,6 +31,7 @@ from mobilemap.errors import ConfigError
 from mobilemap.io.ahrs440 import read_ahrs440
 from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.gx import read_gx
+from mobilemap.io.report import OnError
 from mobilemap.pipeline import products
 from mobilemap.pipeline.calibrate_inputs import gnss_reader, station_latency, targets_reader
 from mobilemap.pipeline.inputs import ProjectInputs
@@ -57,6 +58,8 @@ def run_calibration(
     plot: bool = False,
     write: bool = True,
     inputs: ProjectInputs | None = None,
+    on_error: OnError = "warn",
+    allow_outside_paths: bool = False,
 ) -> CalibrationResult:
     """Calibrate the platform from a calibration station's project folder (thesis 7.4).
 
@@ -91,7 +94,11 @@ def run_calibration(
     write : bool
         Write ``products/calibration.toml`` and ``products/calibration-report.md``.
     inputs : ProjectInputs, optional
-        The inputs of a whole run (default: loaded from ``project_dir``, policy "warn").
+        The inputs of a whole run (default: loaded from ``project_dir`` with ``on_error``).
+    on_error : {"raise", "warn", "skip"}
+        The readers' policy when ``inputs`` is not given.
+    allow_outside_paths : bool
+        Accept ``project.toml`` paths outside the project folder (when ``inputs`` is not given).
 
     Returns
     -------
@@ -108,7 +115,7 @@ def run_calibration(
         no static AHRS run, no valid GNSS fix; the message names the file.
     """
     if inputs is None:
-        inputs = ProjectInputs.load(project_dir, "warn")
+        inputs = ProjectInputs.load(project_dir, on_error, allow_outside_paths=allow_outside_paths)
     root, cfg = inputs.root, inputs.cfg
     opt = inputs.options("calibration")
     where = str(root / "project.toml")

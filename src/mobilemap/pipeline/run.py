@@ -29,12 +29,13 @@ Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
 ProgressFn = Callable[[str, float], None]
 STAGES: tuple[str, ...] = ("calibration", "sync", "trajectory", "georeference")
-#: What the trajectory step reads (it loads the project itself: its reads are not tracked).
-_TRAJECTORY_DEPS = (
-    "file:rtk", "file:hs", "file:ahrs", "file:imu", "file:imu_tag", "file:calibration.path",
-    "options:trajectory", "setting:gps_week", "setting:sensors.rtk", "setting:raw.imu_format",
-    "product:calibration.toml", "arg:method",
-)  # fmt: skip
+#: What the trajectory never reads: its key covers every other [raw] file and [sensors] table, so
+#: one added for it (an IMU log, a sensor) is tracked without a list kept in step with it.
+_NOT_TRAJECTORY_RAW = frozenset(
+    {"scanner", "photos", "photo_times", "camera", "targets", "static_scan"}
+    | {"ahrs_arrival", "rtk_arrival", "ahrs_runs", "latency_bench"}
+)
+_NOT_TRAJECTORY_SENSORS = frozenset({"scanner", "camera"})
 _SCANNER_KEYS = ("range_sd_const_m", "range_sd_per_m", "h_angle_sd_rad", "v_angle_sd_rad")
 Built = tuple[str, list[str], list[str], dict[str, Any]]  # summary, warnings, checks, accounting
 
@@ -151,7 +152,7 @@ def run_project(
         traj, _ = run_trajectory(root, method=chosen)
         return f"{chosen}: {len(traj)} epochs", [], [], {}
 
-    stage("trajectory", [traj_npz, traj_csv], build_traj, _TRAJECTORY_DEPS)
+    stage("trajectory", [traj_npz, traj_csv], build_traj, _trajectory_deps(inputs))
 
     cloud_out, shares_out = out / products.CLOUD, out / "shares.npz"
 
@@ -159,7 +160,9 @@ def run_project(
         from mobilemap.georef import georeference_cloud
 
         shots = products.read_shots(inputs.product(products.SHOTS))
-        traj = products.read_trajectory(inputs.product(traj_npz.name))
+        # the method is a dependency: the trajectory of another method is another file
+        traj_name = products.trajectory_names(inputs.arg("method"))[0]
+        traj = products.read_trajectory(inputs.product(traj_name))
         cal = products.read_calibration(inputs.product(products.CALIBRATION))
         crs = inputs.setting("crs")
         cloud, report = georeference_cloud(
@@ -188,6 +191,29 @@ def run_project(
     stage("georeference", outs, build_geo)
     result.reports = {k: r.to_dict() for k, r in inputs.reports.items()}
     return result
+
+
+def _trajectory_deps(inputs: ProjectInputs) -> tuple[str, ...]:
+    """What the trajectory step may read: it loads the project itself, its reads are untracked.
+
+    Every ``[raw]`` entry (files by content, formats by value) and ``[sensors]`` table but those of
+    the scanner, the photos, the calibration station and the clock's arrival stamps, the
+    settings, ``[options.trajectory]``, the calibration (product and file) and the method.
+    """
+    raw = [
+        f"file:{n}" if not n.endswith("_format") else f"setting:raw.{n}"
+        for n in type(inputs.cfg.raw).model_fields
+        if n not in _NOT_TRAJECTORY_RAW
+    ]
+    sensors = [
+        f"setting:sensors.{n}"
+        for n in type(inputs.cfg.sensors).model_fields
+        if n not in _NOT_TRAJECTORY_SENSORS
+    ]
+    return (
+        *raw, *sensors, "setting:gps_week", "setting:leap_seconds", "options:trajectory",
+        "file:calibration.path", "product:calibration.toml", "arg:method",
+    )  # fmt: skip
 
 
 def _value(inputs: ProjectInputs, dep: str) -> str:

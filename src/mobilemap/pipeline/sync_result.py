@@ -15,7 +15,7 @@ from mobilemap.sync.clock import ClockCrossCheck, ClockFit
 from mobilemap.sync.columns import ColumnCheck
 from mobilemap.sync.shots import ShotTiming
 
-__all__ = ["SyncResult"]
+__all__ = ["SyncResult", "timing_warnings"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,3 +162,29 @@ class SyncResult:
             "warnings": list(self.warnings),
             "products": {k: str(v) for k, v in self.products.items()},
         }
+
+
+def timing_warnings(
+    timing: ShotTiming, names: list[str] | tuple[str, ...], period_s: float | None
+) -> list[str]:
+    """What the shot timing found wrong: untimed files, early announcements, another period.
+
+    ``names`` are the ``.bin`` files in stream order; ``period_s`` the project's shot period.
+    """
+    out = []
+    if timing.untimed_files.size:
+        out.append(
+            f"{timing.untimed_files.size} files between runs have no announcement: their shots"
+            f" have no time (first: {names[int(timing.untimed_files[0])]})"
+        )
+    if timing.short_intervals.size:
+        out.append(
+            f"{timing.short_intervals.size} announcements came sooner than their shot count"
+            f" allows (first: {names[int(timing.short_intervals[0])]}): shots or files missing"
+        )
+    if period_s is not None and abs(timing.shot_period_s / period_s - 1.0) > 0.01:
+        out.append(
+            f"estimated shot period {timing.shot_period_s * 1e6:.3f} us differs from the"
+            f" project's {period_s * 1e6:.3f} us by more than 1 %"
+        )
+    return out

@@ -47,7 +47,7 @@ from mobilemap.pipeline import products
 from mobilemap.pipeline.clock_step import laptop_clock
 from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.photo_step import photo_times
-from mobilemap.pipeline.sync_result import SyncResult
+from mobilemap.pipeline.sync_result import SyncResult, timing_warnings
 from mobilemap.sync.columns import ColumnCheck, check_columns, split_columns
 from mobilemap.sync.shots import DEFAULT_LATENCY_S, DEFAULT_SD_LATENCY_S, estimate_shot_times
 
@@ -94,6 +94,7 @@ def run_sync(
     write: bool = True,
     clock_source: str | None = None,
     inputs: ProjectInputs | None = None,
+    allow_outside_paths: bool = False,
 ) -> SyncResult:
     """Time-stamp every laser shot of a project and write ``products/shots.npz``.
 
@@ -121,6 +122,8 @@ def run_sync(
     inputs : ProjectInputs, optional
         The project's inputs of a whole run (default: loaded from ``project_dir`` with
         ``on_error``).
+    allow_outside_paths : bool
+        Accept ``project.toml`` paths outside the project folder (when ``inputs`` is not given).
 
     Returns
     -------
@@ -139,7 +142,9 @@ def run_sync(
         (CaptureGapError; under "raise").
     """
     if inputs is None:
-        inputs = ProjectInputs.load(project_dir, check_on_error(on_error))
+        inputs = ProjectInputs.load(
+            project_dir, check_on_error(on_error), allow_outside_paths=allow_outside_paths
+        )
     policy = inputs.on_error
     root = inputs.root
     if not inputs.has("scanner"):
@@ -197,21 +202,7 @@ def run_sync(
         file_last_shot_id=last_sid,
         file_last_column_id=last_col,
     )
-    if timing.untimed_files.size:
-        warnings.append(
-            f"{timing.untimed_files.size} files between runs have no announcement: their shots"
-            f" have no time (first: {names[int(timing.untimed_files[0])]})"
-        )
-    if timing.short_intervals.size:
-        warnings.append(
-            f"{timing.short_intervals.size} announcements came sooner than their shot count"
-            f" allows (first: {names[int(timing.short_intervals[0])]}): shots or files missing"
-        )
-    if period is not None and abs(timing.shot_period_s / period - 1.0) > 0.01:
-        warnings.append(
-            f"estimated shot period {timing.shot_period_s * 1e6:.3f} us differs from the"
-            f" project's {period * 1e6:.3f} us by more than 1 %"
-        )
+    warnings.extend(timing_warnings(timing, names, period))
     # photos on the same GPS scale (11.2), from their file times or EXIF
     photos = None
     if inputs.has("photo_times") or inputs.has("photos"):
