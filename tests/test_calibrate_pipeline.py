@@ -11,7 +11,7 @@ import pytest
 
 from mobilemap import frames
 from mobilemap.calib.static import static_gnss_mean
-from mobilemap.errors import ConfigError, EstimationError, ParseError
+from mobilemap.errors import ConfigError, EstimationError, MissingInputError, ParseError
 from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.targets_csv import read_targets_csv
 from mobilemap.pipeline.calibrate_step import run_calibration
@@ -369,7 +369,7 @@ def test_static_scan_bad_inputs(station: Path, tmp_path: Path) -> None:
     scan = root / "raw" / "static_scan.bin"
     shots = read_gx(scan).data.shots
     scan.unlink()
-    with pytest.raises(ConfigError, match=r"static_scan\.bin: static scan not found"):
+    with pytest.raises(MissingInputError, match=r"static_scan\.bin \(named by \[raw\] static_scan"):
         run_calibration(root, antenna_lever_arm_m=ant, write=False)
     # every shot a zero shot (range 0, no point): nothing to compare
     zero = dataclasses.replace(

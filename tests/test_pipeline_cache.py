@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import tomli_w
 
-from mobilemap.io.ahrs440_tables import crc16_ccitt
+from mobilemap.io.ahrs440_tables import A1, crc16_ccitt
 from mobilemap.io.nmea import nmea_checksum
 from mobilemap.io.ubx import ubx_checksum
 from mobilemap.pipeline.run import run_project
@@ -70,14 +70,14 @@ def _shift_csv(path: Path, column: str, delta: float) -> None:
 
 
 def _nudge_ahrs(root: Path) -> None:
-    """Roll of the middle AHRS packet + 100 counts, its CRC rewritten (offsets unchanged)."""
+    """z rate of the middle AHRS packet + 200 counts, its CRC rewritten (offsets unchanged)."""
     p = root / "raw" / "ahrs.bin"
     data = bytearray(p.read_bytes())
     rows = list(csv.DictReader((root / "raw" / "ahrs_arrival.csv").open()))
     off = int(rows[len(rows) // 2]["byte_offset"])
-    n = data[off + 4]
-    roll = int.from_bytes(data[off + 5 : off + 7], "big", signed=True)
-    data[off + 5 : off + 7] = (roll + 100).to_bytes(2, "big", signed=True)
+    n, at = data[off + 4], off + 5 + A1.offsets["zRateCorrected"]
+    rate = int.from_bytes(data[at : at + 2], "big", signed=True)
+    data[at : at + 2] = (rate + 200).to_bytes(2, "big", signed=True)
     data[off + 5 + n : off + 7 + n] = crc16_ccitt(data[off + 2 : off + 5 + n]).to_bytes(2, "big")
     p.write_bytes(bytes(data))
 

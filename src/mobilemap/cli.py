@@ -244,14 +244,20 @@ def calibrate(
     ] = False,
     write: Annotated[bool, typer.Option(help="Write products/calibration.toml.")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
     allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Boresight and lever arm with their uncertainty; write products/calibration.toml."""
+    from mobilemap.io.report import check_on_error
     from mobilemap.pipeline.calibrate_step import run_calibration
 
     if weighting not in ("inverse_variance", "inverse_sd"):
         _fail(f"--weighting {weighting!r}: expected inverse_variance or inverse_sd", EXIT_USAGE)
     _project_dir(project)
+    try:
+        policy = check_on_error(on_error)
+    except ValueError as exc:
+        _fail(str(exc), EXIT_USAGE)
     result = run_calibration(
         project,
         weighting=weighting,  # type: ignore[arg-type]
@@ -260,6 +266,7 @@ def calibrate(
         scanner_lever_arm_m=None if scanner_lever_arm is None else list(scanner_lever_arm),
         plot=plot,
         write=write,
+        on_error=policy,
         allow_outside_paths=allow_outside_paths,
     )
     if as_json:

@@ -58,7 +58,7 @@ def run_calibration(
     plot: bool = False,
     write: bool = True,
     inputs: ProjectInputs | None = None,
-    on_error: OnError = "warn",
+    on_error: OnError = "raise",
     allow_outside_paths: bool = False,
 ) -> CalibrationResult:
     """Calibrate the platform from a calibration station's project folder (thesis 7.4).
@@ -96,7 +96,7 @@ def run_calibration(
     inputs : ProjectInputs, optional
         The inputs of a whole run (default: loaded from ``project_dir`` with ``on_error``).
     on_error : {"raise", "warn", "skip"}
-        The readers' policy when ``inputs`` is not given.
+        The readers' policy when ``inputs`` is not given (a run passes its own).
     allow_outside_paths : bool
         Accept ``project.toml`` paths outside the project folder (when ``inputs`` is not given).
 
