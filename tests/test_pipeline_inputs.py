@@ -75,3 +75,24 @@ def test_tracked_dependencies_follow_every_edit(tmp_path: Path) -> None:
     assert k3 != k2  # a photo_times file named later
     save_project(cfg.model_copy(update={"options": {"sync": {"a_s": 2.0}}}), root)
     assert now() != k3
+
+
+@pytest.mark.parametrize("command", ["run", "calibrate", "sync", "trajectory"])
+def test_every_project_command_confines_paths(tmp_path: Path, command: str) -> None:
+    """Each command refuses a path outside the project before reading it (exit 1, key named);
+    with --allow-outside-paths it goes on to read the file (here: garbage, another error)."""
+    import subprocess
+    import sys
+
+    def mm(*args: str) -> subprocess.CompletedProcess[str]:
+        cmd = [sys.executable, "-m", "mobilemap", *args]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+    (tmp_path / "outside.nmea").write_bytes(b"$GP")
+    root = _project(tmp_path, rtk="../outside.nmea", ahrs="raw/ahrs.bin")
+    res = mm(command, str(root))
+    assert res.returncode == 1
+    assert "[raw] rtk" in res.stderr and "outside the project folder" in res.stderr
+    res = mm(command, str(root), "--allow-outside-paths")
+    assert res.returncode != 0 and "outside the project folder" not in res.stderr
+    assert "Traceback" not in res.stderr
