@@ -10,16 +10,13 @@ import numpy as np
 import pytest
 
 from mobilemap import frames
-from mobilemap.errors import ConfigError, EstimationError, ParseError
+from mobilemap.calib.static import static_gnss_mean
+from mobilemap.errors import ConfigError, EstimationError, MissingInputError, ParseError
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.pipeline.calibrate_step import (
-    read_targets_csv,
-    run_calibration,
-    static_gnss_mean,
-)
+from mobilemap.io.targets_csv import read_targets_csv
+from mobilemap.pipeline.calibrate_step import run_calibration
 from mobilemap.project import load_project, save_project
-from mobilemap.records import FixQuality, GnssFixes
-from mobilemap.sim.motion import Motion
+from mobilemap.records import FixQuality, GnssFixes, Motion
 from mobilemap.sim.project import simulate_project
 
 DURATION_S = 240.0  # 4 static AHRS runs of 60 s, 2400 RTK epochs
@@ -372,7 +369,7 @@ def test_static_scan_bad_inputs(station: Path, tmp_path: Path) -> None:
     scan = root / "raw" / "static_scan.bin"
     shots = read_gx(scan).data.shots
     scan.unlink()
-    with pytest.raises(ConfigError, match=r"static_scan\.bin: static scan not found"):
+    with pytest.raises(MissingInputError, match=r"static_scan\.bin \(named by \[raw\] static_scan"):
         run_calibration(root, antenna_lever_arm_m=ant, write=False)
     # every shot a zero shot (range 0, no point): nothing to compare
     zero = dataclasses.replace(

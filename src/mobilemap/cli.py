@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mobilemap import __version__
-from mobilemap.errors import MobilemapError
+from mobilemap.errors import MissingInputError, MobilemapError
 
 app = typer.Typer(
     name="mobilemap",
@@ -232,6 +232,12 @@ def _project_dir(project: Path) -> Path:
 
 
 _ON_ERROR_HELP = "raise (stop at the first bad record), warn, or skip (count and go on)."
+AllowOutside = Annotated[
+    bool,
+    typer.Option(
+        "--allow-outside-paths", help="Read project.toml paths outside the project folder."
+    ),
+]
 
 
 @app.command()
@@ -260,13 +266,20 @@ def calibrate(
     ] = False,
     write: Annotated[bool, typer.Option(help="Write products/calibration.toml.")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Boresight and lever arm with their uncertainty; write products/calibration.toml."""
+    from mobilemap.io.report import check_on_error
     from mobilemap.pipeline.calibrate_step import run_calibration
 
     if weighting not in ("inverse_variance", "inverse_sd"):
         _fail(f"--weighting {weighting!r}: expected inverse_variance or inverse_sd", EXIT_USAGE)
     _project_dir(project)
+    try:
+        policy = check_on_error(on_error)
+    except ValueError as exc:
+        _fail(str(exc), EXIT_USAGE)
     result = run_calibration(
         project,
         weighting=weighting,  # type: ignore[arg-type]
@@ -275,6 +288,8 @@ def calibrate(
         scanner_lever_arm_m=None if scanner_lever_arm is None else list(scanner_lever_arm),
         plot=plot,
         write=write,
+        on_error=policy,
+        allow_outside_paths=allow_outside_paths,
     )
     if as_json:
         _print_json(result.to_dict())
@@ -299,6 +314,7 @@ def sync(
     on_error: Annotated[str, typer.Option("--on-error", help=_ON_ERROR_HELP)] = "raise",
     plot: Annotated[bool, typer.Option("--plot", help="Also write products/sync.png.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Give every laser shot and photo a GPS time: products/shots.npz, photos.csv (7.5, 11.2)."""
     from mobilemap.io.report import check_on_error
@@ -312,7 +328,12 @@ def sync(
     if clock_source is not None and clock_source not in ("auto", "ahrs", "zda"):
         _fail(f"--clock-source {clock_source!r}: expected auto, ahrs or zda", EXIT_USAGE)
     result = run_sync(
-        project, latency_s=latency, on_error=policy, plot=plot, clock_source=clock_source
+        project,
+        latency_s=latency,
+        on_error=policy,
+        plot=plot,
+        clock_source=clock_source,
+        allow_outside_paths=allow_outside_paths,
     )
     if as_json:
         _print_json(result.to_dict())
@@ -334,14 +355,18 @@ def trajectory(
         bool, typer.Option("--plot", help="Also write products/trajectory-<method>.png.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
     """Compute the trajectory with its covariance; write products/trajectory-<method>.csv."""
+    from mobilemap.pipeline.inputs import ProjectInputs
     from mobilemap.pipeline.trajectory_step import METHODS, compute_trajectory
 
     if method is not None and method not in METHODS:
         _fail(f"--method {method!r}: expected one of {', '.join(METHODS)}", EXIT_USAGE)
     _project_dir(project)
     label = method or "trajectory"
+    # the step loads the project itself: its paths are confined here, before it reads them
+    ProjectInputs.load(project, allow_outside_paths=allow_outside_paths)
     with _Progress("trajectory", enabled=not as_json) as progress:
         progress(label, 0.0)
         run = compute_trajectory(project, method=method, plot=plot)  # type: ignore[arg-type]
@@ -365,7 +390,7 @@ def trajectory(
 
 def _trajectory_errors(traj: Any, truth_npz: Path) -> dict[str, dict[str, float]]:
     """RMS errors against a simulated project's truth, inside and outside its GNSS outages."""
-    from mobilemap.pipeline.evaluate_step import truth_outages, truth_trajectory
+    from mobilemap.io.truth import truth_outages, truth_trajectory
     from mobilemap.trajectory.evaluate import compare_trajectories
 
     truth = truth_trajectory(truth_npz)
@@ -398,8 +423,17 @@ def run(
         bool, typer.Option("--shares", help="Also compute each error source's share.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    strict: Annotated[
+        bool,
+        typer.Option("--strict", help="A failed cross-check (clock, chi-square) is an error."),
+    ] = False,
+    allow_outside_paths: AllowOutside = False,
 ) -> None:
-    """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz."""
+    """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz.
+
+    Every stage's warnings and the records read and rejected per file go to products/run.log;
+    the warnings also go to stderr, with one line counting what --on-error skip left out.
+    """
     from mobilemap.io.report import check_on_error
     from mobilemap.pipeline.run import METHODS, run_project
 
@@ -418,6 +452,23 @@ def run(
             on_error=policy,
             shares=shares,
             progress=progress,
+            strict=strict,
+            allow_outside_paths=allow_outside_paths,
+        )
+    for w in result.failed_checks:
+        _print_warning(w)
+    if policy == "skip":
+        rej = result.rejected()
+        n = sum(rej.values())
+        what = ", ".join(f"{k} {v}" for k, v in rej.items()) or "none"
+        _print_warning(
+            f"--on-error skip: {n} records rejected and skipped ({what}); counted in"
+            f" {project / 'products' / 'run.log'}"
+        )
+    elif result.warnings:
+        _print_warning(
+            f"{len(result.warnings)} warnings (first: {result.warnings[0]});"
+            f" see {project / 'products' / 'run.log'}"
         )
     if as_json:
         _print_json(result.to_dict())
@@ -696,6 +747,9 @@ def main() -> None:
     """Entry point: run the app, turning any escaped error into one line and an exit code."""
     try:
         app()  # standalone: usage errors print one line and exit 2
+    except MissingInputError as exc:  # a file the project names is missing: like a bad path
+        _print_error(str(exc))
+        sys.exit(EXIT_USAGE)
     except MobilemapError as exc:
         _print_error(str(exc))
         sys.exit(EXIT_ERROR)
@@ -714,6 +768,10 @@ def _print_json(doc: Any) -> None:
 
 def _print_error(message: str) -> None:
     sys.stderr.write(f"mobilemap: error: {' '.join(message.split())}\n")
+
+
+def _print_warning(message: str) -> None:
+    sys.stderr.write(f"mobilemap: warning: {' '.join(message.split())}\n")
 
 
 if __name__ == "__main__":

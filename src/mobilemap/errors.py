@@ -105,3 +105,19 @@ class DamagedProductError(MobilemapError):
         self.path = str(path)
         self.detail = detail
         super().__init__(f"{path} is truncated or damaged ({detail}): {remedy}")
+
+
+class MissingInputError(ConfigError):
+    """A file the project names (or a product a step needs) that does not exist.
+
+    Parameters
+    ----------
+    message : str
+        The file, the ``project.toml`` key naming it, what to do.
+    source : str, optional
+        The missing path.
+    """
+
+    def __init__(self, message: str, *, source: str | None = None) -> None:
+        self.source = source
+        super().__init__(message)

@@ -1,7 +1,11 @@
 """Stage cache: a product is rebuilt only when the hash of its inputs and settings changes.
 
-The manifest ``products/cache.json`` maps each stage to the key it was built with and the files
-it wrote. A stage is fresh when its key is unchanged and every file it wrote still exists with the
+The manifest ``products/cache.json`` maps each stage to the key it was built with, the
+dependencies that key was derived from (every file, option, setting, argument and upstream
+product :class:`~mobilemap.pipeline.inputs.ProjectInputs` handed the stage while it ran, with
+their values) and the files it wrote. Before a stage runs, its recorded dependencies are valued
+again (:func:`deps_key`): any changed file or setting changes the key. A stage is fresh when
+its key is unchanged and every file it wrote still exists with the
 size recorded. Keys hash file contents (SHA-256, streamed), so touching a file does not invalidate
 a stage but editing one does.
 """
@@ -28,6 +32,17 @@ def file_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def path_digest(p: Path) -> str:
+    """SHA-256 of a file, of a folder's files (names and contents), or ``<absent>``."""
+    if p.is_dir():
+        h = hashlib.sha256()
+        for f in sorted(q for q in p.rglob("*") if q.is_file()):
+            h.update(f.relative_to(p).as_posix().encode())
+            h.update(path_digest(f).encode())
+        return "dir:" + h.hexdigest()
+    return file_digest(p) if p.is_file() else "<absent>"
+
+
 def stage_key(
     stage: str,
     *,
@@ -48,6 +63,11 @@ def stage_key(
     for u in upstream:
         h.update(u.encode())
     return h.hexdigest()
+
+
+def deps_key(stage: str, deps: Mapping[str, str]) -> str:
+    """The key of a stage from its dependencies' values (``{"file:rtk": digest, ...}``)."""
+    return stage_key(stage, settings={"deps": dict(sorted(deps.items()))})
 
 
 @dataclass
@@ -76,7 +96,20 @@ class StageCache:
                 return False
         return True
 
-    def record(self, stage: str, key: str, outputs: Iterable[str | Path]) -> None:
+    def deps_of(self, stage: str) -> dict[str, str] | None:
+        """The dependencies a stage was last built with (None: never recorded)."""
+        entry = self._load().get(stage)
+        deps = entry.get("deps") if entry else None
+        return dict(deps) if isinstance(deps, dict) else None
+
+    def record(
+        self,
+        stage: str,
+        key: str,
+        outputs: Iterable[str | Path],
+        deps: Mapping[str, str] | None = None,
+        report: Mapping[str, Any] | None = None,
+    ) -> None:
         doc = self._load()
         root = self.products.parent.resolve()
         outs = {}
@@ -85,10 +118,20 @@ class StageCache:
             rel = p.relative_to(root)
             outs[rel.as_posix()] = p.stat().st_size
         doc[stage] = {"key": key, "outputs": outs}
+        if deps is not None:
+            doc[stage]["deps"] = dict(deps)
+        if report is not None:
+            doc[stage]["report"] = dict(report)
         self.products.mkdir(parents=True, exist_ok=True)
         tmp = self.products / (MANIFEST + ".tmp")
         tmp.write_text(json.dumps(doc, indent=2, sort_keys=True))
         tmp.replace(self.products / MANIFEST)
+
+    def report_of(self, stage: str) -> dict[str, Any]:
+        """What the stage reported when it was built (its warnings and accounting)."""
+        entry = self._load().get(stage) or {}
+        rep = entry.get("report")
+        return dict(rep) if isinstance(rep, dict) else {}
 
     def key_of(self, stage: str) -> str | None:
         entry = self._load().get(stage)
