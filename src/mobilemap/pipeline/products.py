@@ -4,8 +4,8 @@ containers' own ``save``/``load``.
 Each write goes to a temporary file in ``products/`` that is renamed over the product, so a run
 killed at any moment leaves the previous product or none, never half of one. A product that does
 not read back (truncated, damaged) is a :class:`~mobilemap.errors.DamagedProductError` that
-names it and says what to do. Reads made through :class:`~mobilemap.pipeline.inputs.ProjectInputs` are
-tracked as inputs of the current stage.
+names it and says what to do. Reads made through
+:class:`~mobilemap.pipeline.inputs.ProjectInputs` are tracked as inputs of the current stage.
 
 Names (DESIGN.md section 7): ``calibration.toml``, ``calibration-report.md``, ``shots.npz`` (a
 saved :class:`~mobilemap.records.ScanShots`), ``sync.json`` (the shot timing and the clock
