@@ -134,7 +134,7 @@ def test_embedded_covariance_on_boulevard(boulevard: Path) -> None:
 def test_trajectory_imu_selection(tmp_path: Path) -> None:
     """[raw] imu read as [sensors.imu] says: "csv" with a column map; errors for missing pieces."""
     from mobilemap.errors import ConfigError
-    from mobilemap.pipeline.trajectory_step import read_imu_log
+    from mobilemap.pipeline.trajectory_logs import read_imu_log
     from mobilemap.project import ImuSensor
 
     imu, _, _ = _static_inputs(0.2, 0.0, n=50)

@@ -147,10 +147,10 @@ def run_project(
     traj_npz, traj_csv = (out / n for n in products.trajectory_names(chosen))
 
     def build_traj() -> Built:
-        from mobilemap.pipeline.trajectory_step import run_trajectory
+        from mobilemap.pipeline.trajectory_step import compute_trajectory
 
-        traj, _ = run_trajectory(root, method=chosen)
-        return f"{chosen}: {len(traj)} epochs", [], [], {}
+        tr = compute_trajectory(root, method=chosen, on_error=on_error)  # type: ignore[arg-type]
+        return f"{chosen}: {len(tr.trajectory)} epochs", tr.warnings, [], {}
 
     stage("trajectory", [traj_npz, traj_csv], build_traj, _trajectory_deps(inputs))
 
