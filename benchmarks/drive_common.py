@@ -38,10 +38,10 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.io.rtklib import read_imu_csv_rtklib, read_rtklib_pos
-from mobilemap.trajectory.mounting import imu2body
 from mobilemap.records import FixQuality, GnssFixes, ImuSamples
 from mobilemap.trajectory.ekf import EkfConfig, detect_stationary, ekf_forward, level_from_accel
 from mobilemap.trajectory.ekf_result import ForwardPass
+from mobilemap.trajectory.mounting import imu2body
 from mobilemap.trajectory.rts import rts_smooth
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
