@@ -303,8 +303,9 @@ def _prepare(
         hs_t = hs_sel.t_gps_s
     # GNSS velocities that average over the previous interval describe the motion
     # velocity_lag_s earlier: observed at their own epochs
+    # NMEA VTG gives the horizontal velocity only (NaN down): observed as such
     vel_ok = (
-        np.all(np.isfinite(g.vel_ned_mps), axis=1)
+        np.all(np.isfinite(g.vel_ned_mps[:, :2]), axis=1)
         if cfg.use_gnss_velocity
         else np.zeros(len(g), dtype=bool)
     )
@@ -757,15 +758,25 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
     i_now = np.minimum(np.searchsorted(t_imu, ev_t, side="right") - 1, n_imu - 1)
     i_now = np.maximum(i_now, 0)
     vib_b = _vibration(gyro, dt_imu)
-    ev_vec = np.zeros((k_ev, 19))
+    ev_vec = np.zeros((k_ev, 22))
     ev_vec[:, 0:3] = acc_lp[j_f]
     ev_vec[:, 3:6] = rate_lp[j_f]
-    ev_vec[:, 6:9] = np.stack([np.interp(ev_t, t_imu, gyro[:, k]) for k in range(3)], axis=-1)
+    # the rate at the epoch (lever-arm velocity): interval means (AHRS output) describe the
+    # middle of their interval, half a sample before their stamp
+    t_rate = t_imu - 0.5 * dt_imu if prep["ahrs_imu"] else t_imu
+    ev_vec[:, 6:9] = np.stack([np.interp(ev_t, t_rate, gyro[:, k]) for k in range(3)], axis=-1)
+    ev_vec[:, 19:22] = _interp_error_sd(gyro, 2 * w_lp)[i_now]
     ev_vec[:, 9:12] = vib_b[i_now]
-    ev_flags = np.zeros((k_ev, 4), dtype=np.int8)
+    ev_vec[:, 16:19] = rate_lp[i_now]
+    ev_flags = np.zeros((k_ev, 5), dtype=np.int8)
     ev_flags[:, 0] = stationary[j_f]
     ev_flags[:, 1] = ~stationary[i_now]
-    ev_flags[:, 2] = prep["zupt_ok"][i_now]
+    zupt_ok = prep["zupt_ok"]
+    ev_flags[:, 2] = zupt_ok[i_now]
+    # at rest over the whole interval: every sample the mechanization uses in it
+    bad = np.r_[0, np.cumsum(~zupt_ok)]
+    i_prev = np.r_[int(prep["i_start"]), i_now[:-1]]
+    ev_flags[:, 4] = (bad[np.minimum(i_now + 2, n_imu)] - bad[i_prev]) == 0
     use_mag = bool(prep["has_mag"] and cfg.mag_aid and not prep["use_magimu"])
     if use_mag:
         ev_vec[:, 12:15] = prep["mag_s"][i_now]
@@ -792,6 +803,8 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         use_mag=use_mag,
         mag_ref_norm=float(prep["mag_ref_norm"]) if use_mag else 1.0,
         mag_ref_dip=float(prep["mag_ref_dip"]) if use_mag else 0.0,
+        # the 1 s window mean of the rate (rate_lp): the angle random walk over 1 s
+        zaru_sd=cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(2 * w_lp * dt_imu),
     )
     nav = flt.nav
     out = kernel(
@@ -892,6 +905,9 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "course_crab": cfg.course_crab_sd_deg * _DEG,
         "course_dt": cfg.course_update_interval_s,
         "zupt_speed": cfg.zupt_veto_speed_mps,
+        "hold": float(cfg.rest_attitude_hold),
+        "zaru_sd": cfg.gyro_arw_dpsh / 60.0 * _DEG,
+        "zaru_dt": cfg.zaru_interval_s,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])
@@ -901,6 +917,16 @@ def _moving_mean(a: np.ndarray, w: int) -> np.ndarray:
     """Centred moving mean over ``w`` samples of each column (zero-padded ends, as np.convolve)."""
     kern = np.ones(w) / w
     return np.stack([np.convolve(a[:, k], kern, mode="same") for k in range(a.shape[1])], axis=-1)
+
+
+def _interp_error_sd(x: np.ndarray, w: int) -> np.ndarray:
+    """Sd (N, 3) of ``x`` interpolated between its samples, from the data: the rms over a
+    centred window of ``w`` samples of each sample's departure from its neighbours' mean
+    (white noise and vibration alike; a vibration well below the Nyquist rate gives little)."""
+    d = np.zeros_like(x)
+    d[1:-1] = x[1:-1] - 0.5 * (x[:-2] + x[2:])
+    ms = _moving_mean(d**2, max(w, 1))
+    return np.sqrt(np.maximum(ms, 0.0))
 
 
 def _vibration(gyro: np.ndarray, dt: float) -> np.ndarray:

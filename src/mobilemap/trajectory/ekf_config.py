@@ -129,6 +129,13 @@ class EkfConfig:
         heading from the motion: the course of the GNSS velocity as a measurement of the body
         yaw (thesis 8.15-8.17) above a speed, with a crab (sideslip, mounting) allowance, at most
         every interval (the velocity's error is correlated over the receiver's averaging).
+    rest_attitude_hold, zaru_interval_s : at rest (the ZUPT's stationarity over a whole
+        filter interval, no GNSS speed above ``zupt_veto_speed_mps``) the attitude is held
+        instead of integrating the gyros, and its error does not grow: the platform does not
+        turn, and the angle random walk would otherwise move the yaw of a one-minute stop by
+        half a degree, unobserved (the smoother would spread it over the stop). The gyro bias
+        is then observed from the 1 s mean rate every ``zaru_interval_s`` (zero angular rate
+        update).
     output_rate_hz : output epochs when no AHRS epochs are given.
     magimu : Mag/IMU filter of 9.4.1.2 (:mod:`mobilemap.trajectory.magimu`), default None (off).
         When set, the roll, pitch and iron-corrected magnetic heading of eq. 9.5-9.6, with the
@@ -215,6 +222,8 @@ class EkfConfig:
     course_update_min_speed_mps: float = 2.0
     course_crab_sd_deg: float = 1.0
     course_update_interval_s: float = 0.5
+    rest_attitude_hold: bool = True
+    zaru_interval_s: float = 1.0
     output_rate_hz: float = 20.0
     magimu: MagImuConfig | None = None
 

@@ -41,6 +41,7 @@ from mobilemap.trajectory.measurements.gnss_velocity import (
 )
 from mobilemap.trajectory.measurements.mag_heading import mag_heading_measurement
 from mobilemap.trajectory.measurements.nhc import nhc
+from mobilemap.trajectory.measurements.zaru import zaru
 from mobilemap.trajectory.measurements.zupt import zupt
 
 __all__ = [
@@ -99,6 +100,9 @@ CFG_NAMES = (
     "course_crab",  # sd of the crab angle, rad
     "course_dt",  # interval of the course measurements, s
     "zupt_speed",  # GNSS speed above which no ZUPT is applied, m/s
+    "hold",  # 1: attitude held at rest (zero rate), gyro bias observed (ZARU)
+    "zaru_sd",  # sd of the window-mean rate at rest, rad/s
+    "zaru_dt",  # interval of the zero-rate updates, s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -144,6 +148,9 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _CCRAB,
     _CDT,
     _ZSPEED,
+    _HOLD,
+    _ZARUSD,
+    _ZARUDT,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -160,8 +167,23 @@ COUNT_NAMES = (
     "hs_vel",
     "magimu",
     "course",
+    "zaru",
 )
-_N_GP, _N_GV, _N_ZU, _N_MAG, _N_AH, _N_REJ, _N_RST, _N_HR, _N_NHC, _N_HS, _N_MI, _N_CRS = range(12)
+(
+    _N_GP,
+    _N_GV,
+    _N_ZU,
+    _N_MAG,
+    _N_AH,
+    _N_REJ,
+    _N_RST,
+    _N_HR,
+    _N_NHC,
+    _N_HS,
+    _N_MI,
+    _N_CRS,
+    _N_ZARU,
+) = range(len(COUNT_NAMES))
 
 
 @njit(cache=True)
@@ -177,12 +199,18 @@ def mechanize(
     g: float,
     m: float,
     n: float,
+    hold: bool = False,
 ) -> tuple:
     """One strapdown step (:func:`mobilemap.trajectory.mechanization.mechanize_step`).
 
-    ``pos`` is (lat, lon, h); returns the new (pos, v, r).
+    ``pos`` is (lat, lon, h); returns the new (pos, v, r). ``hold``: the platform is at rest,
+    its heading does not change (the vertical gyro noise is not integrated; roll and pitch still
+    follow the gyros, corrected by the ZUPT through the specific force).
     """
     r_new = exp_so3(-(w_ie + w_en) * dt) @ r @ exp_so3(w_b * dt)
+    if hold:
+        d = math.atan2(r_new[1, 0], r_new[0, 0]) - math.atan2(r[1, 0], r[0, 0])
+        r_new = exp_so3(np.array([0.0, 0.0, -d])) @ r_new
     half = 0.5 * w_b * dt
     f_mid = f_b + np.cross(half, f_b)
     f_n = r @ f_mid
@@ -209,11 +237,13 @@ def transition(
     tau_a: float,
     tau_g: float,
     tau_ge: float,
+    hold: bool = False,
 ) -> np.ndarray:
     """Transition matrix ``I + F dt + (F dt)^2 / 2`` of the error state over ``dt``.
 
     ``F`` is :func:`mobilemap.trajectory.mechanization.error_dynamics` plus the Gauss-Markov
-    GNSS error block.
+    GNSS error block. ``hold``: the heading is held at rest (:func:`mechanize`), the down
+    component of the attitude error does not change.
     """
     f = np.zeros((N_STATES, N_STATES))
     f_n = r @ f_b
@@ -226,8 +256,9 @@ def transition(
             f[V0 + i, V0 + j] = -s1[i, j]
             f[V0 + i, A0 + j] = -s2[i, j]
             f[V0 + i, BA0 + j] = -r[i, j]
-            f[A0 + i, A0 + j] = -s3[i, j]
-            f[A0 + i, BG0 + j] = -r[i, j]
+            if not hold or i < 2:
+                f[A0 + i, A0 + j] = -s3[i, j]
+                f[A0 + i, BG0 + j] = -r[i, j]
         f[BA0 + i, BA0 + i] = -1.0 / tau_a
         f[BG0 + i, BG0 + i] = -1.0 / tau_g
         f[GE0 + i, GE0 + i] = -1.0 / tau_ge
@@ -266,13 +297,20 @@ def propagate(p: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def process_noise(
-    cf: np.ndarray, sd_ge: np.ndarray, tau_ge: float, omega_b: np.ndarray, reaid: float
+    cf: np.ndarray,
+    sd_ge: np.ndarray,
+    tau_ge: float,
+    omega_b: np.ndarray,
+    reaid: float,
+    hold: bool = False,
 ) -> np.ndarray:
-    """Diagonal of the process noise spectral density (N_STATES,), per second."""
+    """Diagonal of the process noise spectral density (N_STATES,), per second (no heading
+    noise while it is held at rest)."""
     q = np.zeros(N_STATES)
     for i in range(3):
         q[V0 + i] = cf[_VRW] ** 2
-        q[A0 + i] = cf[_ARW] ** 2 + (omega_b[i] ** 2) * cf[_SCALEQ]
+        if not hold or i < 2:
+            q[A0 + i] = cf[_ARW] ** 2 + (omega_b[i] ** 2) * cf[_SCALEQ]
         q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
         q[BG0 + i] = cf[_BGQ]
         q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
@@ -402,11 +440,12 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     ev_t : (K,) event epochs, s
     ev_fix, ev_vel, ev_hs, ev_ahrs : (K,) index of the position fix, the velocity fix, the HS
         velocity and the AHRS attitude observed at each epoch, -1 for none
-    ev_flags : (K, 4) int8: stationary at the mid-interval sample, moving, ZUPT allowed,
-        magnetic field available
-    ev_vec : (K, 19): low-passed specific force at mid-interval (3), low-passed rate there
+    ev_flags : (K, 5) int8: stationary at the mid-interval sample, moving, ZUPT allowed,
+        magnetic field available, at rest over the whole interval ending at the epoch
+    ev_vec : (K, 22): low-passed specific force at mid-interval (3), low-passed rate there
         (3), raw rate at the epoch (3), vibration angle (3), smoothed field (3), its norm (1),
-        unused (3)
+        the raw rate averaged over the ZUPT window centred on the epoch (3), sd of the rate
+        interpolated at the epoch (3)
     ev_reaid : (K,) extra horizontal accelerometer bias noise of the interval, (m/s^2)^2/s
     fix_pos : (F, 3) lat, lon (rad), h (m); fix_sd (F, 3) NED sigmas, m; fix_q (F,) quality;
         fix_tau (F,) correlation time of its error, s; fix_vel (F, 3) NED velocity (NaN down:
@@ -458,6 +497,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     last_nhc_t = -np.inf
     last_mag_t = -np.inf
     last_course_t = -np.inf
+    last_zaru_t = -np.inf
     heading_done = cf[_HCOURSE] < 0.5
     i = i_start
     tc = t_imu[i_start]
@@ -467,6 +507,10 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     ahrs_imu = cf[_AHRSIMU] > 0.5
     for e in range(k_ev):
         te = ev_t[e]
+        # at rest over the whole interval (and no GNSS speed says otherwise): the attitude is
+        # held, as the platform's is; integrating the gyro noise would make the yaw of a long
+        # stop wander by the angle random walk, unobserved
+        hold = cf[_HOLD] > 0.5 and ev_flags[e, 4] != 0 and last_speed < cf[_ZSPEED]
         # --- mechanization at the inertial rate from tc to te
         while tc < te - 1e-9:
             while i + 1 < n_imu and t_imu[i + 1] <= tc + 1e-9:
@@ -489,7 +533,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             if tc - terms_t > 0.1:
                 w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
                 terms_t = tc
-            pos, v, r = mechanize(pos, v, r, w_b, f_b, dt, w_ie, w_en, g, m_r, n_r)
+            pos, v, r = mechanize(pos, v, r, w_b, f_b, dt, w_ie, w_en, g, m_r, n_r, hold)
             ge = ge * math.exp(-dt / tau_ge)
             tc = t_step
         # --- covariance over the epoch interval, with the low-passed specific force (the white
@@ -502,8 +546,10 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             else:
                 f_model = ev_vec[e, 0:3] - ba
             omega_b = ev_vec[e, 3:6] - bg
-            phi = transition(r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge)
-            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e])
+            phi = transition(
+                r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge, hold
+            )
+            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold)
             p = propagate(p, phi)
             for k in range(ns):
                 p[k, k] += q[k] * dt_ep
@@ -517,6 +563,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
         dx_ep = np.zeros(ns)
         moving = ev_flags[e, 1] != 0
         rate_b = ev_vec[e, 6:9] - bg
+        sd_rate = ev_vec[e, 19:22].copy()
         # --- GNSS position
         fi = ev_fix[e]
         if fi >= 0:
@@ -578,10 +625,10 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             s_v = fix_sdv[vi]
             if math.isnan(vm[2]):
                 y, hm, rm = gnss_velocity_horizontal(
-                    vm[:2].copy(), v, r, rate_b, lever, s_v, cf[_SDRATE]
+                    vm[:2].copy(), v, r, rate_b, lever, s_v, sd_rate
                 )
             else:
-                y, hm, rm = gnss_velocity(vm, v, r, rate_b, lever, s_v, cf[_VELVF], cf[_SDRATE])
+                y, hm, rm = gnss_velocity(vm, v, r, rate_b, lever, s_v, cf[_VELVF], sd_rate)
             ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
             if ok:
                 pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
@@ -628,7 +675,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             if not (s_hs > 0):
                 s_hs = 0.1
             y, hm, rm = gnss_velocity(
-                hs_vel[hi], v, r, rate_b, lever, s_hs * cf[_HSSCALE], cf[_VELVF], cf[_SDRATE]
+                hs_vel[hi], v, r, rate_b, lever, s_hs * cf[_HSSCALE], cf[_VELVF], sd_rate
             )
             ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
             if ok:
@@ -645,6 +692,17 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
             dx_ep += dx
             counts[_N_ZU] += 1
+        # --- zero angular rate while the attitude is held: the gyro bias from the window mean
+        if hold and te - last_zaru_t >= cf[_ZARUDT] - 1e-6:
+            y, hm, rm = zaru(bg, ev_vec[e, 16:19].copy(), r, w_ie, cf[_ZARUSD])
+            ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+            if ok:
+                pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                dx_ep += dx
+                counts[_N_ZARU] += 1
+            else:
+                counts[_N_REJ] += 1
+            last_zaru_t = te
         # --- non-holonomic constraint while rolling
         if (
             cf[_NHC] > 0.5

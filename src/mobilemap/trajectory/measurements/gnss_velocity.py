@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -21,13 +19,15 @@ def gnss_velocity(
     lever_b_m: np.ndarray,
     sd_mps: float,
     vertical_factor: float,
-    sd_rate_radps: float,
+    sd_rate_b_radps: np.ndarray,
 ) -> tuple:
     """Innovation (3,), H (3, N_STATES), R (3, 3) of a 3D velocity (GNSS or HS receiver).
 
-    ``rate_b_radps`` is the bias-corrected raw rate at the fix (vibration makes ``omega x a``
-    reach dm/s); the noise of one rate sample, ``sd_rate_radps``, enters R through the lever arm.
-    The vertical sd is ``vertical_factor * sd_mps``.
+    ``rate_b_radps`` is the bias-corrected rate interpolated at the fix (vibration makes
+    ``omega x a`` reach dm/s); its error, sd ``sd_rate_b_radps`` (3,) per body axis (sample
+    noise and the interpolation error of a 2-8 Hz vibration between samples), enters R through
+    the lever arm: ``(R [a x]) diag(sd^2) (R [a x])^T``. The vertical sd is
+    ``vertical_factor * sd_mps``.
     """
     wl = np.cross(rate_b_radps, lever_b_m)
     rwl = r_b_n @ wl
@@ -40,12 +40,16 @@ def gnss_velocity(
         for j in range(3):
             h[i, A0 + j] = -sk[i, j]
             h[i, BG0 + j] = rl[i, j]
-    lev = math.sqrt(lever_b_m[0] ** 2 + lever_b_m[1] ** 2 + lever_b_m[2] ** 2)
-    extra = (sd_rate_radps * lev) ** 2
     r = np.zeros((3, 3))
-    r[0, 0] = sd_mps**2 + extra
-    r[1, 1] = sd_mps**2 + extra
-    r[2, 2] = (vertical_factor * sd_mps) ** 2 + extra
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += rl[i, k] * rl[j, k] * sd_rate_b_radps[k] ** 2
+            r[i, j] = acc
+    r[0, 0] += sd_mps**2
+    r[1, 1] += sd_mps**2
+    r[2, 2] += (vertical_factor * sd_mps) ** 2
     return y, h, r
 
 
@@ -57,7 +61,7 @@ def gnss_velocity_horizontal(
     rate_b_radps: np.ndarray,
     lever_b_m: np.ndarray,
     sd_mps: float,
-    sd_rate_radps: float,
+    sd_rate_b_radps: np.ndarray,
 ) -> tuple:
     """Innovation (2,), H (2, N_STATES), R (2, 2) of a horizontal velocity (north, east).
 
@@ -73,6 +77,6 @@ def gnss_velocity_horizontal(
         lever_b_m,
         sd_mps,
         1.0,
-        sd_rate_radps,
+        sd_rate_b_radps,
     )
     return y3[:2].copy(), h3[:2].copy(), r3[:2, :2].copy()
