@@ -245,31 +245,36 @@ def transition(
     GNSS error block. ``hold``: the heading is held at rest (:func:`mechanize`), the down
     component of the attitude error does not change.
     """
-    f = np.zeros((N_STATES, N_STATES))
+    # F dt written straight into phi (no separate F, F dt and identity), then the second-order
+    # term of the INS block and the identity added in place
+    phi = np.zeros((N_STATES, N_STATES))
     f_n = r @ f_b
     s1 = skew(2.0 * w_ie + w_en)
     s2 = skew(f_n)
     s3 = skew(w_ie + w_en)
     for i in range(3):
-        f[P0 + i, V0 + i] = 1.0
+        phi[P0 + i, V0 + i] = dt
         for j in range(3):
-            f[V0 + i, V0 + j] = -s1[i, j]
-            f[V0 + i, A0 + j] = -s2[i, j]
-            f[V0 + i, BA0 + j] = -r[i, j]
+            phi[V0 + i, V0 + j] = -s1[i, j] * dt
+            phi[V0 + i, A0 + j] = -s2[i, j] * dt
+            phi[V0 + i, BA0 + j] = -r[i, j] * dt
             if not hold or i < 2:
-                f[A0 + i, A0 + j] = -s3[i, j]
-                f[A0 + i, BG0 + j] = -r[i, j]
-        f[BA0 + i, BA0 + i] = -1.0 / tau_a
-        f[BG0 + i, BG0 + i] = -1.0 / tau_g
-        f[GE0 + i, GE0 + i] = -1.0 / tau_ge
-    f[5, 2] = 2.0 * g / 6378137.0
-    fd = f * dt
-    phi = np.eye(N_STATES) + fd
+                phi[A0 + i, A0 + j] = -s3[i, j] * dt
+                phi[A0 + i, BG0 + j] = -r[i, j] * dt
+        phi[BA0 + i, BA0 + i] = -dt / tau_a
+        phi[BG0 + i, BG0 + i] = -dt / tau_g
+        phi[GE0 + i, GE0 + i] = -dt / tau_ge
+    phi[5, 2] = 2.0 * g / 6378137.0 * dt
     # the second-order term block by block: the GNSS error and magnetic states do not couple
-    f15 = fd[:15, :15].copy()
-    phi[:15, :15] += 0.5 * (f15 @ f15)
+    f15 = np.ascontiguousarray(phi[:15, :15])
+    sq = f15 @ f15
+    for i in range(15):
+        for j in range(15):
+            phi[i, j] += 0.5 * sq[i, j]
     for i in range(3):
-        phi[GE0 + i, GE0 + i] += 0.5 * fd[GE0 + i, GE0 + i] ** 2
+        phi[GE0 + i, GE0 + i] += 0.5 * phi[GE0 + i, GE0 + i] ** 2
+    for i in range(N_STATES):
+        phi[i, i] += 1.0
     return phi
 
 
@@ -278,13 +283,17 @@ def propagate(p: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """``Phi P Phi^T`` for the block structure of :func:`transition` (INS block dense, the
     other states diagonal and uncoupled in ``Phi``)."""
     ns = N_STATES
-    ph15 = phi[:15, :15].copy()
+    ph15 = np.ascontiguousarray(phi[:15, :15])
     d = np.empty(ns - 15)
     for i in range(ns - 15):
         d[i] = phi[15 + i, 15 + i]
-    a = ph15 @ p[:15, :]
+    a = ph15 @ np.ascontiguousarray(p[:15, :])
+    b = np.ascontiguousarray(a[:, :15]) @ np.ascontiguousarray(ph15.T)
     out = np.empty((ns, ns))
-    out[:15, :15] = a[:, :15] @ ph15.T
+    for i in range(15):
+        out[i, i] = b[i, i]
+        for j in range(i):
+            out[i, j] = out[j, i] = 0.5 * (b[i, j] + b[j, i])
     for i in range(15):
         for j in range(ns - 15):
             out[i, 15 + j] = a[i, 15 + j] * d[j]
@@ -356,7 +365,10 @@ def apply_correction(
     dx: np.ndarray,
 ) -> tuple:
     """Feed the estimated errors back into the nominal state (closed loop): new (pos, ..., mb)."""
-    _, _, _, m, n = earth_terms(pos[0], pos[2], v)
+    s2 = math.sin(pos[0]) ** 2
+    w2 = 1.0 - 6.69437999014e-3 * s2
+    n = 6378137.0 / math.sqrt(w2)
+    m = 6378137.0 * (1.0 - 6.69437999014e-3) / (w2 * math.sqrt(w2))
     p2 = pos.copy()
     p2[0] = pos[0] - dx[0] / (m + pos[2])
     p2[1] = pos[1] - dx[1] / ((n + pos[2]) * math.cos(p2[0]))
@@ -485,7 +497,9 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     tau_ge = 2.0
     sd_ge = np.zeros(3)
     eye = np.eye(ns)
-    phi_acc = eye.copy()
+    dx_ep = np.zeros(ns)
+    w_b = np.zeros(3)
+    f_b = np.zeros(3)
     last_fix_t = -np.inf
     if fix_q.size > 0:
         last_quality = fix_q[0]
@@ -525,11 +539,13 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                     a_w = 1.0
                 else:
                     a_w = (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
-                w_b = (1.0 - a_w) * gyro[i] + a_w * gyro[i + 1] - bg
-                f_b = (1.0 - a_w) * acc[i] + a_w * acc[i + 1] - ba
+                for k in range(3):
+                    w_b[k] = (1.0 - a_w) * gyro[i, k] + a_w * gyro[i + 1, k] - bg[k]
+                    f_b[k] = (1.0 - a_w) * acc[i, k] + a_w * acc[i + 1, k] - ba[k]
             else:
-                w_b = gyro[i] - bg
-                f_b = acc[i] - ba
+                for k in range(3):
+                    w_b[k] = gyro[i, k] - bg[k]
+                    f_b[k] = acc[i, k] - ba[k]
             if tc - terms_t > 0.1:
                 w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
                 terms_t = tc
@@ -553,14 +569,13 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             p = propagate(p, phi)
             for k in range(ns):
                 p[k, k] += q[k] * dt_ep
-            phi_acc = phi
+            rec_phi[e] = phi
+        else:
+            rec_phi[e] = eye
         t_prev_ep = te
         r = _orthonormalise(r)
-        p = 0.5 * (p + p.T)
         rec_pm[e] = p
-        rec_phi[e] = phi_acc
-        phi_acc = eye.copy()
-        dx_ep = np.zeros(ns)
+        dx_ep[:] = 0.0
         moving = ev_flags[e, 1] != 0
         rate_b = ev_vec[e, 6:9] - bg
         sd_rate = ev_vec[e, 19:22].copy()
