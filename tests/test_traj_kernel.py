@@ -82,3 +82,36 @@ def test_measurement_jacobians_match_finite_differences() -> None:
         _, h, _ = model(v0, r0)
         num = _jac(lambda x, model=model: model(v0 + x[V0 : V0 + 3], r_of(x))[0])
         np.testing.assert_allclose(num[:, sel], h[:, sel], atol=1e-6)
+
+
+@needs_real
+def test_heading_held_at_rest_and_horizontal_velocities_used() -> None:
+    d = load_drive()
+    t0 = float(d.gnss.t_gps_s[0])
+    imu = d.imu.select(d.imu.t_gps_s < t0 + 70.0)  # 35 s parked, then the pull-away
+    gnss = d.gnss.select(d.gnss.t_gps_s < t0 + 70.0)
+    # NMEA-like fixes: horizontal velocity only (NaN down) must still be observed
+    vel = gnss.vel_ned_mps.copy()
+    vel[:, 2] = np.nan
+    gnss_h = gnss.replace(vel_ned_mps=vel)
+    cfg = ekf.EkfConfig(antenna_lever_arm_b_m=LEVER_ARM_B_M, velocity_lag_s=0.125)
+    fwd = ekf.ekf_forward(gnss_h, imu, config=cfg)
+    assert fwd.n_updates["gnss_vel"] > 100
+    assert fwd.n_updates["zaru"] > 10
+    # parked: the yaw does not wander with the gyro noise; its sd does not grow
+    yaw = np.arctan2(fwd.r_b_n[:, 1, 0], fwd.r_b_n[:, 0, 0])
+    park = (fwd.t_gps_s > t0 + 5.0) & (
+        fwd.t_gps_s < t0 + 15.0
+    )  # held there (then GNSS speed noise)
+    assert np.ptp(yaw[park]) < np.radians(0.01)
+    sd_yaw = np.sqrt(fwd.p_post[park, 8, 8])
+    assert sd_yaw[-1] <= sd_yaw[0] * 1.01
+    free = ekf.ekf_forward(
+        gnss_h,
+        imu,
+        config=ekf.EkfConfig(
+            antenna_lever_arm_b_m=LEVER_ARM_B_M, velocity_lag_s=0.125, rest_attitude_hold=False
+        ),
+    )
+    yaw_free = np.arctan2(free.r_b_n[:, 1, 0], free.r_b_n[:, 0, 0])
+    assert np.ptp(yaw_free[park]) > np.ptp(yaw[park])  # the hold is what keeps it still

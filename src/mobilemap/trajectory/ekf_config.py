@@ -129,6 +129,11 @@ class EkfConfig:
         heading from the motion: the course of the GNSS velocity as a measurement of the body
         yaw (thesis 8.15-8.17) above a speed, with a crab (sideslip, mounting) allowance, at most
         every interval (the velocity's error is correlated over the receiver's averaging).
+        Off by default: it reads the same velocity samples as the velocity update, so both
+        together count their noise twice, and the velocity update with the NHC already ties the
+        yaw to the track (on the demo boulevard, NMEA VTG, it changed the yaw outside the outage
+        from 0.21 to 0.19 deg RMS). It also ignores the lever-arm velocity (0.07 m/s rms of
+        roll vibration times a 1.1 m antenna height on the simulated cart).
     rest_attitude_hold, zaru_interval_s : at rest (the ZUPT's stationarity over a whole
         filter interval, no GNSS speed above ``zupt_veto_speed_mps``) the attitude is held
         instead of integrating the gyros, and its error does not grow: the platform does not

@@ -562,9 +562,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             else:
                 f_model = ev_vec[e, 0:3] - ba
             omega_b = ev_vec[e, 3:6] - bg
-            phi = transition(
-                r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge, hold
-            )
+            phi = transition(r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge, hold)
             q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold)
             p = propagate(p, phi)
             for k in range(ns):
