@@ -44,7 +44,10 @@ def run_seed(seed: int, duration_s: float = 300.0) -> dict[str, object]:
     fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, hs=hs.fixes, config=cfg)
     trajs = {
         "ahrs": ahrs_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever),
-        "polynomial": polynomial_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever),
+        # as the pipeline: the HS log (registration 8.14) and the AHRS rates (motion, 8.1.1.1)
+        "polynomial": polynomial_trajectory(
+            rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever, hs=hs.fixes, imu=raw.samples
+        ),
         "ekf-rts": rts_smooth(fwd).to_trajectory("ekf-rts"),
     }
     errs = {k: evaluate.errors_vs_truth(v, truth) for k, v in trajs.items()}

@@ -322,3 +322,78 @@ def load_project(path: str | Path) -> ProjectConfig:
             f"{'.'.join(str(x) for x in e['loc']) or '(top)'}: {e['msg']}" for e in exc.errors()
         )
         raise ConfigError(f"{p}: invalid project file: {problems}") from None
+
+
+class PolynomialOptions(_Model):
+    """``[options.trajectory.polynomial]``: the settings of the method "polynomial".
+
+    One field per field of :class:`mobilemap.trajectory.polynomial.PolynomialSettings` (same
+    names, same defaults, units in the names), validated here so that a wrong key or value
+    stops the run with its key path. Example::
+
+        [options.trajectory.polynomial]
+        residual_split_sigma = 4.0      # split a piece while a fix is > 4 sigma off its fit
+        max_degree = 5
+        hs_window_s = 60.0
+        fuse_dr_heading = true
+    """
+
+    motion_threshold_dps: float = Field(0.2, gt=0, le=10.0)
+    motion_window_s: float = Field(1.0, gt=0, le=30.0)
+    motion_noise_factor: float = Field(1.5, gt=1.0, le=100.0)
+    min_static_s: float = Field(3.0, gt=0, le=3600.0)
+    min_moving_s: float = Field(1.0, gt=0, le=3600.0)
+    static_k_sigma: float = Field(3.0, gt=0, le=100.0)
+    static_margin_s: float = Field(1.0, ge=0, le=60.0)
+    use_yaw_segments: bool = True
+    yaw_rate_threshold_dps: float = Field(0.5, gt=0, le=90.0)
+    yaw_min_duration_s: float = Field(3.0, gt=0, le=600.0)
+    #: eq. 8.7 threshold on the straight parts, m (None: 1 % of the part's length)
+    split_threshold_m: float | None = Field(None, gt=0)
+    residual_split_sigma: float = Field(4.0, gt=0)
+    #: regular breaks at least this often, s (None: none; beyond the thesis)
+    max_piece_s: float | None = Field(None, gt=0)
+    min_piece_points: int = Field(10, ge=2, le=10_000)
+    min_degree: int = Field(3, ge=1, le=9)
+    max_degree: int = Field(5, ge=1, le=9)
+    bridge_gap_s: float = Field(10.0, gt=0)
+    vel_sd_mps: float = Field(0.1, gt=0, le=100.0)
+    hs_min_gap_s: float = Field(1.0, gt=0)
+    hs_window_s: float = Field(60.0, gt=0)
+    hs_mode: Literal["2d", "3d"] = "2d"
+    fuse_dr_heading: bool = True
+    dr_window_s: float = Field(1.0, gt=0, le=60.0)
+    dr_min_chord_m: float = Field(0.5, gt=0)
+    dr_end_correlation: float = Field(0.95, ge=0, lt=1.0)
+
+    @field_validator("max_degree")
+    @classmethod
+    def _degrees_ordered(cls, v: int, info: Any) -> int:
+        lo = info.data.get("min_degree", 1)
+        if v < lo:
+            raise ValueError(f"max_degree {v} is below min_degree {lo}")
+        return v
+
+
+def polynomial_options(table: Any) -> PolynomialOptions:
+    """Validate an ``[options.trajectory.polynomial]`` table (``{}`` when absent).
+
+    Raises
+    ------
+    ConfigError
+        Not a table, an unknown key, or a value of the wrong type or out of range (each problem
+        with its key).
+    """
+    if table is None:
+        table = {}
+    if not isinstance(table, dict):
+        raise ConfigError(
+            f"project.toml: [options.trajectory.polynomial] must be a table, found {table!r}"
+        )
+    try:
+        return PolynomialOptions.model_validate(table)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(x) for x in e['loc']) or '(top)'}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"project.toml: [options.trajectory.polynomial] {problems}") from None

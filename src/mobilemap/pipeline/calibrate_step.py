@@ -138,7 +138,7 @@ def run_calibration(
     nav_attitude_rad: ArrayLike | None = None,
     sd_nav_attitude_rad: ArrayLike | float | None = None,
     ahrs_settle_s: float | None = None,
-    reject_outliers: bool = True,
+    reject_outliers: bool | None = None,
     plot: bool = False,
     write: bool = True,
 ) -> CalibrationResult:
@@ -168,8 +168,10 @@ def run_calibration(
     ahrs_settle_s : float, optional
         Seconds dropped at the start of each AHRS run (default ``[options.calibration]
         ahrs_settle_s`` or 10 s).
-    reject_outliers : bool
-        Robust rejection of AHRS run values (:func:`average_attitude_runs`).
+    reject_outliers : bool, optional
+        Robust rejection of AHRS run values (:func:`average_attitude_runs`); default
+        ``[options.calibration] ahrs_reject_outliers`` (true). Table 7.1 keeps all eight runs:
+        ``ahrs_reject_outliers = false`` with ``--weighting inverse_sd``.
     plot : bool
         Also write ``products/calibration.png``.
     write : bool
@@ -297,8 +299,15 @@ def run_calibration(
             sds.append(s_k)
             run_names.append(Path(rel).stem)
         run_rpy, run_sd = np.asarray(means), np.asarray(sds)
+        # table 7.1 keeps all runs: [options.calibration] ahrs_reject_outliers = false
+        reject = opt.get("ahrs_reject_outliers", True) if reject_outliers is None else reject_outliers
+        if not isinstance(reject, bool):
+            raise ConfigError(
+                f"project.toml: [options.calibration] ahrs_reject_outliers must be true or false,"
+                f" found {reject!r}"
+            )
         attitude = average_attitude_runs(
-            run_rpy, run_sd, weighting=weighting, reject_outliers=reject_outliers
+            run_rpy, run_sd, weighting=weighting, reject_outliers=reject
         )
         rpy = attitude.mean_rad
         cov_rpy = attitude_covariance(

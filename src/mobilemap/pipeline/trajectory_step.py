@@ -225,7 +225,18 @@ def run_trajectory(
             attitude_cov=attitude_cov,
         )
     elif method == "polynomial":
-        traj = polynomial_trajectory(gnss, ahrs_data.solution, antenna_lever_arm_b_m=lever)
+        from mobilemap.project import polynomial_options
+        from mobilemap.trajectory.polynomial import PolynomialSettings
+
+        poly = polynomial_options(opts.pop("polynomial", {})).model_dump()
+        traj = polynomial_trajectory(
+            gnss,
+            ahrs_data.solution,
+            antenna_lever_arm_b_m=lever,
+            hs=hs_fixes,
+            settings=PolynomialSettings(**poly),
+            imu=imu,
+        )
     else:
         ekf_cfg = EkfConfig(antenna_lever_arm_b_m=lever, **opts)
         traj = ekf_trajectory(

@@ -341,41 +341,46 @@ def fit_multi_polynomial(
     off = np.concatenate([[0], np.cumsum(k1)])
     nc = int(off[-1])
     piece = np.clip(np.searchsorted(tb, t, side="right") - 1, 0, p_n - 1)
-    a = np.zeros((t.size, nc))
+    span = np.diff(tb)
     x_c = float(np.average(x, weights=w))
+    # basis in the piece's reduced time tau = (t - t_p) / L_p in [0, 1]: the normal matrix is
+    # block diagonal and well conditioned; b_pj = a_pj L_p^j
+    normal = np.zeros((nc, nc))
+    rhs = np.zeros(nc)
     for p in range(p_n):
         sel = piece == p
-        a[sel, off[p] : off[p + 1]] = np.vander(t[sel] - tb[p], int(k1[p]), increasing=True)
+        v = np.vander((t[sel] - tb[p]) / span[p], int(k1[p]), increasing=True)
+        vw = v * w[sel, None]
+        normal[off[p] : off[p + 1], off[p] : off[p + 1]] = vw.T @ v
+        rhs[off[p] : off[p + 1]] = vw.T @ (x[sel] - x_c)
     c_rows = []
     for p in range(p_n - 1):
-        d = tb[p + 1] - tb[p]
         j = np.arange(int(k1[p]))
         row0 = np.zeros(nc)
-        row0[off[p] : off[p + 1]] = d**j
+        row0[off[p] : off[p + 1]] = 1.0
         row0[off[p + 1]] = -1.0  # value continuity (8.8, 8.11)
-        row1 = np.zeros(nc)
-        row1[off[p] + 1 : off[p + 1]] = j[1:] * d ** (j[1:] - 1)
-        if k1[p + 1] > 1:
-            row1[off[p + 1] + 1] = -1.0  # slope continuity (8.9, 8.12)
-        if k1[p] > 1 or k1[p + 1] > 1:
-            c_rows.append(row1)
         c_rows.append(row0)
-    sw = np.sqrt(w)
+        if k1[p] > 1 or k1[p + 1] > 1:
+            row1 = np.zeros(nc)
+            row1[off[p] + 1 : off[p + 1]] = j[1:] / span[p]
+            if k1[p + 1] > 1:
+                row1[off[p + 1] + 1] = -1.0 / span[p + 1]  # slope continuity (8.9, 8.12)
+            c_rows.append(row1)
     if c_rows:
-        # homogeneous equality constraints C a = 0: solve in their null space, exactly
+        # homogeneous equality constraints C b = 0: solve in their null space, exactly
         from scipy.linalg import null_space
 
         z = null_space(np.array(c_rows))
-        y = np.linalg.lstsq((a @ z) * sw[:, None], (x - x_c) * sw, rcond=None)[0]
-        coef_flat = z @ y
+        y = np.linalg.solve(z.T @ normal @ z, z.T @ rhs)
+        b_flat = z @ y
     else:
-        coef_flat = np.linalg.lstsq(a * sw[:, None], (x - x_c) * sw, rcond=None)[0]
-    r = x - x_c - a @ coef_flat
-    dof = max(t.size - nc + len(c_rows), 1)
+        b_flat = np.linalg.solve(normal, rhs)
     coef = np.zeros((p_n, int(k1.max())))
     for p in range(p_n):
-        coef[p, : k1[p]] = coef_flat[off[p] : off[p + 1]]
+        coef[p, : k1[p]] = b_flat[off[p] : off[p + 1]] / span[p] ** np.arange(int(k1[p]))
     coef[:, 0] += x_c
+    r = x - _eval_multi(coef, tb, t)
+    dof = max(t.size - nc + len(c_rows), 1)
     return coef, tb, float(np.sqrt(np.sum(w * r * r) / dof))
 
 
