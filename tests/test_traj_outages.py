@@ -36,7 +36,10 @@ def _run(seed: int, duration_s: float = 300.0) -> dict[str, object]:
     cfg = ekf.EkfConfig(antenna_lever_arm_b_m=lever, gnss_sd_scale=1.25)
     fwd = ekf.ekf_forward(rtk.fixes, raw.samples, ahrs=ah.solution, hs=hs.fixes, config=cfg)
     sm = rts_smooth(fwd).to_trajectory("ekf-rts")
-    poly = polynomial_trajectory(rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever)
+    # the polynomial chain as the pipeline runs it: HS registration (8.14), motion from the rates
+    poly = polynomial_trajectory(
+        rtk.fixes, ah.solution, antenna_lever_arm_b_m=lever, hs=hs.fixes, imu=raw.samples
+    )
     return {
         "outage": outage,
         "ekf": evaluate.errors_vs_truth(sm, truth),

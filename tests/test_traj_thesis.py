@@ -12,7 +12,7 @@ from mobilemap.errors import EstimationError
 from mobilemap.sim import gnss, platform, scenario
 from mobilemap.sim.sensor_run import simulate_sensor_run
 from mobilemap.trajectory.heading import DrHeading, dr_heading, fuse_heading
-from mobilemap.trajectory.polynomial import polynomial_trajectory
+from mobilemap.trajectory.polynomial import PolynomialSettings, polynomial_trajectory
 from mobilemap.trajectory.registration import (
     fill_rtk_gaps,
     match_epochs,
@@ -180,13 +180,11 @@ def test_fusion_weights_and_wrap() -> None:
 
 def test_fused_heading_beats_both_on_simulated_data() -> None:
     m, rtk, hs, ah, truth, outage = _data()
-    # pieces of at most 10 s (an option beyond the thesis' eq. 8.7) so the track follows curves
     tp = polynomial_trajectory(
         rtk.fixes,
         ah.solution,
         antenna_lever_arm_b_m=tuple(LEVER),
-        fuse_dr_heading=False,
-        max_piece_s=10.0,
+        settings=PolynomialSettings(fuse_dr_heading=False),
     )
     o = (tp.lat_rad[0], tp.lon_rad[0], tp.h_m[0])
     ned = np.stack(frames.geodetic2ned(tp.lat_rad, tp.lon_rad, tp.h_m, *o), -1)
