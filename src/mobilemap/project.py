@@ -343,7 +343,7 @@ class PolynomialOptions(_Model):
     motion_noise_factor: float = Field(1.5, gt=1.0, le=100.0)
     min_static_s: float = Field(3.0, gt=0, le=3600.0)
     min_moving_s: float = Field(1.0, gt=0, le=3600.0)
-    static_k_sigma: float = Field(3.0, gt=0, le=100.0)
+    static_k_sigma: float = Field(5.0, gt=0, le=100.0)
     static_margin_s: float = Field(1.0, ge=0, le=60.0)
     use_yaw_segments: bool = True
     yaw_rate_threshold_dps: float = Field(0.5, gt=0, le=90.0)
@@ -362,9 +362,12 @@ class PolynomialOptions(_Model):
     hs_window_s: float = Field(60.0, gt=0)
     hs_mode: Literal["2d", "3d"] = "2d"
     fuse_dr_heading: bool = True
-    dr_window_s: float = Field(1.0, gt=0, le=60.0)
+    dr_window_s: float = Field(2.0, gt=0, le=60.0)
     dr_min_chord_m: float = Field(0.5, gt=0)
-    dr_end_correlation: float = Field(0.95, ge=0, lt=1.0)
+    dr_end_correlation: float = Field(0.0, ge=0, lt=1.0)
+    #: correlation time of the AHRS heading error, s (0: eq. 8.17 epoch by epoch)
+    heading_bias_tau_s: float = Field(30.0, ge=0, le=3600.0)
+    static_yaw_hold: bool = True
 
     @field_validator("max_degree")
     @classmethod

@@ -40,7 +40,7 @@ import numpy as np
 
 from mobilemap import frames
 
-__all__ = ["DrHeading", "dr_heading", "fuse_heading"]
+__all__ = ["DrHeading", "dr_heading", "fuse_heading", "smooth_heading_bias"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +54,7 @@ class DrHeading:
     sd_rad : (N,) rad one-sigma, NaN where not ``valid``
     chord_m : (N,) m, length of the displacement the heading is taken from
     valid : (N,) bool
+    span_s : (N,) s, time between the chord's ends (NaN when not given)
     """
 
     t_gps_s: np.ndarray
@@ -61,6 +62,11 @@ class DrHeading:
     sd_rad: np.ndarray
     chord_m: np.ndarray
     valid: np.ndarray
+    span_s: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.span_s is None:
+            object.__setattr__(self, "span_s", np.full(self.t_gps_s.shape, np.nan))
 
 
 def dr_heading(
@@ -115,7 +121,14 @@ def dr_heading(
         yaw = np.where(valid, np.arctan2(d[:, 1], d[:, 0]), np.nan)
         sd = np.where(valid, np.sqrt(lat_var) / chord, np.nan)
     yaw = np.where(valid, frames.wrap_angle(np.nan_to_num(yaw)), np.nan)
-    return DrHeading(t_gps_s=t, yaw_rad=yaw, sd_rad=sd, chord_m=chord, valid=np.asarray(valid))
+    return DrHeading(
+        t_gps_s=t,
+        yaw_rad=yaw,
+        sd_rad=sd,
+        chord_m=chord,
+        valid=np.asarray(valid),
+        span_s=t[ib] - t[ia],
+    )
 
 
 def fuse_heading(
@@ -159,3 +172,78 @@ def fuse_heading(
     yaw = np.asarray(frames.wrap_angle(ya + w * diff))
     var = (1 - w) ** 2 * va + w**2 * np.where(use, vd, 0.0)
     return yaw, np.sqrt(var), w
+
+
+def smooth_heading_bias(
+    yaw_ahrs_rad: np.ndarray,
+    sd_ahrs_rad: np.ndarray,
+    dr: DrHeading,
+    *,
+    tau_s: float = 20.0,
+    sample_s: float | None = None,
+    max_diff_rad: float = np.pi / 2,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 8.17 with the AHRS heading error modelled as a bias correlated in time.
+
+    Eq. 8.17 weighs the two headings epoch by epoch. The AHRS heading error is not white: it is
+    a bias that wanders with the gyro bias and the magnetometer's disturbances (correlation of
+    seconds to minutes, the "curves that cross many times with large gaps" of fig. 8.12), while
+    DR headings from chords that do not overlap are independent. So the difference
+    ``AHRS - DR`` observes the bias ``b``, modelled as a first-order Gauss-Markov process of sd
+    ``sd_ahrs`` and correlation time ``tau_s``; a scalar Kalman filter and RTS smoother over
+    the epochs give ``b`` everywhere, also where the platform stands still or moves too slowly
+    for a DR heading (the bias decays to 0 and its sd back to the AHRS's away from motion).
+    The DR headings are used every ``sample_s`` (default: the DR window, from the chords'
+    time span) so that their errors are independent.
+
+    Parameters
+    ----------
+    yaw_ahrs_rad, sd_ahrs_rad : (N,) rad at the epochs of ``dr``
+    dr : DrHeading
+    tau_s : correlation time of the AHRS heading error, s
+    sample_s : spacing of the DR headings used, s
+    max_diff_rad : epochs where AHRS and DR differ by more are not used (reversing)
+
+    Returns
+    -------
+    yaw : (N,) rad in [-pi, pi), the AHRS heading minus the smoothed bias
+    sd : (N,) rad, its one-sigma (the smoothed bias sd)
+    used : (N,) bool, epochs whose DR heading entered the smoother
+    """
+    t = dr.t_gps_s
+    n = t.size
+    ya = np.asarray(yaw_ahrs_rad, dtype=float)
+    va = np.asarray(sd_ahrs_rad, dtype=float) ** 2
+    diff = np.asarray(frames.wrap_angle(ya - np.nan_to_num(dr.yaw_rad)))
+    ok = dr.valid & np.isfinite(dr.sd_rad) & np.isfinite(va) & (np.abs(diff) <= max_diff_rad)
+    used = np.zeros(n, dtype=bool)
+    if sample_s is None:
+        sample_s = float(np.nanmedian(dr.span_s[ok])) if ok.any() else 1.0
+    last = -np.inf
+    for i in np.flatnonzero(ok):  # one DR heading per independent chord
+        if t[i] - last >= sample_s:
+            used[i] = True
+            last = t[i]
+    xf = np.zeros(n)
+    pf = np.zeros(n)
+    xp = np.zeros(n)
+    pp = np.zeros(n)
+    x, p = 0.0, float(va[0])
+    r = dr.sd_rad**2
+    for i in range(n):
+        if i > 0:
+            phi = np.exp(-(t[i] - t[i - 1]) / tau_s)
+            x, p = phi * x, phi * phi * p + (1.0 - phi * phi) * va[i]
+        xp[i], pp[i] = x, p
+        if used[i]:
+            k = p / (p + r[i])
+            x, p = x + k * (diff[i] - x), (1.0 - k) * p
+        xf[i], pf[i] = x, p
+    xs, ps = xf.copy(), pf.copy()
+    for i in range(n - 2, -1, -1):
+        phi = np.exp(-(t[i + 1] - t[i]) / tau_s)
+        g = pf[i] * phi / pp[i + 1] if pp[i + 1] > 0 else 0.0
+        xs[i] = xf[i] + g * (xs[i + 1] - xp[i + 1])
+        ps[i] = pf[i] + g * g * (ps[i + 1] - pp[i + 1])
+    yaw = np.asarray(frames.wrap_angle(ya - xs))
+    return yaw, np.sqrt(np.maximum(ps, 0.0)), used

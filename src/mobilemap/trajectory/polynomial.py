@@ -70,6 +70,7 @@ def detect_motion(
     noise_factor: float = 1.5,
     min_static_s: float = 3.0,
     min_moving_s: float = 1.0,
+    turns_only: bool = False,
 ) -> np.ndarray:
     """Moving samples (N,) bool from the angular rates (8.1.1.1, fig. 8.3).
 
@@ -80,7 +81,8 @@ def detect_motion(
     turn rate alone sees nothing). The levels at rest are the medians over the first and last
     three windows, which the survey protocol keeps static. Static runs shorter than
     ``min_static_s`` (a wobble of the noise test) count as moving, then moving runs shorter than
-    ``min_moving_s`` as static.
+    ``min_moving_s`` as static. ``turns_only`` keeps the first test alone (the platform
+    turning, whether it moves or not).
 
     Parameters
     ----------
@@ -110,7 +112,9 @@ def detect_motion(
         var += np.maximum(np.convolve(g[:, c] ** 2, k, "same") - m**2, 0.0)
     sd = np.sqrt(var / 3.0)
     sd0 = float(np.median(sd[ends]))
-    raw = (dev > np.radians(threshold_dps)) | (sd > noise_factor * sd0)
+    raw = dev > np.radians(threshold_dps)
+    if not turns_only:
+        raw |= sd > noise_factor * sd0
     return _clean_runs(
         raw, max(int(round(min_moving_s / dt)), 1), max(int(round(min_static_s / dt)), 1)
     )
@@ -453,7 +457,10 @@ class PolynomialSettings:
 
     Heading (8.1.3): ``fuse_dr_heading`` fuses the dead-reckoning heading of the fitted track
     (chord over ``dr_window_s``, at least ``dr_min_chord_m``, end correlation
-    ``dr_end_correlation``) with the AHRS yaw by eq. 8.17.
+    ``dr_end_correlation``) with the AHRS yaw: by eq. 8.17 epoch by epoch when
+    ``heading_bias_tau_s`` is 0, else with the AHRS heading error as a bias of that
+    correlation time, smoothed (:func:`mobilemap.trajectory.heading.smooth_heading_bias`);
+    ``static_yaw_hold`` keeps the heading of the adjacent motion through a static period.
     """
 
     motion_threshold_dps: float = 0.2
@@ -461,7 +468,7 @@ class PolynomialSettings:
     motion_noise_factor: float = 1.5
     min_static_s: float = 3.0
     min_moving_s: float = 1.0
-    static_k_sigma: float = 3.0
+    static_k_sigma: float = 5.0
     static_margin_s: float = 1.0
     use_yaw_segments: bool = True
     yaw_rate_threshold_dps: float = 0.5
@@ -478,9 +485,11 @@ class PolynomialSettings:
     hs_window_s: float = 60.0
     hs_mode: Literal["2d", "3d"] = "2d"
     fuse_dr_heading: bool = True
-    dr_window_s: float = 1.0
+    dr_window_s: float = 2.0
     dr_min_chord_m: float = 0.5
-    dr_end_correlation: float = 0.95
+    dr_end_correlation: float = 0.0
+    heading_bias_tau_s: float = 30.0
+    static_yaw_hold: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -580,6 +589,41 @@ def _moving_breaks(
     return out
 
 
+def _static_intervals(
+    t: np.ndarray, moving: np.ndarray, st: PolynomialSettings
+) -> list[tuple[float, float]]:
+    """(start, end) s of the runs of rest, ``static_margin_s`` cut at each inner end."""
+    out: list[tuple[float, float]] = []
+    for i0, i1 in _intervals(~moving, t):
+        s0 = t[i0] + (st.static_margin_s if i0 > 0 else 0.0)
+        s1 = t[i1] - (st.static_margin_s if i1 < t.size - 1 else 0.0)
+        if s1 - s0 >= st.min_static_s and np.sum((t >= s0) & (t <= s1)) >= 3:
+            out.append((float(s0), float(s1)))
+    return out
+
+
+def _hold_static_yaw(
+    t: np.ndarray, yaw: np.ndarray, sd: np.ndarray, static_iv: list[tuple[float, float]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Yaw (and sd) inside each static period: the platform does not turn (its rates said so),
+    so the heading is the one at the moving epochs next to it (their inverse-variance mean,
+    on the circle, when it has moving epochs on both sides)."""
+    yaw, sd = yaw.copy(), sd.copy()
+    for s0, s1 in static_iv:
+        inside = np.flatnonzero((t >= s0) & (t <= s1))
+        if inside.size == 0:
+            continue
+        nb = [i for i in (inside[0] - 1, inside[-1] + 1) if 0 <= i < t.size]
+        if not nb:
+            continue
+        w = 1.0 / sd[nb] ** 2
+        ref = yaw[nb[0]]
+        d = frames.wrap_angle(yaw[nb] - ref)
+        yaw[inside] = frames.wrap_angle(ref + float(np.sum(w * d) / np.sum(w)))
+        sd[inside] = float(np.sqrt(1.0 / np.sum(w)))
+    return yaw, sd
+
+
 def polynomial_fit(
     gnss: GnssFixes,
     ahrs: AhrsSolution,
@@ -648,6 +692,7 @@ def polynomial_fit(
         min_moving_s=st.min_moving_s,
     )
     moving |= ~ref  # no reference fix: nothing says the platform stands still
+    moving_gnss = moving.copy()
     source = "gnss"
     if imu is not None and len(imu) > 1:
         m_imu = detect_motion(
@@ -663,13 +708,23 @@ def polynomial_fit(
         moving |= np.where(in_imu, m_imu[j], False)
         source = "imu"
     dt_fix = float(np.median(np.diff(t)))
-    moving = _clean_runs(moving, 1, max(int(round(st.min_static_s / dt_fix)), 1))
-    static_iv: list[tuple[float, float]] = []
-    for i0, i1 in _intervals(~moving, t):
-        s0 = t[i0] + (st.static_margin_s if i0 > 0 else 0.0)
-        s1 = t[i1] - (st.static_margin_s if i1 < t.size - 1 else 0.0)
-        if s1 - s0 >= st.min_static_s and np.sum((t >= s0) & (t <= s1)) >= 3:
-            static_iv.append((float(s0), float(s1)))
+    min_n = max(int(round(st.min_static_s / dt_fix)), 1)
+    moving = _clean_runs(moving, 1, min_n)
+    static_iv = _static_intervals(t, moving, st)
+    # the heading holds where the track is at rest and the rates show no turn (a vibration
+    # blip of the motion test does not end it)
+    turning = moving_gnss.copy()
+    if imu is not None and len(imu) > 1:
+        m_turn = detect_motion(
+            imu,
+            threshold_dps=st.motion_threshold_dps,
+            window_s=st.motion_window_s,
+            min_static_s=st.min_static_s,
+            min_moving_s=st.min_moving_s,
+            turns_only=True,
+        )
+        turning |= np.where(in_imu, m_turn[j], False)
+    hold_iv = _static_intervals(t, _clean_runs(turning, 1, min_n), st)
 
     # 2. long gaps between reference fixes: bridged with the AHRS velocities (8.1.1.3.3)
     has_vel = bool(np.all(np.isfinite(a.vel_ned_mps)))
@@ -784,9 +839,8 @@ def polynomial_fit(
     rpy = a.rpy_rad.copy()
     cov_rpy = ahrs_attitude_cov(a.t_gps_s, g.t_gps_s, mdl)
     if st.fuse_dr_heading:
-        from mobilemap.trajectory.heading import dr_heading, fuse_heading
+        from mobilemap.trajectory.heading import dr_heading, fuse_heading, smooth_heading_bias
 
-        # the fit's errors a window apart are strongly correlated (pieces of seconds)
         dr = dr_heading(
             a.t_gps_s,
             pos[:, :2],
@@ -795,7 +849,13 @@ def polynomial_fit(
             min_chord_m=st.dr_min_chord_m,
             end_correlation=st.dr_end_correlation,
         )
-        yaw, sd_yaw, _ = fuse_heading(rpy[:, 2], np.sqrt(cov_rpy[:, 2, 2]), dr)
+        sd_a = np.sqrt(cov_rpy[:, 2, 2])
+        if st.heading_bias_tau_s > 0:
+            yaw, sd_yaw, _ = smooth_heading_bias(rpy[:, 2], sd_a, dr, tau_s=st.heading_bias_tau_s)
+        else:
+            yaw, sd_yaw, _ = fuse_heading(rpy[:, 2], sd_a, dr)
+        if st.static_yaw_hold:
+            yaw, sd_yaw = _hold_static_yaw(a.t_gps_s, yaw, sd_yaw, hold_iv)
         rpy[:, 2] = yaw
         cov_rpy[:, 2, 2] = sd_yaw**2
     traj = Trajectory(
