@@ -13,6 +13,7 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
+from mobilemap import frames
 from mobilemap.errors import ConfigError, EstimationError, ValidationError
 from mobilemap.project import PolynomialOptions, polynomial_options
 from mobilemap.records import FixQuality
@@ -74,11 +75,22 @@ def test_chain_accuracy_outside_outages_and_report(seed: int) -> None:
     # the straight boulevard is split (one cubic over the moving part fits metres off)
     n_moving_pieces = int(np.sum(rep.degrees[:, 0] > 0))
     assert n_moving_pieces >= 10
-    assert np.all((rep.degrees[rep.degrees[:, 0] > 0] >= 3) & (rep.degrees[rep.degrees[:, 0] > 0] <= 5))
-    # the dead-reckoning heading is fused while moving: yaw sd below the AHRS model's 1 deg
+    assert np.all(
+        (rep.degrees[rep.degrees[:, 0] > 0] >= 3) & (rep.degrees[rep.degrees[:, 0] > 0] <= 5)
+    )
+    # the dead-reckoning heading is fused while moving (8.15-8.17): the yaw beats the AHRS's
     mov = np.interp(tr.t_gps_s, m.t_gps_s, m.moving.astype(float)) > 0.5
     sd_yaw = np.degrees(np.sqrt(tr.cov_rpy_rad2[:, 2, 2]))
-    assert np.median(sd_yaw[mov]) < 0.8 and np.median(sd_yaw[~mov]) >= 0.99
+    yt = frames.slerp_rpy(tr.t_gps_s, run.truth.t_gps_s, run.truth.rpy_rad)[:, 2]
+    ya = frames.slerp_rpy(tr.t_gps_s, run.ahrs.solution.t_gps_s, run.ahrs.solution.rpy_rad)[:, 2]
+    out_mov = mov & ~evaluate.outage_mask(tr.t_gps_s, [run.outage])
+
+    def rms_deg(y: np.ndarray, sel: np.ndarray) -> float:
+        return float(np.degrees(np.sqrt(np.mean(frames.wrap_angle(y[sel] - yt[sel]) ** 2))))
+
+    e_fused, e_ahrs = rms_deg(tr.rpy_rad[:, 2], out_mov), rms_deg(ya, out_mov)
+    print(f"yaw rmse moving outside the outage: fused {e_fused:.2f}, AHRS {e_ahrs:.2f} deg")
+    assert e_fused < 0.7 * e_ahrs and np.median(sd_yaw[out_mov]) < 0.8
 
 
 @pytest.mark.slow

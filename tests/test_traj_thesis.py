@@ -11,7 +11,7 @@ from mobilemap import frames
 from mobilemap.errors import EstimationError
 from mobilemap.sim import gnss, platform, scenario
 from mobilemap.sim.sensor_run import simulate_sensor_run
-from mobilemap.trajectory.heading import DrHeading, dr_heading, fuse_heading
+from mobilemap.trajectory.heading import DrHeading, dr_heading, fuse_heading, smooth_heading_bias
 from mobilemap.trajectory.polynomial import PolynomialSettings, polynomial_trajectory
 from mobilemap.trajectory.registration import (
     fill_rtk_gaps,
@@ -206,6 +206,48 @@ def test_fused_heading_beats_both_on_simulated_data() -> None:
     # AHRS and stays at the DR level (measured: DR 0.68, AHRS 1.03, fused 0.69 deg)
     assert e_f < 0.75 * e_a and e_f < 1.05 * e_dr
     assert np.all(sf[v] <= sd_a[v] + 1e-12)
+
+
+def test_heading_bias_smoother_beats_epoch_fusion() -> None:
+    """AHRS yaw = truth + a Gauss-Markov bias (30 s, 1.5 deg); DR = truth + white 0.5 deg while
+    moving only. The smoothed bias beats eq. 8.17 epoch by epoch, is honest, and reverts to
+    the AHRS sd far from any DR heading."""
+    rng = np.random.default_rng(11)
+    dt, tau, sb = 0.05, 30.0, np.radians(1.5)
+    t = np.arange(0.0, 600.0, dt)
+    phi = np.exp(-dt / tau)
+    b = np.zeros(t.size)
+    b[0] = rng.normal(0, sb)
+    q = rng.normal(0, sb * np.sqrt(1 - phi**2), t.size)
+    for i in range(1, t.size):
+        b[i] = phi * b[i - 1] + q[i]
+    truth = frames.wrap_angle(0.01 * t)
+    moving = (t > 60) & (t < 400)
+    sd_dr = np.radians(0.5)
+    # DR errors independent from one 2 s chord to the next (constant within a chord)
+    e_dr = np.repeat(rng.normal(0, sd_dr, t.size // 40 + 1), 40)[: t.size]
+    dr = DrHeading(
+        t_gps_s=t,
+        yaw_rad=np.where(moving, frames.wrap_angle(truth + e_dr), np.nan),
+        sd_rad=np.where(moving, sd_dr, np.nan),
+        chord_m=np.where(moving, 2.0, 0.0),
+        valid=moving,
+        span_s=np.full(t.size, 2.0),
+    )
+    ya = frames.wrap_angle(truth + b)
+    sa = np.full(t.size, sb)
+    ys, ss, used = smooth_heading_bias(ya, sa, dr, tau_s=tau)
+    ye, _, _ = fuse_heading(ya, sa, dr)
+    es = frames.wrap_angle(ys - truth)
+    ee = frames.wrap_angle(ye - truth)
+    m = moving
+    rms_s, rms_e = np.sqrt(np.mean(es[m] ** 2)), np.sqrt(np.mean(ee[m] ** 2))
+    print(f"moving: smoothed {np.degrees(rms_s):.3f}, epoch 8.17 {np.degrees(rms_e):.3f} deg")
+    assert rms_s < 0.9 * rms_e  # measured 0.40 vs 0.49 deg
+    assert 0.5 < np.mean((es[m] / ss[m]) ** 2) < 2.0  # honest sd
+    assert 20 < used.sum() < 200  # one DR heading per 2 s chord
+    far = t > 550
+    assert np.all(ss[far] > 0.95 * sb) and np.all(ss[m] < 0.5 * sb)
 
 
 # --- segmentation (10.3) --------------------------------------------------------------------

@@ -300,7 +300,9 @@ def run_calibration(
             run_names.append(Path(rel).stem)
         run_rpy, run_sd = np.asarray(means), np.asarray(sds)
         # table 7.1 keeps all runs: [options.calibration] ahrs_reject_outliers = false
-        reject = opt.get("ahrs_reject_outliers", True) if reject_outliers is None else reject_outliers
+        reject = (
+            opt.get("ahrs_reject_outliers", True) if reject_outliers is None else reject_outliers
+        )
         if not isinstance(reject, bool):
             raise ConfigError(
                 f"project.toml: [options.calibration] ahrs_reject_outliers must be true or false,"

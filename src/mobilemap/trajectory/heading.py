@@ -218,12 +218,15 @@ def smooth_heading_bias(
     ok = dr.valid & np.isfinite(dr.sd_rad) & np.isfinite(va) & (np.abs(diff) <= max_diff_rad)
     used = np.zeros(n, dtype=bool)
     if sample_s is None:
-        sample_s = float(np.nanmedian(dr.span_s[ok])) if ok.any() else 1.0
+        span = dr.span_s if dr.span_s is not None else np.full(n, np.nan)
+        sample_s = (
+            float(np.nanmedian(span[ok])) if ok.any() and np.isfinite(span[ok]).any() else 1.0
+        )
     last = -np.inf
-    for i in np.flatnonzero(ok):  # one DR heading per independent chord
-        if t[i] - last >= sample_s:
-            used[i] = True
-            last = t[i]
+    for k in np.flatnonzero(ok):  # one DR heading per independent chord
+        if t[k] - last >= sample_s:
+            used[k] = True
+            last = t[k]
     xf = np.zeros(n)
     pf = np.zeros(n)
     xp = np.zeros(n)

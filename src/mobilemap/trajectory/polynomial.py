@@ -139,7 +139,9 @@ def detect_motion_gnss(
     ia = np.clip(np.searchsorted(t, t - 0.5 * window_s, side="left"), 0, n - 1)
     ib = np.clip(np.searchsorted(t, t + 0.5 * window_s, side="right") - 1, 0, n - 1)
     d = np.hypot(*(pos_ned_m[ib, :2] - pos_ned_m[ia, :2]).T)
-    sd = np.sqrt(0.5 * (var_ned_m2[ia, 0] + var_ned_m2[ia, 1] + var_ned_m2[ib, 0] + var_ned_m2[ib, 1]))
+    sd = np.sqrt(
+        0.5 * (var_ned_m2[ia, 0] + var_ned_m2[ia, 1] + var_ned_m2[ib, 0] + var_ned_m2[ib, 1])
+    )
     dt = float(np.median(np.diff(t)))
     return _clean_runs(
         d > k_sigma * sd,
