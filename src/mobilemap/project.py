@@ -368,6 +368,8 @@ class PolynomialOptions(_Model):
     #: correlation time of the AHRS heading error, s (0: eq. 8.17 epoch by epoch)
     heading_bias_tau_s: float = Field(30.0, ge=0, le=3600.0)
     static_yaw_hold: bool = True
+    #: bridge the RTK gaps with the AHRS velocities also where HS fixes fill them (both fitted)
+    bridge_hs_gaps: bool = True
 
     @field_validator("max_degree")
     @classmethod

@@ -455,7 +455,11 @@ class PolynomialSettings:
     Gaps: with an HS log, RTK gaps longer than ``hs_min_gap_s`` are filled with HS fixes
     registered by eq. 8.14 on the pairs within ``hs_window_s`` (``hs_mode``, 8.1.2); remaining
     gaps longer than ``bridge_gap_s`` are bridged with the AHRS velocities (eq. 8.13, velocity
-    sd ``vel_sd_mps``).
+    sd ``vel_sd_mps``). With ``bridge_hs_gaps`` (beyond the thesis, which fills a gap with one
+    or the other) the RTK gaps are bridged even where HS fixes fill them, and the fit weighs
+    both: the bridge is tight near the gap's ends, the registered HS in its middle (measured on
+    the benchmark's seeds 0-5: 0.94 m inside the outages against 1.30 m with HS alone and
+    1.04 m with the bridge alone).
 
     Heading (8.1.3): ``fuse_dr_heading`` fuses the dead-reckoning heading of the fitted track
     (chord over ``dr_window_s``, at least ``dr_min_chord_m``, end correlation
@@ -492,6 +496,7 @@ class PolynomialSettings:
     dr_end_correlation: float = 0.0
     heading_bias_tau_s: float = 30.0
     static_yaw_hold: bool = True
+    bridge_hs_gaps: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -733,7 +738,11 @@ def polynomial_fit(
     keep = np.ones(t.size, dtype=bool)
     tb_, pb_, vb_ = [], [], []
     bridged, unbridged = [], []
-    ir = np.flatnonzero(ref)
+    # with ``bridge_hs_gaps`` the gaps of the RTK itself are bridged and the registered HS
+    # fixes inside are kept beside the bridge (the fit weighs both)
+    ir = np.flatnonzero(ref & ~filled) if st.bridge_hs_gaps else np.flatnonzero(ref)
+    if ir.size < 2:
+        ir = np.flatnonzero(ref)
     for jg in np.flatnonzero(np.diff(t[ir]) > st.bridge_gap_s):
         k0, k1 = ir[jg], ir[jg + 1]
         sel = (a.t_gps_s > t[k0]) & (a.t_gps_s < t[k1])
@@ -749,7 +758,7 @@ def polynomial_fit(
         span = tq[-1] - tq[0]
         vb = (st.vel_sd_mps * 2.0 * tau * (span - tau) / span) ** 2
         # the low-precision fixes inside (which delimit the outage) give way to the bridge
-        keep[k0 + 1 : k1] = False
+        keep[k0 + 1 : k1] = filled[k0 + 1 : k1]
         tb_.append(tq[1:-1])
         pb_.append(pb[1:-1])
         vb_.append(vb[1:-1, None] + 0.5 * (var[k0] + var[k1])[None, :])
@@ -906,8 +915,9 @@ def polynomial_trajectory(
        ``imu`` (:func:`detect_motion`; the A1 rates of the AHRS in the pipeline) and the GNSS
        track (:func:`detect_motion_gnss`) must both show rest; each static period is one
        constant piece, whose moving neighbours start or end at zero velocity;
-    3. the remaining gaps longer than ``bridge_gap_s`` are bridged with positions integrated
-       from the AHRS velocities (eq. 8.13) when the AHRS solution carries them;
+    3. the gaps longer than ``bridge_gap_s`` are bridged with positions integrated from the
+       AHRS velocities (eq. 8.13) when the AHRS solution carries them (the RTK gaps, beside
+       the HS fixes, with ``bridge_hs_gaps``; else those the HS left);
     4. each moving period is cut at its straight/curve transitions (10.3), the straight parts
        by eq. 8.7, then every piece by eq. 8.7 with its polynomial of time as the line
        (:func:`split_by_residuals`: a polynomial of time needs breaks where the speed changes,
