@@ -1,25 +1,18 @@
-"""The thesis' polynomial trajectory methods (8.1.1.1-8.1.1.3).
+"""The method "polynomial": the thesis' trajectory chain (8.1.1-8.1.3).
 
-- :func:`detect_motion`: static/moving separation from the angular rate (8.1.1.1, 0.2 deg/s);
-- :func:`fit_polynomial`: weighted least-squares polynomial of time per coordinate, with
-  centroid reduction (eq. 8.1-8.6), weights ``1 / v_i`` from the receiver's quality;
-- :func:`choose_degree`: the degree with the smallest a posteriori variance of unit weight;
-- :func:`split_track`: recursive splitting at the farthest weighted point from the chord
-  (eq. 8.7) while it exceeds the threshold (1 % of the track length);
-- :func:`fit_multi_polynomial`: one polynomial per piece with C0 and C1 continuity at the
-  breaks (eq. 8.8-8.12), solved jointly as an equality-constrained least squares;
-- :func:`bridge_gap`: filling a long GNSS gap by integrating AHRS velocities (eq. 8.13), the
-  closure error distributed in proportion to the accumulated velocity variance;
-- :func:`polynomial_trajectory`: the method "polynomial": positions of the multi-polynomial fit
-  at the AHRS epochs, attitude and its covariance from the AHRS model
-  (:mod:`mobilemap.trajectory.ahrs`), position covariance from the fit residuals.
+:func:`polynomial_trajectory` (and :func:`polynomial_fit`, which also returns a
+:class:`PolynomialReport`) chains the motion/static separation (:mod:`.motion`, 8.1.1.1), the
+HS-to-RTK registration (:mod:`.registration`, 8.1.2), the velocity bridges, the splitting and
+the C1 multi-polynomial fit (:mod:`.polyfit`, 8.1.1.2-8.1.1.3.3) and the dead-reckoning heading
+(:mod:`.heading`, 8.1.3); every setting is in :class:`PolynomialSettings`. The attitude and its
+covariance come from the AHRS model (:mod:`mobilemap.trajectory.ahrs`), the position covariance
+from the fit residuals. The building blocks are re-exported here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -27,6 +20,17 @@ from mobilemap import frames
 from mobilemap.errors import EstimationError
 from mobilemap.records import AhrsSolution, FixQuality, GnssFixes, ImuSamples, Trajectory
 from mobilemap.trajectory.ahrs import AhrsModel, _fix_var, ahrs_attitude_cov
+from mobilemap.trajectory.motion import clean_runs, detect_motion, detect_motion_gnss
+from mobilemap.trajectory.polyfit import (
+    PolyFit,
+    bridge_gap,
+    choose_degree,
+    eval_multi,
+    fit_multi_polynomial,
+    fit_polynomial,
+    split_by_residuals,
+    split_track,
+)
 
 __all__ = [
     "PolyFit",
@@ -43,392 +47,6 @@ __all__ = [
     "split_by_residuals",
     "split_track",
 ]
-
-
-def _clean_runs(mask: np.ndarray, min_true: int, min_false: int) -> np.ndarray:
-    """``mask`` with its False runs shorter than ``min_false`` and then its True runs shorter
-    than ``min_true`` flipped (a short pause is still motion, a blip is still rest)."""
-    out = np.asarray(mask, dtype=bool).copy()
-    for value, min_n in ((False, min_false), (True, min_true)):
-        if out.size == 0:
-            break
-        cut = np.flatnonzero(np.diff(out.astype(np.int8)) != 0) + 1
-        starts = np.concatenate([[0], cut])
-        ends = np.concatenate([cut, [out.size]])
-        for a, b in zip(starts, ends, strict=True):
-            # the runs touching the record's ends are kept: the protocol's static periods
-            if out[a] == value and b - a < min_n and a > 0 and b < out.size:
-                out[a:b] = not value
-    return out
-
-
-def detect_motion(
-    imu: ImuSamples,
-    *,
-    threshold_dps: float = 0.2,
-    window_s: float = 1.0,
-    noise_factor: float = 1.5,
-    min_static_s: float = 3.0,
-    min_moving_s: float = 1.0,
-    turns_only: bool = False,
-) -> np.ndarray:
-    """Moving samples (N,) bool from the angular rates (8.1.1.1, fig. 8.3).
-
-    Two tests on windows of ``window_s``: the mean rate about z departs from its level at rest
-    by more than ``threshold_dps`` (the thesis' 0.2 deg/s: turns), or the rate noise of the
-    three axes (their windowed sd, root mean square over the axes) exceeds ``noise_factor``
-    times its level at rest (the vibration of a moving platform: straight stretches, where the
-    turn rate alone sees nothing). The levels at rest are the medians over the first and last
-    three windows, which the survey protocol keeps static. Static runs shorter than
-    ``min_static_s`` (a wobble of the noise test) count as moving, then moving runs shorter than
-    ``min_moving_s`` as static. ``turns_only`` keeps the first test alone (the platform
-    turning, whether it moves or not).
-
-    Parameters
-    ----------
-    imu : ImuSamples, rates in rad/s
-    threshold_dps : deg/s
-    window_s, min_static_s, min_moving_s : s
-
-    Returns
-    -------
-    (N,) bool, True while moving
-    """
-    t = imu.t_gps_s
-    n = t.size
-    if n < 2:
-        return np.zeros(n, dtype=bool)
-    dt = float(np.median(np.diff(t)))
-    w = max(int(round(window_s / dt)), 1)
-    k = np.ones(w) / w
-    g = imu.gyro_radps
-    wz = np.convolve(g[:, 2], k, mode="same")
-    n0 = min(n, w * 3)
-    ends = np.concatenate([np.arange(n0), np.arange(n - n0, n)])
-    dev = np.abs(wz - np.median(wz[ends]))
-    var = np.zeros(n)
-    for c in range(3):
-        m = np.convolve(g[:, c], k, "same")
-        var += np.maximum(np.convolve(g[:, c] ** 2, k, "same") - m**2, 0.0)
-    sd = np.sqrt(var / 3.0)
-    sd0 = float(np.median(sd[ends]))
-    raw = dev > np.radians(threshold_dps)
-    if not turns_only:
-        raw |= sd > noise_factor * sd0
-    return _clean_runs(
-        raw, max(int(round(min_moving_s / dt)), 1), max(int(round(min_static_s / dt)), 1)
-    )
-
-
-def detect_motion_gnss(
-    t_gps_s: np.ndarray,
-    pos_ned_m: np.ndarray,
-    var_ned_m2: np.ndarray,
-    *,
-    window_s: float = 2.0,
-    k_sigma: float = 3.0,
-    min_static_s: float = 3.0,
-    min_moving_s: float = 1.0,
-) -> np.ndarray:
-    """Moving fixes (M,) bool when no angular rate is at hand: the horizontal chord over a
-    centred ``window_s`` exceeds ``k_sigma`` times its sd (from the fixes' variances)."""
-    t = np.asarray(t_gps_s, dtype=float)
-    n = t.size
-    if n < 2:
-        return np.zeros(n, dtype=bool)
-    ia = np.clip(np.searchsorted(t, t - 0.5 * window_s, side="left"), 0, n - 1)
-    ib = np.clip(np.searchsorted(t, t + 0.5 * window_s, side="right") - 1, 0, n - 1)
-    d = np.hypot(*(pos_ned_m[ib, :2] - pos_ned_m[ia, :2]).T)
-    sd = np.sqrt(
-        0.5 * (var_ned_m2[ia, 0] + var_ned_m2[ia, 1] + var_ned_m2[ib, 0] + var_ned_m2[ib, 1])
-    )
-    dt = float(np.median(np.diff(t)))
-    return _clean_runs(
-        d > k_sigma * sd,
-        max(int(round(min_moving_s / dt)), 1),
-        max(int(round(min_static_s / dt)), 1),
-    )
-
-
-@dataclass(frozen=True)
-class PolyFit:
-    """A polynomial of time with centroid reduction: ``x = x_c + sum a_j (t - t_c)^j``."""
-
-    coef: np.ndarray  # (k+1,) low order first
-    t_c: float
-    x_c: float
-    sigma0: float  # a posteriori sd of unit weight
-
-    def __call__(self, t: np.ndarray) -> np.ndarray:
-        return self.x_c + np.polynomial.polynomial.polyval(np.asarray(t) - self.t_c, self.coef)
-
-
-def fit_polynomial(t: np.ndarray, x: np.ndarray, w: np.ndarray, degree: int) -> PolyFit:
-    """Weighted least-squares polynomial (eq. 8.4), ``w = 1 / v_i`` (eq. 8.5), centroid reduced.
-
-    Raises
-    ------
-    EstimationError
-        Fewer points than coefficients.
-    """
-    if t.size <= degree:
-        raise EstimationError(
-            f"polynomial of degree {degree} needs > {degree} points, got {t.size}"
-        )
-    t_c = float(np.average(t, weights=w))
-    x_c = float(np.average(x, weights=w))
-    v = np.vander(t - t_c, degree + 1, increasing=True)
-    sw = np.sqrt(w)
-    coef, *_ = np.linalg.lstsq(v * sw[:, None], (x - x_c) * sw, rcond=None)
-    r = x - x_c - v @ coef  # eq. 8.6
-    dof = max(t.size - degree - 1, 1)
-    return PolyFit(coef, t_c, x_c, float(np.sqrt(np.sum(w * r * r) / dof)))
-
-
-def choose_degree(
-    t: np.ndarray,
-    x: np.ndarray,
-    w: np.ndarray,
-    max_degree: int = 7,
-    *,
-    min_degree: int = 1,
-    t_breaks: np.ndarray | None = None,
-    fixed_degrees: dict[int, int] | None = None,
-    min_gain: float = 0.02,
-) -> int:
-    """Degree (``min_degree``..``max_degree``) with the smallest a posteriori sd of unit weight.
-
-    The thesis chooses the degree "so that the residuals are smallest" (8.1.1.2); the sd of
-    unit weight divides by the redundancy, so a higher degree must reduce the residuals more
-    than it uses up degrees of freedom, and by at least ``min_gain`` (relative) to be taken.
-    With ``t_breaks`` the fit is the C1 multi-polynomial (:func:`fit_multi_polynomial`) with
-    that degree on every piece but those of ``fixed_degrees`` (piece index -> degree, e.g. 0
-    for a static piece).
-    """
-    best, best_s = min_degree, np.inf
-    for k in range(min_degree, max_degree + 1):
-        try:
-            if t_breaks is None:
-                if t.size <= k + 1:
-                    break
-                s = fit_polynomial(t, x, w, k).sigma0
-            else:
-                deg = [k] * (len(t_breaks) - 1)
-                for i, d in (fixed_degrees or {}).items():
-                    deg[i] = d
-                s = fit_multi_polynomial(t, x, w, t_breaks, deg)[2]
-        except (EstimationError, np.linalg.LinAlgError):
-            break
-        if s < best_s * (1.0 - min_gain):
-            best, best_s = k, s
-    return best
-
-
-def split_by_residuals(
-    t: np.ndarray,
-    xy: np.ndarray,
-    sd: np.ndarray,
-    *,
-    degree: int = 3,
-    threshold: float = 4.0,
-    min_points: int = 10,
-) -> list[int]:
-    """Break indices of eq. 8.7's recursive splitting with the polynomial of time for the line.
-
-    Eq. 8.7 splits at the point farthest from the piece's straight line, weighted by its
-    precision, while that distance exceeds a threshold. A polynomial of time fits the positions
-    only where the speed varies smoothly: a straight track with a stop or an acceleration
-    needs breaks that no line in the plane shows. Here the piece's own model is fitted (degree
-    ``degree`` in time on each horizontal axis) and the normalised distance
-    ``|r_i| / sd_i`` of each point to it is the test: the piece is split at the largest one
-    while it exceeds ``threshold`` (a sigma multiple), pieces keeping ``min_points`` points.
-
-    Parameters
-    ----------
-    t : (N,) s
-    xy : (N, 2) m, horizontal positions
-    sd : (N,) m, horizontal one-sigma of each point
-
-    Returns
-    -------
-    Sorted indices of the breaks (0 and N-1 included).
-    """
-    n = t.size
-    breaks = {0, n - 1}
-    stack = [(0, n - 1)]
-    while stack:
-        i0, i1 = stack.pop()
-        if i1 - i0 + 1 <= 2 * min_points:
-            continue
-        tt = t[i0 : i1 + 1]
-        ww = 1.0 / sd[i0 : i1 + 1] ** 2
-        r2 = np.zeros(tt.size)
-        for c in range(2):
-            x = xy[i0 : i1 + 1, c]
-            r2 += (x - fit_polynomial(tt, x, ww, degree)(tt)) ** 2
-        d = np.sqrt(r2) / sd[i0 : i1 + 1]
-        k = int(np.argmax(d[min_points:-min_points])) + min_points
-        if d[k] > threshold:
-            breaks.add(i0 + k)
-            stack += [(i0, i0 + k), (i0 + k, i1)]
-    return sorted(breaks)
-
-
-def split_track(
-    xy: np.ndarray, v: np.ndarray, threshold_m: float | None = None, *, min_points: int = 10
-) -> list[int]:
-    """Break indices of the recursive splitting of eq. 8.7.
-
-    A line ``y = a1 x + a0`` (here as the chord in any orientation) is fitted to each piece;
-    the point of largest weighted distance ``d_i / v_i`` splits it while the distance exceeds
-    ``threshold_m`` (default 1 % of the track length).
-
-    Parameters
-    ----------
-    xy : (N, 2) m, planar track
-    v : (N,) positional precision of each point (m; its inverse weights the distance)
-
-    Returns
-    -------
-    Sorted indices of the breaks (0 and N-1 included).
-    """
-    n = xy.shape[0]
-    if threshold_m is None:
-        threshold_m = 0.01 * float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-    vn = v / np.median(v)
-    breaks = {0, n - 1}
-
-    def rec(i0: int, i1: int) -> None:
-        if i1 - i0 < 2 * min_points:
-            return
-        seg = xy[i0 : i1 + 1]
-        w = 1.0 / vn[i0 : i1 + 1]
-        c = np.average(seg, axis=0, weights=w)
-        # weighted total-least-squares line: direction of largest spread
-        cov = np.cov((seg - c).T, aweights=w)
-        _, vecs = np.linalg.eigh(cov)
-        nrm = vecs[:, 0]
-        d = np.abs((seg - c) @ nrm) * w  # eq. 8.7: distance to the line over the precision
-        k = int(np.argmax(d[min_points:-min_points])) + min_points
-        if d[k] > threshold_m:
-            breaks.add(i0 + k)
-            rec(i0, i0 + k)
-            rec(i0 + k, i1)
-
-    rec(0, n - 1)
-    return sorted(breaks)
-
-
-def fit_multi_polynomial(
-    t: np.ndarray,
-    x: np.ndarray,
-    w: np.ndarray,
-    t_breaks: np.ndarray,
-    degree: int | Sequence[int] = 3,
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """C1-continuous piecewise polynomial fit (eq. 8.8-8.12), all pieces solved jointly.
-
-    Each piece ``p`` is ``x = sum_j a_pj (t - t_p)^j`` on ``[t_breaks[p], t_breaks[p+1]]``;
-    value and first derivative are equal at every inner break. The weighted normal equations
-    are solved in the null space of the constraints (exact continuity). ``degree`` is one
-    degree for all pieces or one per piece; a piece of degree 0 is a constant (a static
-    period), whose neighbours then start or end with a zero slope.
-
-    Returns
-    -------
-    coef : (P, max degree + 1), zero beyond each piece's degree
-    t_breaks : (P + 1,) s
-    sigma0 : a posteriori sd of unit weight
-    """
-    tb = np.asarray(t_breaks, dtype=float)
-    p_n = tb.size - 1
-    deg = np.broadcast_to(np.asarray(degree, dtype=int), (p_n,))
-    k1 = deg + 1
-    off = np.concatenate([[0], np.cumsum(k1)])
-    nc = int(off[-1])
-    piece = np.clip(np.searchsorted(tb, t, side="right") - 1, 0, p_n - 1)
-    span = np.diff(tb)
-    x_c = float(np.average(x, weights=w))
-    # basis in the piece's reduced time tau = (t - t_p) / L_p in [0, 1]: the normal matrix is
-    # block diagonal and well conditioned; b_pj = a_pj L_p^j
-    normal = np.zeros((nc, nc))
-    rhs = np.zeros(nc)
-    for p in range(p_n):
-        sel = piece == p
-        v = np.vander((t[sel] - tb[p]) / span[p], int(k1[p]), increasing=True)
-        vw = v * w[sel, None]
-        normal[off[p] : off[p + 1], off[p] : off[p + 1]] = vw.T @ v
-        rhs[off[p] : off[p + 1]] = vw.T @ (x[sel] - x_c)
-    c_rows = []
-    for p in range(p_n - 1):
-        j = np.arange(int(k1[p]))
-        row0 = np.zeros(nc)
-        row0[off[p] : off[p + 1]] = 1.0
-        row0[off[p + 1]] = -1.0  # value continuity (8.8, 8.11)
-        c_rows.append(row0)
-        if k1[p] > 1 or k1[p + 1] > 1:
-            row1 = np.zeros(nc)
-            row1[off[p] + 1 : off[p + 1]] = j[1:] / span[p]
-            if k1[p + 1] > 1:
-                row1[off[p + 1] + 1] = -1.0 / span[p + 1]  # slope continuity (8.9, 8.12)
-            c_rows.append(row1)
-    if c_rows:
-        # homogeneous equality constraints C b = 0: solve in their null space, exactly
-        from scipy.linalg import null_space
-
-        z = null_space(np.array(c_rows))
-        y = np.linalg.solve(z.T @ normal @ z, z.T @ rhs)
-        b_flat = z @ y
-    else:
-        b_flat = np.linalg.solve(normal, rhs)
-    coef = np.zeros((p_n, int(k1.max())))
-    for p in range(p_n):
-        coef[p, : k1[p]] = b_flat[off[p] : off[p + 1]] / span[p] ** np.arange(int(k1[p]))
-    coef[:, 0] += x_c
-    r = x - _eval_multi(coef, tb, t)
-    dof = max(t.size - nc + len(c_rows), 1)
-    return coef, tb, float(np.sqrt(np.sum(w * r * r) / dof))
-
-
-def _eval_multi(coef: np.ndarray, tb: np.ndarray, t: np.ndarray) -> np.ndarray:
-    p = np.clip(np.searchsorted(tb, t, side="right") - 1, 0, coef.shape[0] - 1)
-    dt = t - tb[p]
-    out = np.zeros(t.size)
-    for j in range(coef.shape[1] - 1, -1, -1):
-        out = out * dt + coef[p, j]
-    return out
-
-
-def bridge_gap(
-    t: np.ndarray,
-    vel_ned_mps: np.ndarray,
-    var_vel: np.ndarray,
-    p_start: np.ndarray,
-    p_end: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Positions across a GNSS gap from velocities (eq. 8.13), closed on the next fix.
-
-    Parameters
-    ----------
-    t : (M,) s, epochs from the fix before the gap (t[0]) to the fix after (t[-1])
-    vel_ned_mps : (M, 3) velocities (AHRS), var_vel : (M,) their variance, (m/s)^2
-    p_start, p_end : (3,) NED positions of the bracketing fixes
-
-    Returns
-    -------
-    pos : (M, 3), var : (M,) m^2 variance of the bridged positions
-    """
-    dt = np.diff(t)
-    step = 0.5 * (vel_ned_mps[1:] + vel_ned_mps[:-1]) * dt[:, None]
-    pos = p_start + np.vstack([np.zeros((1, 3)), np.cumsum(step, axis=0)])
-    step_var = 0.5 * (var_vel[1:] + var_vel[:-1]) * dt**2
-    acc_var = np.concatenate([[0.0], np.cumsum(step_var)])
-    total = acc_var[-1] if acc_var[-1] > 0 else 1.0
-    share = acc_var / total  # closure error distributed by the velocity uncertainty
-    closure = pos[-1] - p_end
-    pos = pos - share[:, None] * closure[None, :]
-    var = acc_var * (1.0 - share)  # bridge variance: random walk pinned at both ends
-    return pos, var
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -644,7 +262,7 @@ def polynomial_fit(
     """Method "polynomial" (:func:`polynomial_trajectory`) with the report of what it did."""
     st = settings or PolynomialSettings()
     mdl = model or AhrsModel()
-    report: dict[str, Any] = {}
+    hs_filled: list[tuple[float, float]] = []
     n_dup = 0
     if len(gnss) > 1:
         dup = np.concatenate([[False], np.diff(gnss.t_gps_s) <= 0])
@@ -658,7 +276,7 @@ def polynomial_fit(
             gnss, hs, mode=st.hs_mode, min_gap_s=st.hs_min_gap_s, window_s=st.hs_window_s
         )
         gnss, filled = fill.fixes, fill.filled
-        report["hs_filled"] = list(fill.gaps)
+        hs_filled = list(fill.gaps)
     else:
         filled = np.zeros(len(gnss), dtype=bool)
     ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.h_m) & (gnss.quality != 0)
@@ -716,7 +334,7 @@ def polynomial_fit(
         source = "imu"
     dt_fix = float(np.median(np.diff(t)))
     min_n = max(int(round(st.min_static_s / dt_fix)), 1)
-    moving = _clean_runs(moving, 1, min_n)
+    moving = clean_runs(moving, 1, min_n)
     static_iv = _static_intervals(t, moving, st)
     # the heading holds where the track is at rest and the rates show no turn (a vibration
     # blip of the motion test does not end it)
@@ -731,7 +349,7 @@ def polynomial_fit(
             turns_only=True,
         )
         turning |= np.where(in_imu, m_turn[j], False)
-    hold_iv = _static_intervals(t, _clean_runs(turning, 1, min_n), st)
+    hold_iv = _static_intervals(t, clean_runs(turning, 1, min_n), st)
 
     # 2. long gaps between reference fixes: bridged with the AHRS velocities (8.1.1.3.3)
     has_vel = bool(np.all(np.isfinite(a.vel_ned_mps)))
@@ -763,14 +381,12 @@ def polynomial_fit(
         pb_.append(pb[1:-1])
         vb_.append(vb[1:-1, None] + 0.5 * (var[k0] + var[k1])[None, :])
         bridged.append((float(t[k0]), float(t[k1])))
-    mov_all = [moving[keep], *(np.ones(x.size, dtype=bool) for x in tb_)]
     t_all = np.concatenate([t[keep], *tb_])
     order = np.argsort(t_all, kind="stable")
     t_all = t_all[order]
     p_all = np.concatenate([ned[keep], *pb_])[order]
     v_all = np.concatenate([var[keep], *vb_])[order]
     sd_h = np.sqrt(0.5 * (v_all[:, 0] + v_all[:, 1]))
-    del mov_all
 
     # 3. pieces: static periods, then the moving ones cut by segments and eq. 8.7
     edges = [float(t_all[0])]
@@ -797,16 +413,22 @@ def polynomial_fit(
                 n_k = int(np.ceil((b1 - b0) / st.max_piece_s))
                 inner.extend(list(b0 + (b1 - b0) * np.arange(1, n_k) / n_k))
         cand += [(float(x), False) for x in sorted(set(inner)) if e0 < x < e1]
-    # every piece keeps enough fixes for its coefficients (a static one: 3)
+
+    # every piece keeps enough fixes for its coefficients (a static one: 3); a break that
+    # leaves fewer is dropped and the piece runs on (a static period then joins the moving
+    # piece before it)
+    def need(is_static: bool) -> int:
+        return 3 if is_static else 2 * (st.max_degree + 1)
+
     tb = [t_all[0]]
     is_static_piece = [cand[0][1]]
     for b, st_next in cand[1:]:
-        need = 3 if is_static_piece[-1] else 2 * (st.max_degree + 1)
-        if np.sum((t_all > tb[-1]) & (t_all <= b)) > need:
+        if np.sum((t_all > tb[-1]) & (t_all <= b)) > need(is_static_piece[-1]):
             tb.append(b)
             is_static_piece.append(st_next)
-        elif st_next:  # a too short moving piece before a static one joins the static one
-            is_static_piece[-1] = is_static_piece[-1] and True
+    while len(tb) > 1 and np.sum(t_all > tb[-1]) <= need(is_static_piece[-1]):
+        tb.pop()  # the last piece too short: it joins the one before
+        is_static_piece.pop()
     tb.append(t_all[-1] + 1e-9)
     tb_arr = np.asarray(tb)
     fixed = {i: 0 for i, f in enumerate(is_static_piece) if f}
@@ -829,10 +451,10 @@ def polynomial_fit(
         deg = [0 if f else k_c for f in is_static_piece]
         degrees[:, c] = deg
         coef, tbb, s0 = fit_multi_polynomial(t_all, p_all[:, c], w, tb_arr, deg)
-        pos[:, c] = _eval_multi(coef, tbb, a.t_gps_s)
+        pos[:, c] = eval_multi(coef, tbb, a.t_gps_s)
         # position variance from the fit: the piece's a posteriori variance factor (at
         # least 1) times the interpolated a priori variance of the observations
-        resid = p_all[:, c] - _eval_multi(coef, tbb, t_all)
+        resid = p_all[:, c] - eval_multi(coef, tbb, t_all)
         pc = np.clip(np.searchsorted(tbb, t_all, side="right") - 1, 0, tbb.size - 2)
         num = np.bincount(pc, weights=w * resid**2, minlength=tbb.size - 1)
         cnt = np.bincount(pc, minlength=tbb.size - 1)
@@ -886,7 +508,7 @@ def polynomial_fit(
         degrees=degrees,
         n_fixes=len(g),
         n_duplicates=n_dup,
-        hs_filled=report.get("hs_filled", []),
+        hs_filled=hs_filled,
         bridged=bridged,
         unbridged=unbridged,
         motion_source=source,
