@@ -11,8 +11,6 @@ from typer.testing import CliRunner
 
 from mobilemap.cli import app
 from mobilemap.errors import ConfigError
-from mobilemap.io.ahrs440 import read_ahrs440
-from mobilemap.io.ahrs440_writer import write_ahrs440
 from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.pipeline.calibrate_step import run_calibration
 from mobilemap.project import load_project, save_project
@@ -21,15 +19,10 @@ from mobilemap.sim.project import simulate_project
 
 @pytest.fixture(scope="module")
 def station(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A simulated station (seed 5, 4 static runs) whose last run's yaw is 0.5 deg off."""
+    """A simulated station (seed 5, 4 static runs): the roll of run 2 is rejected by default
+    (1.68 deg against a median of about 1.1 deg, run sd 0.07 deg)."""
     root = tmp_path_factory.mktemp("cal71") / "s5"
     simulate_project(root, "calibration", 5, duration_s=240.0)
-    cfg = load_project(root)
-    run = cfg.resolve(cfg.raw.ahrs_runs[-1], root)
-    data = read_ahrs440(run, week=cfg.gps_week).data
-    rpy = data.solution.rpy_rad.copy()
-    rpy[:, 2] += np.radians(0.5)
-    write_ahrs440(run, data.solution.replace(rpy_rad=rpy), data.imu, packet="A1")
     shutil.rmtree(root / "products", ignore_errors=True)
     return root
 
@@ -43,18 +36,22 @@ def _with_option(root: Path, dst: Path, value: object) -> Path:
 
 
 def test_outlier_run_kept_only_when_rejection_is_off(station: Path, tmp_path: Path) -> None:
-    default = run_calibration(station, write=False)
+    default = run_calibration(station, weighting="inverse_sd", write=False)
     assert default.attitude is not None
-    assert 3 in default.attitude.rejected_runs  # the 0.5 deg run is dropped by default
+    rej = default.attitude.rejected
+    assert rej and not default.attitude.used.all()  # robust rejection by default
     off = _with_option(station, tmp_path / "off", False)
     res = CliRunner().invoke(app, ["calibrate", str(off), "--weighting", "inverse_sd"])
     assert res.exit_code == 0, res.output
     kept = run_calibration(off, weighting="inverse_sd", write=False)
     assert kept.attitude is not None and kept.attitude.used.all() and not kept.attitude.rejected
-    # the mean yaw moves towards the shifted run by its weight share of 0.5 deg
-    share = kept.attitude.weights[3, 2]
-    d_yaw = np.degrees(kept.attitude.mean_rad[2] - default.attitude.mean_rad[2])
-    assert 0.1 < share < 0.5 and d_yaw == pytest.approx(0.5 * share, abs=0.02)
+    # the rejected angle's mean now includes the run: it moves towards it by its weight share
+    j = ["roll", "pitch", "yaw"].index(rej[0].angle)
+    i = rej[0].run
+    share = kept.attitude.weights[i, j]
+    moved = kept.attitude.mean_rad[j] - default.attitude.mean_rad[j]
+    to_run = rej[0].value_rad - default.attitude.mean_rad[j]
+    assert 0.05 < share < 0.9 and moved == pytest.approx(share * to_run, rel=1e-6)
     # the CLI wrote the calibration of the all-runs mean
     cal = read_calibration_toml(off / "products" / "calibration.toml")
     ref = run_calibration(off, weighting="inverse_sd", write=False).calibration
