@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,3 +181,27 @@ def test_options_mirror_settings_and_refuse_bad_values() -> None:
         polynomial_options({"min_degree": 4, "max_degree": 3})
     with pytest.raises(ConfigError, match="must be a table"):
         polynomial_options(3)
+
+
+@pytest.mark.slow
+def test_pipeline_reads_polynomial_options(tmp_path: Path) -> None:
+    """``[options.trajectory.polynomial]`` reaches the method through run_trajectory; a bad key
+    stops it with the key's name; the project's raw/hs.ubx is registered (8.14)."""
+    from mobilemap.pipeline.trajectory_step import run_trajectory
+    from mobilemap.sim.project import simulate_project
+
+    simulate_project(tmp_path, "boulevard", seed=43, duration_s=120)
+    fused, _ = run_trajectory(tmp_path, method="polynomial")
+    raw, _ = run_trajectory(
+        tmp_path, method="polynomial", options={"polynomial": {"fuse_dr_heading": False}}
+    )
+    from mobilemap.io.ahrs440 import read_ahrs440
+    from mobilemap.project import load_project
+
+    cfg = load_project(tmp_path)
+    sol = read_ahrs440(tmp_path / (cfg.raw.ahrs or "raw/ahrs.bin"), week=cfg.gps_week).data
+    ya = frames.slerp_rpy(raw.t_gps_s, sol.solution.t_gps_s, sol.solution.rpy_rad)[:, 2]
+    assert np.max(np.abs(frames.wrap_angle(raw.rpy_rad[:, 2] - ya))) < 1e-9  # AHRS yaw kept
+    assert np.max(np.abs(frames.wrap_angle(fused.rpy_rad[:, 2] - ya))) > np.radians(0.1)
+    with pytest.raises(ConfigError, match="polynomial.*max_piece"):
+        run_trajectory(tmp_path, method="polynomial", options={"polynomial": {"max_piece": 5}})

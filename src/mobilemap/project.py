@@ -370,6 +370,8 @@ class PolynomialOptions(_Model):
     static_yaw_hold: bool = True
     #: bridge the RTK gaps with the AHRS velocities also where HS fixes fill them (both fitted)
     bridge_hs_gaps: bool = True
+    #: pieces inside a bridged or HS-filled gap, s (0: one piece per gap)
+    gap_piece_s: float = Field(10.0, ge=0)
 
     @field_validator("max_degree")
     @classmethod

@@ -77,7 +77,8 @@ class PolynomialSettings:
     or the other) the RTK gaps are bridged even where HS fixes fill them, and the fit weighs
     both: the bridge is tight near the gap's ends, the registered HS in its middle (measured on
     the benchmark's seeds 0-5: 0.94 m inside the outages against 1.30 m with HS alone and
-    1.04 m with the bridge alone).
+    1.04 m with the bridge alone). The ends of a bridged or filled gap are breaks, and the
+    track inside is cut every ``gap_piece_s`` (0: only the ends).
 
     Heading (8.1.3): ``fuse_dr_heading`` fuses the dead-reckoning heading of the fitted track
     (chord over ``dr_window_s``, at least ``dr_min_chord_m``, end correlation
@@ -115,6 +116,7 @@ class PolynomialSettings:
     heading_bias_tau_s: float = 30.0
     static_yaw_hold: bool = True
     bridge_hs_gaps: bool = True
+    gap_piece_s: float = 10.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -316,7 +318,8 @@ def polynomial_fit(
         min_static_s=st.min_static_s,
         min_moving_s=st.min_moving_s,
     )
-    moving |= ~ref  # no reference fix: nothing says the platform stands still
+    # no RTK reference fix (a registered HS fix is metres off): nothing says the platform rests
+    moving |= ~ref | filled
     moving_gnss = moving.copy()
     source = "gnss"
     if imu is not None and len(imu) > 1:
@@ -381,6 +384,7 @@ def polynomial_fit(
         pb_.append(pb[1:-1])
         vb_.append(vb[1:-1, None] + 0.5 * (var[k0] + var[k1])[None, :])
         bridged.append((float(t[k0]), float(t[k1])))
+    gap_iv = bridged + [iv for iv in hs_filled if not any(b[0] <= iv[0] < b[1] for b in bridged)]
     t_all = np.concatenate([t[keep], *tb_])
     order = np.argsort(t_all, kind="stable")
     t_all = t_all[order]
@@ -407,6 +411,11 @@ def polynomial_fit(
         if is_static:
             continue
         inner = _moving_breaks(t_all, p_all[:, :2], sd_h, e0, e1, a, st)
+        # a gap's ends are breaks (8.1.1.3.3: the intervals between fixes), and the filled
+        # track inside is cut every gap_piece_s: one cubic cannot follow a long bridge
+        for g0, g1 in gap_iv:
+            n_k = max(int(np.ceil((g1 - g0) / st.gap_piece_s)), 1) if st.gap_piece_s > 0 else 1
+            inner += [x for x in g0 + (g1 - g0) * np.arange(n_k + 1) / n_k if e0 < x < e1]
         if st.max_piece_s is not None and st.max_piece_s > 0:
             pts = np.sort(np.asarray([e0, *inner, e1]))
             for b0, b1 in zip(pts[:-1], pts[1:], strict=True):
