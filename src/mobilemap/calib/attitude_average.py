@@ -6,6 +6,8 @@ standard deviations. Table 7.1 (eight runs) is reproduced by ``weighting="invers
 ``reject_outliers=False``: weights ``1/sd`` and all eight runs kept give roll 0.1649, pitch
 0.59346 and yaw 49.6054 deg, the printed digits (inverse-variance weights would give
 0.1679 / 0.5954 / 49.7032 deg, and the robust rejection below would drop the roll of run 3).
+From the command line: ``mobilemap calibrate --weighting inverse_sd`` with
+``[options.calibration] ahrs_reject_outliers = false`` (the robust rejection is on by default).
 
 Every angle is averaged wrap-safe: the values are unwrapped around their weighted circular mean
 (mean of weighted unit vectors), averaged linearly, and wrapped back to [-pi, pi). This is exact
