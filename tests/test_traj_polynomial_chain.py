@@ -1,8 +1,9 @@
 """The thesis' polynomial chain (8.1) end to end on simulated boulevard surveys, and bad input.
 
 Seeds: the defaults of :class:`PolynomialSettings` were set while measuring the benchmark's
-boulevard seeds 0-3 (``benchmarks/bench_trajectory.py``); the tests below use seeds 41 and 42,
-which were not looked at while tuning.
+boulevard seeds 0-9 (``benchmarks/bench_trajectory.py``) and the seeds 13, 16, 26, 30 of
+``tests/test_traj_outages.py`` (``gap_piece_s`` came from seed 30); the tests below use seeds
+41, 42 and 43, which were not looked at while tuning.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from mobilemap.trajectory.polynomial import (
 )
 
 LEVER = (-0.2, 0.0, -1.1)
-TEST_SEEDS = (41, 42)  # not used for tuning (seeds 0-3 were)
+TEST_SEEDS = (41, 42)  # not used for tuning (see the module docstring)
 
 
 @lru_cache(maxsize=2)
