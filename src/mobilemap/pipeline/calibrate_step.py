@@ -54,7 +54,7 @@ def run_calibration(
     nav_attitude_rad: ArrayLike | None = None,
     sd_nav_attitude_rad: ArrayLike | float | None = None,
     ahrs_settle_s: float | None = None,
-    reject_outliers: bool = True,
+    reject_outliers: bool | None = None,
     plot: bool = False,
     write: bool = True,
     inputs: ProjectInputs | None = None,
@@ -87,8 +87,10 @@ def run_calibration(
     ahrs_settle_s : float, optional
         Seconds dropped at the start of each AHRS run (default ``[options.calibration]
         ahrs_settle_s`` or 10 s).
-    reject_outliers : bool
-        Robust rejection of AHRS run values (:func:`average_attitude_runs`).
+    reject_outliers : bool, optional
+        Robust rejection of AHRS run values (:func:`average_attitude_runs`); default
+        ``[options.calibration] ahrs_reject_outliers`` (true). Table 7.1 keeps all eight runs:
+        ``ahrs_reject_outliers = false`` with ``--weighting inverse_sd``.
     plot : bool
         Also write ``products/calibration.png``.
     write : bool
@@ -178,7 +180,9 @@ def run_calibration(
         nav_attitude_rad=nav_attitude_rad,
         sd_nav_attitude_rad=sd_nav_attitude_rad,
         ahrs_settle_s=ahrs_settle_s,
-        reject_outliers=reject_outliers,
+        reject_outliers=(
+            opt.get("ahrs_reject_outliers", True) if reject_outliers is None else reject_outliers
+        ),
         where=where,
     )
     result = dataclasses.replace(

@@ -13,7 +13,6 @@ arm (``[sensors.rtk] lever_arm_m``, else the calibration file, else zero), and t
 from __future__ import annotations
 
 import datetime as _dt
-import inspect
 import json
 from pathlib import Path
 from typing import Any, Literal
@@ -28,26 +27,6 @@ __all__ = ["METHODS", "TrajectoryRun", "compute_trajectory", "run_trajectory"]
 
 Method = Literal["ahrs", "polynomial", "ekf", "ekf-rts"]
 METHODS: tuple[str, ...] = ("ahrs", "polynomial", "ekf", "ekf-rts")
-
-
-def _polynomial_kwargs(settings: dict[str, Any]) -> dict[str, Any]:
-    """[options.trajectory.polynomial] checked against the method's keyword arguments."""
-    from mobilemap.trajectory.polynomial import polynomial_trajectory
-
-    params = inspect.signature(polynomial_trajectory).parameters
-    allowed = [
-        k
-        for k, p in params.items()
-        if p.kind is inspect.Parameter.KEYWORD_ONLY
-        and k not in ("antenna_lever_arm_b_m", "hs", "model")
-    ]
-    unknown = [k for k in settings if k not in allowed]
-    if unknown:
-        raise ConfigError(
-            f"project.toml: [options.trajectory.polynomial]: unknown keys {unknown}; expected"
-            f" some of {allowed}"
-        )
-    return dict(settings)
 
 
 def compute_trajectory(
@@ -88,7 +67,7 @@ def compute_trajectory(
     from mobilemap.trajectory.ahrs import ahrs_trajectory
     from mobilemap.trajectory.ekf import EkfConfig, ekf_trajectory
     from mobilemap.trajectory.platform import platform_preset
-    from mobilemap.trajectory.polynomial import polynomial_trajectory
+    from mobilemap.trajectory.polynomial import PolynomialSettings, polynomial_trajectory
 
     root = Path(project_dir)
     cfg = load_project(root / "project.toml") if (root / "project.toml").exists() else None
@@ -118,7 +97,9 @@ def compute_trajectory(
             inp.gnss,
             inp.ahrs,
             antenna_lever_arm_b_m=inp.lever,
-            **_polynomial_kwargs(topts.polynomial),
+            hs=inp.hs,
+            settings=PolynomialSettings(**topts.polynomial.model_dump()),
+            imu=inp.imu,
         )
     else:
         imu_sensor = cfg.sensors.imu if cfg is not None else None
