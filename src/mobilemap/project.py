@@ -705,7 +705,9 @@ class TrajectoryOptions(_Model):
     use_ahrs_attitude: bool | None = None
     ahrs_imu: bool | None = None
     output_rate_hz: float | None = Field(default=None, gt=0)
-    polynomial: PolynomialOptions = Field(default_factory=PolynomialOptions)
+    polynomial: PolynomialOptions = Field(
+        default_factory=lambda: PolynomialOptions.model_validate({})
+    )
 
     def ekf_overrides(self) -> dict[str, Any]:
         """The filter settings given, by :class:`EkfConfig` field name (SI units)."""
