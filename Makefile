@@ -26,11 +26,15 @@ test: lint
 demo: install
 	$(BIN)/mobilemap demo --out demo
 
-bench: install
+# the bench extra adds pyins (python-ins), the reference filter of the drive benchmarks
+bench: $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/io_bench.py
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_georef.py
 	$(BIN)/python benchmarks/bench_trajectory.py
+	$(BIN)/python benchmarks/drive_outages.py
+	$(BIN)/python benchmarks/filter_bench.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

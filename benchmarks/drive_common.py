@@ -28,7 +28,6 @@ distance, then the RMS and the maximum over the windows.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,7 +104,9 @@ def t_ms(t_gps_s: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t_gps_s) * 1000.0).astype(np.int64)
 
 
-def outage_windows_ms(t0_ms: int, schedule: tuple[int, float, float, float]) -> list[tuple[int, int]]:
+def outage_windows_ms(
+    t0_ms: int, schedule: tuple[int, float, float, float]
+) -> list[tuple[int, int]]:
     """Outage windows ``[start, end)`` in ms since the GPS epoch, as 08-trajectory.py."""
     n, length, every, first = schedule
     out = []
@@ -208,7 +209,7 @@ _DEG = math.pi / 180.0
 _MG = 9.80665e-3
 
 
-def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
+def _pyins_measurements(pyins: Any) -> tuple[type, type, type, type]:
     """Measurement classes for pyins (its own ``Position`` / ``NedVelocity`` take one sd for
     all epochs; these take the sd of each fix), and the non-holonomic constraint."""
     from pyins import transform
@@ -220,15 +221,18 @@ def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
         def __init__(self, data: Any, lever_b: np.ndarray) -> None:
             super().__init__(data)
             self.lever_b = lever_b
+            # row lookup without pandas indexing (the filter asks at every epoch)
+            self.row = {float(t): i for i, t in enumerate(data.index)}
+            self.values = data.to_numpy(float)
 
         def compute_matrices(self, time: float, pva: Any, error_model: Any) -> Any:
-            if time not in self.data.index:
+            i = self.row.get(time)
+            if i is None:
                 return None
-            row = self.data.loc[time]
-            z = transform.compute_lla_difference(pva[LLA_COLS], row[LLA_COLS])
+            z = transform.compute_lla_difference(pva[LLA_COLS], self.values[i, :3])
             z += transform.mat_from_rph(pva[RPH_COLS]) @ self.lever_b
             h = error_model.position_error_jacobian(pva, self.lever_b)
-            return z, h, np.diag(row[["sd_n", "sd_e", "sd_d"]].to_numpy(float) ** 2)
+            return z, h, np.diag(self.values[i, 3:] ** 2)
 
     class GnssVelocity(pyins.measurements.Measurement):  # type: ignore[misc,name-defined]
         """Antenna velocity (with the lever-arm term) with a diagonal covariance per epoch."""
@@ -236,16 +240,19 @@ def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
         def __init__(self, data: Any, lever_b: np.ndarray) -> None:
             super().__init__(data)
             self.lever_b = lever_b
+            # row lookup without pandas indexing (the filter asks at every epoch)
+            self.row = {float(t): i for i, t in enumerate(data.index)}
+            self.values = data.to_numpy(float)
 
         def compute_matrices(self, time: float, pva: Any, error_model: Any) -> Any:
-            if time not in self.data.index:
+            i = self.row.get(time)
+            if i is None:
                 return None
-            row = self.data.loc[time]
-            z = pva[VEL_COLS].to_numpy(float) - row[VEL_COLS].to_numpy(float)
+            z = pva[VEL_COLS].to_numpy(float) - self.values[i, :3]
             mat_nb = transform.mat_from_rph(pva[RPH_COLS])
             z += mat_nb @ np.cross(pva[RATE_COLS].to_numpy(float), self.lever_b)
             h = error_model.ned_velocity_error_jacobian(pva, self.lever_b)
-            return z, h, np.diag(row[["sd_vn", "sd_ve", "sd_vd"]].to_numpy(float) ** 2)
+            return z, h, np.diag(self.values[i, 3:] ** 2)
 
     class BodyVelocityConstraint(pyins.measurements.Measurement):  # type: ignore[misc,name-defined]
         """Body-frame velocity components known to be zero: lateral and vertical on wheels
@@ -254,17 +261,24 @@ def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
         def __init__(self, data: Any, axes: list[int], sd: float) -> None:
             super().__init__(data)
             self.axes = axes
+            self.times = {float(t) for t in data.index}
             self.r = sd**2 * np.eye(len(axes))
 
         def compute_matrices(self, time: float, pva: Any, error_model: Any) -> Any:
-            if time not in self.data.index:
+            if time not in self.times:
                 return None
             mat_nb = transform.mat_from_rph(pva[RPH_COLS])
             z = (mat_nb.T @ pva[VEL_COLS].to_numpy(float))[self.axes]
             h = error_model.body_velocity_error_jacobian(pva)[self.axes]
             return z, h, self.r
 
-    return GnssPosition, GnssVelocity, BodyVelocityConstraint
+    class Nhc(BodyVelocityConstraint):
+        """Non-holonomic constraint (pyins keys its innovations by class name)."""
+
+    class Zupt(BodyVelocityConstraint):
+        """Zero-velocity update."""
+
+    return GnssPosition, GnssVelocity, Nhc, Zupt
 
 
 @dataclass(frozen=True)
@@ -292,8 +306,8 @@ def prepare_pyins(
     is then ``init_gyro_bias_sd_dps``), the heading from the GNSS course when the car first
     exceeds 2 m/s (it pulls straight away from its parking spot). Measurements: each fix's
     position (sds times ``gnss_sd_scale``) and velocity (time-tagged ``velocity_lag_s`` earlier,
-    the centre of its averaging window), the non-holonomic constraint at 10 Hz while moving and
-    the zero-velocity update at 10 Hz at rest (rest as mobilemap detects it: the IMU windows,
+    the centre of its averaging window), the non-holonomic constraint at the receiver's 4 Hz epochs
+    while moving and the zero-velocity update at those epochs at rest (rest as mobilemap detects it: the IMU windows,
     vetoed by a GNSS speed above 0.1 m/s).
     """
     import pandas as pd
@@ -358,9 +372,12 @@ def prepare_pyins(
         bias_walk=accel_walk,
     )
 
-    pos_cls, vel_cls, bvc_cls = _pyins_measurements(pyins)
+    pos_cls, vel_cls, nhc_cls, zupt_cls = _pyins_measurements(pyins)
     sd = c.gnss_sd_scale * np.column_stack([g.sd_n_m, g.sd_e_m, g.sd_d_m])
-    t_fix = g.t_gps_s - t_ref
+    # times on the receiver's millisecond clock, so that measurements of the same epoch
+    # share one filter epoch (pyins iterates over every distinct measurement time)
+    t_ref_ms = 1000 * t_ref
+    t_fix = (t_ms(g.t_gps_s) - t_ref_ms) / 1000.0
     pos_df = pd.DataFrame(
         {
             "lat": np.degrees(g.lat_rad),
@@ -383,18 +400,24 @@ def prepare_pyins(
             "sd_ve": sdv,
             "sd_vd": sdv * c.vel_sd_vertical_factor,
         },
-        index=pd.Index(t_fix[okv] - velocity_lag_s, name="time"),
+        index=pd.Index(t_fix[okv] - round(1000 * velocity_lag_s) / 1000.0, name="time"),
     )
-    # constraint epochs on a 10 Hz grid; rest = IMU stationary and no GNSS speed above 0.1 m/s
-    grid = np.arange(t0 + c.nhc_interval_s, t_imu[-1] - t_ref, c.nhc_interval_s)
+    # constraints at the receiver's 4 Hz epochs (those of the removed fixes too: only their
+    # times); rest = IMU stationary and no GNSS speed above 0.1 m/s
+    grid = (t_ms(drive.gnss_all.t_gps_s) - t_ref_ms) / 1000.0
+    grid = grid[(grid > t0) & (grid < t_imu[-1] - t_ref)]
     j = np.clip(np.searchsorted(t_imu - t_ref, grid), 0, len(imu) - 1)
     g_speed = np.interp(grid, t_fix[okv], np.hypot(vel_df["VN"], vel_df["VE"]).to_numpy())
     rest = stationary[j] & (g_speed < 0.1)
+
+    def zeros(t: np.ndarray, cols: list[str]) -> Any:  # the known values (pyins names its
+        return pd.DataFrame(0.0, index=pd.Index(t, name="time"), columns=cols)  # innovations so)
+
     meas = [
         pos_cls(pos_df, lever),
         vel_cls(vel_df, lever),
-        bvc_cls(pd.DataFrame(index=pd.Index(grid[~rest], name="time")), [1, 2], c.nhc_sd_mps),
-        bvc_cls(pd.DataFrame(index=pd.Index(grid[rest], name="time")), [0, 1, 2], c.zupt_sd_mps),
+        nhc_cls(zeros(grid[~rest], ["VY", "VZ"]), [1, 2], c.nhc_sd_mps),
+        zupt_cls(zeros(grid[rest], ["VX", "VY", "VZ"]), [0, 1, 2], c.zupt_sd_mps),
     ]
     sd0 = (0.05, 0.01, 1.0, 3.0)
     return PyinsInputs(
@@ -415,7 +438,7 @@ def run_pyins_filter(inp: PyinsInputs) -> Any:
         copy.deepcopy(inp.gyro_model),
         copy.deepcopy(inp.accel_model),
         measurements=inp.measurements,
-        time_step=0.1,
+        time_step=0.25,  # above the spacing of the measurement epochs: one step per epoch
     )
 
 
@@ -434,7 +457,6 @@ __all__ = [
     "Drive",
     "DriftScore",
     "Solution",
-    "dataclasses",
     "forward_solution",
     "load_drive",
     "mobilemap_config",

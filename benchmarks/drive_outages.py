@@ -40,7 +40,9 @@ def main() -> None:
     print(f"{'outage':>6} " + " ".join(f"{k:>9}" for k in scores))
     for i in range(len(drive.windows_ms)):
         cells = [s.per_window_m[i] for s in scores.values()]
-        print(f"{i + 1:>6} " + " ".join(f"{c:9.3f}" if c is not None else f"{'-':>9}" for c in cells))
+        print(
+            f"{i + 1:>6} " + " ".join(f"{c:9.3f}" if c is not None else f"{'-':>9}" for c in cells)
+        )
     print(f"filter updates: {fwd.n_updates}")
     for name, s in scores.items():
         dc.print_line(f"{name}_drift_rms", s.rms_m, "m")

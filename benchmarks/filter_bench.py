@@ -3,8 +3,8 @@
 The inputs of ``drive_outages.py`` (the drive with the data authors' 11 RTK outages, see
 ``drive_common``), read once; the timed part excludes file reading. mobilemap: the forward pass
 plus the RTS smoother, after a warm-up run that compiles the numba kernels; pyins: its feedback
-filter (it has no smoother), its inputs (increments, measurement tables) prepared outside the
-timing. Both on one core (``NUMBA_NUM_THREADS`` / BLAS threads set to 1 before the imports). The
+filter (it has no smoother) after a one-second warm-up run, its inputs (increments, measurement
+tables) prepared outside the timing. Both on one core (``NUMBA_NUM_THREADS`` / BLAS threads set to 1 before the imports). The
 rate is the number of IMU samples the filter integrated over the wall time of the best of
 ``--repeat`` runs. Also the smoother alone: its epochs per second on the drive's forward pass.
 
@@ -21,6 +21,7 @@ for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -60,8 +61,11 @@ def main() -> None:
     if a.no_pyins:
         return
     inp = dc.prepare_pyins(drive, cfg)
+    # warm-up on the first second (pyins' numba kernels are compiled at their first call, not
+    # cached), then one timed run: it takes minutes
+    dc.run_pyins_filter(dataclasses.replace(inp, increments=inp.increments.iloc[:100]))
     t0 = time.perf_counter()
-    dc.run_pyins_filter(inp)  # one run: it takes minutes; its compiled parts are cached
+    dc.run_pyins_filter(inp)
     wall = time.perf_counter() - t0
     print(f"pyins: {inp.n_imu} IMU epochs, {wall:.1f} s")
     dc.print_line("pyins_rate", inp.n_imu / wall, "epochs/s")

@@ -44,7 +44,12 @@ def _forward() -> ForwardPass:
 def _reference(fwd: ForwardPass) -> ForwardPass:
     """The numpy implementation the compiled one replaced (kept verbatim in meaning)."""
     lat, lon, h = fwd.lat_rad.copy(), fwd.lon_rad.copy(), fwd.h_m.copy()
-    vel, r, ps, bias = fwd.vel_ned_mps.copy(), fwd.r_b_n.copy(), fwd.p_post.copy(), fwd.bias_est.copy()
+    vel, r, ps, bias = (
+        fwd.vel_ned_mps.copy(),
+        fwd.r_b_n.copy(),
+        fwd.p_post.copy(),
+        fwd.bias_est.copy(),
+    )
     ds_all = np.zeros_like(fwd.dx)
     n = fwd.dx.shape[1]
     ds = np.zeros(n)
