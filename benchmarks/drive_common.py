@@ -306,9 +306,9 @@ def prepare_pyins(
     is then ``init_gyro_bias_sd_dps``), the heading from the GNSS course when the car first
     exceeds 2 m/s (it pulls straight away from its parking spot). Measurements: each fix's
     position (sds times ``gnss_sd_scale``) and velocity (time-tagged ``velocity_lag_s`` earlier,
-    the centre of its averaging window), the non-holonomic constraint at the receiver's 4 Hz epochs
-    while moving and the zero-velocity update at those epochs at rest (rest as mobilemap detects it: the IMU windows,
-    vetoed by a GNSS speed above 0.1 m/s).
+    the centre of its averaging window), the non-holonomic constraint at the receiver's 4 Hz
+    epochs while moving and the zero-velocity update at those epochs at rest (rest as mobilemap
+    detects it: the IMU windows, vetoed by a GNSS speed above 0.1 m/s).
     """
     import pandas as pd
     import pyins

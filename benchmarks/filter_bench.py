@@ -4,9 +4,10 @@ The inputs of ``drive_outages.py`` (the drive with the data authors' 11 RTK outa
 ``drive_common``), read once; the timed part excludes file reading. mobilemap: the forward pass
 plus the RTS smoother, after a warm-up run that compiles the numba kernels; pyins: its feedback
 filter (it has no smoother) after a one-second warm-up run, its inputs (increments, measurement
-tables) prepared outside the timing. Both on one core (``NUMBA_NUM_THREADS`` / BLAS threads set to 1 before the imports). The
-rate is the number of IMU samples the filter integrated over the wall time of the best of
-``--repeat`` runs. Also the smoother alone: its epochs per second on the drive's forward pass.
+tables) prepared outside the timing. Both on one core (``NUMBA_NUM_THREADS`` and the BLAS
+threads set to 1 before the imports). The rate is the number of IMU samples the filter
+integrated over the wall time (mobilemap: the best of ``--repeat`` runs). Also the smoother
+alone: its epochs per second on the drive's forward pass.
 
 Prints ``filter_smoother_rate``, ``rts_rate``, ``pyins_rate`` as ``<name> <value> <unit>``.
 
@@ -25,9 +26,9 @@ import dataclasses  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import drive_common as dc  # noqa: E402
 import numpy as np  # noqa: E402
 
+import drive_common as dc  # noqa: E402
 from mobilemap.trajectory.ekf import ekf_forward  # noqa: E402
 from mobilemap.trajectory.rts import rts_smooth  # noqa: E402
 

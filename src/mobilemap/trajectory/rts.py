@@ -90,7 +90,7 @@ def rts_smooth(fwd: ForwardPass) -> ForwardPass:
 
 @njit(cache=True)
 def _exp_so3(x: float, y: float, z: float) -> np.ndarray:
-    """Rodrigues: rotation matrix of the rotation vector (x, y, z) rad (as mechanization.exp_so3)."""
+    """Rotation matrix of the rotation vector (x, y, z) rad (Rodrigues, as ``exp_so3``)."""
     a2 = x * x + y * y + z * z
     k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     if a2 < 1e-18:
