@@ -57,8 +57,10 @@ LEVER_ARM_B_M = (0.0, -0.05, 0.0)
 SCHEDULE = (11, 15.0, 45.0, 40.0)
 #: IMU time offset: the reader's times are 0.12-0.14 s late against the fixes' course rate
 IMU_TIME_OFFSET_S = -0.13
-#: the .pos velocities average the previous 0.25 s (README of the recordings)
-VELOCITY_LAG_S = 0.125
+#: pyins' velocity time tags: the .pos velocities average the previous 0.25 s (README of the
+#: recordings), a 0.125 s lag, but mobilemap cannot shift them yet, so by default neither filter
+#: does (same inputs; with 0.125 s pyins gave 5.65 / 12.55 m instead of 5.45 / 12.50 m)
+VELOCITY_LAG_S = 0.0
 
 
 @dataclass(frozen=True)
@@ -305,10 +307,10 @@ def prepare_pyins(
     bias of that period subtracted from the rates (mobilemap's static estimate; its a priori sd
     is then ``init_gyro_bias_sd_dps``), the heading from the GNSS course when the car first
     exceeds 2 m/s (it pulls straight away from its parking spot). Measurements: each fix's
-    position (sds times ``gnss_sd_scale``) and velocity (time-tagged ``velocity_lag_s`` earlier,
-    the centre of its averaging window), the non-holonomic constraint at the receiver's 4 Hz
-    epochs while moving and the zero-velocity update at those epochs at rest (rest as mobilemap
-    detects it: the IMU windows, vetoed by a GNSS speed above 0.1 m/s).
+    position (sds times ``gnss_sd_scale``) and velocity (time-tagged ``velocity_lag_s`` earlier;
+    the centre of its averaging window would be 0.125 s), the non-holonomic constraint at the
+    receiver's 4 Hz epochs while moving and the zero-velocity update at those epochs at rest
+    (rest as mobilemap detects it: the IMU windows, vetoed by a GNSS speed above 0.1 m/s).
     """
     import pandas as pd
     import pyins
