@@ -28,7 +28,6 @@ distance, then the RMS and the maximum over the windows.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +41,13 @@ from mobilemap.records import FixQuality, GnssFixes, ImuSamples
 from mobilemap.trajectory.ekf import EkfConfig, detect_stationary, ekf_forward, level_from_accel
 from mobilemap.trajectory.ekf_result import ForwardPass
 from mobilemap.trajectory.mounting import imu2body
+from mobilemap.trajectory.platform import platform_preset
 from mobilemap.trajectory.rts import rts_smooth
+from mobilemap.trajectory.time_align import (
+    apply_time_offset,
+    estimate_imu_time_offset,
+    estimate_velocity_lag,
+)
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 if not REALDATA.is_dir():
@@ -56,10 +61,12 @@ MOUNTING_RPY_DEG = (-179.36394952, 6.76028246, -174.61243248)
 LEVER_ARM_B_M = (0.0, -0.05, 0.0)
 #: the data authors' outages: count, length (s), period (s), start after the first GNSS epoch (s)
 SCHEDULE = (11, 15.0, 45.0, 40.0)
-#: IMU time offset: the reader's times are 0.12-0.14 s late against the fixes' course rate
-IMU_TIME_OFFSET_S = -0.13
-#: the .pos velocities average the previous 0.25 s (README of the recordings)
-VELOCITY_LAG_S = 0.125
+#: IMU time offset: None estimates it from the data as the pipeline does ("auto": -0.255 s on
+#: the drive, the reader's stamping plus the authors' logging delay)
+IMU_TIME_OFFSET_S: float | None = None
+#: velocity time tags: None estimates the lag of the .pos velocities from the fixes (they
+#: average the previous 0.25 s: about 0.125 s), used by both filters
+VELOCITY_LAG_S: float | None = None
 
 
 @dataclass(frozen=True)
@@ -70,14 +77,16 @@ class Drive:
     ----------
     gnss_all : GnssFixes, every epoch of the .pos
     gnss : GnssFixes, without the epochs inside the outage windows
-    imu : ImuSamples, body axes
+    imu : ImuSamples, body axes, re-timed
     windows_ms : list of (start, end) ms since the GPS epoch, ``[start, end)``
+    velocity_lag_s : lag of the receiver's velocities, s
     """
 
     gnss_all: GnssFixes
     gnss: GnssFixes
     imu: ImuSamples
     windows_ms: list[tuple[int, int]]
+    velocity_lag_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -127,19 +136,27 @@ def in_windows(tm: np.ndarray, windows: list[tuple[int, int]]) -> np.ndarray:
 def load_drive(
     realdata: Path = REALDATA,
     *,
-    imu_time_offset_s: float = IMU_TIME_OFFSET_S,
+    imu_time_offset_s: float | None = IMU_TIME_OFFSET_S,
+    velocity_lag_s: float | None = VELOCITY_LAG_S,
     schedule: tuple[int, float, float, float] | None = SCHEDULE,
 ) -> Drive:
-    """Read the drive, remove the GNSS epochs of the outage windows, rotate the IMU to body."""
+    """Read the drive, remove the GNSS epochs of the outage windows, rotate the IMU to body;
+    the IMU time offset and the velocity lag estimated from the data when None (as the
+    pipeline's "auto")."""
     d = Path(realdata) / DRIVE_DIR
     gnss_all = read_rtklib_pos(d / POS_FILE).data
-    imu_raw = read_imu_csv_rtklib(d / IMU_FILE, time_offset_s=imu_time_offset_s).data
+    imu_raw = read_imu_csv_rtklib(d / IMU_FILE, time_offset_s=imu_time_offset_s or 0.0).data
     tm = t_ms(gnss_all.t_gps_s)
     windows = outage_windows_ms(int(tm[0]), schedule) if schedule is not None else []
     if windows and windows[-1][1] > tm[-1]:
         raise SystemExit("the outage schedule runs past the end of the GNSS data")
     gnss = gnss_all.select(~in_windows(tm, windows))
-    return Drive(gnss_all, gnss, imu2body(imu_raw, MOUNTING_RPY_DEG), windows)
+    imu = imu2body(imu_raw, MOUNTING_RPY_DEG)
+    if imu_time_offset_s is None:
+        est = estimate_imu_time_offset(imu, gnss, lever_arm_b_m=LEVER_ARM_B_M)
+        imu = apply_time_offset(imu, est)
+    lag = estimate_velocity_lag(gnss).lag_s if velocity_lag_s is None else velocity_lag_s
+    return Drive(gnss_all, gnss, imu, windows, lag)
 
 
 # --- scoring (08-trajectory.py, on arrays instead of a CSV) ----------------------------------
@@ -188,14 +205,18 @@ def print_line(name: str, value: float, unit: str) -> None:
 # --- mobilemap ---------------------------------------------------------------------------------
 
 
-def mobilemap_config() -> EkfConfig:
-    """The filter settings of the drive: defaults and the antenna lever arm."""
-    return EkfConfig(antenna_lever_arm_b_m=LEVER_ARM_B_M)
+def mobilemap_config(drive: Drive | None = None) -> EkfConfig:
+    """The filter settings of the drive as the pipeline sets them: the car preset, the antenna
+    lever arm and the velocity lag."""
+    lag = drive.velocity_lag_s if drive is not None else 0.0
+    return EkfConfig(
+        **platform_preset("car").ekf, antenna_lever_arm_b_m=LEVER_ARM_B_M, velocity_lag_s=lag
+    )
 
 
 def run_mobilemap(drive: Drive, cfg: EkfConfig | None = None) -> tuple[ForwardPass, ForwardPass]:
     """mobilemap's forward pass and its RTS smoothing on the drive."""
-    fwd = ekf_forward(drive.gnss, drive.imu, config=cfg or mobilemap_config())
+    fwd = ekf_forward(drive.gnss, drive.imu, config=cfg or mobilemap_config(drive))
     return fwd, rts_smooth(fwd)
 
 
@@ -210,7 +231,7 @@ _DEG = math.pi / 180.0
 _MG = 9.80665e-3
 
 
-def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
+def _pyins_measurements(pyins: Any) -> tuple[type, type, type, type]:
     """Measurement classes for pyins (its own ``Position`` / ``NedVelocity`` take one sd for
     all epochs; these take the sd of each fix), and the non-holonomic constraint."""
     from pyins import transform
@@ -222,15 +243,18 @@ def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
         def __init__(self, data: Any, lever_b: np.ndarray) -> None:
             super().__init__(data)
             self.lever_b = lever_b
+            # row lookup without pandas indexing (the filter asks at every epoch)
+            self.row = {float(t): i for i, t in enumerate(data.index)}
+            self.values = data.to_numpy(float)
 
         def compute_matrices(self, time: float, pva: Any, error_model: Any) -> Any:
-            if time not in self.data.index:
+            i = self.row.get(time)
+            if i is None:
                 return None
-            row = self.data.loc[time]
-            z = transform.compute_lla_difference(pva[LLA_COLS], row[LLA_COLS])
+            z = transform.compute_lla_difference(pva[LLA_COLS], self.values[i, :3])
             z += transform.mat_from_rph(pva[RPH_COLS]) @ self.lever_b
             h = error_model.position_error_jacobian(pva, self.lever_b)
-            return z, h, np.diag(row[["sd_n", "sd_e", "sd_d"]].to_numpy(float) ** 2)
+            return z, h, np.diag(self.values[i, 3:] ** 2)
 
     class GnssVelocity(pyins.measurements.Measurement):  # type: ignore[misc,name-defined]
         """Antenna velocity (with the lever-arm term) with a diagonal covariance per epoch."""
@@ -238,16 +262,19 @@ def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
         def __init__(self, data: Any, lever_b: np.ndarray) -> None:
             super().__init__(data)
             self.lever_b = lever_b
+            # row lookup without pandas indexing (the filter asks at every epoch)
+            self.row = {float(t): i for i, t in enumerate(data.index)}
+            self.values = data.to_numpy(float)
 
         def compute_matrices(self, time: float, pva: Any, error_model: Any) -> Any:
-            if time not in self.data.index:
+            i = self.row.get(time)
+            if i is None:
                 return None
-            row = self.data.loc[time]
-            z = pva[VEL_COLS].to_numpy(float) - row[VEL_COLS].to_numpy(float)
+            z = pva[VEL_COLS].to_numpy(float) - self.values[i, :3]
             mat_nb = transform.mat_from_rph(pva[RPH_COLS])
             z += mat_nb @ np.cross(pva[RATE_COLS].to_numpy(float), self.lever_b)
             h = error_model.ned_velocity_error_jacobian(pva, self.lever_b)
-            return z, h, np.diag(row[["sd_vn", "sd_ve", "sd_vd"]].to_numpy(float) ** 2)
+            return z, h, np.diag(self.values[i, 3:] ** 2)
 
     class BodyVelocityConstraint(pyins.measurements.Measurement):  # type: ignore[misc,name-defined]
         """Body-frame velocity components known to be zero: lateral and vertical on wheels
@@ -256,17 +283,24 @@ def _pyins_measurements(pyins: Any) -> tuple[type, type, type]:
         def __init__(self, data: Any, axes: list[int], sd: float) -> None:
             super().__init__(data)
             self.axes = axes
+            self.times = {float(t) for t in data.index}
             self.r = sd**2 * np.eye(len(axes))
 
         def compute_matrices(self, time: float, pva: Any, error_model: Any) -> Any:
-            if time not in self.data.index:
+            if time not in self.times:
                 return None
             mat_nb = transform.mat_from_rph(pva[RPH_COLS])
             z = (mat_nb.T @ pva[VEL_COLS].to_numpy(float))[self.axes]
             h = error_model.body_velocity_error_jacobian(pva)[self.axes]
             return z, h, self.r
 
-    return GnssPosition, GnssVelocity, BodyVelocityConstraint
+    class Nhc(BodyVelocityConstraint):
+        """Non-holonomic constraint (pyins keys its innovations by class name)."""
+
+    class Zupt(BodyVelocityConstraint):
+        """Zero-velocity update."""
+
+    return GnssPosition, GnssVelocity, Nhc, Zupt
 
 
 @dataclass(frozen=True)
@@ -284,7 +318,7 @@ class PyinsInputs:
 
 
 def prepare_pyins(
-    drive: Drive, cfg: EkfConfig | None = None, velocity_lag_s: float = VELOCITY_LAG_S
+    drive: Drive, cfg: EkfConfig | None = None, velocity_lag_s: float | None = None
 ) -> PyinsInputs:
     """pyins inputs for the drive with mobilemap's noise figures (``cfg``).
 
@@ -293,15 +327,17 @@ def prepare_pyins(
     bias of that period subtracted from the rates (mobilemap's static estimate; its a priori sd
     is then ``init_gyro_bias_sd_dps``), the heading from the GNSS course when the car first
     exceeds 2 m/s (it pulls straight away from its parking spot). Measurements: each fix's
-    position (sds times ``gnss_sd_scale``) and velocity (time-tagged ``velocity_lag_s`` earlier,
-    the centre of its averaging window), the non-holonomic constraint at 10 Hz while moving and
-    the zero-velocity update at 10 Hz at rest (rest as mobilemap detects it: the IMU windows,
-    vetoed by a GNSS speed above 0.1 m/s).
+    position (sds times ``gnss_sd_scale``) and velocity (time-tagged ``velocity_lag_s`` earlier;
+    the centre of its averaging window would be 0.125 s), the non-holonomic constraint at the
+    receiver's 4 Hz epochs while moving and the zero-velocity update at those epochs at rest
+    (rest as mobilemap detects it: the IMU windows, vetoed by a GNSS speed above 0.1 m/s).
     """
     import pandas as pd
     import pyins
 
-    c = cfg or mobilemap_config()
+    c = cfg or mobilemap_config(drive)
+    if velocity_lag_s is None:
+        velocity_lag_s = drive.velocity_lag_s
     g, imu = drive.gnss, drive.imu
     lever = np.asarray(c.antenna_lever_arm_b_m, float)
     t_imu = imu.t_gps_s
@@ -360,9 +396,12 @@ def prepare_pyins(
         bias_walk=accel_walk,
     )
 
-    pos_cls, vel_cls, bvc_cls = _pyins_measurements(pyins)
+    pos_cls, vel_cls, nhc_cls, zupt_cls = _pyins_measurements(pyins)
     sd = c.gnss_sd_scale * np.column_stack([g.sd_n_m, g.sd_e_m, g.sd_d_m])
-    t_fix = g.t_gps_s - t_ref
+    # times on the receiver's millisecond clock, so that measurements of the same epoch
+    # share one filter epoch (pyins iterates over every distinct measurement time)
+    t_ref_ms = 1000 * t_ref
+    t_fix = (t_ms(g.t_gps_s) - t_ref_ms) / 1000.0
     pos_df = pd.DataFrame(
         {
             "lat": np.degrees(g.lat_rad),
@@ -385,18 +424,24 @@ def prepare_pyins(
             "sd_ve": sdv,
             "sd_vd": sdv * c.vel_sd_vertical_factor,
         },
-        index=pd.Index(t_fix[okv] - velocity_lag_s, name="time"),
+        index=pd.Index(t_fix[okv] - round(1000 * velocity_lag_s) / 1000.0, name="time"),
     )
-    # constraint epochs on a 10 Hz grid; rest = IMU stationary and no GNSS speed above 0.1 m/s
-    grid = np.arange(t0 + c.nhc_interval_s, t_imu[-1] - t_ref, c.nhc_interval_s)
+    # constraints at the receiver's 4 Hz epochs (those of the removed fixes too: only their
+    # times); rest = IMU stationary and no GNSS speed above 0.1 m/s
+    grid = (t_ms(drive.gnss_all.t_gps_s) - t_ref_ms) / 1000.0
+    grid = grid[(grid > t0) & (grid < t_imu[-1] - t_ref)]
     j = np.clip(np.searchsorted(t_imu - t_ref, grid), 0, len(imu) - 1)
     g_speed = np.interp(grid, t_fix[okv], np.hypot(vel_df["VN"], vel_df["VE"]).to_numpy())
     rest = stationary[j] & (g_speed < 0.1)
+
+    def zeros(t: np.ndarray, cols: list[str]) -> Any:  # the known values (pyins names its
+        return pd.DataFrame(0.0, index=pd.Index(t, name="time"), columns=cols)  # innovations so)
+
     meas = [
         pos_cls(pos_df, lever),
         vel_cls(vel_df, lever),
-        bvc_cls(pd.DataFrame(index=pd.Index(grid[~rest], name="time")), [1, 2], c.nhc_sd_mps),
-        bvc_cls(pd.DataFrame(index=pd.Index(grid[rest], name="time")), [0, 1, 2], c.zupt_sd_mps),
+        nhc_cls(zeros(grid[~rest], ["VY", "VZ"]), [1, 2], c.nhc_sd_mps),
+        zupt_cls(zeros(grid[rest], ["VX", "VY", "VZ"]), [0, 1, 2], c.zupt_sd_mps),
     ]
     sd0 = (0.05, 0.01, 1.0, 3.0)
     return PyinsInputs(
@@ -417,7 +462,7 @@ def run_pyins_filter(inp: PyinsInputs) -> Any:
         copy.deepcopy(inp.gyro_model),
         copy.deepcopy(inp.accel_model),
         measurements=inp.measurements,
-        time_step=0.1,
+        time_step=0.25,  # above the spacing of the measurement epochs: one step per epoch
     )
 
 
@@ -436,7 +481,6 @@ __all__ = [
     "Drive",
     "DriftScore",
     "Solution",
-    "dataclasses",
     "forward_solution",
     "load_drive",
     "mobilemap_config",

@@ -21,19 +21,25 @@ import drive_common as dc
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--realdata", type=Path, default=dc.REALDATA)
-    ap.add_argument("--imu-time-offset-s", type=float, default=dc.IMU_TIME_OFFSET_S)
-    ap.add_argument("--velocity-lag-s", type=float, default=dc.VELOCITY_LAG_S, help="pyins only")
+    ap.add_argument(
+        "--imu-time-offset-s", type=float, default=None, help="default: estimated from the data"
+    )
+    ap.add_argument(
+        "--velocity-lag-s", type=float, default=None, help="default: estimated from the data"
+    )
     ap.add_argument("--no-pyins", action="store_true", help="skip the pyins run")
     a = ap.parse_args()
 
-    drive = dc.load_drive(a.realdata, imu_time_offset_s=a.imu_time_offset_s)
+    drive = dc.load_drive(
+        a.realdata, imu_time_offset_s=a.imu_time_offset_s, velocity_lag_s=a.velocity_lag_s
+    )
     fwd, smo = dc.run_mobilemap(drive)
     scores = {
         "forward": dc.score_drift(dc.forward_solution(fwd), drive),
         "smoother": dc.score_drift(dc.forward_solution(smo), drive),
     }
     if not a.no_pyins:
-        inp = dc.prepare_pyins(drive, velocity_lag_s=a.velocity_lag_s)
+        inp = dc.prepare_pyins(drive)
         scores["pyins"] = dc.score_drift(dc.pyins_solution(inp, dc.run_pyins_filter(inp)), drive)
 
     print("largest horizontal distance to the RTK-fixed positions in each outage, m")

@@ -3,10 +3,11 @@
 The inputs of ``drive_outages.py`` (the drive with the data authors' 11 RTK outages, see
 ``drive_common``), read once; the timed part excludes file reading. mobilemap: the forward pass
 plus the RTS smoother, after a warm-up run that compiles the numba kernels; pyins: its feedback
-filter (it has no smoother), its inputs (increments, measurement tables) prepared outside the
-timing. Both on one core (``NUMBA_NUM_THREADS`` / BLAS threads set to 1 before the imports). The
-rate is the number of IMU samples the filter integrated over the wall time of the best of
-``--repeat`` runs. Also the smoother alone: its epochs per second on the drive's forward pass.
+filter (it has no smoother) after a one-second warm-up run, its inputs (increments, measurement
+tables) prepared outside the timing. Both on one core (``NUMBA_NUM_THREADS`` and the BLAS
+threads set to 1 before the imports). The rate is the number of IMU samples the filter
+integrated over the wall time (mobilemap: the best of ``--repeat`` runs). Also the smoother
+alone: its epochs per second on the drive's forward pass.
 
 Prints ``filter_smoother_rate``, ``rts_rate``, ``pyins_rate`` as ``<name> <value> <unit>``.
 
@@ -21,6 +22,7 @@ for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -34,7 +36,7 @@ from mobilemap.trajectory.rts import rts_smooth  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--realdata", type=Path, default=dc.REALDATA)
-    ap.add_argument("--imu-time-offset-s", type=float, default=dc.IMU_TIME_OFFSET_S)
+    ap.add_argument("--imu-time-offset-s", type=float, default=None, help="default: from the data")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-pyins", action="store_true", help="skip the pyins run")
     a = ap.parse_args()
@@ -60,8 +62,11 @@ def main() -> None:
     if a.no_pyins:
         return
     inp = dc.prepare_pyins(drive, cfg)
+    # warm-up on the first second (pyins' numba kernels are compiled at their first call, not
+    # cached), then one timed run: it takes minutes
+    dc.run_pyins_filter(dataclasses.replace(inp, increments=inp.increments.iloc[:100]))
     t0 = time.perf_counter()
-    dc.run_pyins_filter(inp)  # one run: it takes minutes; its compiled parts are cached
+    dc.run_pyins_filter(inp)
     wall = time.perf_counter() - t0
     print(f"pyins: {inp.n_imu} IMU epochs, {wall:.1f} s")
     dc.print_line("pyins_rate", inp.n_imu / wall, "epochs/s")
