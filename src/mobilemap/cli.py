@@ -561,7 +561,7 @@ def assess(
     ] = None,
     methods: Annotated[
         list[str] | None,
-        typer.Option(help="c2c, c2m, m3c2, icp, plan, normalised (repeatable or comma list)."),
+        typer.Option(help="c2c, c2m, m3c2, icp, planes, plan, normalised (repeatable or comma list)."),
     ] = None,
     core_points: Annotated[
         Path | None, typer.Option(help="M3C2 core points: LAS or an x,y,z text file.")
@@ -660,8 +660,48 @@ def _print_assessment(doc: dict[str, Any]) -> None:
                     f"  weakest translation direction {[round(x, 3) for x in w['direction']]}:"
                     f" sd {w['sd_m'] * 100:.2f} cm ({w['ratio']:.0f} x the best constrained)"
                 )
+        if blocks.get("planes"):
+            _print_planes(console, name, blocks["planes"])
         if blocks.get("skipped"):
             typer.echo(f"{name}: skipped: {blocks['skipped']}")
+
+
+def _print_planes(console: Console, name: str, pb: dict[str, Any], rows: int = 15) -> None:
+    """Tables 10.1-10.3: matched planes (largest first) and the lines of matched pairs."""
+    t = Table(
+        title=f"{name} planes: {pb['n_matched']} matched of {pb['n_assessed']} (cloud) and"
+        f" {pb['n_reference']} (reference)"
+    )
+    for c in ("n cloud", "n ref", "tilt deg", "sd cloud cm", "sd ref cm", "angle deg", "offset cm"):
+        t.add_column(c)
+    for pr in sorted(pb["pairs"], key=lambda x: -x["assessed"]["n"])[:rows]:
+        a, r = pr["assessed"], pr["reference"]
+        t.add_row(
+            str(a["n"]),
+            str(r["n"]),
+            f"{r['tilt_deg']:.1f}",
+            f"{100 * a['sd_m']:.2f}",
+            f"{100 * r['sd_m']:.2f}",
+            f"{pr['angle_deg']:.3f}",
+            f"{100 * pr['offset_m']:+.2f}",
+        )
+    if t.row_count:
+        console.print(t)
+    lines = pb.get("lines", {}).get("items", [])
+    if lines:
+        t = Table(title=f"{name} lines (intersections of matched planes): {len(lines)}")
+        for c in ("planes", "length m", "angle deg", "distance cm", "h cm", "v cm"):
+            t.add_column(c)
+        for ln in sorted(lines, key=lambda x: -x["length_m"])[:rows]:
+            t.add_row(
+                f"{ln['pairs'][0]}-{ln['pairs'][1]}",
+                f"{ln['length_m']:.1f}",
+                f"{ln['angle_deg']:.3f}",
+                f"{100 * ln['distance_m']:.2f}",
+                f"{100 * ln['offset_h_m']:.2f}",
+                f"{100 * ln['offset_v_m']:+.2f}",
+            )
+        console.print(t)
 
 
 @app.command()

@@ -95,6 +95,7 @@ from mobilemap.records import DEFAULT_SCANNER_LATENCY_S, DEFAULT_SD_SCANNER_LATE
 __all__ = [
     "STAGE_OPTIONS",
     "AhrsSensor",
+    "AssessOptions",
     "CalibrationOptions",
     "CalibrationSource",
     "CameraSensor",
@@ -430,12 +431,61 @@ class GeoreferenceOptions(_Model):
     v_angle_sd_rad: _SdRad | None = None
 
 
+class AssessOptions(_Model):
+    """``[options.assess]``: settings of ``mobilemap assess`` (thesis 9.2, 10); lengths in m.
+
+    Read by :mod:`mobilemap.qa.assess` (c2c, c2m, M3C2, ICP, plan, normalised distances) and
+    :mod:`mobilemap.qa.planes` (``plane_*``, ``line_*``: planes and lines, tables 10.1-10.3).
+    """
+
+    #: c2c pairing distance
+    max_distance_m: _Positive = 1.0
+    #: reference points of each local plane of c2m, all within c2m_radius_m
+    c2m_k: Annotated[int, Field(ge=3)] = 12
+    c2m_radius_m: _Positive = 1.0
+    #: a local plane is kept when l0 < c2m_planarity * l1 (eigenvalues, ascending)
+    c2m_planarity: _Positive = 0.05
+    #: farther points are not paired by c2m
+    c2m_max_distance_m: _Positive = 0.3
+    m3c2_normal_radius_m: _Positive = 0.5
+    m3c2_cylinder_radius_m: _Positive = 0.25
+    m3c2_half_length_m: _Positive = 1.0
+    #: every n-th cloud point is an M3C2 core point
+    m3c2_core_spacing: Annotated[int, Field(ge=1)] = 20
+    #: assessed points used by ICP
+    icp_max_points: Annotated[int, Field(ge=100)] = 40_000
+    icp_max_distance_m: _Positive = 1.0
+    #: RANSAC inlier distance and least inliers of a plane (in the sample of plane_max_sample)
+    plane_distance_m: _Positive = 0.1
+    plane_min_points: Annotated[int, Field(ge=10)] = 200
+    plane_max_planes: Annotated[int, Field(ge=1)] = 40
+    plane_max_sample: Annotated[int, Field(ge=1000)] = 200_000
+    #: inliers farther apart than about this are separate patches
+    plane_cell_m: _Positive = 1.0
+    #: a pair of planes: normals within this angle, centroid within this offset
+    plane_max_angle_deg: Annotated[float, Field(gt=0, le=90)] = 10.0
+    plane_max_offset_m: _Positive = 0.5
+    #: lines: planes meeting at this angle or more; points within line_reach_m of the line
+    line_min_angle_deg: Annotated[float, Field(gt=0, le=90)] = 30.0
+    line_reach_m: _Positive = 0.5
+    #: the plan's digitising sd per axis, and the plan pairing distance
+    plan_sd_m: _NonNeg = 0.05
+    plan_max_distance_m: _Positive = 1.0
+    #: facade points of the plan's normalised distances: at least this high above the ground
+    plan_min_height_m: _NonNeg = 1.0
+    #: yaw rate of a bend (straight / curved segments), deg/s
+    curved_rate_deg_s: _Positive = 3.0
+    #: points per query batch (bounded memory)
+    chunk_points: Annotated[int, Field(ge=1000)] = 2_000_000
+
+
 #: The model of each ``[options.<stage>]`` table; None: a table validated by its stage's own
 #: model (``[options.trajectory]``, EkfConfig's fields).
 STAGE_OPTIONS: dict[str, type[_Model] | None] = {
     "sync": SyncOptions,
     "calibration": CalibrationOptions,
     "georeference": GeoreferenceOptions,
+    "assess": AssessOptions,
     "trajectory": None,  # TrajectoryOptions, registered below its definition
 }
 

@@ -17,15 +17,15 @@ import numpy as np
 
 from mobilemap.errors import ConfigError, MobilemapError
 from mobilemap.io.reference import read_points_text, read_reference, reference_format
-from mobilemap.qa.assess import Assessment, assess_against_cloud, assess_against_plan
-from mobilemap.qa.options import METHODS, AssessOptions
+from mobilemap.project import AssessOptions
+from mobilemap.qa.assess import METHODS, Assessment, assess_against_cloud, assess_against_plan
 from mobilemap.qa.overlap import to_crs
 from mobilemap.qa.segments import range_band_labels, segment_labels
 from mobilemap.records import Cloud, Footprints
 
 __all__ = ["assess_files", "assess_project", "parse_methods"]
 
-CLOUD_DEFAULT = ("c2c", "c2m", "normalised", "icp", "m3c2")
+CLOUD_DEFAULT = ("c2c", "c2m", "normalised", "icp", "m3c2", "planes")
 PLAN_DEFAULT = ("plan",)
 
 
@@ -204,6 +204,16 @@ def _write_figures(folder: Path, name: str, cloud: Cloud, a: Assessment) -> list
     return written
 
 
+def _extra_name(key: str, reference: str, n_references: int) -> str:
+    """Extra-bytes name of a per-point distance: ``c2c_m``, or ``c2c_<reference>_m`` when
+    several references are assessed (LAS names: at most 32 characters)."""
+    if n_references <= 1:
+        return key
+    stem = key[:-2] if key.endswith("_m") else key
+    ref = "".join(c if c.isalnum() else "_" for c in reference)
+    return f"{stem}_{ref}"[:30] + "_m"
+
+
 def _write_cloud_with_distances(src: Path, dst: Path, per_point: dict[str, np.ndarray]) -> None:
     from mobilemap.io.las_extra import copy_las_with_extra
 
@@ -263,7 +273,7 @@ def assess_project(
         )
         doc["references"][name] = a.block
         for k, v in a.per_point.items():
-            per_point.setdefault(k, v)
+            per_point[_extra_name(k, name, len(chosen))] = v
         if plot:
             figures += _write_figures(root / "products" / "assessment", name, cloud, a)
     doc["notes"] = notes

@@ -16,15 +16,19 @@ from mobilemap.qa.c2c import cloud2cloud
 from mobilemap.qa.icp import icp_first_iteration, icp_point_to_plane
 from mobilemap.qa.m3c2 import m3c2
 from mobilemap.qa.normalised import normalised_distances, normalised_summary, sigma2_along
-from mobilemap.qa.options import AssessOptions
+from mobilemap.project import AssessOptions
 from mobilemap.qa.overlap import crop_to_overlap
-from mobilemap.qa.plan2d import footprint_edges, points2edges
+from mobilemap.qa.plan2d import footprint_edges, height_above_ground, points2edges
+from mobilemap.qa.planes import match_lines, match_planes, planes_block, segment_planes
 from mobilemap.qa.segments import SEGMENT_NAMES, range_band_names
 from mobilemap.qa.stats import distance_stats, group_stats
 from mobilemap.qa.surface import cloud2surface
 from mobilemap.records import Cloud, Footprints
 
-__all__ = ["Assessment", "assess_against_cloud", "assess_against_plan"]
+__all__ = ["METHODS", "Assessment", "assess_against_cloud", "assess_against_plan"]
+
+#: Methods of ``mobilemap assess`` (``normalised`` comes with ``c2m`` and ``plan``).
+METHODS = ("c2c", "c2m", "m3c2", "icp", "planes", "plan", "normalised")
 
 
 @dataclass
@@ -181,6 +185,20 @@ def assess_against_cloud(
         }
         out.block["m3c2"] = b
         out.figures["m3c2"] = r3
+        # per point: the distance of the nearest core point within the cylinder's reach
+        reach = max(opts.m3c2_cylinder_radius_m, opts.m3c2_normal_radius_m)
+        full = np.full(n, np.nan)
+        if ok.any():
+            from scipy.spatial import cKDTree
+
+            dk, jk = cKDTree(core[ok]).query(p, distance_upper_bound=reach)
+            hit = np.isfinite(dk)
+            full[ip[hit]] = r3.distance_m[ok][jk[hit]]
+        out.per_point["m3c2_m"] = full
+        b["per_point"] = f"each point takes its nearest core point's distance within {reach:g} m"
+
+    if "planes" in methods:
+        out.block["planes"] = _planes(p, q, cloud.cov6_m2[ip], ref_cov, opts)
 
     if "icp" in methods:
         step = max(1, p.shape[0] // opts.icp_max_points)
@@ -195,6 +213,43 @@ def assess_against_cloud(
         out.block["icp"] = b
         out.figures["icp"] = full_icp.residuals_m
     return out
+
+
+def _inverse_variance(cov6: np.ndarray) -> np.ndarray | None:
+    """1 / (sx^2 + sy^2 + sz^2) of each point, None unless every point has its covariance."""
+    tr = cov6[:, 0] + cov6[:, 1] + cov6[:, 2]
+    if tr.size == 0 or not np.all(np.isfinite(tr) & (tr > 0)):
+        return None
+    return 1.0 / tr
+
+
+def _planes(
+    p: np.ndarray, q: np.ndarray, cov_p: np.ndarray, cov_q: np.ndarray, opts: AssessOptions
+) -> dict[str, Any]:
+    """Planes of both clouds matched, and the lines of matched pairs (tables 10.1-10.3)."""
+    view = p.mean(axis=0)  # vertical planes' normals face the middle of the assessed cloud
+    kw: dict[str, Any] = {
+        "distance_m": opts.plane_distance_m,
+        "min_points": opts.plane_min_points,
+        "max_planes": opts.plane_max_planes,
+        "max_sample": opts.plane_max_sample,
+        "cell_m": opts.plane_cell_m,
+        "viewpoint_m": view,
+    }
+    # seed 0 for both clouds: the segmentation is a fixed function of the points
+    pa = segment_planes(p, _inverse_variance(cov_p), **kw)
+    pr = segment_planes(q, _inverse_variance(cov_q), **kw)
+    m = match_planes(
+        pa,
+        pr,
+        p,
+        max_angle_deg=opts.plane_max_angle_deg,
+        max_offset_m=opts.plane_max_offset_m,
+    )
+    lines = match_lines(
+        pa, pr, m, p, q, min_planes_angle_deg=opts.line_min_angle_deg, reach_m=opts.line_reach_m
+    )
+    return planes_block(pa, pr, m, lines)
 
 
 def _mask(
@@ -250,10 +305,16 @@ def assess_against_plan(
     full[ip[ok]] = r.signed_m[ok]
     out.per_point["plan_m"] = full
     cov = cloud.cov6_m2[ip[ok]]
-    has = np.isfinite(cov).all(axis=1)
+    # facade points only: the ground at a wall's foot is within reach of its edge in plan but
+    # its error across the edge is not what the plan measures
+    hag = height_above_ground(cloud.xyz_m[ip])[ok]
+    has = np.isfinite(cov).all(axis=1) & (hag >= opts.plan_min_height_m)
     z = normalised_distances(r.signed_m[ok][has], cov[has], r.normal[ok][has], opts.plan_sd_m**2)
     nb = normalised_summary(z)
     nb["along"] = "horizontal normal of the nearest footprint edge (plan)"
+    nb["selection"] = (
+        f"facade points: at least {opts.plan_min_height_m:g} m above the ground under them"
+    )
     nb["reference_sd_m"] = opts.plan_sd_m
     out.block["normalised"] = nb
     out.figures["plan"] = full

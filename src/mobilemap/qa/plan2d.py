@@ -14,7 +14,7 @@ import numpy as np
 
 from mobilemap.errors import EstimationError
 
-__all__ = ["PlanResult", "footprint_edges", "points2edges"]
+__all__ = ["PlanResult", "footprint_edges", "height_above_ground", "points2edges"]
 
 
 @dataclass(frozen=True)
@@ -94,3 +94,43 @@ def points2edges(
     side = np.sign(np.einsum("ni,ni->n", p[ok] - a[edge[ok]], out))
     signed[ok] = np.where(side == 0, 1.0, side) * dist[ok]
     return PlanResult(dist, edge, nrm, signed, float(max_distance_m))
+
+
+def height_above_ground(
+    xyz_m: np.ndarray, *, cell_m: float = 2.0, quantile: float = 0.05
+) -> np.ndarray:
+    """Height of each point above the ground under it, m (facade points against ground points).
+
+    The ground of a ``cell_m`` grid cell in plan is the ``quantile`` of its points' heights,
+    lowered to the lowest of its 3 x 3 neighbours (a cell on a wall also holds the ground at its
+    foot or next to it).
+
+    Parameters
+    ----------
+    xyz_m : ndarray of shape (N, 3), m
+
+    Returns
+    -------
+    ndarray of shape (N,), m
+    """
+    p = np.asarray(xyz_m, float)
+    if p.shape[0] == 0:
+        return np.zeros(0)
+    ij = np.floor((p[:, :2] - p[:, :2].min(axis=0)) / cell_m).astype(np.int64) + 1
+    ni = int(ij[:, 1].max()) + 2
+    key = ij[:, 0] * ni + ij[:, 1]
+    order = np.lexsort((p[:, 2], key))
+    ks = key[order]
+    first = np.flatnonzero(np.diff(ks, prepend=ks[0] - 1))
+    count = np.diff(np.append(first, ks.size))
+    uniq = ks[first]
+    low = p[order[first + np.floor(quantile * (count - 1)).astype(np.int64)], 2]
+    ground = low.copy()
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            nb = uniq + di * ni + dj
+            pos = np.clip(np.searchsorted(uniq, nb), 0, uniq.size - 1)
+            hit = uniq[pos] == nb
+            ground[hit] = np.minimum(ground[hit], low[pos[hit]])
+    cell_of = np.searchsorted(uniq, key)
+    return p[:, 2] - ground[cell_of]
