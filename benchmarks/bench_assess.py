@@ -3,6 +3,8 @@
 Two synthetic street clouds (two facades 20 m apart, 1 km long, and the ground), 10 M points
 each; ``c2c_rate`` counts the index build and the queries. ``m3c2_rate`` is in core points per
 second on 200 k-point clouds with the default settings (0.5 m normals, 0.25 m cylinder).
+The ``*_rate`` lines are wall-clock; ``c2c_cpu_*`` are this process' CPU time
+(``time.process_time``), the figure that holds on a machine shared with other jobs.
 """
 
 from __future__ import annotations
@@ -31,13 +33,17 @@ def main() -> None:
     ref = street(n, rng)
     cloud = street(n, rng) + rng.normal(0.0, 0.05, (n, 3))
     cloud2cloud(cloud[:1000], ref[:100_000], max_distance_m=1.0)  # compile the kernel
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     index = build_voxel_index(ref)
-    r = cloud2cloud(cloud, index, ref, max_distance_m=1.0)
-    dt = time.perf_counter() - t0
+    t1, c1 = time.perf_counter(), time.process_time()
+    r = cloud2cloud(cloud, index, max_distance_m=1.0)
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
     print(f"c2c_points {n} points")
     print(f"c2c_seconds {dt:.2f} s")
     print(f"c2c_rate {n / dt:.0f} points/s")
+    print(f"c2c_cpu_seconds {dc:.2f} s")
+    print(f"c2c_cpu_build_seconds {c1 - c0:.2f} s")
+    print(f"c2c_cpu_rate {n / dc:.0f} points/s")
     print(f"c2c_paired {100 * r.paired.mean():.2f} %")
     del ref, cloud, index, r
     m = 200_000

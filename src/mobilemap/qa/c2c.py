@@ -45,7 +45,6 @@ class C2CResult:
 def cloud2cloud(
     xyz_m: np.ndarray,
     reference: np.ndarray | VoxelIndex,
-    ref_xyz_m: np.ndarray | None = None,
     *,
     max_distance_m: float = 1.0,
     chunk: int = 2_000_000,
@@ -57,30 +56,23 @@ def cloud2cloud(
     xyz_m : ndarray of shape (N, 3), m
         Assessed points.
     reference : ndarray of shape (M, 3), m, or VoxelIndex
-        Reference points, or an index built once with :func:`build_voxel_index` (then give
-        ``ref_xyz_m`` too, for the components).
+        Reference points, or an index built once with :func:`build_voxel_index`.
     max_distance_m : float
     chunk : int
         Points per query batch (bounded memory).
     """
-    if isinstance(reference, VoxelIndex):
-        index = reference
-        if ref_xyz_m is None:
-            raise ValueError("ref_xyz_m is needed with a prebuilt VoxelIndex")
-        ref = np.asarray(ref_xyz_m, float)
-    else:
-        ref = np.asarray(reference, float)
-        index = build_voxel_index(ref)
+    index = (
+        reference
+        if isinstance(reference, VoxelIndex)
+        else build_voxel_index(np.asarray(reference, float))
+    )
     p = np.asarray(xyz_m, float)
     n = p.shape[0]
     d = np.full(n, np.inf)
     j = np.full(n, -1, np.int64)
-    for a in range(0, n, chunk):
-        d[a : a + chunk], j[a : a + chunk] = index.nearest(p[a : a + chunk], max_distance_m)
     h = np.full(n, np.nan)
     v = np.full(n, np.nan)
-    ok = j >= 0
-    e = p[ok] - ref[j[ok]]
-    h[ok] = np.hypot(e[:, 0], e[:, 1])
-    v[ok] = np.abs(e[:, 2])
+    for a in range(0, n, chunk):
+        sl = slice(a, a + chunk)
+        d[sl], j[sl], h[sl], v[sl] = index.nearest(p[sl], max_distance_m)
     return C2CResult(d, h, v, j, float(max_distance_m))
