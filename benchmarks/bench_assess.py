@@ -35,7 +35,7 @@ def main() -> None:
     cloud2cloud(cloud[:1000], ref[:100_000], max_distance_m=1.0)  # compile the kernel
     t0, c0 = time.perf_counter(), time.process_time()
     index = build_voxel_index(ref)
-    t1, c1 = time.perf_counter(), time.process_time()
+    c1 = time.process_time()
     r = cloud2cloud(cloud, index, max_distance_m=1.0)
     dt, dc = time.perf_counter() - t0, time.process_time() - c0
     print(f"c2c_points {n} points")

@@ -134,3 +134,45 @@ def test_assess_table_is_strict(tmp_path: Path) -> None:
     (tmp_path / "project.toml").write_text(base + "[options.assess]\nc2m_k = 2\n")
     with pytest.raises(ConfigError, match="c2m_k"):
         load_project(tmp_path)
+
+
+@pytest.mark.slow
+def test_boulevard_facades_against_tls_agree_with_the_truth(tmp_path: Path) -> None:
+    """Simulated survey: each matched plane's offset from the TLS plane is the mean true error
+    of its points along the normal, weighted as the fit weights them (the offset is taken at
+    the weighted centroid; the TLS is 1 cm noise on the true surfaces)."""
+    from mobilemap.pipeline.assess_step import _read_cloud
+    from mobilemap.pipeline.evaluate_step import read_truth_shots
+    from mobilemap.pipeline.run import run_project
+    from mobilemap.qa.assess import _inverse_variance
+    from mobilemap.qa.overlap import crop_to_overlap
+    from mobilemap.sim.project import simulate_project
+
+    simulate_project(tmp_path, "boulevard", seed=9, duration_s=70)  # test seed
+    run_project(tmp_path, method="ekf-rts")
+    cloud = _read_cloud(tmp_path / "products" / "cloud.laz")
+    tls = _read_cloud(tmp_path / "reference" / "tls.laz")
+    truth = read_truth_shots(tmp_path / "truth" / "shots.csv.gz")
+    o = np.argsort(truth["shot_id"])
+    tid, txyz = truth["shot_id"][o], truth["xyz_m"][o]
+    ov = crop_to_overlap(cloud.xyz_m, tls.xyz_m, margin_m=1.0)
+    ip = np.flatnonzero(ov.cloud)
+    p, q = cloud.xyz_m[ip], tls.xyz_m[ov.reference]
+    pos = np.searchsorted(tid, cloud.shot_id[ip].astype(np.int64))
+    assert np.array_equal(tid[pos], cloud.shot_id[ip].astype(np.int64))
+    true_p = txyz[pos]
+    view = p.mean(axis=0)
+    w = _inverse_variance(cloud.cov6_m2[ip])
+    assert w is not None
+    pa = segment_planes(p, w, viewpoint_m=view)
+    pr = segment_planes(q, viewpoint_m=view)
+    m = match_planes(pa, pr, p)
+    facades = [x for x in m if abs(pr[x.reference].normal[2]) < 0.1]
+    assert len(facades) >= 2 and len(m) >= 3
+    for x in m:
+        a, r = pa[x.assessed], pr[x.reference]
+        err = (p[a.inliers] - true_p[a.inliers]) @ r.normal
+        want = float(np.average(err, weights=w[a.inliers]))
+        assert x.offset_m == pytest.approx(want, abs=0.005), (x, want)
+    lines = match_lines(pa, pr, m, p, q)
+    assert lines, "no line between matched planes"

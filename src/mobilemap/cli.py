@@ -561,7 +561,9 @@ def assess(
     ] = None,
     methods: Annotated[
         list[str] | None,
-        typer.Option(help="c2c, c2m, m3c2, icp, planes, plan, normalised (repeatable or comma list)."),
+        typer.Option(
+            help="c2c, c2m, m3c2, icp, planes, plan, normalised (repeatable or comma list)."
+        ),
     ] = None,
     core_points: Annotated[
         Path | None, typer.Option(help="M3C2 core points: LAS or an x,y,z text file.")

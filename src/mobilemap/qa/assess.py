@@ -7,16 +7,17 @@ by :mod:`mobilemap.pipeline.assess_step`. The reference must already be in the c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from mobilemap.project import AssessOptions
 from mobilemap.qa.c2c import cloud2cloud
 from mobilemap.qa.icp import icp_first_iteration, icp_point_to_plane
 from mobilemap.qa.m3c2 import m3c2
 from mobilemap.qa.normalised import normalised_distances, normalised_summary, sigma2_along
-from mobilemap.project import AssessOptions
 from mobilemap.qa.overlap import crop_to_overlap
 from mobilemap.qa.plan2d import footprint_edges, height_above_ground, points2edges
 from mobilemap.qa.planes import match_lines, match_planes, planes_block, segment_planes
@@ -252,6 +253,31 @@ def _planes(
     return planes_block(pa, pr, m, lines)
 
 
+def _facade_points(
+    xyz_m: np.ndarray, signed_m: np.ndarray, edge_normal: np.ndarray, opts: AssessOptions
+) -> np.ndarray:
+    """(N,) bool: inliers of the vertical planes of ``xyz_m`` that run along their points'
+    footprint edges (within 10 deg) and lie within ``plane_max_offset_m`` of them."""
+    out = np.zeros(xyz_m.shape[0], bool)
+    planes = segment_planes(
+        xyz_m,
+        distance_m=opts.plane_distance_m,
+        min_points=opts.plane_min_points,
+        max_planes=opts.plane_max_planes,
+        max_sample=opts.plane_max_sample,
+        cell_m=opts.plane_cell_m,
+    )
+    cos10 = math.cos(math.radians(10.0))
+    for pl in planes:
+        if abs(pl.normal[2]) > math.sin(math.radians(10.0)):
+            continue
+        along = np.abs(edge_normal[pl.inliers, :2] @ pl.normal[:2])
+        near = abs(float(np.median(signed_m[pl.inliers]))) <= opts.plane_max_offset_m
+        if near and float(np.median(along)) >= cos10:
+            out[pl.inliers] = True
+    return out
+
+
 def _mask(
     grp: str, name: str, rl: np.ndarray | None, sg: np.ndarray | None, sel: np.ndarray
 ) -> np.ndarray:
@@ -305,16 +331,20 @@ def assess_against_plan(
     full[ip[ok]] = r.signed_m[ok]
     out.per_point["plan_m"] = full
     cov = cloud.cov6_m2[ip[ok]]
-    # facade points only: the ground at a wall's foot is within reach of its edge in plan but
-    # its error across the edge is not what the plan measures
+    # facade points only: the ground at a wall's foot and the balconies in front of it are
+    # within reach of its edge in plan, but their distance is not the cloud's error
+    fac = _facade_points(cloud.xyz_m[ip[ok]], r.signed_m[ok], r.normal[ok], opts)
     hag = height_above_ground(cloud.xyz_m[ip])[ok]
-    has = np.isfinite(cov).all(axis=1) & (hag >= opts.plan_min_height_m)
+    has = np.isfinite(cov).all(axis=1) & (hag >= opts.plan_min_height_m) & fac
     z = normalised_distances(r.signed_m[ok][has], cov[has], r.normal[ok][has], opts.plan_sd_m**2)
     nb = normalised_summary(z)
     nb["along"] = "horizontal normal of the nearest footprint edge (plan)"
     nb["selection"] = (
-        f"facade points: at least {opts.plan_min_height_m:g} m above the ground under them"
+        "facade points: inliers of vertical planes parallel to their edge and within"
+        f" {opts.plane_max_offset_m:g} m of it, at least {opts.plan_min_height_m:g} m above the"
+        " ground under them"
     )
+    nb["n_paired"] = int(ok.sum())
     nb["reference_sd_m"] = opts.plan_sd_m
     out.block["normalised"] = nb
     out.figures["plan"] = full

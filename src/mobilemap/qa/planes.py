@@ -557,7 +557,9 @@ def match_lines(
             e = line_a.point_m - line_r.point_m
             e = e - (e @ line_r.direction) * line_r.direction
             cosang = min(1.0, abs(float(line_a.direction @ line_r.direction)))
-            pang = math.degrees(math.asin(min(1.0, float(np.linalg.norm(np.cross(a1.normal, a2.normal))))))
+            pang = math.degrees(
+                math.asin(min(1.0, float(np.linalg.norm(np.cross(a1.normal, a2.normal)))))
+            )
             out.append(
                 LineMatch(
                     planes=(x, y),
