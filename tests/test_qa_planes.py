@@ -176,3 +176,18 @@ def test_boulevard_facades_against_tls_agree_with_the_truth(tmp_path: Path) -> N
         assert x.offset_m == pytest.approx(want, abs=0.005), (x, want)
     lines = match_lines(pa, pr, m, p, q)
     assert lines, "no line between matched planes"
+    # the cloud with per-reference distances as extra bytes, named per reference
+    import laspy
+    from scipy.spatial import cKDTree
+
+    from mobilemap.pipeline.assess_step import assess_project
+
+    doc = assess_project(tmp_path, references=["tls", "als"], methods=("c2c",), write_cloud=True)
+    las = laspy.read(doc["cloud_with_distances"])
+    assert {"c2c_tls_m", "c2c_als_m"} <= set(las.point_format.extra_dimension_names)
+    for name, ref in (("tls", tls), ("als", _read_cloud(tmp_path / "reference" / "als.laz"))):
+        got = np.asarray(las[f"c2c_{name}_m"], float)
+        want, _ = cKDTree(ref.xyz_m).query(cloud.xyz_m, distance_upper_bound=1.0)
+        both = np.isfinite(got) & np.isfinite(want)
+        assert np.array_equal(np.isfinite(got), np.isfinite(want))
+        assert np.allclose(got[both], want[both], atol=1e-5)  # float32 storage
