@@ -18,7 +18,7 @@ def _project(tmp_path: Path, **raw: str) -> Path:
     for rel in raw.values():
         if not rel.startswith(("/", "..")):
             (root / rel).write_bytes(b"x")
-    cfg = ProjectConfig(gps_week=1580, raw=RawFiles(**raw), options={"sync": {"a_s": 1.0}})
+    cfg = ProjectConfig(gps_week=1580, raw=RawFiles(**raw), options={"sync": {"turn_periods": 1.0}})
     save_project(cfg, root)
     return root
 
@@ -67,13 +67,13 @@ def test_tracked_dependencies_follow_every_edit(tmp_path: Path) -> None:
     cfg = ProjectConfig(
         gps_week=1580,
         raw=RawFiles(rtk="raw/rtk.nmea", ahrs="raw/ahrs.bin", photo_times="raw/t.csv"),
-        options={"sync": {"a_s": 1.0}},
+        options={"sync": {"turn_periods": 1.0}},
     )
     (root / "raw" / "t.csv").write_text("file,t_pc_s\n")
     save_project(cfg, root)
     k3 = now()
     assert k3 != k2  # a photo_times file named later
-    save_project(cfg.model_copy(update={"options": {"sync": {"a_s": 2.0}}}), root)
+    save_project(cfg.model_copy(update={"options": {"sync": {"turn_periods": 2.0}}}), root)
     assert now() != k3
 
 

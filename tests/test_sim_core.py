@@ -9,7 +9,13 @@ import pytest
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
-from mobilemap.project import ProjectConfig, RawFiles, load_project, save_project
+from mobilemap.project import (
+    ProjectConfig,
+    RawFiles,
+    TrajectoryOptions,
+    load_project,
+    save_project,
+)
 from mobilemap.records import Calibration
 from mobilemap.sim.clocks import LaptopClock, draw_clock
 from mobilemap.sim.platform import build_motion, make_track
@@ -308,7 +314,7 @@ def test_stage_options_are_tables() -> None:
     sync = cfg.stage_options("sync")
     assert sync["latency_s"] == 0.012 and sync["clock_source"] == "auto"
     assert "sd_latency_s" not in sync  # absent: the next source gives it
-    assert cfg.stage_options("trajectory") == {}
+    assert cfg.trajectory_options() == TrajectoryOptions.model_validate({})
     assert cfg.stage_options("georeference") == {}
     with pytest.raises(ConfigError, match=r"\[options.georeference\] must be a table"):
         ProjectConfig(gps_week=1580, options={"georeference": 3})

@@ -289,7 +289,7 @@ def _inspect_container(path: Path, on_error: OnError) -> FileSummary:
 
     from mobilemap import records
     from mobilemap.errors import DamagedProductError, FormatNotSupported
-    from mobilemap.sim.motion import Motion
+    from mobilemap.records import Motion
 
     try:
         with np.load(path, allow_pickle=False) as z:
