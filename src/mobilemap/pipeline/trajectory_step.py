@@ -12,7 +12,6 @@ arm (``[sensors.rtk] lever_arm_m``, else the calibration file, else zero), and t
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 from pathlib import Path
 from typing import Any, Literal
@@ -142,10 +141,6 @@ def compute_trajectory(
         velocity_lag=inp.velocity_lag,
     )
     (out / f"trajectory-{chosen}.json").write_text(json.dumps(run.to_dict(), indent=1) + "\n")
-    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    with (out / "run.log").open("a") as fh:
-        for line in run.summary_lines()[1:]:
-            fh.write(f"{stamp} {'trajectory':<13} {'note':<6} {'':>10}  {line}\n")
     return run
 
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.errors import EstimationError
-from mobilemap.records import GnssFixes, ImuSamples
+from mobilemap.records import FixQuality, GnssFixes, ImuSamples
 
 UNKNOWN_SD_M = 0.05  # horizontal sd of a fix that carries none, m
 MAX_SD_RAD = np.radians(5.0)  # heading changes noisier than this are not used
@@ -445,6 +445,11 @@ def estimate_velocity_lag(
     ok = np.isfinite(gnss.lat_rad) & np.isfinite(gnss.lon_rad)
     if vel is not None:
         ok &= np.all(np.isfinite(vel[:, :2]), axis=1)
+    # metre-level fixes (single, DGPS) would drown the centimetre displacements: RTK only,
+    # when the log has enough of it
+    rtk = np.isin(gnss.quality, (int(FixQuality.RTK_FIXED), int(FixQuality.RTK_FLOAT)))
+    if (ok & rtk).sum() >= 20:
+        ok &= rtk
     if vel is None or ok.sum() < 20:
         raise EstimationError(
             "GNSS velocity lag: fewer than 20 fixes with positions and velocities"
