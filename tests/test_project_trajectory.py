@@ -186,6 +186,6 @@ def test_drive_through_the_step_wrong_mounting_warns(tmp_path: Path) -> None:
     doc = json.loads((root / "products" / "trajectory-ekf.json").read_text())
     assert doc["time_offset_estimated"] and doc["time_offset_sd_s"] > 0
     assert doc["lever_arm_source"] == "[sensors.rtk] lever_arm_m"
-    assert "IMU time offset" in (root / "products" / "run.log").read_text()
+    assert doc["time_offset_s"] == pytest.approx(-0.255, abs=0.02)
     back = read_trajectory_csv(run.csv_path).data
     assert len(back) == len(run.trajectory) > 10_000
