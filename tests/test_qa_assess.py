@@ -127,7 +127,7 @@ def test_m3c2_reproduces_pdal_on_autzen() -> None:
 
 def test_bad_references_name_the_file(tmp_path) -> None:
     from mobilemap.io.las import write_las
-    from mobilemap.pipeline.assess_step import assess_files
+    from mobilemap.pipeline.assess_files import assess_files
 
     wkt = "EPSG:2154"
     import pyproj

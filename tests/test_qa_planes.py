@@ -141,7 +141,7 @@ def test_boulevard_facades_against_tls_agree_with_the_truth(tmp_path: Path) -> N
     """Simulated survey: each matched plane's offset from the TLS plane is the mean true error
     of its points along the normal, weighted as the fit weights them (the offset is taken at
     the weighted centroid; the TLS is 1 cm noise on the true surfaces)."""
-    from mobilemap.pipeline.assess_step import _read_cloud
+    from mobilemap.pipeline.assess_common import read_cloud as _read_cloud
     from mobilemap.pipeline.evaluate_step import read_truth_shots
     from mobilemap.pipeline.run import run_project
     from mobilemap.qa.assess import _inverse_variance

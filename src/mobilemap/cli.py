@@ -658,7 +658,8 @@ def assess(
     ] = False,
 ) -> None:
     """Compare a cloud with reference data (TLS, ALS, plan): distances, ICP, normalised."""
-    from mobilemap.pipeline.assess_step import assess_files, assess_project, parse_methods
+    from mobilemap.pipeline.assess_files import assess_files
+    from mobilemap.pipeline.assess_step import assess_project, parse_methods
 
     meths = parse_methods(methods)
     if target.is_dir():
