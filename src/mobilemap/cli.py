@@ -781,6 +781,48 @@ def _print_planes(console: Console, name: str, pb: dict[str, Any], rows: int = 1
 
 
 @app.command()
+def check(
+    project: Annotated[Path, typer.Argument(help="Project folder.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
+    allow_outside_paths: AllowOutside = False,
+) -> None:
+    """Validate a project without running it: settings, paths, every file read, what each stage
+    will use and what it lacks. Exit 1 when anything is missing or unreadable."""
+    from mobilemap.pipeline.check_step import check_project
+
+    _project_dir(project)
+    res = check_project(project, allow_outside_paths=allow_outside_paths)
+    if as_json:
+        _print_json(res.to_dict())
+    else:
+        table = Table(title=f"mobilemap check {project}: files")
+        for col in ("key", "file", "format", "records", "rejected", "problem"):
+            table.add_column(col)
+        for f in res.files:
+            problem = f.problem or ("" if f.exists else "no such file")
+            table.add_row(
+                f.key.replace("[", "\\["),
+                f.path,
+                f.format or "",
+                "" if f.records is None else str(f.records),
+                "" if f.rejected is None else str(f.rejected),
+                problem,
+            )
+        Console().print(table)
+        for st in res.stages:
+            state = "ready" if st.ready else "NOT READY, lacks " + "; ".join(st.missing)
+            if not st.used:
+                state = "not used (the project names none of its inputs)"
+            typer.echo(f"{st.stage:<13} {state}")
+            typer.echo(f"{'':<13} reads {', '.join(st.inputs) or 'nothing'}")
+            if st.settings:
+                shown = ", ".join(f"{k} = {v!r}" for k, v in st.settings.items() if v != {})
+                typer.echo(f"{'':<13} settings {shown}")
+    if not res.ok:
+        raise typer.Exit(EXIT_ERROR)
+
+
+@app.command()
 def version() -> None:
     """Print the version."""
     typer.echo(__version__)
