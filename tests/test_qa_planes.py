@@ -148,7 +148,7 @@ def test_boulevard_facades_against_tls_agree_with_the_truth(tmp_path: Path) -> N
     from mobilemap.qa.overlap import crop_to_overlap
     from mobilemap.sim.project import simulate_project
 
-    simulate_project(tmp_path, "boulevard", seed=9, duration_s=70)  # test seed
+    simulate_project(tmp_path, "boulevard", seed=9, duration_s=100)  # test seed
     run_project(tmp_path, method="ekf-rts")
     cloud = _read_cloud(tmp_path / "products" / "cloud.laz")
     tls = _read_cloud(tmp_path / "reference" / "tls.laz")
