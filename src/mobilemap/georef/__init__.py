@@ -9,6 +9,8 @@ covariance, ``sigma_3d`` (eq. 9.21), column id and zero-neighbour flag, and a
 - :mod:`.interpolate` pose at the shot times (Hermite or linear position, slerp attitude),
 - :mod:`.direct` eq. 7.14 in a compiled loop, chunked,
 - :mod:`.uncertainty` first-order propagation through the full Jacobian, each source's share,
+- :mod:`.kernel` the compiled, parallel pass of both, to ECEF or through
+- :mod:`.frame_table` the output frame fitted per track segment (no per-point pyproj call),
 - :mod:`.neighbours` zero-point neighbours, profiles, horizontal resolution (eq. 8.18),
 - :mod:`.output` projected / geographic / ECEF / local ENU, convergence-rotated covariances.
 """
@@ -30,6 +32,8 @@ from mobilemap.georef.direct import (
     georeference_rows,
     select_shots,
 )
+from mobilemap.georef import kernel
+from mobilemap.georef.frame_table import FrameTable, frame_table
 from mobilemap.georef.interpolate import Pose, PositionMethod, pose_at, traj_table
 from mobilemap.georef.neighbours import Resolution, horizontal_resolution, zero_neighbours
 from mobilemap.georef.output import OutputFrame, ecef2output, resolve_output
@@ -37,6 +41,7 @@ from mobilemap.georef.uncertainty import (
     SHARE_NAMES,
     ScannerErrorModel,
     propagate_rows,
+    scan_errors,
     sigma_3d,
 )
 from mobilemap.records import Calibration, Cloud, ScanShots, Trajectory
@@ -44,12 +49,14 @@ from mobilemap.records import Calibration, Cloud, ScanShots, Trajectory
 __all__ = [
     "SHARE_NAMES",
     "DirectResult",
+    "FrameTable",
     "GeorefReport",
     "OutputFrame",
     "Pose",
     "Resolution",
     "ScannerErrorModel",
     "ecef2output",
+    "frame_table",
     "georeference",
     "georeference_cloud",
     "horizontal_resolution",
@@ -76,7 +83,9 @@ class GeorefReport:
     resolution : eq. 8.18.
     method : position interpolation used.
     frame : the output frame.
-    elapsed_s : seconds per stage ("georeference", "uncertainty", "output", "total").
+    elapsed_s : seconds per stage ("georeference", "uncertainty", "output", "total"); in the fused
+        pass "georeference" is the whole compiled pass (coordinates, covariances, output frame)
+        and "output" the fit of the frame table.
     shares : {name: (P,) m} each source's share when asked for, else empty.
     skipped_shot_id : (K,) shot ids with a return that are not in the cloud.
     """
@@ -179,35 +188,61 @@ def georeference_cloud(
     fallback = ~np.isfinite(sd_t)
     sd_t = np.where(fallback, cal.sd_scanner_latency_s, sd_t)
     el = {"georeference": 0.0, "uncertainty": 0.0, "output": 0.0}
+    se = scanner_errors if scanner_errors is not None else ScannerErrorModel()
+    t0 = time.perf_counter()
+    ftab = frame_table(table, frame)
+    el["output"] += time.perf_counter() - t0
+    # one fused pass to the output frame (ECEF needs no table; orthometric heights or a frame
+    # the polynomials do not fit take the exact per-point path)
+    fused = ftab is not None or frame.kind == "ecef"
     for a in range(0, n, chunk_size):
         sel = index[a : a + chunk_size]
         sl = slice(a, a + sel.size)
         t = shots.t_gps_s[sel]
         t0 = time.perf_counter()
-        pe = georeference_rows(table, t, shots.xyz_s_m[sel], cal)
-        t1 = time.perf_counter()
-        ce, sh = propagate_rows(
-            table,
-            t,
-            shots.range_m[sel],
-            shots.h_angle_rad[sel],
-            shots.v_angle_rad[sel],
-            sd_t[sl],
-            cal,
-            scanner_errors,
-            shares=shares,
-            missing_cov=missing_cov,
-        )
-        t2 = time.perf_counter()
-        xyz[sl], co = ecef2output(pe, ce, frame)
-        assert co is not None
-        cov6[sl] = co
-        if share_arr is not None and sh is not None:
-            share_arr[sl] = sh
-        t3 = time.perf_counter()
-        el["georeference"] += t1 - t0
-        el["uncertainty"] += t2 - t1
-        el["output"] += t3 - t2
+        if fused:
+            xyz[sl], cov6[sl], sh = kernel.run(
+                table,
+                t,
+                cal=cal,
+                xyz_s_m=shots.xyz_s_m[sel],
+                range_m=shots.range_m[sel],
+                h_angle_rad=shots.h_angle_rad[sel],
+                v_angle_rad=shots.v_angle_rad[sel],
+                sd_t_s=sd_t[sl],
+                scan_err=scan_errors(se),
+                ftab=ftab,
+                want_cov=True,
+                want_share=shares,
+                nan_as_zero=missing_cov == "zero",
+            )
+            if share_arr is not None:
+                share_arr[sl] = sh
+            el["georeference"] += time.perf_counter() - t0
+        else:
+            pe = georeference_rows(table, t, shots.xyz_s_m[sel], cal)
+            t1 = time.perf_counter()
+            ce, shp = propagate_rows(
+                table,
+                t,
+                shots.range_m[sel],
+                shots.h_angle_rad[sel],
+                shots.v_angle_rad[sel],
+                sd_t[sl],
+                cal,
+                se,
+                shares=shares,
+                missing_cov=missing_cov,
+            )
+            t2 = time.perf_counter()
+            xyz[sl], co = ecef2output(pe, ce, frame)
+            assert co is not None
+            cov6[sl] = co
+            if share_arr is not None and shp is not None:
+                share_arr[sl] = shp
+            el["georeference"] += t1 - t0
+            el["uncertainty"] += t2 - t1
+            el["output"] += time.perf_counter() - t2
         if progress is not None:
             progress("georeference", min(1.0, (a + sel.size) / max(n, 1)))
     zn = zn_all[index]

@@ -14,8 +14,8 @@ removes the announcement latency when it time-stamps the shots, so ``Calibration
 scanner_latency_s`` is *not* applied again here; the latency's uncertainty is part of the
 shots' ``sd_t_s``.
 
-The per-point work is one compiled loop (numba) over chunks of ``chunk_size`` shots, so the
-temporary memory is bounded by the chunk, not the cloud.
+The per-point work is one compiled, parallel pass (:mod:`.kernel`) over chunks of
+``chunk_size`` shots, so the temporary memory is bounded by the chunk, not the cloud.
 """
 
 from __future__ import annotations
@@ -24,27 +24,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
-from mobilemap import frames
 from mobilemap.errors import ValidationError
-from mobilemap.georef.interpolate import (
-    PositionMethod,
-    TrajTable,
-    interp_attitude,
-    interp_position,
-    locate,
-    traj_table,
-)
+from mobilemap.georef import kernel
+from mobilemap.georef.interpolate import PositionMethod, TrajTable, check_times, traj_table
 from mobilemap.records import Calibration, ScanShots, Trajectory
 
 __all__ = ["DirectResult", "ProgressFn", "georeference", "select_shots"]
 
 ProgressFn = Callable[[str, float], None]
 Float = NDArray[np.float64]
-_A = frames.WGS84_A
-_E2 = frames.WGS84_E2
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,49 +87,6 @@ def select_shots(
     return np.flatnonzero(keep).astype(np.int64), counts
 
 
-@njit(cache=True)
-def _georef_kernel(
-    idx: NDArray[np.int64],
-    w: Float,
-    xyz_s: Float,
-    t: Float,
-    pos: Float,
-    rate: Float,
-    dcm: Float,
-    phi: Float,
-    hermite: bool,
-    rsb: Float,
-    lever: Float,
-    out: Float,
-) -> None:
-    a = _A
-    e2 = _E2
-    p = np.empty(3)
-    r = np.empty((3, 3))
-    for m in range(idx.size):
-        i = idx[m]
-        interp_position(i, w[m], t, pos, rate, hermite, p)
-        interp_attitude(i, w[m], dcm, phi, r)
-        # lever + boresight: l^b = R_s^b r^s + a^b
-        lb0 = rsb[0, 0] * xyz_s[m, 0] + rsb[0, 1] * xyz_s[m, 1] + rsb[0, 2] * xyz_s[m, 2]
-        lb1 = rsb[1, 0] * xyz_s[m, 0] + rsb[1, 1] * xyz_s[m, 1] + rsb[1, 2] * xyz_s[m, 2]
-        lb2 = rsb[2, 0] * xyz_s[m, 0] + rsb[2, 1] * xyz_s[m, 1] + rsb[2, 2] * xyz_s[m, 2]
-        lb0 += lever[0]
-        lb1 += lever[1]
-        lb2 += lever[2]
-        # to NED: l^n = R_b^n l^b
-        ln = r[0, 0] * lb0 + r[0, 1] * lb1 + r[0, 2] * lb2
-        le = r[1, 0] * lb0 + r[1, 1] * lb1 + r[1, 2] * lb2
-        ld = r[2, 0] * lb0 + r[2, 1] * lb1 + r[2, 2] * lb2
-        sl, cl = np.sin(p[0]), np.cos(p[0])
-        so, co = np.sin(p[1]), np.cos(p[1])
-        nn = a / np.sqrt(1.0 - e2 * sl * sl)  # prime-vertical radius
-        # r_nav^e + R_n^e l^n, R_n^e columns: north, east, down at the navigation centre
-        out[m, 0] = (nn + p[2]) * cl * co - sl * co * ln - so * le - cl * co * ld
-        out[m, 1] = (nn + p[2]) * cl * so - sl * so * ln + co * le - cl * so * ld
-        out[m, 2] = (nn * (1.0 - e2) + p[2]) * sl + cl * ln - sl * ld
-
-
 def georeference_rows(
     table: TrajTable,
     t_gps_s: Float,
@@ -148,6 +95,8 @@ def georeference_rows(
     out: Float | None = None,
 ) -> Float:
     """Eq. 7.14 for arbitrary times and scanner-frame vectors (one compiled pass, no chunking).
+
+    Fastest on time-ordered shots (the interval is found by walking forward).
 
     Parameters
     ----------
@@ -161,18 +110,15 @@ def georeference_rows(
     -------
     (M, 3) m, ECEF.
     """
-    i, w = locate(table.t, t_gps_s)
+    t = np.ascontiguousarray(t_gps_s, dtype=np.float64)
+    check_times(table.t, t)
     xyz = np.ascontiguousarray(xyz_s_m, dtype=np.float64)
-    if xyz.shape != (i.size, 3):
-        raise ValidationError(f"xyz_s_m: expected shape ({i.size}, 3), got {xyz.shape}")
+    if xyz.shape != (t.size, 3):
+        raise ValidationError(f"xyz_s_m: expected shape ({t.size}, 3), got {xyz.shape}")
+    res, _, _ = kernel.run(table, t, cal=cal, xyz_s_m=xyz)
     if out is None:
-        out = np.empty((i.size, 3))
-    rsb = np.ascontiguousarray(frames.boresight2dcm(*cal.boresight_rad))
-    lever = np.asarray(cal.lever_arm_m, dtype=np.float64)
-    _georef_kernel(
-        i, w, xyz, table.t, table.pos, table.rate, table.dcm, table.phi, table.hermite,
-        rsb, lever, out,
-    )  # fmt: skip
+        return res
+    out[...] = res
     return out
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "Pose",
     "PositionMethod",
     "TrajTable",
+    "check_times",
     "dcm2rotvec",
     "interp_attitude",
     "interp_position",
@@ -113,20 +114,31 @@ def locate(t_traj: ArrayLike, t: ArrayLike) -> tuple[NDArray[np.int64], Float]:
     """
     tt = np.asarray(t_traj, dtype=np.float64)
     tq = np.asarray(t, dtype=np.float64)
-    if tt.ndim != 1 or tt.size < 2:
-        raise ValidationError(f"trajectory needs at least 2 epochs, got shape {tt.shape}")
-    if tq.size:
-        if not np.all(np.isfinite(tq)):
-            raise ValidationError("query times must be finite")
-        if tq.min() < tt[0] or tq.max() > tt[-1]:
-            raise ValidationError(
-                f"query times [{tq.min()!r}, {tq.max()!r}] outside the trajectory span "
-                f"[{tt[0]!r}, {tt[-1]!r}]"
-            )
+    check_times(tt, tq)
     # side="right" - 1: a time equal to an epoch gets that epoch with w = 0 (exact there)
     i = np.clip(np.searchsorted(tt, tq, side="right") - 1, 0, tt.size - 2).astype(np.int64)
     w = (tq - tt[i]) / (tt[i + 1] - tt[i])
     return i, np.clip(w, 0.0, 1.0)
+
+
+def check_times(tt: Float, tq: Float) -> None:
+    """Raise :class:`ValidationError` unless ``tq`` are finite and inside ``tt``'s span.
+
+    Parameters
+    ----------
+    tt : (N,) s, trajectory epochs, N >= 2.  tq : (M,) s, query times.
+    """
+    if tt.ndim != 1 or tt.size < 2:
+        raise ValidationError(f"trajectory needs at least 2 epochs, got shape {tt.shape}")
+    if tq.size:
+        lo, hi = float(np.min(tq)), float(np.max(tq))  # NaN propagates into both
+        if not (np.isfinite(lo) and np.isfinite(hi)):
+            raise ValidationError("query times must be finite")
+        if lo < tt[0] or hi > tt[-1]:
+            raise ValidationError(
+                f"query times [{lo!r}, {hi!r}] outside the trajectory span "
+                f"[{tt[0]!r}, {tt[-1]!r}]"
+            )
 
 
 def dcm2rotvec(r: ArrayLike) -> Float:
@@ -266,6 +278,10 @@ class TrajTable:
     vel : (N, 3) m/s NED (NaN: unknown).  dcm : (N, 3, 3) ``R_b^n``.
     phi : (N - 1, 3) rad, rotation vector of ``R_i^T R_{i+1}``.
     cov_pos, cov_rpy : (N, 3, 3), NaN where unknown.  hermite : bool.
+    cpos : (N - 1, 9), per interval the cubic ``delta(w) = ((c w + b) w + a) w`` of (lat, lon, h)
+        from the earlier epoch, as (a_lat, a_lon, a_h, b_..., c_...): the Hermite interpolant of
+        :func:`pose_at` expanded once per interval (linear where a rate is unknown).
+    trig : (N, 4) sin lat, cos lat, sin lon, cos lon of every epoch.
     """
 
     t: Float
@@ -277,6 +293,8 @@ class TrajTable:
     cov_pos: Float
     cov_rpy: Float
     hermite: bool
+    cpos: Float
+    trig: Float
 
 
 def traj_table(traj: Trajectory, method: PositionMethod = "hermite") -> TrajTable:
@@ -287,16 +305,34 @@ def traj_table(traj: Trajectory, method: PositionMethod = "hermite") -> TrajTabl
         raise ValidationError(f"trajectory needs at least 2 epochs, got {len(traj)}")
     r_all = frames.rpy2dcm(traj.rpy_rad)
     phi = dcm2rotvec(np.swapaxes(r_all[:-1], -1, -2) @ r_all[1:])
+    pos = np.stack([traj.lat_rad, traj.lon_rad, traj.h_m], axis=-1)
+    rate = _geodetic_rates(traj)
+    dt = np.diff(traj.t_gps_s)[:, None]
+    d = pos[1:] - pos[:-1]
+    d[:, 1] = frames.wrap_angle(d[:, 1])
+    m0, m1 = rate[:-1] * dt, rate[1:] * dt
+    herm = np.all(np.isfinite(m0) & np.isfinite(m1), axis=-1, keepdims=True)
+    herm &= method == "hermite"
+    # Hermite basis regrouped in powers of w: a w + b w^2 + c w^3
+    a = np.where(herm, m0, d)
+    b = np.where(herm, 3.0 * d - 2.0 * m0 - m1, 0.0)
+    c = np.where(herm, -2.0 * d + m0 + m1, 0.0)
+    trig = np.stack(
+        [np.sin(traj.lat_rad), np.cos(traj.lat_rad), np.sin(traj.lon_rad), np.cos(traj.lon_rad)],
+        axis=-1,
+    )
     return TrajTable(
         t=np.ascontiguousarray(traj.t_gps_s),
-        pos=np.ascontiguousarray(np.stack([traj.lat_rad, traj.lon_rad, traj.h_m], axis=-1)),
-        rate=np.ascontiguousarray(_geodetic_rates(traj)),
+        pos=np.ascontiguousarray(pos),
+        rate=np.ascontiguousarray(rate),
         vel=np.ascontiguousarray(traj.vel_ned_mps),
         dcm=np.ascontiguousarray(r_all),
         phi=np.ascontiguousarray(phi),
         cov_pos=np.ascontiguousarray(traj.cov_pos_ned_m2),
         cov_rpy=np.ascontiguousarray(traj.cov_rpy_rad2),
         hermite=method == "hermite",
+        cpos=np.ascontiguousarray(np.concatenate([a, b, c], axis=-1)),
+        trig=np.ascontiguousarray(trig),
     )
 
 

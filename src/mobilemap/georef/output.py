@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from mobilemap import frames
 from mobilemap.errors import ConfigError
 
-__all__ = ["OutputFrame", "ecef2output", "grid_factors", "resolve_output"]
+__all__ = ["OutputFrame", "ecef2output", "grid_factors", "output_axes", "resolve_output"]
 
 Float = NDArray[np.float64]
 _SUB = 257  # subsample stride for the projection factors
@@ -151,11 +151,13 @@ def resolve_output(
     return frame
 
 
-def grid_factors(crs: Any, lon_rad: Float, lat_rad: Float) -> tuple[Float, Float]:
+def grid_factors(
+    crs: Any, lon_rad: Float, lat_rad: Float, *, fit: bool = True
+) -> tuple[Float, Float]:
     """Meridian convergence (rad, sign of :func:`frames.meridian_convergence`) and scale factor.
 
     Evaluated by pyproj on a subsample and fitted by a plane in (lon, lat) when that is within
-    1e-7 of pyproj there; at every point otherwise.
+    1e-7 of pyproj there; at every point otherwise (always when ``fit`` is False).
     """
     import pyproj
 
@@ -177,7 +179,7 @@ def grid_factors(crs: Any, lon_rad: Float, lat_rad: Float) -> tuple[Float, Float
         )
         return np.reshape(g, lo.shape), np.reshape(k, lo.shape)
 
-    if lon.size <= 4 * _SUB:
+    if lon.size <= 4 * _SUB or not fit:
         return exact(lon, lat)
     sub = np.unique(np.concatenate([np.arange(0, lon.size, _SUB), [lon.size - 1]]))
     g_s, k_s = exact(lon[sub], lat[sub])
@@ -244,10 +246,15 @@ def ecef2output(
     xyz = np.stack([np.asarray(x, float), np.asarray(y, float), np.asarray(z, float)], axis=-1)
     if cov6_ecef_m2 is None:
         return xyz, None
+    return xyz, _rotate_cov6(cov6_ecef_m2, _axes(lat, lon, h, frame, c, fit=True))
+
+
+def _axes(lat: Float, lon: Float, h: Float, frame: OutputFrame, c: Any, *, fit: bool) -> Float:
+    """(M, 3, 3) rotation (and grid scaling) from ECEF to the frame's axes at geodetic points."""
     # ECEF -> local ENU at each point
     r = np.einsum("ij,njk->nik", frames.dcm_ned2enu(), frames.dcm_ecef2ned(lat, lon))
     if frame.kind == "projected":
-        g, k = grid_factors(c, lon, lat)
+        g, k = grid_factors(c, lon, lat, fit=fit)
         cg, sg = np.cos(g), np.sin(g)
         # grid metres per ground metre: the projection's k times the height reduction to the
         # ellipsoid R / (R + h) (R the Gaussian radius; 2e-5 at 150 m)
@@ -259,4 +266,24 @@ def ecef2output(
         rot[:, 1, 0], rot[:, 1, 1] = kk * sg, kk * cg  # N_g = k (e sin g + n cos g)
         rot[:, 2, 2] = 1.0
         r = rot @ r
-    return xyz, _rotate_cov6(cov6_ecef_m2, r)
+    return np.asarray(r)
+
+
+def output_axes(xyz_ecef_m: Float, frame: OutputFrame) -> Float:
+    """(M, 3, 3) the matrix ``T`` with ``cov_frame = T cov_ecef T^T`` of :func:`ecef2output`.
+
+    Grid factors are evaluated by pyproj at every point (no plane fit).
+    """
+    import pyproj
+
+    p = np.asarray(xyz_ecef_m, dtype=np.float64).reshape(-1, 3)
+    if frame.kind == "ecef":
+        return np.broadcast_to(np.eye(3), (p.shape[0], 3, 3)).copy()
+    if frame.kind == "enu":
+        assert frame.origin is not None
+        lat0, lon0, _ = frame.origin
+        r = frames.dcm_ned2enu() @ frames.dcm_ecef2ned(lat0, lon0)
+        return np.broadcast_to(r, (p.shape[0], 3, 3)).copy()
+    lat, lon, h = frames.ecef2geodetic(p[:, 0], p[:, 1], p[:, 2])
+    lat, lon, h = np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(h)
+    return _axes(lat, lon, h, frame, pyproj.CRS.from_user_input(frame.crs), fit=False)

@@ -1,0 +1,518 @@
+"""The one compiled pass of eq. 7.14 and its covariance, parallel over blocks of shots.
+
+Every shot does only what is its own; what the shots between two trajectory epochs share is
+computed once per epoch or interval (:class:`~mobilemap.georef.interpolate.TrajTable`: the
+Hermite cubic of the position, sin/cos of the epoch's latitude and longitude, the slerp
+rotation vector) or once per track segment (:class:`~mobilemap.georef.frame_table.FrameTable`:
+the output frame as a polynomial of the local offset). Per shot:
+
+- the interval: shots are time-ordered, so each block of shots searches once and then walks
+  forward (a binary search again only if a time goes backwards or jumps many epochs);
+- sin/cos of the interpolated latitude/longitude from the epoch's by the angle-addition formula
+  with the series of the small increment (exact to rounding for increments below 1e-3 rad);
+- the slerp ``exp(w phi)`` with the series of sin(x)/x and (1 - cos x)/x^2 below 0.1 rad;
+- no arctan2 for the roll of the attitude Jacobian (cos and sin of roll from the matrix);
+- the output frame (projection, height, convergence-rotated covariance axes) as a polynomial
+  of the offset from the segment's base point, no per-point pyproj call.
+
+The scanner angles' sin/cos remain (they are the measurement: the covariance uses the recorded
+angles, not the float32-rounded ``xyz_s_m``, exactly as :func:`.uncertainty.propagate_rows`).
+
+Blocks are independent and every point is computed by the same instructions whatever its block,
+so the result does not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from mobilemap import frames
+from mobilemap.georef.interpolate import TrajTable
+from mobilemap.records import Calibration
+
+if TYPE_CHECKING:
+    from mobilemap.georef.frame_table import FrameTable
+
+Float = NDArray[np.float64]
+_A = frames.WGS84_A
+_E2 = frames.WGS84_E2
+#: shots per parallel block (and the smallest call that is split)
+BLOCK = 4096
+
+
+@njit(cache=True)
+def _bsearch(tt: Float, tq: float) -> int:
+    """``clip(searchsorted(tt, tq, 'right') - 1, 0, N - 2)``."""
+    lo, hi = 0, tt.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tt[mid] <= tq:
+            lo = mid + 1
+        else:
+            hi = mid
+    return min(max(lo - 1, 0), tt.size - 2)
+
+
+@njit(cache=True, inline="always")
+def _advance(tt: Float, i: int, tq: float) -> int:
+    """The interval of ``tq`` from the previous shot's ``i`` (same result as :func:`_bsearch`)."""
+    if tq < tt[i]:
+        return _bsearch(tt, tq)
+    last = tt.size - 2
+    k = 0
+    while i < last and tt[i + 1] <= tq:
+        i += 1
+        k += 1
+        if k > 16:
+            return _bsearch(tt, tq)
+    return i
+
+
+@njit(cache=True, inline="always")
+def _sc_add(s0: float, c0: float, d: float) -> tuple[float, float]:
+    """sin and cos of ``x0 + d`` from those of ``x0``: series of the increment below 1e-3 rad."""
+    if abs(d) < 1e-3:
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0)
+    else:
+        sd, cd = np.sin(d), np.cos(d)
+    return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+
+@njit(cache=True, inline="always")
+def _exp_coeffs(th2: float) -> tuple[float, float]:
+    """sin(t)/t and (1 - cos t)/t^2 from t^2: series below 0.1 rad (exact to rounding)."""
+    if th2 < 1e-2:
+        x = th2
+        sa = 1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0 * (1.0 - x / 110.0))))
+        sb = 0.5 * (
+            1.0 - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0 * (1.0 - x / 132.0))))
+        )
+        return sa, sb
+    th = np.sqrt(th2)
+    return np.sin(th) / th, (1.0 - np.cos(th)) / th2
+
+
+@njit(cache=True, inline="always")
+def _monomials3(s0: float, s1: float, s2: float, mon: Float) -> None:
+    """The 20 monomials of degree <= 3 in (s0, s1, s2), in the order of :func:`monomials`."""
+    mon[0] = 1.0
+    mon[1] = s0
+    mon[2] = s1
+    mon[3] = s2
+    mon[4] = s0 * s0
+    mon[5] = s0 * s1
+    mon[6] = s0 * s2
+    mon[7] = s1 * s1
+    mon[8] = s1 * s2
+    mon[9] = s2 * s2
+    mon[10] = mon[4] * s0
+    mon[11] = mon[4] * s1
+    mon[12] = mon[4] * s2
+    mon[13] = mon[7] * s0
+    mon[14] = mon[5] * s2
+    mon[15] = mon[9] * s0
+    mon[16] = mon[7] * s1
+    mon[17] = mon[7] * s2
+    mon[18] = mon[9] * s1
+    mon[19] = mon[9] * s2
+
+
+def monomials(s: Float) -> Float:
+    """(K, 3) scaled offsets -> (K, 20) monomials of degree <= 3 (degree <= 2: the first 10)."""
+    s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+    one = np.ones_like(s0)
+    return np.stack(
+        [
+            one, s0, s1, s2,
+            s0 * s0, s0 * s1, s0 * s2, s1 * s1, s1 * s2, s2 * s2,
+            s0**3, s0 * s0 * s1, s0 * s0 * s2, s1 * s1 * s0, s0 * s1 * s2, s2 * s2 * s0,
+            s1**3, s1 * s1 * s2, s2 * s2 * s1, s2**3,
+        ],
+        axis=-1,
+    )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def cloud_kernel(
+    t: Float,
+    xyz_s: Float,
+    rng: Float,
+    hang: Float,
+    vang: Float,
+    sd_t: Float,
+    tt: Float,
+    pos: Float,
+    cpos: Float,
+    trig: Float,
+    vel: Float,
+    dcm: Float,
+    phi: Float,
+    cov_pos: Float,
+    cov_rpy: Float,
+    rsb: Float,
+    lever: Float,
+    bore: Float,
+    sd_bore: Float,
+    cov_lever: Float,
+    scan_err: Float,
+    seg: NDArray[np.int64],
+    xb: Float,
+    cenb: Float,
+    outb: Float,
+    cx: Float,
+    cm: Float,
+    inv_d: float,
+    project: bool,
+    xyz_from_angles: bool,
+    want_xyz: bool,
+    want_cov: bool,
+    want_share: bool,
+    nan_as_zero: bool,
+    out_xyz: Float,
+    out_cov: Float,
+    out_share: Float,
+) -> None:
+    """Eq. 7.14 (and its covariance) for M time-ordered shots; see the module docstring.
+
+    ``project``: write the output frame of the :class:`FrameTable` arrays (``seg`` .. ``inv_d``),
+    else ECEF. ``xyz_from_angles``: the scanner vector from ``rng``, ``hang``, ``vang`` (as the
+    covariance), else ``xyz_s``.
+    """
+    n = t.size
+    nb = (n + BLOCK - 1) // BLOCK
+    for blk in prange(nb):
+        a0 = blk * BLOCK
+        a1 = min(n, a0 + BLOCK)
+        mon = np.empty(20)
+        s = np.empty((3, 3))
+        ja = np.empty((3, 3))
+        sa = np.empty((3, 3))
+        tm = np.empty((3, 3))
+        mm = np.empty((3, 3))
+        cne = np.empty((3, 3))
+        r = np.empty((3, 3))
+        cw, sw = np.cos(bore[0]), np.sin(bore[0])
+        i = _bsearch(tt, t[a0]) if a1 > a0 else 0
+        for m in range(a0, a1):
+            tq = t[m]
+            i = _advance(tt, i, tq)
+            wm = min(max((tq - tt[i]) / (tt[i + 1] - tt[i]), 0.0), 1.0)
+            w1 = 1.0 - wm
+            # --- position of the navigation centre: the interval's cubic from epoch i
+            dla = ((cpos[i, 6] * wm + cpos[i, 3]) * wm + cpos[i, 0]) * wm
+            dlo = ((cpos[i, 7] * wm + cpos[i, 4]) * wm + cpos[i, 1]) * wm
+            dh = ((cpos[i, 8] * wm + cpos[i, 5]) * wm + cpos[i, 2]) * wm
+            sl, cl = _sc_add(trig[i, 0], trig[i, 1], dla)
+            so, co = _sc_add(trig[i, 2], trig[i, 3], dlo)
+            h = pos[i, 2] + dh
+            cne[0, 0], cne[0, 1], cne[0, 2] = -sl * co, -so, -cl * co
+            cne[1, 0], cne[1, 1], cne[1, 2] = -sl * so, co, -cl * so
+            cne[2, 0], cne[2, 1], cne[2, 2] = cl, 0.0, -sl
+            # --- attitude: slerp R_i exp(w phi_i)
+            if wm == 1.0:
+                for a in range(3):
+                    for b in range(3):
+                        r[a, b] = dcm[i + 1, a, b]
+            else:
+                vx = wm * phi[i, 0]
+                vy = wm * phi[i, 1]
+                vz = wm * phi[i, 2]
+                th2 = vx * vx + vy * vy + vz * vz
+                ka, kb = _exp_coeffs(th2)
+                e00 = 1.0 + kb * (vx * vx - th2)
+                e11 = 1.0 + kb * (vy * vy - th2)
+                e22 = 1.0 + kb * (vz * vz - th2)
+                e01 = -ka * vz + kb * vx * vy
+                e10 = ka * vz + kb * vx * vy
+                e02 = ka * vy + kb * vx * vz
+                e20 = -ka * vy + kb * vx * vz
+                e12 = -ka * vx + kb * vy * vz
+                e21 = ka * vx + kb * vy * vz
+                for a in range(3):
+                    q0 = dcm[i, a, 0]
+                    q1 = dcm[i, a, 1]
+                    q2 = dcm[i, a, 2]
+                    r[a, 0] = q0 * e00 + q1 * e10 + q2 * e20
+                    r[a, 1] = q0 * e01 + q1 * e11 + q2 * e21
+                    r[a, 2] = q0 * e02 + q1 * e12 + q2 * e22
+            # --- scanner vector (angles when asked or for the covariance)
+            rho = rng[m]
+            ch = sh = cg = sg = 0.0
+            if want_cov or xyz_from_angles:
+                ch, sh = np.cos(hang[m]), np.sin(hang[m])
+                cg, sg = np.cos(vang[m]), np.sin(vang[m])
+            if xyz_from_angles:
+                x0, x1, x2 = rho * cg * ch, rho * cg * sh, rho * sg
+            else:
+                x0, x1, x2 = xyz_s[m, 0], xyz_s[m, 1], xyz_s[m, 2]
+            if want_xyz:
+                b0 = rsb[0, 0] * x0 + rsb[0, 1] * x1 + rsb[0, 2] * x2
+                b1 = rsb[1, 0] * x0 + rsb[1, 1] * x1 + rsb[1, 2] * x2
+                b2 = rsb[2, 0] * x0 + rsb[2, 1] * x1 + rsb[2, 2] * x2
+                l0, l1, l2 = b0 + lever[0], b1 + lever[1], b2 + lever[2]
+                ln = r[0, 0] * l0 + r[0, 1] * l1 + r[0, 2] * l2
+                le = r[1, 0] * l0 + r[1, 1] * l1 + r[1, 2] * l2
+                ld = r[2, 0] * l0 + r[2, 1] * l1 + r[2, 2] * l2
+                nn = _A / np.sqrt(1.0 - _E2 * sl * sl)  # prime-vertical radius
+                p0 = (nn + h) * cl * co - sl * co * ln - so * le - cl * co * ld
+                p1 = (nn + h) * cl * so - sl * so * ln + co * le - cl * so * ld
+                p2 = (nn * (1.0 - _E2) + h) * sl + cl * ln - sl * ld
+                if project:
+                    k = seg[i]
+                    d0, d1, d2 = p0 - xb[k, 0], p1 - xb[k, 1], p2 - xb[k, 2]
+                    u0 = (cenb[k, 0, 0] * d0 + cenb[k, 0, 1] * d1 + cenb[k, 0, 2] * d2) * inv_d
+                    u1 = (cenb[k, 1, 0] * d0 + cenb[k, 1, 1] * d1 + cenb[k, 1, 2] * d2) * inv_d
+                    u2 = (cenb[k, 2, 0] * d0 + cenb[k, 2, 1] * d1 + cenb[k, 2, 2] * d2) * inv_d
+                    _monomials3(u0, u1, u2, mon)
+                    for c in range(3):
+                        acc = 0.0
+                        for q in range(20):
+                            acc += cx[k, c, q] * mon[q]
+                        out_xyz[m, c] = outb[k, c] + acc
+                else:
+                    out_xyz[m, 0], out_xyz[m, 1], out_xyz[m, 2] = p0, p1, p2
+            if not want_cov:
+                continue
+            # ============ covariance, as uncertainty._cov_kernel (its docstring has the model)
+            x0, x1, x2 = rho * cg * ch, rho * cg * sh, rho * sg
+            b0 = rsb[0, 0] * x0 + rsb[0, 1] * x1 + rsb[0, 2] * x2
+            b1 = rsb[1, 0] * x0 + rsb[1, 1] * x1 + rsb[1, 2] * x2
+            b2 = rsb[2, 0] * x0 + rsb[2, 1] * x1 + rsb[2, 2] * x2
+            l0, l1, l2 = b0 + lever[0], b1 + lever[1], b2 + lever[2]
+            tr_pos = 0.0
+            for a in range(3):
+                for b in range(a, 3):
+                    c = w1 * cov_pos[i, a, b] + wm * cov_pos[i + 1, a, b]
+                    if nan_as_zero and not np.isfinite(c):
+                        c = 0.0
+                    s[a, b] = c
+                    if a == b:
+                        tr_pos += c
+            # attitude: columns R (e1 x l), R ((0, cos roll, -sin roll) x l), e3 x (R l)
+            hyp = np.sqrt(r[2, 1] * r[2, 1] + r[2, 2] * r[2, 2])
+            cr, sr = (r[2, 2] / hyp, r[2, 1] / hyp) if hyp > 0.0 else (1.0, 0.0)
+            q0, q1, q2 = 0.0, -l2, l1
+            ja[0, 0] = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+            ja[1, 0] = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+            ja[2, 0] = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+            q0, q1, q2 = cr * l2 + sr * l1, -sr * l0, -cr * l0
+            ja[0, 1] = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+            ja[1, 1] = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+            ja[2, 1] = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+            n0 = r[0, 0] * l0 + r[0, 1] * l1 + r[0, 2] * l2
+            n1 = r[1, 0] * l0 + r[1, 1] * l1 + r[1, 2] * l2
+            ja[0, 2], ja[1, 2], ja[2, 2] = -n1, n0, 0.0
+            for a in range(3):
+                for b in range(3):
+                    c = w1 * cov_rpy[i, a, b] + wm * cov_rpy[i + 1, a, b]
+                    if nan_as_zero and not np.isfinite(c):
+                        c = 0.0
+                    sa[a, b] = c
+            for a in range(3):
+                for b in range(a, 3):
+                    acc = 0.0
+                    for u in range(3):
+                        for v in range(3):
+                            acc += ja[a, u] * sa[u, v] * ja[b, v]
+                    s[a, b] += acc
+            tr_att0 = sa[0, 0] * (ja[0, 0] ** 2 + ja[1, 0] ** 2 + ja[2, 0] ** 2)
+            tr_att1 = sa[1, 1] * (ja[0, 1] ** 2 + ja[1, 1] ** 2 + ja[2, 1] ** 2)
+            tr_att2 = sa[2, 2] * (ja[0, 2] ** 2 + ja[1, 2] ** 2 + ja[2, 2] ** 2)
+            # scanner and boresight columns, each c c^T var (mm = R R_s^b)
+            for a in range(3):
+                for b in range(3):
+                    mm[a, b] = r[a, 0] * rsb[0, b] + r[a, 1] * rsb[1, b] + r[a, 2] * rsb[2, b]
+            tr_rng = 0.0
+            tr_ang = 0.0
+            tr_cal = 0.0
+            var = 0.0
+            for src in range(6):
+                if src == 0:  # range
+                    q0, q1, q2 = cg * ch, cg * sh, sg
+                    sd = scan_err[0] + scan_err[1] * rho
+                    var = sd * sd
+                elif src == 1:  # horizontal angle
+                    q0, q1, q2 = -rho * cg * sh, rho * cg * ch, 0.0
+                    var = scan_err[2] * scan_err[2]
+                elif src == 2:  # vertical angle
+                    q0, q1, q2 = -rho * sg * ch, -rho * sg * sh, rho * cg
+                    var = scan_err[3] * scan_err[3]
+                elif src == 5:  # boresight kappa: R R_s^b (e3 x x)
+                    q0, q1, q2 = -x1, x0, 0.0
+                    var = sd_bore[2] * sd_bore[2]
+                if src < 3 or src == 5:
+                    c0 = mm[0, 0] * q0 + mm[0, 1] * q1 + mm[0, 2] * q2
+                    c1 = mm[1, 0] * q0 + mm[1, 1] * q1 + mm[1, 2] * q2
+                    c2 = mm[2, 0] * q0 + mm[2, 1] * q1 + mm[2, 2] * q2
+                else:  # boresight omega, phi: R (axis x b)
+                    if src == 3:
+                        q0, q1, q2 = 0.0, -b2, b1
+                        var = sd_bore[0] * sd_bore[0]
+                    else:
+                        q0, q1, q2 = cw * b2 - sw * b1, sw * b0, -cw * b0
+                        var = sd_bore[1] * sd_bore[1]
+                    c0 = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+                    c1 = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+                    c2 = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+                s[0, 0] += var * c0 * c0
+                s[0, 1] += var * c0 * c1
+                s[0, 2] += var * c0 * c2
+                s[1, 1] += var * c1 * c1
+                s[1, 2] += var * c1 * c2
+                s[2, 2] += var * c2 * c2
+                tr = var * (c0 * c0 + c1 * c1 + c2 * c2)
+                if src == 0:
+                    tr_rng += tr
+                elif src < 3:
+                    tr_ang += tr
+                else:
+                    tr_cal += tr
+            # lever arm: R Sigma_a R^T
+            for a in range(3):
+                for b in range(a, 3):
+                    acc = 0.0
+                    for u in range(3):
+                        for v in range(3):
+                            acc += r[a, u] * cov_lever[u, v] * r[b, v]
+                    s[a, b] += acc
+                    if a == b:
+                        tr_cal += acc
+            # time: dp/dt = v + R (omega x l)
+            v0 = w1 * vel[i, 0] + wm * vel[i + 1, 0]
+            v1 = w1 * vel[i, 1] + wm * vel[i + 1, 1]
+            v2 = w1 * vel[i, 2] + wm * vel[i + 1, 2]
+            dti = tt[i + 1] - tt[i]
+            if not (np.isfinite(v0) and np.isfinite(v1) and np.isfinite(v2)):
+                # chord velocity of the position interpolant
+                wq = 1.0 - _E2 * sl * sl
+                nr = _A / np.sqrt(wq)
+                mr = _A * (1.0 - _E2) / (wq * np.sqrt(wq))
+                v0 = (pos[i + 1, 0] - pos[i, 0]) / dti * (mr + h)
+                dl = pos[i + 1, 1] - pos[i, 1]
+                dl = (dl + np.pi) % (2.0 * np.pi) - np.pi
+                v1 = dl / dti * (nr + h) * cl
+                v2 = -(pos[i + 1, 2] - pos[i, 2]) / dti
+            o0, o1, o2 = phi[i, 0] / dti, phi[i, 1] / dti, phi[i, 2] / dti
+            q0, q1, q2 = o1 * l2 - o2 * l1, o2 * l0 - o0 * l2, o0 * l1 - o1 * l0
+            c0 = v0 + r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+            c1 = v1 + r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+            c2 = v2 + r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+            var = sd_t[m] * sd_t[m]
+            s[0, 0] += var * c0 * c0
+            s[0, 1] += var * c0 * c1
+            s[0, 2] += var * c0 * c2
+            s[1, 1] += var * c1 * c1
+            s[1, 2] += var * c1 * c2
+            s[2, 2] += var * c2 * c2
+            tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
+            s[1, 0], s[2, 0], s[2, 1] = s[0, 1], s[0, 2], s[1, 2]
+            # --- NED at the navigation centre -> output axes: tm = M(point) R_n^e
+            if project:
+                k = seg[i]
+                for a in range(3):
+                    for b in range(3):
+                        acc = 0.0
+                        for q in range(10):
+                            acc += cm[k, 3 * a + b, q] * mon[q]
+                        mm[a, b] = acc
+                for a in range(3):
+                    for b in range(3):
+                        tm[a, b] = mm[a, 0] * cne[0, b] + mm[a, 1] * cne[1, b] + mm[a, 2] * cne[2, b]
+            else:
+                for a in range(3):
+                    for b in range(3):
+                        tm[a, b] = cne[a, b]
+            q = 0
+            for a, b in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
+                acc = 0.0
+                for u in range(3):
+                    for v in range(3):
+                        acc += tm[a, u] * s[u, v] * tm[b, v]
+                out_cov[m, q] = acc
+                q += 1
+            if want_share:
+                out_share[m, 0] = np.sqrt(tr_pos)
+                out_share[m, 1] = np.sqrt(tr_att0)
+                out_share[m, 2] = np.sqrt(tr_att1)
+                out_share[m, 3] = np.sqrt(tr_att2)
+                out_share[m, 4] = np.sqrt(tr_rng + tr_ang)
+                out_share[m, 5] = np.sqrt(tr_cal)
+                out_share[m, 6] = np.sqrt(tr_t)
+                out_share[m, 7] = np.sqrt(tr_rng)
+                out_share[m, 8] = np.sqrt(tr_ang)
+
+
+def run(
+    table: TrajTable,
+    t_gps_s: Float,
+    *,
+    cal: Calibration,
+    xyz_s_m: Float | None = None,
+    range_m: Float | None = None,
+    h_angle_rad: Float | None = None,
+    v_angle_rad: Float | None = None,
+    sd_t_s: Float | None = None,
+    scan_err: Float | None = None,
+    ftab: FrameTable | None = None,
+    want_xyz: bool = True,
+    want_cov: bool = False,
+    want_share: bool = False,
+    nan_as_zero: bool = False,
+) -> tuple[Float, Float, Float]:
+    """Call :func:`cloud_kernel` on M shots (inputs validated by the callers).
+
+    ``xyz_s_m`` None: the scanner vector from the angles. ``ftab`` None: ECEF output.
+
+    Returns
+    -------
+    xyz : (M, 3) (or (1, 3) if not asked), cov6 : (M, 6) (or (1, 6)), shares : (M, 9) or (1, 9).
+    """
+    n = int(np.asarray(t_gps_s).size)
+    t = np.ascontiguousarray(t_gps_s, dtype=np.float64)
+    z1 = np.zeros(1)
+    angles = want_cov or xyz_s_m is None
+
+    def col(a: Float | None) -> Float:
+        return np.ascontiguousarray(a, dtype=np.float64) if a is not None and angles else z1
+
+    xyz = np.ascontiguousarray(xyz_s_m, dtype=np.float64) if xyz_s_m is not None else np.zeros((1, 3))
+    project = ftab is not None
+    if project and want_cov and not want_xyz:
+        want_xyz = True  # the frame polynomials are evaluated by the coordinate step
+    out_xyz = np.empty((n, 3) if want_xyz else (1, 3))
+    out_cov = np.empty((n, 6) if want_cov else (1, 6))
+    out_sh = np.empty((n, 9) if want_share else (1, 9))
+    if ftab is not None:
+        seg, xb, cenb, outb, cx, cm = ftab.seg, ftab.xb, ftab.cenb, ftab.outb, ftab.cx, ftab.cm
+        inv_d = 1.0 / ftab.half_m
+    else:
+        seg = np.zeros(1, dtype=np.int64)
+        xb, outb = np.zeros((1, 3)), np.zeros((1, 3))
+        cenb = np.zeros((1, 3, 3))
+        cx, cm = np.zeros((1, 3, 20)), np.zeros((1, 9, 10))
+        inv_d = 1.0
+    if n == 0:
+        return out_xyz, out_cov, out_sh
+    sd_l = np.asarray(cal.sd_lever_arm_m, dtype=np.float64)
+    cloud_kernel(
+        t, xyz, col(range_m), col(h_angle_rad), col(v_angle_rad),
+        np.ascontiguousarray(sd_t_s, dtype=np.float64) if want_cov else z1,
+        table.t, table.pos, table.cpos, table.trig, table.vel, table.dcm, table.phi,
+        table.cov_pos, table.cov_rpy,
+        np.ascontiguousarray(frames.boresight2dcm(*cal.boresight_rad)),
+        np.asarray(cal.lever_arm_m, dtype=np.float64),
+        np.asarray(cal.boresight_rad, dtype=np.float64),
+        np.asarray(cal.sd_boresight_rad, dtype=np.float64),
+        np.diag(sd_l**2),
+        np.asarray(scan_err if scan_err is not None else np.zeros(4), dtype=np.float64),
+        seg, xb, cenb, outb, cx, cm, inv_d,
+        project, xyz_s_m is None, want_xyz, want_cov, want_share, nan_as_zero,
+        out_xyz, out_cov, out_sh,
+    )  # fmt: skip
+    return out_xyz, out_cov, out_sh
