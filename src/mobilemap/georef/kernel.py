@@ -138,6 +138,165 @@ def monomials(s: Float) -> Float:
     )  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def _cov_ned(
+    i: int, wm: float, w1: float, rho: float, ch: float, sh: float, cg: float, sg: float,
+    var_t: float, v0: float, v1: float, v2: float, dti: float,
+    r: Float, cov_pos: Float, cov_rpy: Float, phi: Float, rsb: Float, lever: Float,
+    sd_bore: Float, cw: float, sw: float, cov_lever: Float, scan_err: Float, nan_as_zero: bool,
+    s: Float, ja: Float, sa: Float, mm: Float, trc: Float,
+) -> None:
+    """The NED covariance ``s`` (3, 3) of one point (model: :mod:`.uncertainty`) and the traces
+    ``trc`` (8,) position, roll, pitch, yaw, range, angles, calibration, time."""  # fmt: skip
+
+    x0, x1, x2 = rho * cg * ch, rho * cg * sh, rho * sg
+    b0 = rsb[0, 0] * x0 + rsb[0, 1] * x1 + rsb[0, 2] * x2
+    b1 = rsb[1, 0] * x0 + rsb[1, 1] * x1 + rsb[1, 2] * x2
+    b2 = rsb[2, 0] * x0 + rsb[2, 1] * x1 + rsb[2, 2] * x2
+    l0, l1, l2 = b0 + lever[0], b1 + lever[1], b2 + lever[2]
+    tr_pos = 0.0
+    for a in range(3):
+        for b in range(a, 3):
+            c = w1 * cov_pos[i, a, b] + wm * cov_pos[i + 1, a, b]
+            if nan_as_zero and not np.isfinite(c):
+                c = 0.0
+            s[a, b] = c
+            if a == b:
+                tr_pos += c
+    # attitude: columns R (e1 x l), R ((0, cos roll, -sin roll) x l), e3 x (R l)
+    hyp = np.sqrt(r[2, 1] * r[2, 1] + r[2, 2] * r[2, 2])
+    cr, sr = (r[2, 2] / hyp, r[2, 1] / hyp) if hyp > 0.0 else (1.0, 0.0)
+    q0, q1, q2 = 0.0, -l2, l1
+    ja[0, 0] = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+    ja[1, 0] = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+    ja[2, 0] = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+    q0, q1, q2 = cr * l2 + sr * l1, -sr * l0, -cr * l0
+    ja[0, 1] = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+    ja[1, 1] = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+    ja[2, 1] = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+    n0 = r[0, 0] * l0 + r[0, 1] * l1 + r[0, 2] * l2
+    n1 = r[1, 0] * l0 + r[1, 1] * l1 + r[1, 2] * l2
+    ja[0, 2], ja[1, 2], ja[2, 2] = -n1, n0, 0.0
+    for a in range(3):
+        for b in range(3):
+            c = w1 * cov_rpy[i, a, b] + wm * cov_rpy[i + 1, a, b]
+            if nan_as_zero and not np.isfinite(c):
+                c = 0.0
+            sa[a, b] = c
+    for a in range(3):
+        for b in range(a, 3):
+            acc = 0.0
+            for u in range(3):
+                for v in range(3):
+                    acc += ja[a, u] * sa[u, v] * ja[b, v]
+            s[a, b] += acc
+    tr_att0 = sa[0, 0] * (ja[0, 0] ** 2 + ja[1, 0] ** 2 + ja[2, 0] ** 2)
+    tr_att1 = sa[1, 1] * (ja[0, 1] ** 2 + ja[1, 1] ** 2 + ja[2, 1] ** 2)
+    tr_att2 = sa[2, 2] * (ja[0, 2] ** 2 + ja[1, 2] ** 2 + ja[2, 2] ** 2)
+    # scanner and boresight columns, each c c^T var (mm = R R_s^b)
+    for a in range(3):
+        for b in range(3):
+            mm[a, b] = r[a, 0] * rsb[0, b] + r[a, 1] * rsb[1, b] + r[a, 2] * rsb[2, b]
+    tr_rng = 0.0
+    tr_ang = 0.0
+    tr_cal = 0.0
+    var = 0.0
+    for src in range(6):
+        if src == 0:  # range
+            q0, q1, q2 = cg * ch, cg * sh, sg
+            sd = scan_err[0] + scan_err[1] * rho
+            var = sd * sd
+        elif src == 1:  # horizontal angle
+            q0, q1, q2 = -rho * cg * sh, rho * cg * ch, 0.0
+            var = scan_err[2] * scan_err[2]
+        elif src == 2:  # vertical angle
+            q0, q1, q2 = -rho * sg * ch, -rho * sg * sh, rho * cg
+            var = scan_err[3] * scan_err[3]
+        elif src == 5:  # boresight kappa: R R_s^b (e3 x x)
+            q0, q1, q2 = -x1, x0, 0.0
+            var = sd_bore[2] * sd_bore[2]
+        if src < 3 or src == 5:
+            c0 = mm[0, 0] * q0 + mm[0, 1] * q1 + mm[0, 2] * q2
+            c1 = mm[1, 0] * q0 + mm[1, 1] * q1 + mm[1, 2] * q2
+            c2 = mm[2, 0] * q0 + mm[2, 1] * q1 + mm[2, 2] * q2
+        else:  # boresight omega, phi: R (axis x b)
+            if src == 3:
+                q0, q1, q2 = 0.0, -b2, b1
+                var = sd_bore[0] * sd_bore[0]
+            else:
+                q0, q1, q2 = cw * b2 - sw * b1, sw * b0, -cw * b0
+                var = sd_bore[1] * sd_bore[1]
+            c0 = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+            c1 = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+            c2 = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+        s[0, 0] += var * c0 * c0
+        s[0, 1] += var * c0 * c1
+        s[0, 2] += var * c0 * c2
+        s[1, 1] += var * c1 * c1
+        s[1, 2] += var * c1 * c2
+        s[2, 2] += var * c2 * c2
+        tr = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        if src == 0:
+            tr_rng += tr
+        elif src < 3:
+            tr_ang += tr
+        else:
+            tr_cal += tr
+    # lever arm: R Sigma_a R^T
+    for a in range(3):
+        for b in range(a, 3):
+            acc = 0.0
+            for u in range(3):
+                for v in range(3):
+                    acc += r[a, u] * cov_lever[u, v] * r[b, v]
+            s[a, b] += acc
+            if a == b:
+                tr_cal += acc
+    o0, o1, o2 = phi[i, 0] / dti, phi[i, 1] / dti, phi[i, 2] / dti
+    q0, q1, q2 = o1 * l2 - o2 * l1, o2 * l0 - o0 * l2, o0 * l1 - o1 * l0
+    c0 = v0 + r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
+    c1 = v1 + r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
+    c2 = v2 + r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
+    var = var_t
+    s[0, 0] += var * c0 * c0
+    s[0, 1] += var * c0 * c1
+    s[0, 2] += var * c0 * c2
+    s[1, 1] += var * c1 * c1
+    s[1, 2] += var * c1 * c2
+    s[2, 2] += var * c2 * c2
+    tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
+    s[1, 0], s[2, 0], s[2, 1] = s[0, 1], s[0, 2], s[1, 2]
+    trc[0], trc[1], trc[2], trc[3] = tr_pos, tr_att0, tr_att1, tr_att2
+    trc[4], trc[5], trc[6], trc[7] = tr_rng, tr_ang, tr_cal, tr_t
+
+
+@njit(cache=True, inline="always")
+def _shares(tr: Float, out_share: Float, m: int) -> None:
+    """The per-source shares (m) of :data:`.uncertainty.SHARE_NAMES` from the traces."""
+    out_share[m, 0] = np.sqrt(tr[0])
+    out_share[m, 1] = np.sqrt(tr[1])
+    out_share[m, 2] = np.sqrt(tr[2])
+    out_share[m, 3] = np.sqrt(tr[3])
+    out_share[m, 4] = np.sqrt(tr[4] + tr[5])
+    out_share[m, 5] = np.sqrt(tr[6])
+    out_share[m, 6] = np.sqrt(tr[7])
+    out_share[m, 7] = np.sqrt(tr[4])
+    out_share[m, 8] = np.sqrt(tr[5])
+
+
+@njit(cache=True, inline="always")
+def _frame_cov(tm: Float, s: Float, out_cov: Float, m: int) -> None:
+    """``out_cov[m]`` = the 6 entries of ``tm s tm^T``."""
+    q = 0
+    for a, b in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
+        acc = 0.0
+        for u in range(3):
+            for v in range(3):
+                acc += tm[a, u] * s[u, v] * tm[b, v]
+        out_cov[m, q] = acc
+        q += 1
+
+
 @njit(cache=True, parallel=True)
 def cloud_kernel(
     t: Float,
@@ -197,6 +356,7 @@ def cloud_kernel(
         mm = np.empty((3, 3))
         cne = np.empty((3, 3))
         r = np.empty((3, 3))
+        tr = np.empty(8)
         cw, sw = np.cos(bore[0]), np.sin(bore[0])
         i = _bsearch(tt, t[a0]) if a1 > a0 else 0
         for m in range(a0, a1):
@@ -279,111 +439,6 @@ def cloud_kernel(
                     out_xyz[m, 0], out_xyz[m, 1], out_xyz[m, 2] = p0, p1, p2
             if not want_cov:
                 continue
-            # ============ covariance, as uncertainty._cov_kernel (its docstring has the model)
-            x0, x1, x2 = rho * cg * ch, rho * cg * sh, rho * sg
-            b0 = rsb[0, 0] * x0 + rsb[0, 1] * x1 + rsb[0, 2] * x2
-            b1 = rsb[1, 0] * x0 + rsb[1, 1] * x1 + rsb[1, 2] * x2
-            b2 = rsb[2, 0] * x0 + rsb[2, 1] * x1 + rsb[2, 2] * x2
-            l0, l1, l2 = b0 + lever[0], b1 + lever[1], b2 + lever[2]
-            tr_pos = 0.0
-            for a in range(3):
-                for b in range(a, 3):
-                    c = w1 * cov_pos[i, a, b] + wm * cov_pos[i + 1, a, b]
-                    if nan_as_zero and not np.isfinite(c):
-                        c = 0.0
-                    s[a, b] = c
-                    if a == b:
-                        tr_pos += c
-            # attitude: columns R (e1 x l), R ((0, cos roll, -sin roll) x l), e3 x (R l)
-            hyp = np.sqrt(r[2, 1] * r[2, 1] + r[2, 2] * r[2, 2])
-            cr, sr = (r[2, 2] / hyp, r[2, 1] / hyp) if hyp > 0.0 else (1.0, 0.0)
-            q0, q1, q2 = 0.0, -l2, l1
-            ja[0, 0] = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
-            ja[1, 0] = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
-            ja[2, 0] = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
-            q0, q1, q2 = cr * l2 + sr * l1, -sr * l0, -cr * l0
-            ja[0, 1] = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
-            ja[1, 1] = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
-            ja[2, 1] = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
-            n0 = r[0, 0] * l0 + r[0, 1] * l1 + r[0, 2] * l2
-            n1 = r[1, 0] * l0 + r[1, 1] * l1 + r[1, 2] * l2
-            ja[0, 2], ja[1, 2], ja[2, 2] = -n1, n0, 0.0
-            for a in range(3):
-                for b in range(3):
-                    c = w1 * cov_rpy[i, a, b] + wm * cov_rpy[i + 1, a, b]
-                    if nan_as_zero and not np.isfinite(c):
-                        c = 0.0
-                    sa[a, b] = c
-            for a in range(3):
-                for b in range(a, 3):
-                    acc = 0.0
-                    for u in range(3):
-                        for v in range(3):
-                            acc += ja[a, u] * sa[u, v] * ja[b, v]
-                    s[a, b] += acc
-            tr_att0 = sa[0, 0] * (ja[0, 0] ** 2 + ja[1, 0] ** 2 + ja[2, 0] ** 2)
-            tr_att1 = sa[1, 1] * (ja[0, 1] ** 2 + ja[1, 1] ** 2 + ja[2, 1] ** 2)
-            tr_att2 = sa[2, 2] * (ja[0, 2] ** 2 + ja[1, 2] ** 2 + ja[2, 2] ** 2)
-            # scanner and boresight columns, each c c^T var (mm = R R_s^b)
-            for a in range(3):
-                for b in range(3):
-                    mm[a, b] = r[a, 0] * rsb[0, b] + r[a, 1] * rsb[1, b] + r[a, 2] * rsb[2, b]
-            tr_rng = 0.0
-            tr_ang = 0.0
-            tr_cal = 0.0
-            var = 0.0
-            for src in range(6):
-                if src == 0:  # range
-                    q0, q1, q2 = cg * ch, cg * sh, sg
-                    sd = scan_err[0] + scan_err[1] * rho
-                    var = sd * sd
-                elif src == 1:  # horizontal angle
-                    q0, q1, q2 = -rho * cg * sh, rho * cg * ch, 0.0
-                    var = scan_err[2] * scan_err[2]
-                elif src == 2:  # vertical angle
-                    q0, q1, q2 = -rho * sg * ch, -rho * sg * sh, rho * cg
-                    var = scan_err[3] * scan_err[3]
-                elif src == 5:  # boresight kappa: R R_s^b (e3 x x)
-                    q0, q1, q2 = -x1, x0, 0.0
-                    var = sd_bore[2] * sd_bore[2]
-                if src < 3 or src == 5:
-                    c0 = mm[0, 0] * q0 + mm[0, 1] * q1 + mm[0, 2] * q2
-                    c1 = mm[1, 0] * q0 + mm[1, 1] * q1 + mm[1, 2] * q2
-                    c2 = mm[2, 0] * q0 + mm[2, 1] * q1 + mm[2, 2] * q2
-                else:  # boresight omega, phi: R (axis x b)
-                    if src == 3:
-                        q0, q1, q2 = 0.0, -b2, b1
-                        var = sd_bore[0] * sd_bore[0]
-                    else:
-                        q0, q1, q2 = cw * b2 - sw * b1, sw * b0, -cw * b0
-                        var = sd_bore[1] * sd_bore[1]
-                    c0 = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
-                    c1 = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
-                    c2 = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
-                s[0, 0] += var * c0 * c0
-                s[0, 1] += var * c0 * c1
-                s[0, 2] += var * c0 * c2
-                s[1, 1] += var * c1 * c1
-                s[1, 2] += var * c1 * c2
-                s[2, 2] += var * c2 * c2
-                tr = var * (c0 * c0 + c1 * c1 + c2 * c2)
-                if src == 0:
-                    tr_rng += tr
-                elif src < 3:
-                    tr_ang += tr
-                else:
-                    tr_cal += tr
-            # lever arm: R Sigma_a R^T
-            for a in range(3):
-                for b in range(a, 3):
-                    acc = 0.0
-                    for u in range(3):
-                        for v in range(3):
-                            acc += r[a, u] * cov_lever[u, v] * r[b, v]
-                    s[a, b] += acc
-                    if a == b:
-                        tr_cal += acc
-            # time: dp/dt = v + R (omega x l)
             v0 = w1 * vel[i, 0] + wm * vel[i + 1, 0]
             v1 = w1 * vel[i, 1] + wm * vel[i + 1, 1]
             v2 = w1 * vel[i, 2] + wm * vel[i + 1, 2]
@@ -398,20 +453,12 @@ def cloud_kernel(
                 dl = (dl + np.pi) % (2.0 * np.pi) - np.pi
                 v1 = dl / dti * (nr + h) * cl
                 v2 = -(pos[i + 1, 2] - pos[i, 2]) / dti
-            o0, o1, o2 = phi[i, 0] / dti, phi[i, 1] / dti, phi[i, 2] / dti
-            q0, q1, q2 = o1 * l2 - o2 * l1, o2 * l0 - o0 * l2, o0 * l1 - o1 * l0
-            c0 = v0 + r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
-            c1 = v1 + r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
-            c2 = v2 + r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
-            var = sd_t[m] * sd_t[m]
-            s[0, 0] += var * c0 * c0
-            s[0, 1] += var * c0 * c1
-            s[0, 2] += var * c0 * c2
-            s[1, 1] += var * c1 * c1
-            s[1, 2] += var * c1 * c2
-            s[2, 2] += var * c2 * c2
-            tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
-            s[1, 0], s[2, 0], s[2, 1] = s[0, 1], s[0, 2], s[1, 2]
+            var_t = sd_t[m] * sd_t[m]
+            _cov_ned(
+                i, wm, w1, rho, ch, sh, cg, sg, var_t, v0, v1, v2, dti,
+                r, cov_pos, cov_rpy, phi, rsb, lever, sd_bore, cw, sw, cov_lever, scan_err,
+                nan_as_zero, s, ja, sa, mm, tr,
+            )  # fmt: skip
             # --- NED at the navigation centre -> output axes: tm = M(point) R_n^e
             if project:
                 k = seg[i]
@@ -428,24 +475,9 @@ def cloud_kernel(
                 for a in range(3):
                     for b in range(3):
                         tm[a, b] = cne[a, b]
-            q = 0
-            for a, b in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
-                acc = 0.0
-                for u in range(3):
-                    for v in range(3):
-                        acc += tm[a, u] * s[u, v] * tm[b, v]
-                out_cov[m, q] = acc
-                q += 1
+            _frame_cov(tm, s, out_cov, m)
             if want_share:
-                out_share[m, 0] = np.sqrt(tr_pos)
-                out_share[m, 1] = np.sqrt(tr_att0)
-                out_share[m, 2] = np.sqrt(tr_att1)
-                out_share[m, 3] = np.sqrt(tr_att2)
-                out_share[m, 4] = np.sqrt(tr_rng + tr_ang)
-                out_share[m, 5] = np.sqrt(tr_cal)
-                out_share[m, 6] = np.sqrt(tr_t)
-                out_share[m, 7] = np.sqrt(tr_rng)
-                out_share[m, 8] = np.sqrt(tr_ang)
+                _shares(tr, out_share, m)
 
 
 def run(
@@ -464,8 +496,10 @@ def run(
     want_cov: bool = False,
     want_share: bool = False,
     nan_as_zero: bool = False,
+    exact: bool = False,
 ) -> tuple[Float, Float, Float]:
-    """Call :func:`cloud_kernel` on M shots (inputs validated by the callers).
+    """Georeference M shots (inputs validated by the callers): :func:`fast_kernel` when the
+    coordinates are asked from ``xyz_s_m``, else (or ``exact``) :func:`cloud_kernel`.
 
     ``xyz_s_m`` None: the scanner vector from the angles. ``ftab`` None: ECEF output.
 
@@ -491,28 +525,224 @@ def run(
     if ftab is not None:
         seg, xb, cenb, outb, cx, cm = ftab.seg, ftab.xb, ftab.cenb, ftab.outb, ftab.cx, ftab.cm
         inv_d = 1.0 / ftab.half_m
-    else:
+    else:  # ECEF: the identity as the frame polynomials (the fast pass has no branch for it)
         seg = np.zeros(1, dtype=np.int64)
         xb, outb = np.zeros((1, 3)), np.zeros((1, 3))
         cenb = np.zeros((1, 3, 3))
         cx, cm = np.zeros((1, 3, 20)), np.zeros((1, 9, 10))
+        cx[0, 0, 1] = cx[0, 1, 2] = cx[0, 2, 3] = 1.0
+        cm[0, [0, 4, 8], 0] = 1.0
         inv_d = 1.0
     if n == 0:
         return out_xyz, out_cov, out_sh
     sd_l = np.asarray(cal.sd_lever_arm_m, dtype=np.float64)
-    cloud_kernel(
-        t, xyz, col(range_m), col(h_angle_rad), col(v_angle_rad),
-        np.ascontiguousarray(sd_t_s, dtype=np.float64) if want_cov else z1,
+    rng_a, h_a, v_a = col(range_m), col(h_angle_rad), col(v_angle_rad)
+    sd_a = np.ascontiguousarray(sd_t_s, dtype=np.float64) if want_cov else z1
+    traj_args = (
         table.t, table.pos, table.cpos, table.trig, table.vel, table.dcm, table.phi,
         table.cov_pos, table.cov_rpy,
+    )  # fmt: skip
+    cal_args = (
         np.ascontiguousarray(frames.boresight2dcm(*cal.boresight_rad)),
         np.asarray(cal.lever_arm_m, dtype=np.float64),
         np.asarray(cal.boresight_rad, dtype=np.float64),
         np.asarray(cal.sd_boresight_rad, dtype=np.float64),
         np.diag(sd_l**2),
         np.asarray(scan_err if scan_err is not None else np.zeros(4), dtype=np.float64),
-        seg, xb, cenb, outb, cx, cm, inv_d,
-        project, xyz_s_m is None, want_xyz, want_cov, want_share, nan_as_zero,
-        out_xyz, out_cov, out_sh,
+    )
+    frame_args = (seg, xb, cenb, outb, cx, cm, inv_d, project)
+    if xyz_s_m is None or not want_xyz or exact:
+        cloud_kernel(
+            t, xyz, rng_a, h_a, v_a, sd_a, *traj_args, *cal_args, *frame_args,
+            xyz_s_m is None, want_xyz, want_cov, want_share, nan_as_zero,
+            out_xyz, out_cov, out_sh,
+        )  # fmt: skip
+        return out_xyz, out_cov, out_sh
+    from mobilemap.georef.fast import fast_kernel
+
+    done = np.empty(n, dtype=np.uint8)
+    xs = np.ascontiguousarray(xyz.T)
+    oxyz = np.empty((3, n))
+    ocov = np.empty((6, n) if want_cov else (6, 1))
+    osh = np.empty((9, n) if want_share else (9, 1))
+    rsb, lever, bore, sd_bore, cov_lever, se = cal_args
+    ca = np.concatenate(
+        [rsb.ravel(), lever, sd_bore, [np.cos(bore[0]), np.sin(bore[0])], np.diag(cov_lever), se]
+    )
+    fast_kernel(
+        t, xs, rng_a, h_a, v_a, sd_a, *traj_args, rsb, lever, ca, *frame_args,
+        want_cov, want_share, nan_as_zero, _VINV, _XN, oxyz, ocov, osh, done,
     )  # fmt: skip
+    out_xyz = np.ascontiguousarray(oxyz.T)
+    if want_cov:
+        out_cov = np.ascontiguousarray(ocov.T)
+    if want_share:
+        out_sh = np.ascontiguousarray(osh.T)
+    rest = np.flatnonzero(done == 0)
+    if rest.size:  # sharp turns, long steps, unknown velocities: the per-point pass
+        sub = [a[rest] if a.shape[0] == n else a for a in (xyz, rng_a, h_a, v_a, sd_a)]
+        o_x = np.empty((rest.size, 3))
+        o_c = np.empty((rest.size, 6) if want_cov else (1, 6))
+        o_s = np.empty((rest.size, 9) if want_share else (1, 9))
+        cloud_kernel(
+            t[rest], *sub, *traj_args, *cal_args, *frame_args,
+            False, True, want_cov, want_share, nan_as_zero, o_x, o_c, o_s,
+        )  # fmt: skip
+        out_xyz[rest] = o_x
+        if want_cov:
+            out_cov[rest] = o_c
+        if want_share:
+            out_sh[rest] = o_s
     return out_xyz, out_cov, out_sh
+
+
+# --- the fast pass: per-interval polynomials in w, branch-free per-point loops -----------------
+
+_DP1 = 7.85398125648498535156e-1  # pi/4 in three parts (Cephes)
+_DP2 = 3.77489470793079817668e-8
+_DP3 = 2.69515142907905952645e-15
+#: degree of the per-interval polynomials in x = 2 w - 1
+DEG = 6
+#: Chebyshev nodes of x in [-1, 1] (the middle one exactly 0) and the inverse Vandermonde matrix
+_XN = np.cos((2.0 * np.arange(DEG + 1) + 1.0) * np.pi / (2 * DEG + 2))
+_XN[DEG // 2] = 0.0
+_VINV = np.linalg.inv(np.vander(_XN, DEG + 1, increasing=True))
+#: largest rotation (rad) and position step (rad of latitude/longitude) of a fast interval
+MAX_ROT = 0.1
+MAX_STEP = 1e-4
+
+
+@njit(cache=True, inline="always")
+def _sincos(x: float) -> tuple[float, float]:
+    """sin and cos of |x| < 1e3 to 1-2 ulp without a library call (Cephes' polynomials)."""
+    y = 2.0 * np.floor(x * (2.0 / np.pi) + 0.5)  # nearest even multiple of pi/4
+    r = ((x - y * _DP1) - y * _DP2) - y * _DP3
+    z = r * r
+    s = r + r * z * (
+        ((((1.58962301576546568060e-10 * z - 2.50507477628578072866e-8) * z
+           + 2.75573136213857245213e-6) * z - 1.98412698295895385996e-4) * z
+         + 8.33333333332211858878e-3) * z - 1.66666666666666307295e-1
+    )  # fmt: skip
+    c = 1.0 - 0.5 * z + z * z * (
+        ((((-1.13585365213876817300e-11 * z + 2.08757008419747316778e-9) * z
+           - 2.75573141792967388112e-7) * z + 2.48015872888517045348e-5) * z
+         - 1.38888888888730564116e-3) * z + 4.16666666666665929218e-2
+    )  # fmt: skip
+    q = np.int64(y * 0.5) & 3
+    swap = (q & 1) == 1
+    ss = 1.0 - 2.0 * ((q >> 1) & 1)
+    sc = 1.0 - 2.0 * (((q + 1) >> 1) & 1)
+    return ss * (c if swap else s), sc * (s if swap else c)
+
+
+@njit(cache=True)
+def _interval_coeffs(
+    i: int,
+    nf: int,
+    tt: Float,
+    pos: Float,
+    cpos: Float,
+    trig: Float,
+    dcm: Float,
+    phi: Float,
+    rsb: Float,
+    lever: Float,
+    project: bool,
+    k: int,
+    xb: Float,
+    cenb: Float,
+    inv_d: float,
+    vinv: Float,
+    xn: Float,
+    val: Float,
+    coef: Float,
+    sc: Float,
+) -> None:
+    """Polynomials in x = 2 w - 1 (degree :data:`DEG`) of the interval's smooth functions.
+
+    ``coef[f, q]`` for f in: 0-2 ``o`` and 3-11 ``G`` with ``u = o + G x^s`` (``u`` the base
+    NED offset over ``half_m`` when ``project``, else ECEF), 12-20 ``R_b^n``, 21-29 ``R_n^e``.
+    """
+    nk = xn.size
+    for q in range(nk):
+        wm = 0.5 * (xn[q] + 1.0)
+        dla = ((cpos[i, 6] * wm + cpos[i, 3]) * wm + cpos[i, 0]) * wm
+        dlo = ((cpos[i, 7] * wm + cpos[i, 4]) * wm + cpos[i, 1]) * wm
+        dh = ((cpos[i, 8] * wm + cpos[i, 5]) * wm + cpos[i, 2]) * wm
+        sl, cl = _sc_add(trig[i, 0], trig[i, 1], dla)
+        so, co = _sc_add(trig[i, 2], trig[i, 3], dlo)
+        h = pos[i, 2] + dh
+        c00, c01, c02 = -sl * co, -so, -cl * co
+        c10, c11, c12 = -sl * so, co, -cl * so
+        c20, c21, c22 = cl, 0.0, -sl
+        vx, vy, vz = wm * phi[i, 0], wm * phi[i, 1], wm * phi[i, 2]
+        th2 = vx * vx + vy * vy + vz * vz
+        ka, kb = _exp_coeffs(th2)
+        e = sc[0]
+        r = sc[1]
+        cne = sc[2]
+        rs = sc[3]
+        g = sc[4]
+        e[0, 0] = 1.0 + kb * (vx * vx - th2)
+        e[1, 1] = 1.0 + kb * (vy * vy - th2)
+        e[2, 2] = 1.0 + kb * (vz * vz - th2)
+        e[0, 1] = -ka * vz + kb * vx * vy
+        e[1, 0] = ka * vz + kb * vx * vy
+        e[0, 2] = ka * vy + kb * vx * vz
+        e[2, 0] = -ka * vy + kb * vx * vz
+        e[1, 2] = -ka * vx + kb * vy * vz
+        e[2, 1] = ka * vx + kb * vy * vz
+        for a in range(3):
+            for b in range(3):
+                r[a, b] = dcm[i, a, 0] * e[0, b] + dcm[i, a, 1] * e[1, b] + dcm[i, a, 2] * e[2, b]
+        cne[0, 0], cne[0, 1], cne[0, 2] = c00, c01, c02
+        cne[1, 0], cne[1, 1], cne[1, 2] = c10, c11, c12
+        cne[2, 0], cne[2, 1], cne[2, 2] = c20, c21, c22
+        for a in range(3):
+            for b in range(3):
+                rs[a, b] = r[a, 0] * rsb[0, b] + r[a, 1] * rsb[1, b] + r[a, 2] * rsb[2, b]
+        for a in range(3):
+            for b in range(3):
+                g[a, b] = cne[a, 0] * rs[0, b] + cne[a, 1] * rs[1, b] + cne[a, 2] * rs[2, b]
+        lb0 = r[0, 0] * lever[0] + r[0, 1] * lever[1] + r[0, 2] * lever[2]
+        lb1 = r[1, 0] * lever[0] + r[1, 1] * lever[1] + r[1, 2] * lever[2]
+        lb2 = r[2, 0] * lever[0] + r[2, 1] * lever[1] + r[2, 2] * lever[2]
+        nn = _A / np.sqrt(1.0 - _E2 * sl * sl)
+        xe0 = (nn + h) * cl * co + (c00 * lb0 + c01 * lb1 + c02 * lb2)
+        xe1 = (nn + h) * cl * so + (c10 * lb0 + c11 * lb1 + c12 * lb2)
+        xe2 = (nn * (1.0 - _E2) + h) * sl + (c20 * lb0 + c21 * lb1 + c22 * lb2)
+        if project:
+            d0, d1, d2 = xe0 - xb[k, 0], xe1 - xb[k, 1], xe2 - xb[k, 2]
+            for a in range(3):
+                val[q, a] = (cenb[k, a, 0] * d0 + cenb[k, a, 1] * d1 + cenb[k, a, 2] * d2) * inv_d
+            for a in range(3):
+                for b in range(3):
+                    val[q, 3 + 3 * a + b] = (
+                        cenb[k, a, 0] * g[0, b] + cenb[k, a, 1] * g[1, b] + cenb[k, a, 2] * g[2, b]
+                    ) * inv_d
+        else:
+            val[q, 0], val[q, 1], val[q, 2] = xe0, xe1, xe2
+            for a in range(3):
+                for b in range(3):
+                    val[q, 3 + 3 * a + b] = g[a, b]
+        if nf > 12:
+            for a in range(3):
+                for b in range(3):
+                    val[q, 12 + 3 * a + b] = r[a, b]
+                    val[q, 21 + 3 * a + b] = cne[a, b]
+    mid = nk // 2
+    for f in range(nf):
+        for p in range(nk):
+            acc = 0.0
+            for q in range(nk):
+                acc += vinv[p, q] * (val[q, f] - val[mid, f])
+            coef[f, p] = acc
+        coef[f, 0] = val[mid, f]
+
+
+@njit(cache=True, inline="always")
+def _horner(coef: Float, f: int, x: float) -> float:
+    acc = coef[f, DEG]
+    for p in range(DEG - 1, -1, -1):
+        acc = acc * x + coef[f, p]
+    return acc

@@ -1,0 +1,520 @@
+"""The fast pass of :mod:`.kernel`: per-interval polynomials in w, vectorised per-point loops.
+
+Within one trajectory interval every smooth function of the time the shots need (the scanner
+-> output rotation ``G``, the navigation-centre offset ``o``, ``R_b^n`` and ``R_n^e``) is a
+polynomial of degree :data:`.kernel.DEG` in ``x = 2 w - 1`` through its exact values at the
+Chebyshev nodes (:func:`.kernel._interval_coeffs`; error below 1e-11 m for rotations up to
+:data:`.kernel.MAX_ROT` per interval). Its coefficients are passed to the per-point loop as
+tuples (registers, no aliasing with the outputs) and the points as separate rows (structure of
+arrays), so that LLVM vectorises the loop (4 points per AVX2 instruction), with fused
+multiply-adds (``fastmath={"contract"}`` only: no reassociation, NaN and inf kept).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+from numba.np.unsafe.ndarray import to_fixed_tuple
+from numpy.typing import NDArray
+
+from mobilemap.georef.kernel import (
+    BLOCK,
+    MAX_ROT,
+    MAX_STEP,
+    _advance,
+    _bsearch,
+    _interval_coeffs,
+    _sincos,
+)
+
+Float = NDArray[np.float64]
+_FM = {"contract"}
+
+
+# Coefficients travel as tuples indexed by literals (a tuple indexed by a variable is spilled
+# to the stack at every access; an array's loads are repeated at every point for fear of
+# aliasing with the outputs): both made the loop 5-10 times slower.
+
+
+@njit(cache=True, inline="always")
+def _t7(a: Float, f: int) -> tuple[float, ...]:
+    return (a[f, 0], a[f, 1], a[f, 2], a[f, 3], a[f, 4], a[f, 5], a[f, 6])
+
+
+@njit(cache=True, inline="always")
+def _t10(a: Float, k: int, f: int) -> tuple[float, ...]:
+    b = a[k, f]
+    return (b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8], b[9])
+
+
+@njit(cache=True, inline="always")
+def _t20(a: Float, k: int, f: int) -> tuple[float, ...]:
+    b = a[k, f]
+    return (
+        b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8], b[9],
+        b[10], b[11], b[12], b[13], b[14], b[15], b[16], b[17], b[18], b[19],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always", fastmath=_FM, error_model="numpy")
+def _h(c: tuple[float, ...], x: float) -> float:
+    """Horner value at ``x`` of the 7 coefficients ``c``."""
+    return ((((((c[6] * x + c[5]) * x + c[4]) * x + c[3]) * x + c[2]) * x + c[1]) * x) + c[0]
+
+
+@njit(cache=True, inline="always", fastmath=_FM, error_model="numpy")
+def _p20(p: tuple[float, ...], base: float, mo: tuple[float, ...]) -> float:
+    """``base`` plus the cubic with coefficients ``p`` of the monomials ``mo`` (1 implicit)."""
+    acc = p[0] + p[1] * mo[0] + p[2] * mo[1] + p[3] * mo[2]
+    acc += p[4] * mo[3] + p[5] * mo[4] + p[6] * mo[5] + p[7] * mo[6]
+    acc += p[8] * mo[7] + p[9] * mo[8] + p[10] * mo[9] + p[11] * mo[10]
+    acc += p[12] * mo[11] + p[13] * mo[12] + p[14] * mo[13] + p[15] * mo[14]
+    acc += p[16] * mo[15] + p[17] * mo[16] + p[18] * mo[17] + p[19] * mo[18]
+    return base + acc
+
+
+@njit(cache=True, inline="always", fastmath=_FM, error_model="numpy")
+def _coords(
+    c: tuple[tuple[float, ...], ...], px: tuple[tuple[float, ...], ...], ob: tuple[float, ...],
+    x: float, s0: float, s1: float, s2: float,
+) -> tuple[float, float, float, float, float, float]:  # fmt: skip
+    """Output coordinates and the scaled offset (u0, u1, u2) of one point."""
+    u0 = _h(c[0], x) + _h(c[3], x) * s0 + _h(c[4], x) * s1 + _h(c[5], x) * s2
+    u1 = _h(c[1], x) + _h(c[6], x) * s0 + _h(c[7], x) * s1 + _h(c[8], x) * s2
+    u2 = _h(c[2], x) + _h(c[9], x) * s0 + _h(c[10], x) * s1 + _h(c[11], x) * s2
+    m4, m5, m6 = u0 * u0, u0 * u1, u0 * u2
+    m7, m8, m9 = u1 * u1, u1 * u2, u2 * u2
+    m10, m11, m12 = m4 * u0, m4 * u1, m4 * u2
+    m13, m14, m15 = m7 * u0, m5 * u2, m9 * u0
+    m16, m17, m18, m19 = m7 * u1, m7 * u2, m9 * u1, m9 * u2
+    mo = (u0, u1, u2, m4, m5, m6, m7, m8, m9, m10, m11, m12, m13, m14, m15, m16, m17, m18, m19)
+    return (
+        _p20(px[0], ob[0], mo), _p20(px[1], ob[1], mo), _p20(px[2], ob[2], mo), u0, u1, u2
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _run_xyz(
+    t: Float, t_lo: float, dti: float, x0: Float, x1: Float, x2: Float,
+    c: tuple[tuple[float, ...], ...], px: tuple[tuple[float, ...], ...], ob: tuple[float, ...],
+    o0: Float, o1: Float, o2: Float,
+) -> None:  # fmt: skip
+    """Coordinates of one interval's run: the arrays are that run's slices, rows of 1-D arrays
+    indexed from 0 (no negative-index handling), so that LLVM vectorises."""
+    for q in range(t.size):
+        x = 2.0 * ((t[q] - t_lo) / dti) - 1.0
+        p0, p1, p2, _, _, _ = _coords(c, px, ob, x, x0[q], x1[q], x2[q])
+        o0[q] = p0
+        o1[q] = p1
+        o2[q] = p2
+
+
+@njit(cache=True, inline="always", fastmath=_FM, error_model="numpy")
+def _m10(p: tuple[float, ...], mo: tuple[float, ...]) -> float:
+    acc = p[0] + p[1] * mo[0] + p[2] * mo[1] + p[3] * mo[2]
+    acc += p[4] * mo[3] + p[5] * mo[4] + p[6] * mo[5]
+    return acc + p[7] * mo[6] + p[8] * mo[7] + p[9] * mo[8]
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _run_cov(
+    t: Float, t_lo: float, dti: float, xs0: Float, xs1: Float, xs2: Float, rng: Float,
+    hang: Float,
+    vang: Float, sd_t: Float, c: tuple[tuple[float, ...], ...],
+    px: tuple[tuple[float, ...], ...], ob: tuple[float, ...], pm: tuple[tuple[float, ...], ...],
+    kc: tuple[float, ...], ca: tuple[float, ...],
+    ox0: Float, ox1: Float, ox2: Float, oc0: Float, oc1: Float, oc2: Float, oc3: Float,
+    oc4: Float, oc5: Float, os0: Float, os1: Float, os2: Float, os3: Float, os4: Float,
+    os5: Float, os6: Float, os7: Float,
+) -> None:  # fmt: skip
+    """Coordinates, covariance (model: :mod:`.uncertainty`) and shares of one interval's run
+    (the arrays: the run's slices, indexed from 0).
+
+    ``kc``: cov_pos (xx, xy, xz, yy, yz, zz) at both epochs (12), cov_rpy row-major at both
+    (18), velocity at both (6), body rate (3). ``ca``: R_s^b (9), lever (3), boresight sigmas
+    (3), cos/sin omega (2), lever variances (3), scanner error model (4).
+    """
+    for q in range(t.size):
+        wm = (t[q] - t_lo) / dti
+        w1 = 1.0 - wm
+        x = 2.0 * wm - 1.0
+        p0, p1, p2, u0, u1, u2 = _coords(c, px, ob, x, xs0[q], xs1[q], xs2[q])
+        ox0[q] = p0
+        ox1[q] = p1
+        ox2[q] = p2
+        r00, r01, r02 = _h(c[12], x), _h(c[13], x), _h(c[14], x)
+        r10, r11, r12 = _h(c[15], x), _h(c[16], x), _h(c[17], x)
+        r20, r21, r22 = _h(c[18], x), _h(c[19], x), _h(c[20], x)
+        sh, ch = _sincos(hang[q])
+        sg, cg = _sincos(vang[q])
+        rho = rng[q]
+        x0, x1, x2 = rho * cg * ch, rho * cg * sh, rho * sg
+        b0 = ca[0] * x0 + ca[1] * x1 + ca[2] * x2
+        b1 = ca[3] * x0 + ca[4] * x1 + ca[5] * x2
+        b2 = ca[6] * x0 + ca[7] * x1 + ca[8] * x2
+        l0, l1, l2 = b0 + ca[9], b1 + ca[10], b2 + ca[11]
+        # position, interpolated linearly
+        s00 = w1 * kc[0] + wm * kc[6]
+        s01 = w1 * kc[1] + wm * kc[7]
+        s02 = w1 * kc[2] + wm * kc[8]
+        s11 = w1 * kc[3] + wm * kc[9]
+        s12 = w1 * kc[4] + wm * kc[10]
+        s22 = w1 * kc[5] + wm * kc[11]
+        tr_pos = s00 + s11 + s22
+        # attitude: columns R (e1 x l), R ((0, cos roll, -sin roll) x l), e3 x (R l)
+        hyp = np.sqrt(r21 * r21 + r22 * r22)
+        pos_h = hyp > 0.0
+        cr = r22 / hyp if pos_h else 1.0
+        sr = r21 / hyp if pos_h else 0.0
+        a00 = -r01 * l2 + r02 * l1
+        a10 = -r11 * l2 + r12 * l1
+        a20 = -r21 * l2 + r22 * l1
+        q0, q1, q2 = cr * l2 + sr * l1, -sr * l0, -cr * l0
+        a01 = r00 * q0 + r01 * q1 + r02 * q2
+        a11 = r10 * q0 + r11 * q1 + r12 * q2
+        a21 = r20 * q0 + r21 * q1 + r22 * q2
+        a02 = -(r10 * l0 + r11 * l1 + r12 * l2)
+        a12 = r00 * l0 + r01 * l1 + r02 * l2
+        a22 = 0.0
+        g00 = w1 * kc[12] + wm * kc[21]
+        g01 = w1 * kc[13] + wm * kc[22]
+        g02 = w1 * kc[14] + wm * kc[23]
+        g10 = w1 * kc[15] + wm * kc[24]
+        g11 = w1 * kc[16] + wm * kc[25]
+        g12 = w1 * kc[17] + wm * kc[26]
+        g20 = w1 * kc[18] + wm * kc[27]
+        g21 = w1 * kc[19] + wm * kc[28]
+        g22 = w1 * kc[20] + wm * kc[29]
+        # (J Sigma) rows, then (J Sigma) J^T
+        h00 = a00 * g00 + a01 * g10 + a02 * g20
+        h01 = a00 * g01 + a01 * g11 + a02 * g21
+        h02 = a00 * g02 + a01 * g12 + a02 * g22
+        h10 = a10 * g00 + a11 * g10 + a12 * g20
+        h11 = a10 * g01 + a11 * g11 + a12 * g21
+        h12 = a10 * g02 + a11 * g12 + a12 * g22
+        h20 = a20 * g00 + a21 * g10 + a22 * g20
+        h21 = a20 * g01 + a21 * g11 + a22 * g21
+        h22 = a20 * g02 + a21 * g12 + a22 * g22
+        s00 += h00 * a00 + h01 * a01 + h02 * a02
+        s01 += h00 * a10 + h01 * a11 + h02 * a12
+        s02 += h00 * a20 + h01 * a21 + h02 * a22
+        s11 += h10 * a10 + h11 * a11 + h12 * a12
+        s12 += h10 * a20 + h11 * a21 + h12 * a22
+        s22 += h20 * a20 + h21 * a21 + h22 * a22
+        tr_a0 = g00 * (a00 * a00 + a10 * a10 + a20 * a20)
+        tr_a1 = g11 * (a01 * a01 + a11 * a11 + a21 * a21)
+        tr_a2 = g22 * (a02 * a02 + a12 * a12 + a22 * a22)
+        # mm = R R_s^b
+        n00 = r00 * ca[0] + r01 * ca[3] + r02 * ca[6]
+        n01 = r00 * ca[1] + r01 * ca[4] + r02 * ca[7]
+        n02 = r00 * ca[2] + r01 * ca[5] + r02 * ca[8]
+        n10 = r10 * ca[0] + r11 * ca[3] + r12 * ca[6]
+        n11 = r10 * ca[1] + r11 * ca[4] + r12 * ca[7]
+        n12 = r10 * ca[2] + r11 * ca[5] + r12 * ca[8]
+        n20 = r20 * ca[0] + r21 * ca[3] + r22 * ca[6]
+        n21 = r20 * ca[1] + r21 * ca[4] + r22 * ca[7]
+        n22 = r20 * ca[2] + r21 * ca[5] + r22 * ca[8]
+        # range
+        sd = ca[20] + ca[21] * rho
+        var = sd * sd
+        e0, e1, e2 = cg * ch, cg * sh, sg
+        c0 = n00 * e0 + n01 * e1 + n02 * e2
+        c1 = n10 * e0 + n11 * e1 + n12 * e2
+        c2 = n20 * e0 + n21 * e1 + n22 * e2
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_rng = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # horizontal angle
+        var = ca[22] * ca[22]
+        e0, e1 = -rho * cg * sh, rho * cg * ch
+        c0 = n00 * e0 + n01 * e1
+        c1 = n10 * e0 + n11 * e1
+        c2 = n20 * e0 + n21 * e1
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_ang = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # vertical angle
+        var = ca[23] * ca[23]
+        e0, e1, e2 = -rho * sg * ch, -rho * sg * sh, rho * cg
+        c0 = n00 * e0 + n01 * e1 + n02 * e2
+        c1 = n10 * e0 + n11 * e1 + n12 * e2
+        c2 = n20 * e0 + n21 * e1 + n22 * e2
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_ang += var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # boresight omega: R (e1 x b)
+        var = ca[12] * ca[12]
+        c0 = -r01 * b2 + r02 * b1
+        c1 = -r11 * b2 + r12 * b1
+        c2 = -r21 * b2 + r22 * b1
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_cal = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # boresight phi: R ((0, cos omega, sin omega) x b)
+        var = ca[13] * ca[13]
+        e0, e1, e2 = ca[15] * b2 - ca[16] * b1, ca[16] * b0, -ca[15] * b0
+        c0 = r00 * e0 + r01 * e1 + r02 * e2
+        c1 = r10 * e0 + r11 * e1 + r12 * e2
+        c2 = r20 * e0 + r21 * e1 + r22 * e2
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_cal += var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # boresight kappa: R R_s^b (e3 x x)
+        var = ca[14] * ca[14]
+        c0 = -n00 * x1 + n01 * x0
+        c1 = -n10 * x1 + n11 * x0
+        c2 = -n20 * x1 + n21 * x0
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_cal += var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # lever arm: R diag(var) R^T
+        v0, v1, v2 = ca[17], ca[18], ca[19]
+        d00 = r00 * v0 * r00 + r01 * v1 * r01 + r02 * v2 * r02
+        d11 = r10 * v0 * r10 + r11 * v1 * r11 + r12 * v2 * r12
+        d22 = r20 * v0 * r20 + r21 * v1 * r21 + r22 * v2 * r22
+        s00 += d00
+        s01 += r00 * v0 * r10 + r01 * v1 * r11 + r02 * v2 * r12
+        s02 += r00 * v0 * r20 + r01 * v1 * r21 + r02 * v2 * r22
+        s11 += d11
+        s12 += r10 * v0 * r20 + r11 * v1 * r21 + r12 * v2 * r22
+        s22 += d22
+        tr_cal += d00 + d11 + d22
+        # time: dp/dt = v + R (omega x l)
+        o0, o1, o2 = kc[36], kc[37], kc[38]
+        e0, e1, e2 = o1 * l2 - o2 * l1, o2 * l0 - o0 * l2, o0 * l1 - o1 * l0
+        c0 = w1 * kc[30] + wm * kc[33] + (r00 * e0 + r01 * e1 + r02 * e2)
+        c1 = w1 * kc[31] + wm * kc[34] + (r10 * e0 + r11 * e1 + r12 * e2)
+        c2 = w1 * kc[32] + wm * kc[35] + (r20 * e0 + r21 * e1 + r22 * e2)
+        var = sd_t[q] * sd_t[q]
+        s00 += var * c0 * c0
+        s01 += var * c0 * c1
+        s02 += var * c0 * c2
+        s11 += var * c1 * c1
+        s12 += var * c1 * c2
+        s22 += var * c2 * c2
+        tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        # NED at the navigation centre -> output axes: T = M(point) R_n^e
+        k00, k01, k02 = _h(c[21], x), _h(c[22], x), _h(c[23], x)
+        k10, k11, k12 = _h(c[24], x), _h(c[25], x), _h(c[26], x)
+        k20, k21, k22 = _h(c[27], x), _h(c[28], x), _h(c[29], x)
+        mo = (u0, u1, u2, u0 * u0, u0 * u1, u0 * u2, u1 * u1, u1 * u2, u2 * u2)
+        m00, m01, m02 = _m10(pm[0], mo), _m10(pm[1], mo), _m10(pm[2], mo)
+        m10, m11, m12 = _m10(pm[3], mo), _m10(pm[4], mo), _m10(pm[5], mo)
+        m20, m21, m22 = _m10(pm[6], mo), _m10(pm[7], mo), _m10(pm[8], mo)
+        t00 = m00 * k00 + m01 * k10 + m02 * k20
+        t01 = m00 * k01 + m01 * k11 + m02 * k21
+        t02 = m00 * k02 + m01 * k12 + m02 * k22
+        t10 = m10 * k00 + m11 * k10 + m12 * k20
+        t11 = m10 * k01 + m11 * k11 + m12 * k21
+        t12 = m10 * k02 + m11 * k12 + m12 * k22
+        t20 = m20 * k00 + m21 * k10 + m22 * k20
+        t21 = m20 * k01 + m21 * k11 + m22 * k21
+        t22 = m20 * k02 + m21 * k12 + m22 * k22
+        # (T s) rows, then (T s) T^T
+        f00 = t00 * s00 + t01 * s01 + t02 * s02
+        f01 = t00 * s01 + t01 * s11 + t02 * s12
+        f02 = t00 * s02 + t01 * s12 + t02 * s22
+        f10 = t10 * s00 + t11 * s01 + t12 * s02
+        f11 = t10 * s01 + t11 * s11 + t12 * s12
+        f12 = t10 * s02 + t11 * s12 + t12 * s22
+        f20 = t20 * s00 + t21 * s01 + t22 * s02
+        f21 = t20 * s01 + t21 * s11 + t22 * s12
+        f22 = t20 * s02 + t21 * s12 + t22 * s22
+        oc0[q] = f00 * t00 + f01 * t01 + f02 * t02
+        oc1[q] = f10 * t10 + f11 * t11 + f12 * t12
+        oc2[q] = f20 * t20 + f21 * t21 + f22 * t22
+        oc3[q] = f00 * t10 + f01 * t11 + f02 * t12
+        oc4[q] = f00 * t20 + f01 * t21 + f02 * t22
+        oc5[q] = f10 * t20 + f11 * t21 + f12 * t22
+        # the traces, always (a conditional store keeps LLVM from vectorising)
+        os0[q] = tr_pos
+        os1[q] = tr_a0
+        os2[q] = tr_a1
+        os3[q] = tr_a2
+        os4[q] = tr_rng
+        os5[q] = tr_ang
+        os6[q] = tr_cal
+        os7[q] = tr_t
+
+
+@njit(cache=True, parallel=True)
+def fast_kernel(
+    t: Float,
+    xs: Float,
+    rng: Float,
+    hang: Float,
+    vang: Float,
+    sd_t: Float,
+    tt: Float,
+    pos: Float,
+    cpos: Float,
+    trig: Float,
+    vel: Float,
+    dcm: Float,
+    phi: Float,
+    cov_pos: Float,
+    cov_rpy: Float,
+    rsb: Float,
+    lever: Float,
+    ca_arr: Float,
+    seg: NDArray[np.int64],
+    xb: Float,
+    cenb: Float,
+    outb: Float,
+    cx: Float,
+    cm: Float,
+    inv_d: float,
+    project: bool,
+    want_cov: bool,
+    want_share: bool,
+    nan_as_zero: bool,
+    vinv: Float,
+    xn: Float,
+    oxyz: Float,
+    ocov: Float,
+    osh: Float,
+    done: NDArray[np.uint8],
+) -> None:
+    """:func:`.kernel.cloud_kernel` (coordinates from ``xs``, (3, M) rows) by interval runs.
+
+    Outputs as rows: ``oxyz`` (3, M), ``ocov`` (6, M), ``osh`` (9, M). Intervals that turn by
+    more than :data:`.kernel.MAX_ROT`, step by more than :data:`.kernel.MAX_STEP` or (for the
+    covariance) lack a velocity are left to :func:`.kernel.cloud_kernel`: ``done[m]`` 0.
+    """
+    n = t.size
+    nb = (n + BLOCK - 1) // BLOCK
+    last = tt.size - 2
+    nf = 30 if want_cov else 12
+    ca = to_fixed_tuple(ca_arr, 24)
+    for blk in prange(nb):
+        a0 = blk * BLOCK
+        a1 = min(n, a0 + BLOCK)
+        val = np.empty((xn.size, 30))
+        coef = np.zeros((30, xn.size))
+        sc = np.empty((5, 3, 3))
+        kca = np.empty(39)
+        trs = np.empty((8, BLOCK))
+        i = _bsearch(tt, t[a0]) if a1 > a0 else 0
+        m = a0
+        while m < a1:
+            i = _advance(tt, i, t[m])
+            t_lo, t_hi = tt[i], tt[i + 1]
+            e = m + 1
+            while e < a1 and t[e] >= t_lo and (t[e] < t_hi or (i == last and t[e] <= t_hi)):
+                e += 1
+            ok = phi[i, 0] ** 2 + phi[i, 1] ** 2 + phi[i, 2] ** 2 <= MAX_ROT * MAX_ROT
+            ok &= abs(cpos[i, 0]) + abs(cpos[i, 3]) + abs(cpos[i, 6]) <= MAX_STEP
+            ok &= abs(cpos[i, 1]) + abs(cpos[i, 4]) + abs(cpos[i, 7]) <= MAX_STEP
+            if want_cov:
+                for c in range(3):
+                    ok &= np.isfinite(vel[i, c]) and np.isfinite(vel[i + 1, c])
+            if not ok:
+                for q in range(m, e):
+                    done[q] = 0
+                m = e
+                continue
+            for q in range(m, e):
+                done[q] = 1
+            k = seg[i] if project else 0
+            _interval_coeffs(
+                i, nf, tt, pos, cpos, trig, dcm, phi, rsb, lever, project, k, xb, cenb, inv_d,
+                vinv, xn, val, coef, sc,
+            )  # fmt: skip
+            c = (
+                _t7(coef, 0), _t7(coef, 1), _t7(coef, 2), _t7(coef, 3), _t7(coef, 4),
+                _t7(coef, 5), _t7(coef, 6), _t7(coef, 7), _t7(coef, 8), _t7(coef, 9),
+                _t7(coef, 10), _t7(coef, 11), _t7(coef, 12), _t7(coef, 13), _t7(coef, 14),
+                _t7(coef, 15), _t7(coef, 16), _t7(coef, 17), _t7(coef, 18), _t7(coef, 19),
+                _t7(coef, 20), _t7(coef, 21), _t7(coef, 22), _t7(coef, 23), _t7(coef, 24),
+                _t7(coef, 25), _t7(coef, 26), _t7(coef, 27), _t7(coef, 28), _t7(coef, 29),
+            )  # fmt: skip
+            # ECEF: cx, outb and cm are the identity maps (one branch-free loop for both)
+            px = (_t20(cx, k, 0), _t20(cx, k, 1), _t20(cx, k, 2))
+            ob = (outb[k, 0], outb[k, 1], outb[k, 2])
+            dti = t_hi - t_lo
+            if not want_cov:
+                _run_xyz(
+                    t[m:e], t_lo, dti, xs[0, m:e], xs[1, m:e], xs[2, m:e], c, px, ob,
+                    oxyz[0, m:e], oxyz[1, m:e], oxyz[2, m:e],
+                )  # fmt: skip
+                m = e
+                continue
+            j = 0
+            for ep in (i, i + 1):
+                for a, b in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
+                    kca[j] = cov_pos[ep, a, b]
+                    j += 1
+            for ep in (i, i + 1):
+                for a in range(3):
+                    for b in range(3):
+                        kca[j] = cov_rpy[ep, a, b]
+                        j += 1
+            if nan_as_zero:  # an unknown (NaN) covariance counts as zero at both epochs
+                for j in range(6):
+                    if not (np.isfinite(kca[j]) and np.isfinite(kca[j + 6])):
+                        kca[j] = 0.0
+                        kca[j + 6] = 0.0
+                for j in range(12, 21):
+                    if not (np.isfinite(kca[j]) and np.isfinite(kca[j + 9])):
+                        kca[j] = 0.0
+                        kca[j + 9] = 0.0
+            for a in range(3):
+                kca[30 + a] = vel[i, a]
+                kca[33 + a] = vel[i + 1, a]
+                kca[36 + a] = phi[i, a] / dti
+            kc = (
+                kca[0], kca[1], kca[2], kca[3], kca[4], kca[5], kca[6], kca[7], kca[8], kca[9],
+                kca[10], kca[11], kca[12], kca[13], kca[14], kca[15], kca[16], kca[17],
+                kca[18], kca[19], kca[20], kca[21], kca[22], kca[23], kca[24], kca[25],
+                kca[26], kca[27], kca[28], kca[29], kca[30], kca[31], kca[32], kca[33],
+                kca[34], kca[35], kca[36], kca[37], kca[38],
+            )  # fmt: skip
+            pm = (
+                _t10(cm, k, 0), _t10(cm, k, 1), _t10(cm, k, 2), _t10(cm, k, 3), _t10(cm, k, 4),
+                _t10(cm, k, 5), _t10(cm, k, 6), _t10(cm, k, 7), _t10(cm, k, 8),
+            )  # fmt: skip
+            _run_cov(
+                t[m:e], t_lo, dti, xs[0, m:e], xs[1, m:e], xs[2, m:e], rng[m:e], hang[m:e],
+                vang[m:e], sd_t[m:e], c, px, ob, pm, kc, ca,
+                oxyz[0, m:e], oxyz[1, m:e], oxyz[2, m:e], ocov[0, m:e], ocov[1, m:e],
+                ocov[2, m:e], ocov[3, m:e], ocov[4, m:e], ocov[5, m:e],
+                trs[0, : e - m], trs[1, : e - m], trs[2, : e - m], trs[3, : e - m],
+                trs[4, : e - m], trs[5, : e - m], trs[6, : e - m], trs[7, : e - m],
+            )  # fmt: skip
+            if want_share:
+                for j in range(e - m):
+                    q = m + j
+                    osh[0, q] = np.sqrt(trs[0, j])
+                    osh[1, q] = np.sqrt(trs[1, j])
+                    osh[2, q] = np.sqrt(trs[2, j])
+                    osh[3, q] = np.sqrt(trs[3, j])
+                    osh[4, q] = np.sqrt(trs[4, j] + trs[5, j])
+                    osh[5, q] = np.sqrt(trs[6, j])
+                    osh[6, q] = np.sqrt(trs[7, j])
+                    osh[7, q] = np.sqrt(trs[4, j])
+                    osh[8, q] = np.sqrt(trs[5, j])
+            m = e
