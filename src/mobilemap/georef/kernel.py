@@ -628,10 +628,14 @@ def _sincos(x: float) -> tuple[float, float]:
            - 2.75573141792967388112e-7) * z + 2.48015872888517045348e-5) * z
          - 1.38888888888730564116e-3) * z + 4.16666666666665929218e-2
     )  # fmt: skip
-    q = np.int64(y * 0.5) & 3
-    swap = (q & 1) == 1
-    ss = 1.0 - 2.0 * ((q >> 1) & 1)
-    sc = 1.0 - 2.0 * (((q + 1) >> 1) & 1)
+    # quadrant q = y / 2 mod 4 in floating point (AVX2 has no packed double -> int64)
+    h = 0.5 * y
+    qf = h - 4.0 * np.floor(0.25 * h)
+    half = np.floor(0.5 * qf)
+    swap = qf - 2.0 * half == 1.0
+    q1 = qf + 1.0
+    ss = 1.0 - 2.0 * half
+    sc = 1.0 - 2.0 * np.floor(0.5 * (q1 - 4.0 * np.floor(0.25 * q1)))
     return ss * (c if swap else s), sc * (s if swap else c)
 
 
