@@ -29,7 +29,7 @@ demo: install
 bench: install
 	$(BIN)/python benchmarks/io_bench.py
 	$(BIN)/python benchmarks/bench_sim.py
-	$(BIN)/python benchmarks/bench_georef.py
+	$(BIN)/python benchmarks/georef_bench.py
 	$(BIN)/python benchmarks/bench_trajectory.py
 
 clean:

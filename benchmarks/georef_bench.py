@@ -221,7 +221,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=5_000_000, help="shots of the rate figures")
     ap.add_argument("--stream", type=int, default=100_000_000, help="streamed shots (0: skip)")
-    ap.add_argument("--chunk", type=int, default=2_000_000, help="shots per streamed chunk")
+    ap.add_argument("--chunk", type=int, default=1_000_000, help="shots per streamed chunk")
     ap.add_argument("--stream-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--out", type=Path, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()

@@ -68,7 +68,9 @@ def _cloud(shots: ScanShots, traj: Trajectory, cal: Calibration, crs: str) -> tu
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread only")
 @pytest.mark.parametrize("crs", ["EPSG:2154", "ecef"])
-def test_parallel_equals_serial(survey: tuple[ScanShots, Trajectory, Calibration], crs: str) -> None:
+def test_parallel_equals_serial(
+    survey: tuple[ScanShots, Trajectory, Calibration], crs: str
+) -> None:
     shots, traj, cal = survey
     before = numba.get_num_threads()
     try:
@@ -157,7 +159,9 @@ def test_sharp_turns_take_the_exact_pass() -> None:
     np.testing.assert_array_equal(cf, ce)
 
 
-def test_frame_polynomials_against_pyproj(survey: tuple[ScanShots, Trajectory, Calibration]) -> None:
+def test_frame_polynomials_against_pyproj(
+    survey: tuple[ScanShots, Trajectory, Calibration],
+) -> None:
     """Points up to 100 m from the track (and 250 m): coordinates and covariance axes."""
     _, traj, _ = survey
     frame = resolve_output("EPSG:2154")
@@ -212,7 +216,10 @@ def _sincos_all(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def test_sincos_within_a_few_ulp() -> None:
     x = np.concatenate(
-        [np.linspace(-4 * np.pi, 4 * np.pi, 100_001), np.random.default_rng(SEED).normal(0, 2, 10**5)]
+        [
+            np.linspace(-4 * np.pi, 4 * np.pi, 100_001),
+            np.random.default_rng(SEED).normal(0, 2, 10**5),
+        ]
     )
     s, c = _sincos_all(x)
     assert np.abs(s - np.sin(x)).max() <= 4.5e-16

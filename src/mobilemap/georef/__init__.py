@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mobilemap.errors import ValidationError
+from mobilemap.georef import kernel
 from mobilemap.georef.direct import (
     DirectResult,
     ProgressFn,
@@ -32,7 +33,6 @@ from mobilemap.georef.direct import (
     georeference_rows,
     select_shots,
 )
-from mobilemap.georef import kernel
 from mobilemap.georef.frame_table import FrameTable, frame_table
 from mobilemap.georef.interpolate import Pose, PositionMethod, pose_at, traj_table
 from mobilemap.georef.neighbours import Resolution, horizontal_resolution, zero_neighbours

@@ -409,7 +409,7 @@ def fast_kernel(
     nb = (n + BLOCK - 1) // BLOCK
     last = tt.size - 2
     nf = 30 if want_cov else 12
-    ca = to_fixed_tuple(ca_arr, 24)
+    ca = to_fixed_tuple(ca_arr, 24)  # type: ignore[call-arg,var-annotated]
     for blk in prange(nb):
         a0 = blk * BLOCK
         a1 = min(n, a0 + BLOCK)

@@ -136,8 +136,7 @@ def check_times(tt: Float, tq: Float) -> None:
             raise ValidationError("query times must be finite")
         if lo < tt[0] or hi > tt[-1]:
             raise ValidationError(
-                f"query times [{lo!r}, {hi!r}] outside the trajectory span "
-                f"[{tt[0]!r}, {tt[-1]!r}]"
+                f"query times [{lo!r}, {hi!r}] outside the trajectory span [{tt[0]!r}, {tt[-1]!r}]"
             )
 
 

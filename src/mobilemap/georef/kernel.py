@@ -24,7 +24,7 @@ so the result does not depend on the number of threads.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit, prange
@@ -89,9 +89,12 @@ def _exp_coeffs(th2: float) -> tuple[float, float]:
     """sin(t)/t and (1 - cos t)/t^2 from t^2: series below 0.1 rad (exact to rounding)."""
     if th2 < 1e-2:
         x = th2
-        sa = 1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0 * (1.0 - x / 110.0))))
+        sa = 1.0 - x / 6.0 * (
+            1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0 * (1.0 - x / 110.0)))
+        )
         sb = 0.5 * (
-            1.0 - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0 * (1.0 - x / 132.0))))
+            1.0
+            - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0 * (1.0 - x / 132.0))))
         )
         return sa, sb
     th = np.sqrt(th2)
@@ -140,11 +143,36 @@ def monomials(s: Float) -> Float:
 
 @njit(cache=True, inline="always")
 def _cov_ned(
-    i: int, wm: float, w1: float, rho: float, ch: float, sh: float, cg: float, sg: float,
-    var_t: float, v0: float, v1: float, v2: float, dti: float,
-    r: Float, cov_pos: Float, cov_rpy: Float, phi: Float, rsb: Float, lever: Float,
-    sd_bore: Float, cw: float, sw: float, cov_lever: Float, scan_err: Float, nan_as_zero: bool,
-    s: Float, ja: Float, sa: Float, mm: Float, trc: Float,
+    i: int,
+    wm: float,
+    w1: float,
+    rho: float,
+    ch: float,
+    sh: float,
+    cg: float,
+    sg: float,
+    var_t: float,
+    v0: float,
+    v1: float,
+    v2: float,
+    dti: float,
+    r: Float,
+    cov_pos: Float,
+    cov_rpy: Float,
+    phi: Float,
+    rsb: Float,
+    lever: Float,
+    sd_bore: Float,
+    cw: float,
+    sw: float,
+    cov_lever: Float,
+    scan_err: Float,
+    nan_as_zero: bool,
+    s: Float,
+    ja: Float,
+    sa: Float,
+    mm: Float,
+    trc: Float,
 ) -> None:
     """The NED covariance ``s`` (3, 3) of one point (model: :mod:`.uncertainty`) and the traces
     ``trc`` (8,) position, roll, pitch, yaw, range, angles, calibration, time."""  # fmt: skip
@@ -470,7 +498,9 @@ def cloud_kernel(
                         mm[a, b] = acc
                 for a in range(3):
                     for b in range(3):
-                        tm[a, b] = mm[a, 0] * cne[0, b] + mm[a, 1] * cne[1, b] + mm[a, 2] * cne[2, b]
+                        tm[a, b] = (
+                            mm[a, 0] * cne[0, b] + mm[a, 1] * cne[1, b] + mm[a, 2] * cne[2, b]
+                        )
             else:
                 for a in range(3):
                     for b in range(3):
@@ -515,7 +545,9 @@ def run(
     def col(a: Float | None) -> Float:
         return np.ascontiguousarray(a, dtype=np.float64) if a is not None and angles else z1
 
-    xyz = np.ascontiguousarray(xyz_s_m, dtype=np.float64) if xyz_s_m is not None else np.zeros((1, 3))
+    xyz = (
+        np.ascontiguousarray(xyz_s_m, dtype=np.float64) if xyz_s_m is not None else np.zeros((1, 3))
+    )
     project = ftab is not None
     if project and want_cov and not want_xyz:
         want_xyz = True  # the frame polynomials are evaluated by the coordinate step
@@ -538,11 +570,11 @@ def run(
     sd_l = np.asarray(cal.sd_lever_arm_m, dtype=np.float64)
     rng_a, h_a, v_a = col(range_m), col(h_angle_rad), col(v_angle_rad)
     sd_a = np.ascontiguousarray(sd_t_s, dtype=np.float64) if want_cov else z1
-    traj_args = (
+    traj_args: tuple[Any, ...] = (
         table.t, table.pos, table.cpos, table.trig, table.vel, table.dcm, table.phi,
         table.cov_pos, table.cov_rpy,
     )  # fmt: skip
-    cal_args = (
+    cal_args: tuple[Any, ...] = (
         np.ascontiguousarray(frames.boresight2dcm(*cal.boresight_rad)),
         np.asarray(cal.lever_arm_m, dtype=np.float64),
         np.asarray(cal.boresight_rad, dtype=np.float64),
@@ -550,9 +582,9 @@ def run(
         np.diag(sd_l**2),
         np.asarray(scan_err if scan_err is not None else np.zeros(4), dtype=np.float64),
     )
-    frame_args = (seg, xb, cenb, outb, cx, cm, inv_d, project)
+    frame_args: tuple[Any, ...] = (seg, xb, cenb, outb, cx, cm, inv_d, project)
     if xyz_s_m is None or not want_xyz or exact:
-        cloud_kernel(
+        cloud_kernel(  # type: ignore[call-arg]
             t, xyz, rng_a, h_a, v_a, sd_a, *traj_args, *cal_args, *frame_args,
             xyz_s_m is None, want_xyz, want_cov, want_share, nan_as_zero,
             out_xyz, out_cov, out_sh,
@@ -569,7 +601,7 @@ def run(
     ca = np.concatenate(
         [rsb.ravel(), lever, sd_bore, [np.cos(bore[0]), np.sin(bore[0])], np.diag(cov_lever), se]
     )
-    fast_kernel(
+    fast_kernel(  # type: ignore[call-arg]
         t, xs, rng_a, h_a, v_a, sd_a, *traj_args, rsb, lever, ca, *frame_args,
         want_cov, want_share, nan_as_zero, _VINV, _XN, oxyz, ocov, osh, done,
     )  # fmt: skip
@@ -580,11 +612,11 @@ def run(
         out_sh = np.ascontiguousarray(osh.T)
     rest = np.flatnonzero(done == 0)
     if rest.size:  # sharp turns, long steps, unknown velocities: the per-point pass
-        sub = [a[rest] if a.shape[0] == n else a for a in (xyz, rng_a, h_a, v_a, sd_a)]
+        sub: list[Any] = [a[rest] if a.shape[0] == n else a for a in (xyz, rng_a, h_a, v_a, sd_a)]
         o_x = np.empty((rest.size, 3))
         o_c = np.empty((rest.size, 6) if want_cov else (1, 6))
         o_s = np.empty((rest.size, 9) if want_share else (1, 9))
-        cloud_kernel(
+        cloud_kernel(  # type: ignore[call-arg]
             t[rest], *sub, *traj_args, *cal_args, *frame_args,
             False, True, want_cov, want_share, nan_as_zero, o_x, o_c, o_s,
         )  # fmt: skip

@@ -162,7 +162,12 @@ def _ray_spheres(o, d, ids, c, rad, mat, density, tbest, u_fol, u_depth, opaque,
     return best
 
 
-@numba.njit(cache=True)
+_CAST_BLOCK = (
+    2048  # rays per parallel block (each ray is independent: any thread count, same bytes)
+)
+
+
+@numba.njit(cache=True, parallel=True)
 def _cast_kernel(  # noqa: ANN001
     orig, dirs, uni, max_range, opaque,
     p0, u, v, nrm, uu, vv, mat, kind,
@@ -172,8 +177,29 @@ def _cast_kernel(  # noqa: ANN001
     out_t, out_m, out_c,
 ):  # fmt: skip
     n = orig.shape[0]
+    for blk in numba.prange((n + _CAST_BLOCK - 1) // _CAST_BLOCK):
+        _cast_block(
+            blk * _CAST_BLOCK, min(n, (blk + 1) * _CAST_BLOCK),
+            orig, dirs, uni, max_range, opaque,
+            p0, u, v, nrm, uu, vv, mat, kind,
+            sc, srad, smat, sdens,
+            gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
+            ground_z,
+            out_t, out_m, out_c,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _cast_block(  # noqa: ANN001
+    a0, a1, orig, dirs, uni, max_range, opaque,
+    p0, u, v, nrm, uu, vv, mat, kind,
+    sc, srad, smat, sdens,
+    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
+    ground_z,
+    out_t, out_m, out_c,
+):  # fmt: skip
     res = np.empty(3)
-    for i in range(n):
+    for i in range(a0, a1):
         o = orig[i]
         d = dirs[i]
         best = max_range
