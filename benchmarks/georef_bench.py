@@ -3,9 +3,11 @@ memory of a 100 M point cloud streamed to one LAZ file.
 
 Prints ``<name> <value> <unit>`` lines:
 
-- ``georef_rate`` Mpts/s, one core (``numba.set_num_threads(1)``): time-stamped shots +
-  trajectory -> coordinates in Lambert-93 (EPSG:2154, ellipsoidal height), the trajectory and
-  frame tables included (:func:`mobilemap.georef.kernel.run`);
+- ``georef_rate`` Mpts/s, one core (``numba.set_num_threads(1)``): time-stamped shots ->
+  coordinates in Lambert-93 (EPSG:2154, ellipsoidal height) by :func:`mobilemap.georef.kernel.run`
+  once the per-trajectory tables are built; ``georef_tables_s``: building those tables
+  (:func:`~mobilemap.georef.interpolate.traj_table`, :func:`~mobilemap.georef.frame_table`),
+  a cost per trajectory, not per point;
 - ``georef_cov_rate`` Mpts/s, one core: the same plus each point's full covariance in the
   output frame;
 - ``georef_rate_all_cores`` Mpts/s: ``georef_rate`` on every core numba has;
@@ -131,8 +133,8 @@ def _timed(fn, *args, **kw):  # type: ignore[no-untyped-def]
 
 
 def rates(n: int) -> list[tuple[str, float, str]]:
-    from mobilemap.georef import frame_table, georeference_cloud, kernel, resolve_output
-    from mobilemap.georef.interpolate import traj_table
+    from mobilemap.georef import FrameTable, frame_table, georeference_cloud, kernel, resolve_output
+    from mobilemap.georef.interpolate import TrajTable, traj_table
     from mobilemap.georef.uncertainty import ScannerErrorModel, scan_errors
 
     rng = np.random.default_rng(0)
@@ -151,15 +153,23 @@ def rates(n: int) -> list[tuple[str, float, str]]:
     t = s.t_gps_s[keep]
     npts = t.size
 
-    def georef(cov: bool) -> np.ndarray:
+    def tables() -> tuple[TrajTable, FrameTable]:
         tab = traj_table(traj)
         ftab = frame_table(tab, frame)
         assert ftab is not None
+        return tab, ftab
+
+    def georef(cov: bool) -> np.ndarray:
         xyz, _, _ = kernel.run(tab, t, cal=CAL, scan_err=se, ftab=ftab, want_cov=cov, **cols)
         return xyz
 
     out: list[tuple[str, float, str]] = []
     all_threads = numba.config.NUMBA_NUM_THREADS
+    tables()  # imports, pyproj objects
+    (tab, ftab), wall, cpu = _timed(tables)
+    out += [("georef_tables_s", wall, "s"), ("georef_tables_cpu", cpu, "s")]
+    out.append(("traj_epochs", float(len(traj)), "epochs"))
+    out.append(("frame_segments", float(ftab.xb.shape[0]), "segments"))
     georef(True)  # compile / load the cache
     numba.set_num_threads(1)
     xyz, wall, cpu = _timed(georef, False)
@@ -200,7 +210,10 @@ def stream(n: int, chunk: int, path: Path) -> list[tuple[str, float, str]]:
         for a in range(0, n, chunk):
             k = min(chunk, n - a)
             s = shots(k, traj.t_gps_s[0] + 0.5 + a / SHOT_RATE_HZ, rng, first_id=a)
-            cloud, _ = georeference_cloud(s, traj, CAL, crs=CRS)
+            # the trajectory segment the chunk needs (one epoch either side)
+            e0, e1 = np.searchsorted(traj.t_gps_s, s.t_gps_s[[0, -1]])
+            seg = traj.select(slice(max(e0 - 1, 0), e1 + 1))
+            cloud, _ = georeference_cloud(s, seg, CAL, crs=CRS)
             if w.crs_wkt == "":
                 w.crs_wkt = cloud.crs_wkt
             w.write(cloud)
