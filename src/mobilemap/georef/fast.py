@@ -29,6 +29,7 @@ from mobilemap.georef.kernel import (
 
 Float = NDArray[np.float64]
 _FM = {"contract"}
+_SUB = 512  # points per pass of the covariance (its scratch rows stay in the L2 cache)
 
 
 # Coefficients travel as tuples indexed by literals (a tuple indexed by a variable is spilled
@@ -119,32 +120,61 @@ def _m10(p: tuple[float, ...], mo: tuple[float, ...]) -> float:
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _run_cov(
     t: Float, t_lo: float, dti: float, xs0: Float, xs1: Float, xs2: Float, rng: Float,
-    hang: Float,
-    vang: Float, sd_t: Float, c: tuple[tuple[float, ...], ...],
+    hang: Float, vang: Float, sd_t: Float, c: tuple[tuple[float, ...], ...],
     px: tuple[tuple[float, ...], ...], ob: tuple[float, ...], pm: tuple[tuple[float, ...], ...],
     kc: tuple[float, ...], ca: tuple[float, ...],
     ox0: Float, ox1: Float, ox2: Float, oc0: Float, oc1: Float, oc2: Float, oc3: Float,
     oc4: Float, oc5: Float, os0: Float, os1: Float, os2: Float, os3: Float, os4: Float,
-    os5: Float, os6: Float, os7: Float,
+    os5: Float, os6: Float, os7: Float, sc: Float,
 ) -> None:  # fmt: skip
     """Coordinates, covariance (model: :mod:`.uncertainty`) and shares of one interval's run
-    (the arrays: the run's slices, indexed from 0).
+    (the arrays: the run's slices, indexed from 0; at most ``sc.shape[1]`` points).
 
-    ``kc``: cov_pos (xx, xy, xz, yy, yz, zz) at both epochs (12), cov_rpy row-major at both
-    (18), velocity at both (6), body rate (3). ``ca``: R_s^b (9), lever (3), boresight sigmas
-    (3), cos/sin omega (2), lever variances (3), scanner error model (4).
+    Four passes through the scratch rows ``sc`` (28, >= n), each with few enough loop
+    invariants to stay in registers: coordinates and offsets, the rotations, the NED covariance,
+    the output axes. ``kc``: cov_pos (xx, xy, xz, yy, yz, zz) at both epochs (12), cov_rpy
+    row-major at both (18), velocity at both (6), body rate (3). ``ca``: R_s^b (9), lever (3),
+    boresight sigmas (3), cos/sin omega (2), lever variances (3), scanner error model (4).
     """
-    for q in range(t.size):
+    n = t.size
+    for q in range(n):
         wm = (t[q] - t_lo) / dti
-        w1 = 1.0 - wm
         x = 2.0 * wm - 1.0
         p0, p1, p2, u0, u1, u2 = _coords(c, px, ob, x, xs0[q], xs1[q], xs2[q])
         ox0[q] = p0
         ox1[q] = p1
         ox2[q] = p2
-        r00, r01, r02 = _h(c[12], x), _h(c[13], x), _h(c[14], x)
-        r10, r11, r12 = _h(c[15], x), _h(c[16], x), _h(c[17], x)
-        r20, r21, r22 = _h(c[18], x), _h(c[19], x), _h(c[20], x)
+        sc[0, q] = wm
+        sc[1, q] = u0
+        sc[2, q] = u1
+        sc[3, q] = u2
+    for q in range(n):
+        x = 2.0 * sc[0, q] - 1.0
+        sc[4, q] = _h(c[12], x)
+        sc[5, q] = _h(c[13], x)
+        sc[6, q] = _h(c[14], x)
+        sc[7, q] = _h(c[15], x)
+        sc[8, q] = _h(c[16], x)
+        sc[9, q] = _h(c[17], x)
+        sc[10, q] = _h(c[18], x)
+        sc[11, q] = _h(c[19], x)
+        sc[12, q] = _h(c[20], x)
+    for q in range(n):
+        sc[13, q] = _h(c[21], 2.0 * sc[0, q] - 1.0)
+        sc[14, q] = _h(c[22], 2.0 * sc[0, q] - 1.0)
+        sc[15, q] = _h(c[23], 2.0 * sc[0, q] - 1.0)
+        sc[16, q] = _h(c[24], 2.0 * sc[0, q] - 1.0)
+        sc[17, q] = _h(c[25], 2.0 * sc[0, q] - 1.0)
+        sc[18, q] = _h(c[26], 2.0 * sc[0, q] - 1.0)
+        sc[19, q] = _h(c[27], 2.0 * sc[0, q] - 1.0)
+        sc[20, q] = _h(c[28], 2.0 * sc[0, q] - 1.0)
+        sc[21, q] = _h(c[29], 2.0 * sc[0, q] - 1.0)
+    for q in range(n):
+        wm = sc[0, q]
+        w1 = 1.0 - wm
+        r00, r01, r02 = sc[4, q], sc[5, q], sc[6, q]
+        r10, r11, r12 = sc[7, q], sc[8, q], sc[9, q]
+        r20, r21, r22 = sc[10, q], sc[11, q], sc[12, q]
         sh, ch = _sincos(hang[q])
         sg, cg = _sincos(vang[q])
         rho = rng[q]
@@ -162,10 +192,10 @@ def _run_cov(
         s22 = w1 * kc[5] + wm * kc[11]
         tr_pos = s00 + s11 + s22
         # attitude: columns R (e1 x l), R ((0, cos roll, -sin roll) x l), e3 x (R l)
-        hyp = np.sqrt(r21 * r21 + r22 * r22)
-        pos_h = hyp > 0.0
-        cr = r22 / hyp if pos_h else 1.0
-        sr = r21 / hyp if pos_h else 0.0
+        # (the exact pass takes cos roll = 1 at pitch +/-90 deg exactly; here both are 0 there)
+        ih = 1.0 / max(np.sqrt(r21 * r21 + r22 * r22), 1e-300)
+        cr = r22 * ih
+        sr = r21 * ih
         a00 = -r01 * l2 + r02 * l1
         a10 = -r11 * l2 + r12 * l1
         a20 = -r21 * l2 + r22 * l1
@@ -317,10 +347,28 @@ def _run_cov(
         s12 += var * c1 * c2
         s22 += var * c2 * c2
         tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
-        # NED at the navigation centre -> output axes: T = M(point) R_n^e
-        k00, k01, k02 = _h(c[21], x), _h(c[22], x), _h(c[23], x)
-        k10, k11, k12 = _h(c[24], x), _h(c[25], x), _h(c[26], x)
-        k20, k21, k22 = _h(c[27], x), _h(c[28], x), _h(c[29], x)
+        sc[22, q] = s00
+        sc[23, q] = s01
+        sc[24, q] = s02
+        sc[25, q] = s11
+        sc[26, q] = s12
+        sc[27, q] = s22
+        # the traces, always (a conditional store keeps LLVM from vectorising)
+        os0[q] = tr_pos
+        os1[q] = tr_a0
+        os2[q] = tr_a1
+        os3[q] = tr_a2
+        os4[q] = tr_rng
+        os5[q] = tr_ang
+        os6[q] = tr_cal
+        os7[q] = tr_t
+    for q in range(n):
+        u0, u1, u2 = sc[1, q], sc[2, q], sc[3, q]
+        s00, s01, s02 = sc[22, q], sc[23, q], sc[24, q]
+        s11, s12, s22 = sc[25, q], sc[26, q], sc[27, q]
+        k00, k01, k02 = sc[13, q], sc[14, q], sc[15, q]
+        k10, k11, k12 = sc[16, q], sc[17, q], sc[18, q]
+        k20, k21, k22 = sc[19, q], sc[20, q], sc[21, q]
         mo = (u0, u1, u2, u0 * u0, u0 * u1, u0 * u2, u1 * u1, u1 * u2, u2 * u2)
         m00, m01, m02 = _m10(pm[0], mo), _m10(pm[1], mo), _m10(pm[2], mo)
         m10, m11, m12 = _m10(pm[3], mo), _m10(pm[4], mo), _m10(pm[5], mo)
@@ -350,15 +398,6 @@ def _run_cov(
         oc3[q] = f00 * t10 + f01 * t11 + f02 * t12
         oc4[q] = f00 * t20 + f01 * t21 + f02 * t22
         oc5[q] = f10 * t20 + f11 * t21 + f12 * t22
-        # the traces, always (a conditional store keeps LLVM from vectorising)
-        os0[q] = tr_pos
-        os1[q] = tr_a0
-        os2[q] = tr_a1
-        os3[q] = tr_a2
-        os4[q] = tr_rng
-        os5[q] = tr_ang
-        os6[q] = tr_cal
-        os7[q] = tr_t
 
 
 @njit(cache=True, parallel=True)
@@ -418,6 +457,7 @@ def fast_kernel(
         sc = np.empty((5, 3, 3))
         kca = np.empty(39)
         trs = np.empty((8, BLOCK))
+        scr = np.empty((28, _SUB))
         i = _bsearch(tt, t[a0]) if a1 > a0 else 0
         m = a0
         while m < a1:
@@ -497,14 +537,17 @@ def fast_kernel(
                 _t10(cm, k, 0), _t10(cm, k, 1), _t10(cm, k, 2), _t10(cm, k, 3), _t10(cm, k, 4),
                 _t10(cm, k, 5), _t10(cm, k, 6), _t10(cm, k, 7), _t10(cm, k, 8),
             )  # fmt: skip
-            _run_cov(
-                t[m:e], t_lo, dti, xs[0, m:e], xs[1, m:e], xs[2, m:e], rng[m:e], hang[m:e],
-                vang[m:e], sd_t[m:e], c, px, ob, pm, kc, ca,
-                oxyz[0, m:e], oxyz[1, m:e], oxyz[2, m:e], ocov[0, m:e], ocov[1, m:e],
-                ocov[2, m:e], ocov[3, m:e], ocov[4, m:e], ocov[5, m:e],
-                trs[0, : e - m], trs[1, : e - m], trs[2, : e - m], trs[3, : e - m],
-                trs[4, : e - m], trs[5, : e - m], trs[6, : e - m], trs[7, : e - m],
-            )  # fmt: skip
+            for j0 in range(m, e, _SUB):
+                j1 = min(e, j0 + _SUB)
+                b0, b1 = j0 - m, j1 - m
+                _run_cov(
+                    t[j0:j1], t_lo, dti, xs[0, j0:j1], xs[1, j0:j1], xs[2, j0:j1], rng[j0:j1],
+                    hang[j0:j1], vang[j0:j1], sd_t[j0:j1], c, px, ob, pm, kc, ca,
+                    oxyz[0, j0:j1], oxyz[1, j0:j1], oxyz[2, j0:j1], ocov[0, j0:j1],
+                    ocov[1, j0:j1], ocov[2, j0:j1], ocov[3, j0:j1], ocov[4, j0:j1],
+                    ocov[5, j0:j1], trs[0, b0:b1], trs[1, b0:b1], trs[2, b0:b1], trs[3, b0:b1],
+                    trs[4, b0:b1], trs[5, b0:b1], trs[6, b0:b1], trs[7, b0:b1], scr,
+                )  # fmt: skip
             if want_share:
                 for j in range(e - m):
                     q = m + j

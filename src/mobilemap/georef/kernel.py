@@ -664,11 +664,11 @@ def _sincos(x: float) -> tuple[float, float]:
     h = 0.5 * y
     qf = h - 4.0 * np.floor(0.25 * h)
     half = np.floor(0.5 * qf)
-    swap = qf - 2.0 * half == 1.0
+    swap = qf - 2.0 * half  # 0 or 1: blends below are exact (one term is an exact zero)
     q1 = qf + 1.0
     ss = 1.0 - 2.0 * half
     sc = 1.0 - 2.0 * np.floor(0.5 * (q1 - 4.0 * np.floor(0.25 * q1)))
-    return ss * (c if swap else s), sc * (s if swap else c)
+    return ss * (swap * c + (1.0 - swap) * s), sc * (swap * s + (1.0 - swap) * c)
 
 
 @njit(cache=True)
