@@ -31,7 +31,7 @@ bench: $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/io_bench.py
 	$(BIN)/python benchmarks/bench_sim.py
-	$(BIN)/python benchmarks/bench_georef.py
+	$(BIN)/python benchmarks/georef_bench.py
 	$(BIN)/python benchmarks/bench_trajectory.py
 	$(BIN)/python benchmarks/drive_outages.py
 	$(BIN)/python benchmarks/filter_bench.py
