@@ -16,8 +16,7 @@ from mobilemap.georef.kernel import _sincos, monomials
 from mobilemap.georef.output import ecef2output, output_axes
 from mobilemap.georef.uncertainty import ScannerErrorModel, scan_errors
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.records import Calibration, ScanShots, Trajectory
-from mobilemap.sim.motion import Motion
+from mobilemap.records import Calibration, Motion, ScanShots, Trajectory
 from mobilemap.sim.project import simulate_project
 
 # seed 7: a test seed (nothing is tuned on it)
