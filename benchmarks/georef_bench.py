@@ -196,6 +196,18 @@ def rates(n: int) -> list[tuple[str, float, str]]:
     return out
 
 
+def _peak_rss_b() -> float:
+    """Peak resident memory of this process, bytes: VmHWM (ru_maxrss would carry the parent's
+    peak across fork + exec)."""
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024.0  # kB on Linux
+
+
 def stream(n: int, chunk: int, path: Path) -> list[tuple[str, float, str]]:
     """Simulate ``n`` shots in chunks, georeference with covariance, stream to one LAZ."""
     from mobilemap.georef import georeference_cloud
@@ -219,7 +231,7 @@ def stream(n: int, chunk: int, path: Path) -> list[tuple[str, float, str]]:
             w.write(cloud)
             npts += len(cloud)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
+    peak = _peak_rss_b()
     return [
         ("stream_points", float(npts), "points"),
         ("stream_peak_rss", peak / 1e9, "GB"),
