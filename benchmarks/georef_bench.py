@@ -4,7 +4,7 @@ memory of a 100 M point cloud streamed to one LAZ file.
 Prints ``<name> <value> <unit>`` lines:
 
 - ``georef_rate`` Mpts/s, one core (``numba.set_num_threads(1)``): time-stamped shots ->
-  coordinates in Lambert-93 (EPSG:2154, ellipsoidal height) by :func:`mobilemap.georef.kernel.run`
+  coordinates in Lambert-93 (EPSG:2154, ellipsoidal height) by :func:`mobilemap.georef.passes.run`
   once the per-trajectory tables are built; ``georef_tables_s``: building those tables
   (:func:`~mobilemap.georef.interpolate.traj_table`, :func:`~mobilemap.georef.frame_table`),
   a cost per trajectory, not per point;
@@ -133,7 +133,7 @@ def _timed(fn, *args, **kw):  # type: ignore[no-untyped-def]
 
 
 def rates(n: int) -> list[tuple[str, float, str]]:
-    from mobilemap.georef import FrameTable, frame_table, georeference_cloud, kernel, resolve_output
+    from mobilemap.georef import FrameTable, frame_table, georeference_cloud, passes, resolve_output
     from mobilemap.georef.interpolate import TrajTable, traj_table
     from mobilemap.georef.uncertainty import ScannerErrorModel, scan_errors
 
@@ -160,7 +160,7 @@ def rates(n: int) -> list[tuple[str, float, str]]:
         return tab, ftab
 
     def georef(cov: bool) -> np.ndarray:
-        xyz, _, _ = kernel.run(tab, t, cal=CAL, scan_err=se, ftab=ftab, want_cov=cov, **cols)
+        xyz, _, _ = passes.run(tab, t, cal=CAL, scan_err=se, ftab=ftab, want_cov=cov, **cols)
         return xyz
 
     out: list[tuple[str, float, str]] = []
@@ -188,7 +188,7 @@ def rates(n: int) -> list[tuple[str, float, str]]:
     tab = traj_table(traj, "linear")
     ftab = frame_table(tab, frame)
     assert ftab is not None
-    lin, _, _ = kernel.run(tab, t[:m], cal=CAL, xyz_s_m=cols["xyz_s_m"][:m], ftab=ftab)
+    lin, _, _ = passes.run(tab, t[:m], cal=CAL, xyz_s_m=cols["xyz_s_m"][:m], ftab=ftab)
     out.append(("numpy_max_diff", float(np.max(np.abs(lin - ref))), "m"))
     _, wall, cpu = _timed(georeference_cloud, s, traj, CAL, crs=CRS)
     out += [("georef_cloud_rate", npts / wall / 1e6, "Mpts/s"), ("georef_cloud_cpu", cpu, "s")]

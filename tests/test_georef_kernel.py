@@ -9,7 +9,7 @@ import pytest
 from numba import njit
 
 from mobilemap import frames
-from mobilemap.georef import georeference_cloud, kernel, resolve_output
+from mobilemap.georef import georeference_cloud, kernel, passes, resolve_output
 from mobilemap.georef.frame_table import frame_table
 from mobilemap.georef.interpolate import traj_table
 from mobilemap.georef.kernel import _sincos, monomials
@@ -88,7 +88,7 @@ def _rows(shots: ScanShots, traj: Trajectory, cal: Calibration, crs: str, exact:
     tab = traj_table(traj)
     ftab = frame_table(tab, resolve_output(crs))
     keep = ~shots.is_zero
-    return kernel.run(
+    return passes.run(
         tab,
         shots.t_gps_s[keep],
         cal=cal,
@@ -195,8 +195,8 @@ def test_unsorted_shots_give_the_same_points(
     tab = traj_table(traj)
     ftab = frame_table(tab, resolve_output("EPSG:2154"))
     args = {"cal": cal, "ftab": ftab}
-    a, _, _ = kernel.run(tab, shots.t_gps_s[keep], xyz_s_m=shots.xyz_s_m[keep], **args)  # type: ignore[arg-type]
-    b, _, _ = kernel.run(
+    a, _, _ = passes.run(tab, shots.t_gps_s[keep], xyz_s_m=shots.xyz_s_m[keep], **args)  # type: ignore[arg-type]
+    b, _, _ = passes.run(
         tab,
         shots.t_gps_s[keep][perm],
         xyz_s_m=shots.xyz_s_m[keep][perm],

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mobilemap.errors import ValidationError
-from mobilemap.georef import kernel
+from mobilemap.georef import passes
 from mobilemap.georef.direct import (
     DirectResult,
     ProgressFn,
@@ -201,7 +201,7 @@ def georeference_cloud(
         t = shots.t_gps_s[sel]
         t0 = time.perf_counter()
         if fused:
-            xyz[sl], cov6[sl], sh = kernel.run(
+            xyz[sl], cov6[sl], sh = passes.run(
                 table,
                 t,
                 cal=cal,

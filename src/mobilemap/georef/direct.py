@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mobilemap.errors import ValidationError
-from mobilemap.georef import kernel
+from mobilemap.georef import passes
 from mobilemap.georef.interpolate import PositionMethod, TrajTable, check_times, traj_table
 from mobilemap.records import Calibration, ScanShots, Trajectory
 
@@ -115,7 +115,7 @@ def georeference_rows(
     xyz = np.ascontiguousarray(xyz_s_m, dtype=np.float64)
     if xyz.shape != (t.size, 3):
         raise ValidationError(f"xyz_s_m: expected shape ({t.size}, 3), got {xyz.shape}")
-    res, _, _ = kernel.run(table, t, cal=cal, xyz_s_m=xyz)
+    res, _, _ = passes.run(table, t, cal=cal, xyz_s_m=xyz)
     if out is None:
         return res
     out[...] = res

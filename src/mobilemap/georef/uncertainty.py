@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mobilemap.errors import ValidationError
-from mobilemap.georef import kernel
+from mobilemap.georef import passes
 from mobilemap.georef.interpolate import TrajTable, check_times
 from mobilemap.records import Calibration
 
@@ -183,7 +183,7 @@ def propagate_rows(
             raise ValidationError(f"{name}: expected shape ({n},), got {a.shape}")
     if not np.all(np.isfinite(sd_t)):
         raise ValidationError("sd_t_s: non-finite values, expected a time sigma for every shot")
-    _, out, sh = kernel.run(
+    _, out, sh = passes.run(
         table,
         t,
         cal=cal,
