@@ -3,7 +3,7 @@
 11 RTK outages of 15 s (one every 45 s, the first 40 s after the first GNSS epoch) cut from the
 RTKLIB solution; scored against the ORIGINAL RTK-fixed epochs like
 ``../shared/checks/08-trajectory.py score`` (:mod:`drive_fixture`). The process noise of
-:func:`mobilemap.trajectory.ekf_config.platform_settings` ("car") was tuned on this drive (the
+The preset ``mobilemap.trajectory.platform.PLATFORMS["car"]`` was tuned on this drive (the
 only real vehicle recording there is), so these tests check the filter's behaviour on it (no
 restarts, the smoother's figures and an honest ellipse), not a generalisation.
 """
@@ -15,7 +15,7 @@ import pytest
 
 from drive_fixture import DRIVE, LEVER_ARM_B_M, load_drive, score_drive
 from mobilemap.trajectory import ekf
-from mobilemap.trajectory.ekf_config import platform_settings
+from mobilemap.trajectory.platform import platform_preset
 from mobilemap.trajectory.rts import rts_smooth
 
 needs_real = pytest.mark.skipif(not DRIVE.exists(), reason="realdata not available")
@@ -23,7 +23,7 @@ needs_real = pytest.mark.skipif(not DRIVE.exists(), reason="realdata not availab
 
 def _config() -> ekf.EkfConfig:
     return ekf.EkfConfig(
-        antenna_lever_arm_b_m=LEVER_ARM_B_M, velocity_lag_s=0.125, **platform_settings("car")
+        antenna_lever_arm_b_m=LEVER_ARM_B_M, velocity_lag_s=0.125, **platform_preset("car").ekf
     )
 
 

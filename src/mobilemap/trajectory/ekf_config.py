@@ -12,7 +12,7 @@ from mobilemap.errors import ValidationError
 from mobilemap.records import FixQuality
 from mobilemap.trajectory.magimu import MagImuConfig
 
-__all__ = ["EkfConfig", "platform_settings"]
+__all__ = ["EkfConfig"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -258,37 +258,3 @@ class EkfConfig:
                 "ahrs_imu_accel_bias_rw_mgsqrts: found"
                 f" {self.ahrs_imu_accel_bias_rw_mgsqrts!r}, expected >= 0"
             )
-
-
-#: EkfConfig fields per platform. "car": a consumer MEMS IMU on a vehicle with engine vibration
-#: (the real drive of ../shared/realdata/gnss-imu-drive: sample noise 15-90 times the data
-#: sheet's, an accelerometer reading 1.013 g at rest, sideslip in tight turns), tuned there on the
-#: 11 x 15 s outage schedule. The data-sheet defaults (AHRS440, simulator) stay for the others.
-_PLATFORM_SETTINGS: dict[str, dict[str, float]] = {
-    "car": {
-        "nhc_sd_mps": 0.2,
-        "gyro_arw_dpsh": 12.0,
-        "accel_vrw_mpssqrth": 2.0,
-        "init_accel_bias_sd_mg": 15.0,
-        "gyro_bias_sd_dps": 0.1,
-        "gyro_scale_sd": 0.02,
-    },
-    "cart": {},
-    "trailer": {},
-    "handheld": {},
-}
-
-
-def platform_settings(platform: str) -> dict[str, float]:
-    """EkfConfig fields for a platform (``[options.trajectory] platform``), to pass as keywords.
-
-    Raises
-    ------
-    ValidationError
-        An unknown platform.
-    """
-    if platform not in _PLATFORM_SETTINGS:
-        raise ValidationError(
-            f"platform: found {platform!r}, expected one of {', '.join(sorted(_PLATFORM_SETTINGS))}"
-        )
-    return dict(_PLATFORM_SETTINGS[platform])

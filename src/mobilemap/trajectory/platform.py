@@ -12,8 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from mobilemap.trajectory.ekf_config import platform_settings
-
 __all__ = ["PLATFORMS", "PlatformPreset", "platform_preset"]
 
 
@@ -35,10 +33,23 @@ PLATFORMS: dict[str, PlatformPreset] = {
     # the simulated thesis platforms: the EkfConfig defaults are theirs
     "cart": PlatformPreset({"nhc": True, "zupt": True}, 10.0),
     "trailer": PlatformPreset({"nhc": True, "zupt": True}, 10.0),
-    # a car rolls and pitches on its springs more than a cart (a looser NHC), and its engine
-    # makes the IMU noise 15-90 times the data sheet's: the filter settings tuned on the real
-    # drive (mobilemap.trajectory.ekf_config.platform_settings)
-    "car": PlatformPreset({"nhc": True, "zupt": True, **platform_settings("car")}, 8.0),
+    # a consumer MEMS IMU on a car: it rolls and pitches on its springs and slips sideways in
+    # tight turns (a looser NHC), and its engine makes the IMU noise 15-90 times the data
+    # sheet's (an accelerometer reading 1.013 g at rest): tuned on the real drive of
+    # ../shared/realdata/gnss-imu-drive with the 11 x 15 s outage schedule
+    "car": PlatformPreset(
+        {
+            "nhc": True,
+            "zupt": True,
+            "nhc_sd_mps": 0.2,
+            "gyro_arw_dpsh": 12.0,
+            "accel_vrw_mpssqrth": 2.0,
+            "init_accel_bias_sd_mg": 15.0,
+            "gyro_bias_sd_dps": 0.1,
+            "gyro_scale_sd": 0.02,
+        },
+        8.0,
+    ),
     "handheld": PlatformPreset({"nhc": False, "zupt": True}, None),
 }
 
