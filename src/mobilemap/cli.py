@@ -861,3 +861,4 @@ def _print_warning(message: str) -> None:
 
 if __name__ == "__main__":
     main()
+from mobilemap import cli_report as _cli_report  # noqa: E402,F401
