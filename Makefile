@@ -22,7 +22,8 @@ lint: venv-test
 test: lint
 	$(BIN)/pytest -q -n auto --dist loadfile
 
-# simulate the boulevard survey, run the whole pipeline, evaluate it against the truth
+# simulate the boulevard survey, run the whole pipeline, evaluate it against the truth, and write
+# the report (products/report/index.html, its path printed last)
 demo: install
 	$(BIN)/mobilemap demo --out demo
 

@@ -548,7 +548,7 @@ def demo(
     seed: Annotated[int, typer.Option(help="Seed of the simulation.")] = 0,
     duration: Annotated[float, typer.Option(help="Survey duration, s.")] = 240.0,
 ) -> None:
-    """Simulate the boulevard survey, run the pipeline and evaluate it against the truth."""
+    """Simulate the boulevard survey, run the pipeline, evaluate it against the truth, report."""
     from mobilemap.pipeline.evaluate_step import evaluate_project
     from mobilemap.pipeline.run import run_project
     from mobilemap.sim.project import simulate_project
@@ -565,6 +565,9 @@ def demo(
     _print_evaluation(doc)
     typer.echo(f"cloud:   {result.cloud_path}")
     typer.echo(f"summary: {summary}")
+    from mobilemap.report import write_report
+
+    typer.echo(f"report:  {write_report(out).path}")
 
 
 @app.command()

@@ -123,9 +123,19 @@ class ReportContext:
             by_type = ", ".join(f"{k} {v}" for k, v in sorted(r.by_type.items()))
             rej = ", ".join(f"{k} {v}" for k, v in sorted(r.rejected_by_reason.items()))
             rows.append(
-                [key, rel, s.format, int(r.records), f"{r.rejected}" + (f" ({rej})" if rej else ""),
-                 span, s.rate_hz, n_gaps, longest, by_type or "-"]
-            )  # fmt: skip
+                [
+                    key,
+                    rel,
+                    s.format,
+                    int(r.records),
+                    f"{r.rejected}" + (f" ({rej})" if rej else ""),
+                    span,
+                    s.rate_hz,
+                    n_gaps,
+                    longest,
+                    by_type or "-",
+                ]
+            )
         return rows
 
     @cached_property
@@ -210,9 +220,13 @@ class ReportContext:
         sx, sy, sz = (np.asarray(c[k], float) for k in ("sigma_x", "sigma_y", "sigma_z"))
         cxy, cxz, cyz = (np.asarray(c[k], float) for k in ("cov_xy", "cov_xz", "cov_yz"))
         cov = np.stack(
-            [np.stack([sx**2, cxy, cxz], -1), np.stack([cxy, sy**2, cyz], -1),
-             np.stack([cxz, cyz, sz**2], -1)], axis=1,
-        )  # fmt: skip
+            [
+                np.stack([sx**2, cxy, cxz], -1),
+                np.stack([cxy, sy**2, cyz], -1),
+                np.stack([cxz, cyz, sz**2], -1),
+            ],
+            axis=1,
+        )
         good = hit & np.all(np.isfinite(cov.reshape(-1, 9)), axis=1) & (np.linalg.det(cov) > 0)
         maha = np.full(len(q), np.nan)
         if good.any():
@@ -258,9 +272,14 @@ class ReportContext:
         pick = np.sort(rng.choice(ok, size=min(SHARE_SHOTS, ok.size), replace=False))
         opts = cfg.stage_options("georeference") if hasattr(cfg, "stage_options") else {}
         cloud, rep = georeference_cloud(
-            shots.select(pick), traj, cal, crs=cfg.crs.output, height=cfg.crs.height,
-            scanner_errors=_scanner_errors(opts), shares=True,
-        )  # fmt: skip
+            shots.select(pick),
+            traj,
+            cal,
+            crs=cfg.crs.output,
+            height=cfg.crs.height,
+            scanner_errors=_scanner_errors(opts),
+            shares=True,
+        )
         from mobilemap.georef.uncertainty import SHARE_NAMES
 
         names = [n for n in SHARE_NAMES if n in rep.shares]

@@ -35,6 +35,11 @@ __all__ = [
 _OUTAGE = "tab:purple"
 
 
+def _origin(xy_m: np.ndarray) -> np.ndarray:
+    """A round origin near the data's centre for the plan axes' labels, m."""
+    return np.asarray(np.round(np.nanmean(np.asarray(xy_m, float), axis=0), -1), dtype=float)
+
+
 def _shade(ax: Any, spans: Sequence[tuple[float, float]], t0: float, label: str) -> None:
     for k, (a, b) in enumerate(spans):
         ax.axvspan(a - t0, b - t0, color=_OUTAGE, alpha=0.15, lw=0, label=label if k == 0 else None)
@@ -51,7 +56,7 @@ def plan_quality(
     """The trajectory in plan (output CRS), each epoch coloured by its GNSS quality class."""
     fig = Figure(figsize=(9.5, 6.0), layout="constrained")
     ax = fig.add_subplot()
-    o = np.round(np.nanmean(xy_m, axis=0), -1)
+    o = _origin(xy_m)
     x, y = xy_m[:, 0] - o[0], xy_m[:, 1] - o[1]
     ax.plot(x, y, "-", color="0.75", lw=0.8, zorder=1)
     for k, (label, colour) in enumerate(QUALITY_CLASSES):
@@ -63,9 +68,14 @@ def plan_quality(
         inside |= (t_gps_s >= a) & (t_gps_s <= b)
     if inside.any():
         ax.plot(
-            np.where(inside, x, np.nan), np.where(inside, y, np.nan), "-", color=_OUTAGE,
-            lw=4, alpha=0.45, label=f"GNSS outage ({len(outages)})",
-        )  # fmt: skip
+            np.where(inside, x, np.nan),
+            np.where(inside, y, np.nan),
+            "-",
+            color=_OUTAGE,
+            lw=4,
+            alpha=0.45,
+            label=f"GNSS outage ({len(outages)})",
+        )
     ax.plot(x[:1], y[:1], "k^", ms=7, label="start")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"x - {o[0]:.0f} [m]")
@@ -96,15 +106,20 @@ def trajectory_sigmas(
     names = (("north", "east", "down"), ("roll", "pitch", "yaw"))
     for col in range(2):
         sd = sd_pos_ned_m if col == 0 else np.degrees(sd_rpy_rad)
-        err = err_pos_ned_m if col == 0 else (None if err_rpy_rad is None else np.degrees(err_rpy_rad))
+        err = (
+            err_pos_ned_m
+            if col == 0
+            else (None if err_rpy_rad is None else np.degrees(err_rpy_rad))
+        )
         unit = "m" if col == 0 else "deg"
         for k in range(3):
             ax = axs[k, col]
             if err is not None and t_err_s is not None:
                 sd_e = np.interp(t_err_s, t_gps_s, sd[:, k])
                 te = t_err_s - t0
-                ax.fill_between(te, -2 * sd_e, 2 * sd_e, color="tab:blue", alpha=0.2, lw=0,
-                                label="+/- 2 sigma")  # fmt: skip
+                ax.fill_between(
+                    te, -2 * sd_e, 2 * sd_e, color="tab:blue", alpha=0.2, lw=0, label="+/- 2 sigma"
+                )
                 ax.plot(te, err[:, k], "-", color="k", lw=0.8, label="error vs truth")
                 fin = np.abs(err[:, k][np.isfinite(err[:, k])])
                 if fin.size:
@@ -135,16 +150,22 @@ def cloud_map(
 
     fig = Figure(figsize=(10, 6.0), layout="constrained")
     ax = fig.add_subplot()
-    o = np.round(np.nanmean(xy_m, axis=0), -1)
+    o = _origin(xy_m)
     v = np.asarray(value, float)
     fin = np.isfinite(v)
     lo, hi = np.percentile(v[fin], [2, 98]) if fin.any() else (0.0, 1.0)
     norm = LogNorm(max(lo, 1e-6), max(hi, lo * 1.01, 2e-6)) if log else Normalize(lo, hi)
     order = np.argsort(v)  # the largest drawn last: visible
     sc = ax.scatter(
-        xy_m[order, 0] - o[0], xy_m[order, 1] - o[1], c=v[order], s=0.6, cmap="viridis",
-        norm=norm, linewidths=0, rasterized=True,
-    )  # fmt: skip
+        xy_m[order, 0] - o[0],
+        xy_m[order, 1] - o[1],
+        c=v[order],
+        s=0.6,
+        cmap="viridis",
+        norm=norm,
+        linewidths=0,
+        rasterized=True,
+    )
     fig.colorbar(sc, ax=ax, label=label, shrink=0.85)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"x - {o[0]:.0f} [m]")
@@ -160,7 +181,7 @@ def density_map(xy_m: np.ndarray, *, cell_m: float = 1.0, scale: float = 1.0) ->
 
     fig = Figure(figsize=(10, 6.0), layout="constrained")
     ax = fig.add_subplot()
-    o = np.round(np.nanmean(xy_m, axis=0), -1)
+    o = _origin(xy_m)
     x, y = xy_m[:, 0] - o[0], xy_m[:, 1] - o[1]
     nx = max(1, int(np.ceil((x.max() - x.min()) / cell_m)))
     ny = max(1, int(np.ceil((y.max() - y.min()) / cell_m)))
@@ -231,7 +252,9 @@ def shot_sd(
     t0 = float(t[0]) if t.size else 0.0
     ax.plot(t[::step] - t0, s[::step] * 1e3, ".", ms=1, color="tab:blue", label="shot time sd")
     for k, (a, b) in enumerate(pauses):
-        ax.axvspan(a - t0, b - t0, color="tab:red", alpha=0.2, lw=0, label="pause" if k == 0 else None)
+        ax.axvspan(
+            a - t0, b - t0, color="tab:red", alpha=0.2, lw=0, label="pause" if k == 0 else None
+        )
     ax.set_xlabel(f"t - {t0:.1f} [s, GPS]")
     ax.set_ylabel("sd of the shot time [ms]")
     ax.set_title("uncertainty of every shot's time stamp", fontsize=10)

@@ -174,8 +174,7 @@ def markdown(text: str, *, demote: int = 2) -> str:
                 + "".join(f"<th>{_md_inline(h)}</th>" for h in head)
                 + "</tr></thead><tbody>"
                 + "".join(
-                    "<tr>" + "".join(f"<td>{_md_inline(c)}</td>" for c in r) + "</tr>"
-                    for r in rows
+                    "<tr>" + "".join(f"<td>{_md_inline(c)}</td>" for c in r) + "</tr>" for r in rows
                 )
                 + "</tbody></table>"
             )
@@ -199,10 +198,12 @@ def markdown(text: str, *, demote: int = 2) -> str:
 
 
 _CSS = """
-body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:0;color:#1d1f23;background:#fafafa}
+body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:0;color:#1d1f23}
+body{background:#fafafa}
 header{background:#1d2733;color:#fff;padding:14px 24px}header h1{margin:0;font-size:22px}
 header p{margin:4px 0 0;color:#c9d3de}
-nav{position:sticky;top:0;background:#eef1f5;border-bottom:1px solid #d5dae1;padding:6px 24px;z-index:2}
+nav{position:sticky;top:0;background:#eef1f5;border-bottom:1px solid #d5dae1;padding:6px 24px}
+nav{z-index:2}
 nav a{margin-right:14px;color:#24507a;text-decoration:none}
 main{padding:0 24px 40px;max-width:1280px}
 section{margin:22px 0;padding-bottom:10px;border-bottom:1px solid #ddd}
@@ -213,7 +214,8 @@ caption{caption-side:top;text-align:left;font-weight:600;padding:2px 0}
 th,td{border:1px solid #d5dae1;padding:3px 7px;text-align:right;vertical-align:top}
 th{background:#eef1f5}td:first-child,th:first-child{text-align:left}
 table.kv td:last-child{text-align:left}
-figure{margin:8px 0 16px}figure img{max-width:100%;height:auto;border:1px solid #ddd;background:#fff}
+figure{margin:8px 0 16px}
+figure img{max-width:100%;height:auto;border:1px solid #ddd;background:#fff}
 figcaption{font-size:12px;color:#555;max-width:1000px}
 .warn{color:#8a4b00}.bad{color:#a00}.ok{color:#176b2c}.note{color:#555;font-size:12.5px}
 pre{background:#f0f2f5;padding:8px;overflow-x:auto;font-size:12px;max-height:420px}
@@ -226,7 +228,7 @@ def page(title: str, subtitle: str, sections: Sequence[Section]) -> str:
     nav = "".join(f'<a href="#{esc(s.id)}">{esc(s.title)}</a>' for s in sections)
     body = "\n".join(s.html() for s in sections)
     return (
-        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<!doctype html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f'<link rel="icon" href="data:,"><title>{esc(title)}</title><style>{_CSS}</style></head>'
         f"<body><header><h1>{esc(title)}</h1><p>{esc(subtitle)}</p></header>"

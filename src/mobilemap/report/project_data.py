@@ -87,11 +87,12 @@ class ProjectData:
 
     @cached_property
     def truth_trajectory(self) -> Trajectory | None:
-        if self.truth is None or not (self.truth / "trajectory.npz").is_file():
+        truth = self.truth
+        if truth is None or not (truth / "trajectory.npz").is_file():
             return None
         from mobilemap.io.truth import truth_trajectory
 
-        return self._try("truth/trajectory.npz", lambda: truth_trajectory(self.truth / "trajectory.npz"))  # type: ignore[operator]
+        return self._try("truth/trajectory.npz", lambda: truth_trajectory(truth / "trajectory.npz"))
 
     @cached_property
     def outages(self) -> list[tuple[float, float]]:
@@ -130,15 +131,18 @@ class ProjectData:
             return None
         sensor = cfg.sensors.rtk
         fmt = gnss_format(path, sensor, "nmea")
-        return self._try(str(cfg.raw.rtk), lambda: read_gnss(path, sensor, fmt, cfg.gps_week, "skip"))
+        return self._try(
+            str(cfg.raw.rtk), lambda: read_gnss(path, sensor, fmt, cfg.gps_week, "skip")
+        )
 
     @cached_property
     def truth_shots(self) -> dict[str, np.ndarray] | None:
-        if self.truth is None or not (self.truth / "shots.csv.gz").is_file():
+        truth = self.truth
+        if truth is None or not (truth / "shots.csv.gz").is_file():
             return None
         from mobilemap.io.truth import read_truth_shots
 
-        return self._try("truth/shots.csv.gz", lambda: read_truth_shots(self.truth / "shots.csv.gz"))  # type: ignore[operator]
+        return self._try("truth/shots.csv.gz", lambda: read_truth_shots(truth / "shots.csv.gz"))
 
     def to_output(self, traj: Trajectory) -> np.ndarray | None:
         """Trajectory positions in the project's output frame (the cloud's), (N, 3)."""

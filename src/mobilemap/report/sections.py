@@ -62,12 +62,22 @@ def project_section(cx: ReportContext) -> Section | None:
         sec.h3("Logs: inventory")
         sec.add(
             table(
-                ("[raw]", "file", "format", "records", "rejected", "span [s]", "rate [Hz]",
-                 "gaps", "longest gap [s]", "records by type"),
+                (
+                    "[raw]",
+                    "file",
+                    "format",
+                    "records",
+                    "rejected",
+                    "span [s]",
+                    "rate [Hz]",
+                    "gaps",
+                    "longest gap [s]",
+                    "records by type",
+                ),
                 inv,
                 caption="every log read again by its reader (mobilemap inspect)",
             )
-        )  # fmt: skip
+        )
     return sec
 
 
@@ -105,7 +115,9 @@ def calibration_section(cx: ReportContext) -> Section | None:
     if ev:
         head += ["error vs truth", "error / sd"]
         body = [r + [None] * (len(head) - len(r)) for r in body]
-    sec.add(table(head, body, caption="products/calibration.toml (boresight eq. 7.5, lever arms in b)"))
+    sec.add(
+        table(head, body, caption="products/calibration.toml (boresight eq. 7.5, lever arms in b)")
+    )
     md = cx.data.product("calibration-report.md")
     if md is not None:
         sec.h3("Calibration report (tables 7.1-7.3)")
@@ -192,7 +204,10 @@ def sync_section(cx: ReportContext) -> Section | None:
         n = sum(1 for _ in open(cx.products / "photos.csv", encoding="utf-8")) - 1
         line = f"photos timed: {n} (products/photos.csv)"
         if ph and ph.get("rms_ms") is not None:
-            line += f"; error vs truth rms {fmt(ph['rms_ms'])} ms, error/sd rms {fmt(ph['normalised_rms'])}"
+            line += (
+                f"; error vs truth rms {fmt(ph['rms_ms'])} ms,"
+                f" error/sd rms {fmt(ph['normalised_rms'])}"
+            )
         sec.p(line)
     return sec
 
@@ -226,7 +241,10 @@ def trajectory_section(cx: ReportContext) -> Section | None:
         ("span [s]", float(traj.t_gps_s[-1] - traj.t_gps_s[0])),
         ("GNSS", info.get("gnss")),
         ("IMU", info.get("imu")),
-        ("antenna lever arm [m]", ", ".join(f"{v:.3f}" for v in info.get("lever_arm_m", [])) or None),
+        (
+            "antenna lever arm [m]",
+            ", ".join(f"{v:.3f}" for v in info.get("lever_arm_m", [])) or None,
+        ),
         ("GNSS outages", len(outages)),
     ]
     sec.add(kv_table(rows, caption=f"products/trajectory-{method}.csv"))
@@ -264,16 +282,23 @@ def trajectory_section(cx: ReportContext) -> Section | None:
     sec.add(
         fig_html(
             figures.trajectory_sigmas(
-                traj.t_gps_s, sd_pos, sd_att, outages,
+                traj.t_gps_s,
+                sd_pos,
+                sd_att,
+                outages,
                 err_pos_ned_m=None if err is None else err.pos_ned_m,
                 err_rpy_rad=None if err is None else err.rpy_rad,
-                t_err_s=None if err is None else err.t_gps_s, method=method,
+                t_err_s=None if err is None else err.t_gps_s,
+                method=method,
             ),
             "position (north, east, down) and attitude against time"
-            + (": errors against the truth with the filter's +/- 2 sigma" if err is not None
-               else ": the filter's one-sigma"),
+            + (
+                ": errors against the truth with the filter's +/- 2 sigma"
+                if err is not None
+                else ": the filter's one-sigma"
+            ),
         )
-    )  # fmt: skip
+    )
     # methods compared
     ev = (cx.evaluation or {}).get("trajectories") or {}
     comp = []
@@ -284,40 +309,92 @@ def trajectory_section(cx: ReportContext) -> Section | None:
         sp = np.sqrt(np.abs(np.diagonal(t.cov_pos_ned_m2, axis1=1, axis2=2)))
         sa = np.degrees(np.sqrt(np.abs(np.diagonal(t.cov_rpy_rad2, axis1=1, axis2=2))))
         row: list[Any] = [
-            m, len(t), float(np.nanmedian(np.hypot(sp[:, 0], sp[:, 1]))),
-            float(np.nanmedian(sp[:, 2])), float(np.nanmedian(sa[:, 2])),
-        ]  # fmt: skip
+            m,
+            len(t),
+            float(np.nanmedian(np.hypot(sp[:, 0], sp[:, 1]))),
+            float(np.nanmedian(sp[:, 2])),
+            float(np.nanmedian(sa[:, 2])),
+        ]
         e = (ev.get(m) or {}).get("all")
         if ev:
-            row += [None] * 5 if not e else [
-                e["rmse_h_m"], e["rmse_v_m"], e["rmse_yaw_deg"], e["nees_pos"], e["nees_att"],
-            ]  # fmt: skip
+            row += (
+                [None] * 5
+                if not e
+                else [
+                    e["rmse_h_m"],
+                    e["rmse_v_m"],
+                    e["rmse_yaw_deg"],
+                    e["nees_pos"],
+                    e["nees_att"],
+                ]
+            )
         comp.append(row)
-    head = ["method", "epochs", "median sigma_h [m]", "median sigma_v [m]", "median sigma_yaw [deg]"]
+    head = [
+        "method",
+        "epochs",
+        "median sigma_h [m]",
+        "median sigma_v [m]",
+        "median sigma_yaw [deg]",
+    ]
     if ev:
-        head += ["rmse_h vs truth [m]", "rmse_v [m]", "rmse_yaw [deg]", "NEES pos / dof", "NEES att / dof"]
-    sec.add(table(head, comp, caption="methods compared (NEES per degree of freedom: 1 when the"
-                                      " stated covariance is honest)"))  # fmt: skip
+        head += [
+            "rmse_h vs truth [m]",
+            "rmse_v [m]",
+            "rmse_yaw [deg]",
+            "NEES pos / dof",
+            "NEES att / dof",
+        ]
+    sec.add(
+        table(
+            head,
+            comp,
+            caption="methods compared (NEES per degree of freedom: 1 when the"
+            " stated covariance is honest)",
+        )
+    )
     if ev:
         sub = []
         for m, e in ev.items():
             for part in ("inside", "outside"):
                 s = e.get(part)
                 if s and s.get("n"):
-                    sub.append((m, f"{part} outages", int(s["n"]), s["rmse_h_m"], s["rmse_v_m"],
-                                s["rmse_yaw_deg"], s["max_h_m"]))  # fmt: skip
+                    sub.append(
+                        (
+                            m,
+                            f"{part} outages",
+                            int(s["n"]),
+                            s["rmse_h_m"],
+                            s["rmse_v_m"],
+                            s["rmse_yaw_deg"],
+                            s["max_h_m"],
+                        )
+                    )
         if sub:
             sec.add(
                 table(
-                    ("method", "epochs", "n", "rmse_h [m]", "rmse_v [m]", "rmse_yaw [deg]",
-                     "max_h [m]"),
-                    sub, caption="errors against truth inside and outside the GNSS outages",
+                    (
+                        "method",
+                        "epochs",
+                        "n",
+                        "rmse_h [m]",
+                        "rmse_v [m]",
+                        "rmse_yaw [deg]",
+                        "max_h [m]",
+                    ),
+                    sub,
+                    caption="errors against truth inside and outside the GNSS outages",
                 )
-            )  # fmt: skip
+            )
     png = cx.comparison_plot
     if png is not None:
-        sec.add(png_html(png, "every method against " + ("the truth" if truth is not None else
-                                                          "the first") + ": track, errors, GNSS quality strip"))  # fmt: skip
+        sec.add(
+            png_html(
+                png,
+                "every method against "
+                + ("the truth" if truth is not None else "the first")
+                + ": track, errors, GNSS quality strip",
+            )
+        )
     for w in info.get("warnings", []):
         sec.p(f"warning: {w}", "warn")
     return sec
@@ -333,7 +410,9 @@ def cloud_section(cx: ReportContext) -> Section | None:
     n_file = pts.n_file
     shots = cx.shots
     sample_note = (
-        "" if len(pts) == n_file else f" (figures and statistics on a random {fmt(len(pts))} of them)"
+        ""
+        if len(pts) == n_file
+        else f" (figures and statistics on a random {fmt(len(pts))} of them)"
     )
     s3d = np.asarray(c.get("sigma_3d", np.full(len(pts), np.nan)), float)
     rows: list[tuple[str, Any]] = [("points in products/cloud.laz (LAZ header)", n_file)]
@@ -360,11 +439,16 @@ def cloud_section(cx: ReportContext) -> Section | None:
     if fin.any():
         sec.add(
             fig_html(
-                figures.cloud_map(xy[fin], s3d[fin], label="sigma_3d [m]", log=True,
-                                  title="sigma_3d of every point in plan (fig. 10.14)"),
+                figures.cloud_map(
+                    xy[fin],
+                    s3d[fin],
+                    label="sigma_3d [m]",
+                    log=True,
+                    title="sigma_3d of every point in plan (fig. 10.14)",
+                ),
                 "the points' 3D uncertainty (eq. 9.21) in plan, log colour scale",
             )
-        )  # fmt: skip
+        )
     if len(pts):
         sec.add(
             fig_html(
@@ -377,10 +461,19 @@ def cloud_section(cx: ReportContext) -> Section | None:
         names, rms, s_rms, how = sh
         sec.add(fig_html(figures.shares_bars(names, rms, s_rms), how))
         sec.add(
-            table(("source", "rms share [mm]", "share of the variance"),
-                  [(n, float(r) * 1e3, f"{100 * float(r) ** 2 / max(float(np.sum(np.square(rms))), 1e-30):.1f} %")
-                   for n, r in zip(names, rms, strict=True)], caption=how)
-        )  # fmt: skip
+            table(
+                ("source", "rms share [mm]", "share of the variance"),
+                [
+                    (
+                        n,
+                        float(r) * 1e3,
+                        f"{100 * float(r) ** 2 / max(float(np.sum(np.square(rms))), 1e-30):.1f} %",
+                    )
+                    for n, r in zip(names, rms, strict=True)
+                ],
+                caption=how,
+            )
+        )
     ev = (cx.evaluation or {}).get("cloud")
     if ev:
         sec.h3("Against the truth (simulated project)")
@@ -388,15 +481,23 @@ def cloud_section(cx: ReportContext) -> Section | None:
         body = [("all", *[ev["all"].get(k) for k in cols])]
         body += [(b, *[v.get(k) for k in cols]) for b, v in (ev.get("bands") or {}).items()]
         sec.add(
-            table(("range band", *cols), body, caption="errors of the cloud's points against"
-                  " their true shots (joined on shot_id) beside the stated covariance: honest when"
-                  " mean_mahalanobis2 is near 3 and coverage_95 near 0.95")
-        )  # fmt: skip
+            table(
+                ("range band", *cols),
+                body,
+                caption="errors of the cloud's points against"
+                " their true shots (joined on shot_id) beside the stated covariance: honest when"
+                " mean_mahalanobis2 is near 3 and coverage_95 near 0.95",
+            )
+        )
         te = cx.true_errors
         if te is not None:
             err, maha2 = te
-            sec.add(fig_html(figures.error_vs_sigma(err, s3d, maha2),
-                             "true 3D error against the stated sigma_3d, and the normalised errors"))  # fmt: skip
+            sec.add(
+                fig_html(
+                    figures.error_vs_sigma(err, s3d, maha2),
+                    "true 3D error against the stated sigma_3d, and the normalised errors",
+                )
+            )
     return sec
 
 
@@ -428,13 +529,18 @@ def assessment_section(cx: ReportContext) -> Section | None:
         if not rows:
             continue
         if len(rows) > 60:
-            sec.add(f"<details><summary>{esc(name)} ({len(rows)} values)</summary>"
-                    + kv_table(rows) + "</details>")  # fmt: skip
+            sec.add(
+                f"<details><summary>{esc(name)} ({len(rows)} values)</summary>"
+                + kv_table(rows)
+                + "</details>"
+            )
         else:
             sec.add(kv_table(rows, caption=str(name)))
     folder = cx.products / "assessment"
     if folder.is_dir():
-        _embed_pngs(sec, sorted(folder.glob("*.png"))[:24], lambda p: f"products/assessment/{p.name}")
+        _embed_pngs(
+            sec, sorted(folder.glob("*.png"))[:24], lambda p: f"products/assessment/{p.name}"
+        )
     return sec
 
 
@@ -460,14 +566,40 @@ def photo_section(cx: ReportContext) -> Section | None:
     sec = Section("photogrammetry", "Photogrammetry")
     if eo is not None:
         head, rows = _read_csv(eo)
-        want = ["file", "t_gps_s", "x_m", "y_m", "z_m", "omega_deg", "phi_deg", "kappa_deg",
-                "sd_x_m", "sd_y_m", "sd_z_m", "sd_omega_deg", "sd_phi_deg", "sd_kappa_deg", "source"]  # fmt: skip
+        want = [
+            "file",
+            "t_gps_s",
+            "x_m",
+            "y_m",
+            "z_m",
+            "omega_deg",
+            "phi_deg",
+            "kappa_deg",
+            "sd_x_m",
+            "sd_y_m",
+            "sd_z_m",
+            "sd_omega_deg",
+            "sd_phi_deg",
+            "sd_kappa_deg",
+            "source",
+        ]
         cols = [c for c in want if c in head]
         adjusted = [r for r in rows if _num(r.get("sd_x_m")) is not None]
-        sec.p(f"products/photo-eo.csv: {len(rows)} photos, {len(adjusted)} with an adjusted"
-              " exterior orientation and its sd")  # fmt: skip
-        body = [[(_num(r.get(k)) if k not in ("file", "source") and _num(r.get(k)) is not None
-                  else r.get(k, "")) for k in cols] for r in rows[:200]]  # fmt: skip
+        sec.p(
+            f"products/photo-eo.csv: {len(rows)} photos, {len(adjusted)} with an adjusted"
+            " exterior orientation and its sd"
+        )
+        body = [
+            [
+                (
+                    _num(r.get(k))
+                    if k not in ("file", "source") and _num(r.get(k)) is not None
+                    else r.get(k, "")
+                )
+                for k in cols
+            ]
+            for r in rows[:200]
+        ]
         sec.add(table(cols, body, caption="exterior orientation of every photo"))
         truth = cx.truth_photos
         if truth:
@@ -480,8 +612,13 @@ def photo_section(cx: ReportContext) -> Section | None:
                 sd = [_num(r.get(f"sd_{k}")) or np.nan for k in ("x_m", "y_m", "z_m")]
                 errs.append((r["file"], *dp, *sd))
             if errs:
-                sec.add(table(("file", "dx [m]", "dy [m]", "dz [m]", "sd_x [m]", "sd_y [m]", "sd_z [m]"),
-                              errs, caption="photo positions against truth/photos.csv beside their sd"))  # fmt: skip
+                sec.add(
+                    table(
+                        ("file", "dx [m]", "dy [m]", "dz [m]", "sd_x [m]", "sd_y [m]", "sd_z [m]"),
+                        errs,
+                        caption="photo positions against truth/photos.csv beside their sd",
+                    )
+                )
     if rep is not None:
         sec.h3("products/photo-report.md")
         sec.add(markdown(rep.read_text(encoding="utf-8", errors="replace"), demote=3))
@@ -495,17 +632,42 @@ def model_section(cx: ReportContext) -> Section | None:
         return None
     sec = Section("modelling", "Modelling: planes and contours")
     head, rows = _read_csv(p)
-    cols = [c for c in ("plane_id", "nx", "ny", "nz", "d_m", "n_points", "area_m2", "rms_m",
-                        "sd_angle_deg", "sd_d_m") if c in head]  # fmt: skip
+    cols = [
+        c
+        for c in (
+            "plane_id",
+            "nx",
+            "ny",
+            "nz",
+            "d_m",
+            "n_points",
+            "area_m2",
+            "rms_m",
+            "sd_angle_deg",
+            "sd_d_m",
+        )
+        if c in head
+    ]
     rows.sort(key=lambda r: -(_num(r.get("n_points")) or 0))
     area = sum(_num(r.get("area_m2")) or 0.0 for r in rows)
     npts = sum(_num(r.get("n_points")) or 0.0 for r in rows)
-    sec.p(f"products/planes.csv: {len(rows)} planes, {fmt(int(npts))} points in them,"
-          f" {area:.1f} m² in all")  # fmt: skip
-    sec.add(table(cols, [[_num(r.get(k)) if _num(r.get(k)) is not None else r.get(k, "")
-                          for k in cols] for r in rows[:60]],
-                  caption="planes by number of points (the first 60)"))  # fmt: skip
-    others = [n for n in ("planes.geojson", "contours.dxf", "contours.geojson") if cx.data.product(n)]
+    sec.p(
+        f"products/planes.csv: {len(rows)} planes, {fmt(int(npts))} points in them,"
+        f" {area:.1f} m² in all"
+    )
+    sec.add(
+        table(
+            cols,
+            [
+                [_num(r.get(k)) if _num(r.get(k)) is not None else r.get(k, "") for k in cols]
+                for r in rows[:60]
+            ],
+            caption="planes by number of points (the first 60)",
+        )
+    )
+    others = [
+        n for n in ("planes.geojson", "contours.dxf", "contours.geojson") if cx.data.product(n)
+    ]
     if others:
         sec.p("also written: " + ", ".join(f"products/{n}" for n in others))
     return sec
@@ -532,13 +694,22 @@ def accounting_section(cx: ReportContext) -> Section | None:
     sec = Section("accounting", "Accounting of the run")
     log = log_p.read_text(encoding="utf-8", errors="replace") if log_p else ""
     last = _last_run(log)
-    stages = [s for s in ("calibration", "sync", "trajectory", "georeference") if s in (cache or {}) or s in last]
+    stages = [
+        s
+        for s in ("calibration", "sync", "trajectory", "georeference")
+        if s in (cache or {}) or s in last
+    ]
     rows = []
     for s in stages:
         when, what, el, summ = last.get(s, ("-", "-", float("nan"), ""))
         rows.append((s, what, when, el, summ))
-    sec.add(table(("stage", "last run", "at (UTC)", "time [s]", "summary"), rows,
-                  caption="the stages of the last mobilemap run (products/run.log)"))  # fmt: skip
+    sec.add(
+        table(
+            ("stage", "last run", "at (UTC)", "time [s]", "summary"),
+            rows,
+            caption="the stages of the last mobilemap run (products/run.log)",
+        )
+    )
     files: dict[str, dict[str, Any]] = {}
     counts: list[tuple[str, str, Any]] = []
     warnings: list[tuple[str, str]] = []
@@ -555,13 +726,30 @@ def accounting_section(cx: ReportContext) -> Section | None:
     if files:
         sec.add(
             table(
-                ("file (reader)", "records read", "rejected", "rejected by reason", "bytes skipped"),
-                [(n, f.get("records"), f.get("rejected"),
-                  ", ".join(f"{k} {v}" for k, v in sorted((f.get("rejected_by_reason") or {}).items())) or "-",
-                  f.get("bytes_skipped", 0)) for n, f in files.items()],
+                (
+                    "file (reader)",
+                    "records read",
+                    "rejected",
+                    "rejected by reason",
+                    "bytes skipped",
+                ),
+                [
+                    (
+                        n,
+                        f.get("records"),
+                        f.get("rejected"),
+                        ", ".join(
+                            f"{k} {v}"
+                            for k, v in sorted((f.get("rejected_by_reason") or {}).items())
+                        )
+                        or "-",
+                        f.get("bytes_skipped", 0),
+                    )
+                    for n, f in files.items()
+                ],
                 caption="records read and rejected per file, as the stages' readers counted them",
             )
-        )  # fmt: skip
+        )
     if counts:
         sec.add(table(("stage", "count", "value"), counts, caption="shots and points"))
     all_w = warnings + [("report", w) for w in cx.data.problems]
@@ -571,8 +759,10 @@ def accounting_section(cx: ReportContext) -> Section | None:
     else:
         sec.p("no warning", "ok")
     if log:
-        sec.add(f"<details><summary>products/run.log ({len(log.splitlines())} lines)</summary>"
-                f"<pre>{esc(log)}</pre></details>")  # fmt: skip
+        sec.add(
+            f"<details><summary>products/run.log ({len(log.splitlines())} lines)</summary>"
+            f"<pre>{esc(log)}</pre></details>"
+        )
     return sec
 
 

@@ -62,7 +62,8 @@ def resolve_request(raw_path: str, routes: Mapping[str, Path], index: Path) -> P
     index : Path
         The page answered for ``/`` and ``/index.html``.
     """
-    path = urllib.parse.urlsplit(raw_path).path
+    # not urlsplit: it reads "//host/x" as a network location
+    path = raw_path.split("?", 1)[0].split("#", 1)[0]
     if not path.startswith("/"):
         raise Refused(400, "the path does not start with /")
     path = urllib.parse.unquote(path, errors="strict")

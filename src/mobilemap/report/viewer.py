@@ -29,9 +29,7 @@ _STAMP = "source.json"
 def _cloud(root: Path) -> Path:
     laz = root / "products" / "cloud.laz"
     if not laz.is_file():
-        raise MissingInputError(
-            f"{laz}: no such product; run mobilemap run first", source=str(laz)
-        )
+        raise MissingInputError(f"{laz}: no such product; run mobilemap run first", source=str(laz))
     return laz
 
 

@@ -78,8 +78,8 @@ def read_viewer_points(
     """
     import laspy
 
-    want = ("gps_time", "intensity", "classification", "shot_id", "segment_id", "zero_neighbour")
-    want = (*want, *_PICK32)
+    want: tuple[str, ...] = ("gps_time", "intensity", "classification", "shot_id", "segment_id")
+    want = (*want, "zero_neighbour", *_PICK32)
     with laspy.open(str(laz)) as reader:
         h = reader.header
         n = int(h.point_count)
@@ -234,6 +234,8 @@ def write_viewer_data(
         "offset": offset.tolist(),
         "cube_lo": (lo - offset).tolist(),
         "cube_size": size,
+        "bbox_lo": ((xyz.min(axis=0) if len(points) else np.zeros(3)) - offset).tolist(),
+        "bbox_hi": ((xyz.max(axis=0) if len(points) else np.zeros(3)) - offset).tolist(),
         "n_file": points.n_file,
         "n_points": len(points),
         "attributes": attrs,

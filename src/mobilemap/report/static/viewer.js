@@ -35,7 +35,7 @@ const S = {
 };
 
 const view = $('mm-view');
-const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
+const renderer = new THREE.WebGLRenderer({ antialias: false });
 renderer.setPixelRatio(1);
 renderer.setClearColor(0x15181d, 1);
 view.appendChild(renderer.domElement);
@@ -369,14 +369,13 @@ async function start() {
   $('mm-exag').addEventListener('change', () => { if (S.lastPick) showPick({ node: S.lastPick.node, i: S.lastPick.index }); });
   drawLegend();
   drawTrajectory();
-  // start above the cloud's centre, looking down at an angle
-  const lo = m.cube_lo, s = m.cube_size;
-  const root = m.nodes.filter((i) => i.depth === 0)[0];
-  const c = root ? new THREE.Vector3(...root.lo).add(new THREE.Vector3(...root.hi)).multiplyScalar(0.5)
-    : new THREE.Vector3(lo[0] + s / 2, lo[1] + s / 2, lo[2] + s / 2);
+  // start south of the data's box, looking down at it at 45 degrees, the whole box in view
+  const lo = new THREE.Vector3(...m.bbox_lo), hi = new THREE.Vector3(...m.bbox_hi);
+  const c = lo.clone().add(hi).multiplyScalar(0.5), rad = Math.max(0.5 * lo.distanceTo(hi), 1);
+  const dist = 1.15 * rad / Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2);
   controls.target.copy(c);
-  camera.position.set(c.x, c.y - 0.35 * s, c.z + 0.6 * s);
-  camera.far = 20 * s; camera.near = Math.max(0.01, s / 1e5);
+  camera.position.set(c.x, c.y - dist * Math.SQRT1_2, c.z + dist * Math.SQRT1_2);
+  camera.far = 50 * (rad + dist); camera.near = Math.max(0.01, dist / 1e4);
   camera.updateProjectionMatrix();
   controls.update();
   resize();
