@@ -689,9 +689,11 @@ def _last_run(log: str) -> dict[str, tuple[str, str, float, str]]:
 def accounting_section(cx: ReportContext) -> Section | None:
     cache = cx.json_product("cache.json")
     log_p = cx.data.product("run.log")
-    if cache is None and log_p is None:
+    if cache is None and log_p is None and not cx.data.problems:
         return None
     sec = Section("accounting", "Accounting of the run")
+    if cache is None and log_p is None:
+        sec.p("no products/run.log nor products/cache.json: mobilemap run has not run here", "note")
     log = log_p.read_text(encoding="utf-8", errors="replace") if log_p else ""
     last = _last_run(log)
     stages = [
