@@ -227,10 +227,12 @@ def test_click_shows_the_covariance_the_laz_holds(served, browser, project) -> N
         [float(las.x[i]), float(las.y[i]), float(las.z[i])], abs=1e-6
     )
     assert pick["gps_time"] == pytest.approx(float(las.gps_time[i]), abs=1e-6)
+    # shown as GPS seconds: the LAZ holds adjusted standard GPS time (GPS s - 1e9)
+    assert pick["gps_s"] == pytest.approx(float(las.gps_time[i]) + 1e9, abs=1e-5)
     # the point picked is under the click (the known one unless another projects as close)
     here = page.evaluate(f"() => mmViewer.screenOf({pick['x']}, {pick['y']}, {pick['z']})")
     assert np.hypot(here["x"] - at["x"], here["y"] - at["y"]) < 1.5
-    # its ellipsoid (1 sigma x 100, in #ff3366) is drawn
+    # its ellipsoid (1 sigma x 10 by default, in #ff3366) is drawn
     after = page.locator("#mm-view canvas").screenshot()
     import io
 

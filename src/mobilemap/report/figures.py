@@ -2,8 +2,9 @@
 and returns a :class:`matplotlib.figure.Figure`; :func:`mobilemap.report.html.fig_html` inlines it.
 
 - :func:`plan_quality`: the trajectory in plan coloured by GNSS quality, outages marked;
-- :func:`trajectory_sigmas`: position and attitude with their sigma against time (thesis figs.
-  10.12-10.13), the errors against the truth and +/- 2 sigma on a simulated project;
+- :func:`trajectory_states`: position and attitude against time with their +/- 2 sigma;
+- :func:`trajectory_sigmas`: their sigma against time (thesis figs. 10.12-10.13);
+- :func:`trajectory_errors`: on a simulated project, the errors against the truth and 2 sigma;
 - :func:`cloud_map`: a plan map of the points coloured by a value (sigma_3d: fig. 10.14);
 - :func:`density_map`: points per square metre in plan;
 - :func:`shares_bars`: each error source's share of sigma_3d (fig. 9.8);
@@ -29,7 +30,9 @@ __all__ = [
     "plan_quality",
     "shares_bars",
     "shot_sd",
+    "trajectory_errors",
     "trajectory_sigmas",
+    "trajectory_states",
 ]
 
 _OUTAGE = "tab:purple"
@@ -86,59 +89,118 @@ def plan_quality(
     return fig
 
 
+def trajectory_states(
+    t_gps_s: np.ndarray,
+    ned_m: np.ndarray,
+    rpy_rad: np.ndarray,
+    sd_pos_ned_m: np.ndarray,
+    sd_rpy_rad: np.ndarray,
+    outages: Sequence[tuple[float, float]],
+    *,
+    method: str = "",
+) -> Figure:
+    """Position (north, east, up about the first epoch) and attitude against time, each with
+    its +/- 2 sigma band (shaded; thin where the filter is sure)."""
+    fig = Figure(figsize=(11, 8.5), layout="constrained")
+    axs = fig.subplots(3, 2, sharex=True)
+    t0 = float(t_gps_s[0])
+    tt = t_gps_s - t0
+    pos = [ned_m[:, 0], ned_m[:, 1], -ned_m[:, 2]]
+    att = [np.degrees(np.unwrap(rpy_rad[:, k])) for k in range(3)]
+    sd_att = np.degrees(sd_rpy_rad)
+    labels = (("north [m]", "east [m]", "up [m]"), ("roll [deg]", "pitch [deg]", "yaw [deg]"))
+    for k in range(3):
+        for col, (v, sd) in enumerate(((pos[k], sd_pos_ned_m[:, k]), (att[k], sd_att[:, k]))):
+            ax = axs[k, col]
+            ax.fill_between(tt, v - 2 * sd, v + 2 * sd, color="tab:blue", alpha=0.3, lw=0)
+            ax.plot(tt, v, "-", color="k", lw=0.8)
+            _shade(ax, outages, t0, "GNSS outage")
+            ax.set_ylabel(labels[col][k])
+            ax.grid(True, lw=0.4, alpha=0.5)
+    axs[0, 0].set_title("position about the first epoch, +/- 2 sigma", fontsize=10)
+    axs[0, 1].set_title("attitude, +/- 2 sigma", fontsize=10)
+    for col in range(2):
+        axs[2, col].set_xlabel(f"t - {t0:.1f} [s, GPS]")
+    fig.suptitle(f"trajectory {method} against time", fontsize=11)
+    return fig
+
+
 def trajectory_sigmas(
     t_gps_s: np.ndarray,
     sd_pos_ned_m: np.ndarray,
     sd_rpy_rad: np.ndarray,
     outages: Sequence[tuple[float, float]],
     *,
-    err_pos_ned_m: np.ndarray | None = None,
-    err_rpy_rad: np.ndarray | None = None,
-    t_err_s: np.ndarray | None = None,
     method: str = "",
 ) -> Figure:
-    """Position (N, E, D) and attitude (roll, pitch, yaw) sigma against time; with the errors
-    against the truth, the errors and their +/- 2 sigma band (thesis figs. 10.12-10.13)."""
+    """The filter's sigma against time: position (N, E, D), roll and pitch (thesis fig. 10.12),
+    yaw (fig. 10.13), GNSS outages shaded."""
+    fig = Figure(figsize=(11, 8.0), layout="constrained")
+    axs = fig.subplots(3, 1, sharex=True)
+    t0 = float(t_gps_s[0])
+    tt = t_gps_s - t0
+    sd_att = np.degrees(sd_rpy_rad)
+    for k, lab in enumerate(("north", "east", "down")):
+        axs[0].plot(tt, sd_pos_ned_m[:, k], lw=1.0, label=lab)
+    axs[0].set_ylabel("position sigma [m]")
+    axs[0].set_title("position sigma", fontsize=10)
+    for k, lab in enumerate(("roll", "pitch")):
+        axs[1].plot(tt, sd_att[:, k], lw=1.0, label=lab)
+    axs[1].set_ylabel("sigma [deg]")
+    axs[1].set_title("roll and pitch sigma (fig. 10.12)", fontsize=10)
+    axs[2].plot(tt, sd_att[:, 2], lw=1.0, color="tab:green", label="yaw")
+    axs[2].set_ylabel("sigma [deg]")
+    axs[2].set_title("yaw sigma (fig. 10.13)", fontsize=10)
+    for ax in axs:
+        _shade(ax, outages, t0, "GNSS outage")
+        ax.grid(True, lw=0.4, alpha=0.5)
+        ax.legend(fontsize=8, loc="upper left")
+    axs[2].set_xlabel(f"t - {t0:.1f} [s, GPS]")
+    fig.suptitle(f"trajectory {method}: the stated uncertainty against time", fontsize=11)
+    return fig
+
+
+def trajectory_errors(
+    t_err_s: np.ndarray,
+    err_pos_ned_m: np.ndarray,
+    err_rpy_rad: np.ndarray,
+    t_gps_s: np.ndarray,
+    sd_pos_ned_m: np.ndarray,
+    sd_rpy_rad: np.ndarray,
+    outages: Sequence[tuple[float, float]],
+    *,
+    method: str = "",
+) -> Figure:
+    """On a simulated project: the errors against the truth inside the filter's +/- 2 sigma."""
     fig = Figure(figsize=(11, 9.5), layout="constrained")
     axs = fig.subplots(3, 2, sharex=True)
     t0 = float(t_gps_s[0])
-    tt = t_gps_s - t0
     names = (("north", "east", "down"), ("roll", "pitch", "yaw"))
     for col in range(2):
         sd = sd_pos_ned_m if col == 0 else np.degrees(sd_rpy_rad)
-        err = (
-            err_pos_ned_m
-            if col == 0
-            else (None if err_rpy_rad is None else np.degrees(err_rpy_rad))
-        )
+        err = err_pos_ned_m if col == 0 else np.degrees(err_rpy_rad)
         unit = "m" if col == 0 else "deg"
         for k in range(3):
             ax = axs[k, col]
-            if err is not None and t_err_s is not None:
-                sd_e = np.interp(t_err_s, t_gps_s, sd[:, k])
-                te = t_err_s - t0
-                ax.fill_between(
-                    te, -2 * sd_e, 2 * sd_e, color="tab:blue", alpha=0.2, lw=0, label="+/- 2 sigma"
-                )
-                ax.plot(te, err[:, k], "-", color="k", lw=0.8, label="error vs truth")
-                fin = np.abs(err[:, k][np.isfinite(err[:, k])])
-                if fin.size:
-                    lim = 1.2 * max(float(fin.max()), float(np.nanmedian(2 * sd_e)))
-                    ax.set_ylim(-lim, lim)
-            else:
-                ax.plot(tt, sd[:, k], "-", color="tab:blue", lw=1.0, label="sigma")
-                ax.set_yscale("log")
+            sd_e = np.interp(t_err_s, t_gps_s, sd[:, k])
+            te = t_err_s - t0
+            ax.fill_between(
+                te, -2 * sd_e, 2 * sd_e, color="tab:blue", alpha=0.2, lw=0, label="+/- 2 sigma"
+            )
+            ax.plot(te, err[:, k], "-", color="k", lw=0.8, label="error vs truth")
+            fin = np.abs(err[:, k][np.isfinite(err[:, k])])
+            if fin.size:
+                lim = 1.2 * max(float(fin.max()), float(np.nanmedian(2 * sd_e)))
+                ax.set_ylim(-lim, lim)
             _shade(ax, outages, t0, "GNSS outage")
             ax.set_ylabel(f"{names[col][k]} [{unit}]")
             ax.grid(True, lw=0.4, alpha=0.5)
         axs[0, col].set_title(
-            ("position" if col == 0 else "attitude")
-            + (" error and 2 sigma" if err is not None else " sigma"),
-            fontsize=10,
+            ("position" if col == 0 else "attitude") + " error and 2 sigma", fontsize=10
         )
         axs[2, col].set_xlabel(f"t - {t0:.1f} [s, GPS]")
     axs[0, 0].legend(fontsize=8, loc="upper left")
-    fig.suptitle(f"trajectory {method}: uncertainty against time (figs. 10.12-10.13)", fontsize=11)
+    fig.suptitle(f"trajectory {method}: errors against the truth beside its sigma", fontsize=11)
     return fig
 
 

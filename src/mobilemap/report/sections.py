@@ -279,26 +279,44 @@ def trajectory_section(cx: ReportContext) -> Section | None:
             err = errors_vs_truth(traj, truth)
         except ValidationError as exc:
             d.problems.append(f"trajectory errors: {exc}")
-    sec.add(
-        fig_html(
-            figures.trajectory_sigmas(
-                traj.t_gps_s,
-                sd_pos,
-                sd_att,
-                outages,
-                err_pos_ned_m=None if err is None else err.pos_ned_m,
-                err_rpy_rad=None if err is None else err.rpy_rad,
-                t_err_s=None if err is None else err.t_gps_s,
-                method=method,
-            ),
-            "position (north, east, down) and attitude against time"
-            + (
-                ": errors against the truth with the filter's +/- 2 sigma"
-                if err is not None
-                else ": the filter's one-sigma"
-            ),
+    from mobilemap import frames
+
+    ned = np.column_stack(
+        frames.geodetic2ned(
+            traj.lat_rad, traj.lon_rad, traj.h_m, traj.lat_rad[0], traj.lon_rad[0], traj.h_m[0]
         )
     )
+    sec.add(
+        fig_html(
+            figures.trajectory_states(
+                traj.t_gps_s, ned, traj.rpy_rad, sd_pos, sd_att, outages, method=method
+            ),
+            "position and attitude against time with the filter's +/- 2 sigma",
+        )
+    )
+    sec.add(
+        fig_html(
+            figures.trajectory_sigmas(traj.t_gps_s, sd_pos, sd_att, outages, method=method),
+            "the filter's one-sigma against time: position, roll and pitch (fig. 10.12), yaw"
+            " (fig. 10.13); purple: GNSS outages",
+        )
+    )
+    if err is not None:
+        sec.add(
+            fig_html(
+                figures.trajectory_errors(
+                    err.t_gps_s,
+                    err.pos_ned_m,
+                    err.rpy_rad,
+                    traj.t_gps_s,
+                    sd_pos,
+                    sd_att,
+                    outages,
+                    method=method,
+                ),
+                "errors against the truth (black) inside the filter's +/- 2 sigma (blue)",
+            )
+        )
     # methods compared
     ev = (cx.evaluation or {}).get("trajectories") or {}
     comp = []

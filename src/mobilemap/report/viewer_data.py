@@ -7,6 +7,8 @@ Written under ``<site>/data/`` (:func:`write_static` also copies the page and it
   points in the file and kept;
 - ``nodes/<name>.bin``: little-endian float32, ``n`` x 3 positions (m, minus the offset), then one
   array of ``n`` values per colouring listed in ``cloud.json`` ``attributes`` (in that order);
+  ``cloud.json`` ``gps_time_offset_s`` is what turns the stored ``gps_time`` into GPS seconds
+  (1e9 for adjusted standard GPS time, the LAS global encoding bit);
 - ``nodes/<name>.pick.bin``: what a click shows, as the LAZ holds it: float64 ``n`` x
   (x, y, z, gps_time, shot_id), then float32 ``n`` x (sigma_x, sigma_y, sigma_z, cov_xy, cov_xz,
   cov_yz, sigma_3d) (m, m^2).
@@ -102,8 +104,11 @@ def read_viewer_points(
             wkt = h.parse_crs().to_wkt() if h.parse_crs() is not None else ""
         except Exception:  # noqa: BLE001 - a CRS pyproj cannot read only loses its name
             wkt = ""
+        adjusted = h.global_encoding.gps_time_type == laspy.header.GpsTimeType.STANDARD
     cols = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
-    return ViewerPoints(n_file=n, cols=cols, crs_wkt=wkt)
+    # adjusted standard GPS time (GPS s - 1e9, DESIGN.md 7): the page adds the offset back
+    extra = {"gps_time_offset_s": 1e9 if adjusted else 0.0}
+    return ViewerPoints(n_file=n, cols=cols, crs_wkt=wkt, extra=extra)
 
 
 def _true_error(points: ViewerPoints, truth_shots: dict[str, np.ndarray]) -> np.ndarray:

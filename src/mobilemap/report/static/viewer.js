@@ -297,9 +297,12 @@ async function showPick(hit) {
   el.dataset.shotId = String(p.shot_id);
   el.dataset.pick = JSON.stringify(p);
   const mm = (v) => (v * 1000).toFixed(2);
+  const gps = p.gps_time + (S.meta.gps_time_offset_s || 0), week = Math.floor(gps / 604800);
+  p.gps_s = gps;
   const rows = [
     ['x', p.x.toFixed(4) + ' m'], ['y', p.y.toFixed(4) + ' m'], ['z', p.z.toFixed(4) + ' m'],
-    ['GPS time (LAS)', p.gps_time.toFixed(6) + ' s'], ['shot id', String(p.shot_id)],
+    ['GPS time', `${gps.toFixed(6)} s (week ${week}, ${(gps - week * 604800).toFixed(3)} s)`],
+    ['gps_time in the LAZ', p.gps_time.toFixed(6)], ['shot id', String(p.shot_id)],
     ['sigma x / y / z', `${mm(p.sigma_x)} / ${mm(p.sigma_y)} / ${mm(p.sigma_z)} mm`],
     ['cov xy / xz / yz', `${(p.cov_xy * 1e6).toFixed(3)} / ${(p.cov_xz * 1e6).toFixed(3)} / ${(p.cov_yz * 1e6).toFixed(3)} mm²`],
     ['sigma_3d', mm(p.sigma_3d) + ' mm'],
@@ -424,6 +427,16 @@ window.mmViewer = {
   // the colour (0-1 RGB) a drawn point has, as the buffers hold it
   colourAt(node, i) { const nd = S.loaded.get(node); return nd ? Array.from(nd.colour.slice(3 * i, 3 * i + 3)) : null; },
   valueAt(node, i, name) { const nd = S.loaded.get(node); return nd ? (name === 'elevation' ? nd.pos[3 * i + 2] + S.meta.offset[2] : nd.values[name][i]) : null; },
+  // mean wall time of n frames drawn while the camera orbits (benchmarks/viewer_bench.py), ms
+  benchFrames(n = 20) {
+    const gl = renderer.getContext(), px = new Uint8Array(4), t0 = performance.now();
+    for (let i = 0; i < n; i++) {
+      controls._rotateLeft(0.02);
+      controls.update(); camera.updateMatrixWorld(); updateLod(); renderer.render(scene, camera);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);  // waits for the frame
+    }
+    return (performance.now() - t0) / n;
+  },
   lookAt(x, y, z, dist) {  // put the camera straight above a point (tests)
     const o = S.meta.offset; controls.target.set(x - o[0], y - o[1], z - o[2]);
     camera.position.set(x - o[0], y - o[1] - 0.01 * dist, z - o[2] + dist); controls.update(); S.dirty = true;
