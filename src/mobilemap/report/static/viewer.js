@@ -291,14 +291,14 @@ async function showPick(hit) {
   const C = [[p.sigma_x ** 2, p.cov_xy, p.cov_xz], [p.cov_xy, p.sigma_y ** 2, p.cov_yz], [p.cov_xz, p.cov_yz, p.sigma_z ** 2]];
   const [ev, V] = eigSym3(C);
   p.axes_m = ev.map((v) => Math.sqrt(Math.max(v, 0)));
+  const gps = p.gps_time + (S.meta.gps_time_offset_s || 0), week = Math.floor(gps / 604800);
+  p.gps_s = gps;
   S.lastPick = p;
   const el = $('mm-pick');
   el.hidden = false;
   el.dataset.shotId = String(p.shot_id);
   el.dataset.pick = JSON.stringify(p);
   const mm = (v) => (v * 1000).toFixed(2);
-  const gps = p.gps_time + (S.meta.gps_time_offset_s || 0), week = Math.floor(gps / 604800);
-  p.gps_s = gps;
   const rows = [
     ['x', p.x.toFixed(4) + ' m'], ['y', p.y.toFixed(4) + ' m'], ['z', p.z.toFixed(4) + ' m'],
     ['GPS time', `${gps.toFixed(6)} s (week ${week}, ${(gps - week * 604800).toFixed(3)} s)`],
