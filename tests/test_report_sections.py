@@ -65,7 +65,12 @@ def test_sections_follow_the_products(tmp_path) -> None:
         "plane_id,nx,ny,nz,d_m,n_points,area_m2,rms_m,sd_angle_deg,sd_d_m\n"
         "0,0,0,1,-40.0,1800,350.5,0.004,0.01,0.002\n1,1,0,0,-651030,700,120.25,0.006,0.02,0.003\n"
     )
-    (p / "assessment.json").write_text('{"tls": {"c2c": {"rmse_m": 0.0421, "n": 2900}}}')
+    (p / "assessment.json").write_text(
+        '{"references": {"tls": {"c2c": {"n": 2900, "rms_m": 0.0421, "mean_m": 0.01},'
+        ' "normalised": {"mean_square": 1.13, "coverage_95": 0.94, "median_abs": 0.7,'
+        ' "expected": {"mean_square": 1.0, "coverage_95": 0.95, "median_abs": 0.674}},'
+        ' "icp": {"rotation_deg": [0.1, 0.2, 0.3]}}}, "notes": ["segments from x"]}'
+    )
     (p / "run.log").write_text(
         "2026-01-01T00:00:00Z georeference  ran         1.50 s  3000 points\n"
         "    warning: something odd\n"
@@ -78,6 +83,8 @@ def test_sections_follow_the_products(tmp_path) -> None:
     assert "2 photos, 1 with an adjusted" in html
     assert "2 planes, 2\u202f500 points" in html and "470.8 m²" in html
     assert "0.0421" in html and "IMG_0001" in html
+    assert "<h3>against tls</h3>" in html and "<td>1.13</td><td>1</td>" in html
+    assert "0.1, 0.2, 0.3" in html
     assert "<td>42</td>" in html
 
 

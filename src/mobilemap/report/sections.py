@@ -535,29 +535,76 @@ def _flatten(d: Any, prefix: str = "", depth: int = 0) -> list[tuple[str, Any]]:
     return out
 
 
+_DIST_COLS = ("n", "mean_m", "median_m", "rms_m", "p95_m", "max_m", "mean_h_m", "mean_v_m")
+
+
+def _assessment_reference(sec: Section, name: str, ref: dict[str, Any]) -> None:
+    sec.h3(f"against {name}")
+    src = ref.get("source") or {}
+    if src:
+        sec.p(f"{src.get('path', '')} ({src.get('format', '')}, {fmt(src.get('records'))} records)")
+    dist = [
+        (m, *[v.get(k) for k in _DIST_COLS])
+        for m, v in ref.items()
+        if isinstance(v, dict) and "rms_m" in v and "n" in v
+    ]
+    if dist:
+        sec.add(table(("method", *_DIST_COLS), dist, caption="distances of the cloud to " + name))
+    bands = [
+        (m, b, bv.get("n"), bv.get("rms_m"), bv.get("mean_m"))
+        for m, v in ref.items()
+        if isinstance(v, dict) and isinstance(v.get("bands"), dict)
+        for b, bv in v["bands"].items()
+        if isinstance(bv, dict) and "rms_m" in bv
+    ]
+    if bands:
+        sec.add(
+            "<details><summary>by range band</summary>"
+            + table(("method", "band", "n", "rms_m", "mean_m"), bands)
+            + "</details>"
+        )
+    nz = ref.get("normalised")
+    if isinstance(nz, dict):
+        exp = nz.get("expected") or {}
+        sec.add(
+            table(
+                ("distance / stated sigma", "value", "expected if the covariance is honest"),
+                [(k, nz.get(k), exp.get(k)) for k in ("mean_square", "coverage_95", "median_abs")],
+                caption=f"normalised distances along the {nz.get('along', 'normal')}",
+            )
+        )
+    rest = {
+        k: v for k, v in ref.items() if k not in {m for m, *_ in dist} | {"source", "normalised"}
+    }
+    for k, v in rest.items():
+        rows = _flatten(v)
+        if rows:
+            sec.add(f"<details><summary>{esc(k)}</summary>" + kv_table(rows) + "</details>")
+
+
 def assessment_section(cx: ReportContext) -> Section | None:
     doc = cx.json_product("assessment.json")
     if doc is None:
         return None
     sec = Section("assessment", "Assessment against references")
-    sec.p("products/assessment.json (mobilemap assess): every figure it holds, grouped.")
-    groups = doc.items() if isinstance(doc, dict) else [("assessment", doc)]
-    for name, v in groups:
-        rows = _flatten(v)
-        if not rows:
-            continue
-        if len(rows) > 60:
-            sec.add(
-                f"<details><summary>{esc(name)} ({len(rows)} values)</summary>"
-                + kv_table(rows)
-                + "</details>"
-            )
-        else:
-            sec.add(kv_table(rows, caption=str(name)))
+    sec.p("products/assessment.json (mobilemap assess)")
+    refs = doc.get("references") if isinstance(doc, dict) else None
+    if isinstance(refs, dict):
+        for name, ref in refs.items():
+            if isinstance(ref, dict):
+                _assessment_reference(sec, str(name), ref)
+        for n in doc.get("notes", []) or []:
+            sec.p(str(n), "note")
+    else:
+        groups = doc.items() if isinstance(doc, dict) else [("assessment", doc)]
+        for name, v in groups:
+            rows = _flatten(v)
+            if rows:
+                sec.add(kv_table(rows, caption=str(name)))
     folder = cx.products / "assessment"
     if folder.is_dir():
         _embed_pngs(
-            sec, sorted(folder.glob("*.png"))[:24], lambda p: f"products/assessment/{p.name}"
+            sec, sorted(folder.glob("*.png"))[:32], lambda p: f"products/assessment/{p.name}"
         )
     return sec
 
