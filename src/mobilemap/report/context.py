@@ -253,9 +253,8 @@ class ReportContext:
         return self._try("error source shares", self._shares_again)
 
     def _shares_again(self) -> tuple[list[str], np.ndarray, float, str] | None:
-        from mobilemap.georef import georeference_cloud
+        from mobilemap.georef import ScannerErrorModel, georeference_cloud
         from mobilemap.pipeline import products
-        from mobilemap.pipeline.run import _scanner_errors
 
         shots, cal, cfg, d = self.shots, self.calibration, self.cfg, self.data
         method = d.main_method
@@ -270,14 +269,16 @@ class ReportContext:
             return None
         rng = np.random.default_rng(0)
         pick = np.sort(rng.choice(ok, size=min(SHARE_SHOTS, ok.size), replace=False))
-        opts = cfg.stage_options("georeference") if hasattr(cfg, "stage_options") else {}
+        # [options.georeference] holds the scanner error model's fields (validated by project.py)
+        opts = cfg.stage_options("georeference")
+        model = ScannerErrorModel(**{k: float(v) for k, v in opts.items()}) if opts else None
         cloud, rep = georeference_cloud(
             shots.select(pick),
             traj,
             cal,
             crs=cfg.crs.output,
             height=cfg.crs.height,
-            scanner_errors=_scanner_errors(opts),
+            scanner_errors=model,
             shares=True,
         )
         from mobilemap.georef.uncertainty import SHARE_NAMES

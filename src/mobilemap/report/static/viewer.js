@@ -61,12 +61,26 @@ window.addEventListener('resize', resize);
 
 function attr(name) { return S.meta.attributes.find((a) => a.name === name); }
 
+// LAS classes in the colours surveyors expect; other codes from the palette
+const LAS_COLOURS = { 1: '#9e9e9e', 2: '#a0522d', 3: '#9acd32', 4: '#32cd32', 5: '#006400',
+  6: '#d62728', 7: '#ff00ff', 9: '#1f77b4', 17: '#ffbb78' };
+function hexOfHsl(h, s, l) {  // h, s, l in 0-1 -> '#rrggbb'
+  const f = (n) => { const k = (n + h * 12) % 12, a = s * Math.min(l, 1 - l);
+    return Math.round(255 * (l - a * Math.max(-1, Math.min(k - 3, 9 - k, 1)))).toString(16).padStart(2, '0'); };
+  return `#${f(0)}${f(8)}${f(4)}`;
+}
+// the colour of a category: LAS class colours; segments: a hue of their id (golden ratio)
+function categoryHex(a, v) {
+  if (a.name === 'classification') {
+    if (LAS_COLOURS[v]) return LAS_COLOURS[v];
+    const k = a.categories.indexOf(v); return k >= 0 && k < TAB20.length ? TAB20[k] : OTHER;
+  }
+  if (v === 0 || v === 4294967295) return OTHER;  // no segment
+  return hexOfHsl((v * 0.6180339887) % 1, 0.7, 0.5);
+}
 // colour of value v in the current colouring (the legend is drawn with the same function)
 function colourOf(a, v) {
-  if (a.kind === 'category') {
-    const k = a.categories.indexOf(Math.round(v));
-    return hex2rgb(k >= 0 && k < TAB20.length ? TAB20[k] : OTHER);
-  }
+  if (a.kind === 'category') return hex2rgb(categoryHex(a, Math.round(v)));
   return ramp((v - a.min) / (a.max - a.min));
 }
 
@@ -192,9 +206,9 @@ function drawLegend() {
     el.appendChild(note);
   } else {
     el.dataset.categories = JSON.stringify(a.categories);
-    a.categories.forEach((v, k) => {
+    a.categories.forEach((v) => {
       const s = document.createElement('span'); s.className = 'mm-cat';
-      s.dataset.value = v; s.dataset.colour = k < TAB20.length ? TAB20[k] : OTHER;
+      s.dataset.value = v; s.dataset.colour = categoryHex(a, v);
       const name = a.name === 'classification' ? `${v} ${LAS_CLASSES[v] || ''}` : `${v}`;
       s.innerHTML = `<span class="mm-swatch" style="background:${s.dataset.colour}"></span>${name}`;
       el.appendChild(s);
