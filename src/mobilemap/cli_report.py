@@ -18,12 +18,16 @@ def report(
         bool,
         typer.Option(help="Read every raw log again for the inventory (records, rates, gaps)."),
     ] = True,
+    reread: Annotated[
+        bool,
+        typer.Option(help="Recompute the synchronisation in memory for its residual figure."),
+    ] = True,
 ) -> None:
     """Write products/report/index.html: one self-contained page, nothing opened."""
     from mobilemap.report import write_report
 
     _project_dir(project)
-    res = write_report(project, inventory=inventory)
+    res = write_report(project, inventory=inventory, reread=reread)
     for w in res.problems:
         _print_warning(f"report: {w}")
     typer.echo(f"sections: {', '.join(res.sections)}")
