@@ -11,8 +11,10 @@ Prints ``<name> <value> <unit>`` lines:
   ``viewer_100M_open_estimate`` s: 100 M points at that rate;
 - with /usr/bin/chromium and Playwright: ``viewer_ready_s`` s from the page's load to every node
   of the view loaded, ``viewer_points_drawn`` (the default budget is 1.5 M), ``viewer_frame_ms``
-  ms per frame while orbiting (20 frames, ``gl.finish`` each: SwiftShader, the CPU renderer of
-  headless chromium without GPU; a GPU draws these in a few ms).
+  ms per frame while orbiting (20 frames, each read back: SwiftShader, the CPU renderer of
+  headless chromium without GPU; a GPU draws these in a few ms) and ``viewer_frame_moving_ms``
+  with the budget of a moving camera set to 150,000 points (the page adapts it to the frame
+  rate while the user drags, then draws the full budget when the camera stops).
 """
 
 from __future__ import annotations
@@ -103,7 +105,11 @@ def browser(site: Path) -> None:
         page.wait_for_function("() => window.mmViewer && mmViewer.ready", timeout=300000)
         print(f"viewer_ready_s {time.perf_counter() - t0:.2f} s")
         print(f"viewer_points_drawn {page.evaluate('() => mmViewer.visibleCount')} points")
-        print(f"viewer_frame_ms {page.evaluate('() => mmViewer.benchFrames(20)'):.1f} ms")
+        full = page.evaluate("() => mmViewer.benchFrames(20)")
+        print(f"viewer_frame_ms {full['ms']:.1f} ms ({full['points']} points drawn)")
+        page.evaluate("() => mmViewer.setMovingBudget(150000)")
+        mov = page.evaluate("() => mmViewer.benchFrames(20, true)")
+        print(f"viewer_frame_moving_ms {mov['ms']:.1f} ms ({mov['points']} points drawn)")
         ctx.close()
 
 

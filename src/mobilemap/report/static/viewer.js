@@ -32,6 +32,8 @@ const S = {
   meta: null, nodes: new Map(), children: new Map(), loaded: new Map(), loading: new Set(),
   picks: new Map(), mode: null, budget: 1500000, size: 2, dirty: true, pickMarker: null,
   lastPick: null, visibleCount: 0, ready: false, error: null,
+  // while the camera moves, a budget that adapts to keep frames under ~40 ms; full when it stops
+  moving: false, movingBudget: 400000, stopTimer: 0,
 };
 
 const view = $('mm-view');
@@ -45,6 +47,11 @@ camera.up.set(0, 0, 1);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.screenSpacePanning = true;
 controls.addEventListener('change', () => { S.dirty = true; });
+controls.addEventListener('start', () => { S.moving = true; clearTimeout(S.stopTimer); });
+controls.addEventListener('end', () => {
+  clearTimeout(S.stopTimer);
+  S.stopTimer = setTimeout(() => { S.moving = false; S.dirty = true; }, 250);
+});
 const material = new THREE.PointsMaterial({ size: S.size, sizeAttenuation: false, vertexColors: true });
 const cloudGroup = new THREE.Group();
 scene.add(cloudGroup);
@@ -145,7 +152,8 @@ function wantedNodes() {
     q.sort((a, b) => b[0] - a[0]);
     const [sc, info] = q.shift();
     if (info.depth > 0 && sc < 40) continue;
-    if (total + info.n > S.budget && want.length) break;
+    const budget = S.moving ? Math.min(S.budget, S.movingBudget) : S.budget;
+    if (total + info.n > budget && want.length) break;
     want.push(info); total += info.n;
     for (const c of S.children.get(info.name) || []) {
       const s = score(c); if (s >= 0) q.push([s, c]);
@@ -400,14 +408,27 @@ async function start() {
   if (m.warnings && m.warnings.length) console.warn('viewer data: ' + m.warnings.join('; '));
 }
 
-function frame() {
+function drawFrame() {
+  camera.updateMatrixWorld();
+  vp.multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse);
+  updateLod();
+  const t0 = performance.now();
+  renderer.render(scene, camera);
+  return performance.now() - t0;
+}
+
+let lastFrame = 0;
+function frame(now) {
   if (S.meta && S.dirty) {
     S.dirty = false;
-    camera.updateMatrixWorld();
-    vp.multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse);
-    updateLod();
-    renderer.render(scene, camera);
+    drawFrame();
+    if (S.moving && lastFrame) {  // adapt the moving budget to the frame interval
+      const dt = now - lastFrame;
+      if (dt > 40) S.movingBudget = Math.max(50000, S.movingBudget * 0.7);
+      else if (dt < 20) S.movingBudget = Math.min(S.budget, S.movingBudget * 1.15);
+    }
   }
+  lastFrame = now;
   requestAnimationFrame(frame);
 }
 
@@ -442,15 +463,20 @@ window.mmViewer = {
   colourAt(node, i) { const nd = S.loaded.get(node); return nd ? Array.from(nd.colour.slice(3 * i, 3 * i + 3)) : null; },
   valueAt(node, i, name) { const nd = S.loaded.get(node); return nd ? (name === 'elevation' ? nd.pos[3 * i + 2] + S.meta.offset[2] : nd.values[name][i]) : null; },
   // mean wall time of n frames drawn while the camera orbits (benchmarks/viewer_bench.py), ms
-  benchFrames(n = 20) {
-    const gl = renderer.getContext(), px = new Uint8Array(4), t0 = performance.now();
+  // (moving: with the moving budget, as while the user drags; its nodes must be loaded)
+  benchFrames(n = 20, moving = false) {
+    const gl = renderer.getContext(), px = new Uint8Array(4), was = S.moving;
+    S.moving = moving;
+    drawFrame(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    const t0 = performance.now();
     for (let i = 0; i < n; i++) {
-      controls._rotateLeft(0.02);
-      controls.update(); camera.updateMatrixWorld(); updateLod(); renderer.render(scene, camera);
-      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);  // waits for the frame
+      controls._rotateLeft(0.02); controls.update();
+      drawFrame(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);  // waits for the frame
     }
-    return (performance.now() - t0) / n;
+    S.moving = was; S.dirty = true;
+    return { ms: (performance.now() - t0) / n, points: S.visibleCount, budget: S.movingBudget };
   },
+  setMovingBudget(n) { S.movingBudget = n; },
   lookAt(x, y, z, dist) {  // put the camera straight above a point (tests)
     const o = S.meta.offset; controls.target.set(x - o[0], y - o[1], z - o[2]);
     camera.position.set(x - o[0], y - o[1] - 0.01 * dist, z - o[2] + dist); controls.update(); S.dirty = true;
