@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -124,3 +125,19 @@ def test_written_nodes_hold_what_the_laz_holds(tmp_path) -> None:
 def test_octree_refuses_bad_shapes(bad) -> None:
     with pytest.raises(ValueError, match="expected"):
         build_octree(bad)
+
+
+def test_real_airborne_strip_without_covariance(tmp_path) -> None:
+    """leeward's points.las (real, LAS 1.2 format 3, no extra bytes): the colourings it allows."""
+    las = Path(__file__).parents[1] / "../shared/realdata/leeward/points.las"
+    if not las.exists():
+        pytest.skip("no ../shared/realdata/leeward/points.las")
+    pts = read_viewer_points(las)
+    assert pts.n_file == len(pts) == 1325
+    doc = write_viewer_data(pts, tmp_path / "data")
+    names = [a["name"] for a in doc["attributes"]]
+    assert names == ["intensity", "elevation", "classification"]
+    assert sum(n["n"] for n in doc["nodes"]) == 1325
+    assert doc["gps_time_offset_s"] == 0.0  # LAS 1.2 GPS week time
+    z = np.frombuffer((tmp_path / "data/nodes/0-0-0-0.bin").read_bytes(), "<f4")
+    assert z.size == 1325 * 6
