@@ -24,6 +24,7 @@ as a failure (MemoryError), not as a machine that swaps.
 
     python benchmarks/fuzz.py --inputs 2000            # a quick run
     python benchmarks/fuzz.py --readers ubx,nmea       # some readers only
+    python benchmarks/fuzz.py --jobs 8                 # the same inputs over 8 processes
 """
 
 from __future__ import annotations
@@ -291,15 +292,20 @@ def fuzz_reader(
     timeout_s: float,
     save: Path | None,
     keep_examples: int = 5,
+    start: int = 0,
 ) -> Outcome:
+    """Inputs ``start`` to ``start + n - 1`` of reader ``name``.
+
+    Each input is a function of (``seed``, ``name``, its index) alone, so that a run split over
+    processes reads the same inputs.
+    """
     direct, call = _readers()[name]
     pool = [d for _, d in seeds]
     text = name in TEXT_READERS
     out = Outcome()
-    master = random.Random(f"{seed}:{name}")
     t_start = time.perf_counter()
-    for i in range(n):
-        rng = random.Random(master.getrandbits(64))
+    for i in range(start, start + n):
+        rng = random.Random(f"{seed}:{name}:{i}")
         suffix, base = seeds[i % len(seeds)]
         r = rng.random()
         if r < 0.001:
@@ -343,11 +349,52 @@ def fuzz_reader(
     return out
 
 
+_Part = tuple[str, list[tuple[str, bytes]], int, int, argparse.Namespace, Path]
+
+
+def _fuzz_part(job: _Part) -> Outcome:
+    name, seeds, start, n, args, tmp = job
+    tmp.mkdir(parents=True, exist_ok=True)
+    signal.signal(signal.SIGALRM, _on_alarm)
+    kw = {"seed": args.seed, "tmp": tmp, "timeout_s": args.timeout_s, "save": args.save}
+    return fuzz_reader(name, seeds, n, start=start, **kw)
+
+
+def _fuzz_parallel(
+    name: str, seeds: list[tuple[str, bytes]], args: argparse.Namespace, work: Path
+) -> Outcome:
+    """The reader's inputs split in ``--jobs`` contiguous index ranges, one process each."""
+    jobs = max(1, args.jobs)
+    bounds = np.linspace(0, args.inputs, jobs + 1).astype(int)
+    parts = [
+        (name, seeds, int(a), int(b - a), args, work / f"in-{name}-{k}")
+        for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))
+    ]
+    t0 = time.perf_counter()
+    if jobs == 1:
+        results = [_fuzz_part(parts[0])]
+    else:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(jobs) as workers:
+            results = workers.map(_fuzz_part, parts)
+    out = Outcome()
+    for r in results:
+        out.inputs += r.inputs
+        out.failures += r.failures
+        for k, v in r.kinds.items():
+            out.kinds[k] = out.kinds.get(k, 0) + v
+        out.examples += r.examples[: max(0, 5 - len(out.examples))]
+    out.wall_s = time.perf_counter() - t0
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--inputs", type=int, default=1_000_000, help="inputs per reader")
     ap.add_argument("--readers", default="", help="comma-separated subset (default: all)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="processes per reader (same inputs)")
     ap.add_argument("--timeout-s", type=float, default=1.0)
     ap.add_argument("--save", type=Path, default=None, help="folder for failing inputs")
     ap.add_argument("--max-memory-gb", type=float, default=3.0)
@@ -384,17 +431,7 @@ def main(argv: list[str] | None = None) -> int:
         work = Path(td)
         seeds = build_seeds(work)
         for name in names:
-            tmp = work / f"in-{name}"
-            tmp.mkdir()
-            res = fuzz_reader(
-                name,
-                seeds[name],
-                args.inputs,
-                seed=args.seed,
-                tmp=tmp,
-                timeout_s=args.timeout_s,
-                save=args.save,
-            )
+            res = _fuzz_parallel(name, seeds[name], args, work)
             total += res.failures
             print(f"{name}_fuzz_inputs {res.inputs} inputs")
             print(f"{name}_fuzz_failures {res.failures} failures")
