@@ -275,3 +275,19 @@ def test_laz_with_impossible_layer_sizes_is_refused_fast(tmp_path):
     with pytest.raises(MobilemapError, match="damaged LAZ chunk 0"):
         read_las(p)
     assert time.perf_counter() - t0 < 0.5
+
+
+def _with_checksum(body: str) -> bytes:
+    return f"${body}*{nmea_checksum(body):02X}\r\n".encode()
+
+
+def test_gga_with_an_impossible_satellite_count_is_rejected_alone():
+    """Found by benchmarks/fuzz.py: a 20-digit satellite count once overflowed an integer array."""
+    good = _with_checksum("GNGGA,072918.00,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+    many = "9" * 20
+    bad = _with_checksum(f"GNGGA,072919.00,4807.038,N,01131.000,E,1,{many},0.9,545.4,M,46.9,M,,")
+    with pytest.raises(MobilemapError, match=r"line 2.*satellites '9+', expected 0-999"):
+        read_nmea(good + bad, on_error="raise")
+    res = read_nmea(good + bad, on_error="skip")
+    assert res.data.n_sats.tolist() == [8]
+    assert res.report.records == 1 and res.report.rejected_by_reason == {"malformed": 1}

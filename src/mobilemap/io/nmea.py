@@ -139,9 +139,17 @@ def _num(s: str, what: str) -> float:
 def _int(s: str, what: str) -> int | None:
     if s == "":
         return None
-    if not s.isdigit():
+    if not (s.isascii() and s.isdigit()):
         raise _Bad(f"{what} {s!r} is not an integer")
     return int(s)
+
+
+def _n_sats(s: str) -> int:
+    """Satellites in use (0 when empty); more than 999 is not a count a receiver gives."""
+    n = _int(s, "satellites") or 0
+    if n > 999:
+        raise _Bad(f"satellites {s!r}, expected 0-999")
+    return n
 
 
 def _tod(s: str) -> float | None:
@@ -215,7 +223,7 @@ def _decode(kind: str, msg: pynmea2.NMEASentence) -> tuple[float | None, dict[st
             "lat": _angle(g("lat"), g("lat_dir"), 2, "latitude"),
             "lon": _angle(g("lon"), g("lon_dir"), 3, "longitude"),
             "q": 0 if q is None else q,
-            "ns": _int(g("num_sats"), "satellites") or 0,
+            "ns": _n_sats(g("num_sats")),
             "hdop": _num(g("horizontal_dil"), "HDOP"),
             "alt": alt,
             "sep": sep,
@@ -567,7 +575,7 @@ def _epochs2fixes(
         lon_rad=col("lon"),
         h_m=col("h"),
         quality=col("q", np.int8),
-        n_sats=np.clip(col("ns", np.int64), 0, np.iinfo(np.int16).max).astype(np.int16),
+        n_sats=col("ns", np.int16),
         hdop=col("hdop", np.float32),
         sd_n_m=col("sdn"),
         sd_e_m=col("sde"),
