@@ -291,3 +291,70 @@ def test_gga_with_an_impossible_satellite_count_is_rejected_alone():
     res = read_nmea(good + bad, on_error="skip")
     assert res.data.n_sats.tolist() == [8]
     assert res.report.records == 1 and res.report.rejected_by_reason == {"malformed": 1}
+
+
+def _small_las(tmp_path, suffix: str, n: int = 25):
+    from mobilemap.io.las import write_las
+    from mobilemap.records import Cloud
+
+    cloud = Cloud(xyz_m=np.arange(3.0 * n).reshape(n, 3), t_gps_s=np.arange(float(n)) + 1e9)
+    p = tmp_path / f"c{suffix}"
+    write_las(p, cloud)
+    return p, bytearray(p.read_bytes())
+
+
+@pytest.mark.parametrize("chunk", [0, 15_114_613, 520_143_696])
+def test_laz_with_a_damaged_chunk_size_is_refused_fast(tmp_path, chunk):
+    """Found by benchmarks/fuzz.py: a chunk size of 15 M points in the laszip VLR made lazrs
+    allocate 1 GB for 25 points; 520 M aborted the process (a 35 GB allocation); 0 divides."""
+    import struct
+    import time
+
+    from mobilemap.io.las import read_las
+
+    p, b = _small_las(tmp_path, ".laz")
+    data = b.index(b"laszip encoded") + 16 + 2 + 2 + 32  # user id, record id, length, description
+    assert struct.unpack_from("<I", b, data + 12)[0] == 50_000  # what laspy writes
+    struct.pack_into("<I", b, data + 12, chunk)
+    p.write_bytes(bytes(b))
+    t0 = time.perf_counter()
+    for policy in ("raise", "skip"):
+        with pytest.raises(MobilemapError, match=f"chunk size {chunk} points for 25 points"):
+            read_las(p, on_error=policy)
+    assert time.perf_counter() - t0 < 0.5
+
+
+def test_las_announcing_billions_of_points_keeps_what_it_holds(tmp_path):
+    """Found by benchmarks/fuzz.py: a point count of 4e9 in a 1 kB file took 7 s and 2 GB."""
+    import struct
+
+    from mobilemap.io.las import read_las
+
+    p, b = _small_las(tmp_path, ".las")
+    struct.pack_into("<I", b, 107, 0)  # the legacy count (0 in LAS 1.4 point formats >= 6)
+    struct.pack_into("<Q", b, 247, 4_147_229_696)
+    start, record = struct.unpack_from("<I", b, 96)[0], struct.unpack_from("<H", b, 105)[0]
+    p.write_bytes(bytes(b[: start + 20 * record]))  # and the last 5 points cut away
+    with pytest.raises(MobilemapError, match="truncated: read 20 of the 4147229696 points"):
+        read_las(p)
+    res = read_las(p, on_error="skip")
+    np.testing.assert_array_equal(res.data.xyz_m, np.arange(60.0).reshape(20, 3))
+    assert res.report.rejected_by_reason == {"truncated": 1}
+
+
+def test_a_damaged_las_citation_starts_no_crs_search():
+    """Found by benchmarks/fuzz.py: a GeoASCII citation damaged to 'amsTag' made pyproj search
+    its whole database (0.5-3 s); names are looked up exactly."""
+    import time
+
+    from mobilemap.crs_text import crs_from_text
+
+    assert crs_from_text("WGS 84 / UTM zone 11N").to_epsg() == 32611
+    # an ESRI alias, as LAS files of ArcGIS cite it
+    assert (
+        crs_from_text("NAD_1983_HARN_StatePlane_Oregon_North_FIPS_3601_Feet_Intl").to_epsg() == 2913
+    )
+    assert crs_from_text("EPSG:2154").to_epsg() == 2154
+    t0 = time.perf_counter()
+    assert crs_from_text("amsTag") is None and crs_from_text("@e 11N") is None
+    assert time.perf_counter() - t0 < 0.05

@@ -73,7 +73,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import re
 import tomllib
 import types
 import typing
@@ -90,6 +89,7 @@ from pydantic import (
     model_validator,
 )
 
+from mobilemap.crs_text import crs_from_text
 from mobilemap.errors import ConfigError
 from mobilemap.records import DEFAULT_SCANNER_LATENCY_S, DEFAULT_SD_SCANNER_LATENCY_S
 
@@ -140,28 +140,16 @@ class CrsConfig(_Model):
     def _known_crs(cls, v: str) -> str:
         import pyproj
 
-        if not _CRS_FORM.match(v):
-            # a guessed name makes pyproj search its database for a second or more
-            raise ValueError(
-                f"CRS {v!r}: expected AUTHORITY:CODE (EPSG:2154), a URN, WKT, PROJJSON or a PROJ"
-                " string (+proj=...)"
-            )
         try:
-            pyproj.CRS.from_user_input(v)
+            crs = crs_from_text(v)
         except pyproj.exceptions.CRSError as exc:
             raise ValueError(f"CRS {v!r} unknown to pyproj ({exc})") from None
+        if crs is None:  # neither a definition nor an exact name: no fuzzy database search
+            raise ValueError(
+                f"CRS {v!r}: expected AUTHORITY:CODE (EPSG:2154), a URN, WKT, PROJJSON, a PROJ"
+                " string (+proj=...) or the exact name of a CRS of the PROJ database"
+            )
         return v
-
-
-#: the forms of a CRS definition accepted without a database search
-_CRS_FORM = re.compile(
-    r"^\s*(?:[A-Za-z][A-Za-z0-9_]*:[A-Za-z0-9_.+-]+(?:\+[A-Za-z0-9_.]+)*"  # EPSG:2154, +5773
-    r"|urn:ogc:def:crs:.+"
-    r"|\+proj=.+|proj=.+"
-    r"|[A-Z_]+(?:CRS|CS)\s*\[.+"  # WKT1 / WKT2
-    r"|\{.+)\s*$",  # PROJJSON
-    re.S,
-)
 
 
 class LatencyBenchFiles(_Model):

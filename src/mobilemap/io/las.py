@@ -30,6 +30,7 @@ from typing import Any
 import laspy
 import numpy as np
 
+from mobilemap.crs_text import crs_from_text
 from mobilemap.errors import EmptyFileError, FormatNotSupported, ParseError, ValidationError
 from mobilemap.io.atomic import commit, discard, temporary_for
 from mobilemap.io.report import OnError, ReadReport, ReadResult, check_on_error
@@ -76,8 +77,8 @@ def _crs_from_geokeys(header: laspy.LasHeader) -> Any:
         if 16101 <= proj <= 16160:
             return pyproj.CRS.from_epsg(32700 + proj - 16100)
     if citation:
-        try:
-            return pyproj.CRS.from_user_input(citation)
+        try:  # a name is looked up exactly: a damaged citation must not start a fuzzy search
+            return crs_from_text(citation)
         except pyproj.exceptions.CRSError:
             return None
     return None
@@ -254,15 +255,21 @@ def read_las(
         names = set(header.point_format.dimension_names)
         wkt = _header_crs_wkt(header, report)
         expected = int(header.point_count)
+        limit = expected
         if header.are_points_compressed:
             _check_laz_chunk_table(path, header)
+        else:  # the points an uncompressed file can hold, whatever its header announces
+            limit = min(expected, _points_that_fit(path, header))
         # bounded chunks: a damaged point count never asks for terabytes at once
-        step = chunk_size or min(max(expected, 1), _MAX_CHUNK)
+        step = chunk_size or min(max(limit, 1), _MAX_CHUNK)
         parts: list[Cloud] = []
         kind: str | None = None
         got = 0
         try:
-            for pts in reader.chunk_iterator(step):
+            while got < limit:
+                pts = reader.read_points(min(step, limit - got))
+                if len(pts) == 0:
+                    break
                 if kind is None and "gps_time" in names:
                     kind = _gps_time_kind(header, np.asarray(pts.gps_time))
                 parts.append(_points2cloud(pts, names, wkt, kind, week))
@@ -308,6 +315,7 @@ def _check_laz_chunk_table(path: Path, header: Any) -> None:
     """Refuse a LAZ whose chunk table is not one (lazrs would allocate what it claims, and a
     failed allocation in Rust aborts the process instead of raising)."""
     size = path.stat().st_size
+    _check_laz_chunk_size(path, header)
     start = int(header.offset_to_point_data)
     with open(path, "rb") as fh:
         fh.seek(start)
@@ -337,6 +345,37 @@ def _check_laz_chunk_table(path: Path, header: Any) -> None:
     _check_laz_layers(path, header, start + 8, table, n_chunks)
 
 
+#: Bytes a chunk of decoded points may take beyond the file's own points (lazrs allocates a chunk).
+_MAX_LAZ_CHUNK_BYTES = 512 * 2**20
+_VARIABLE_CHUNKS = 0xFFFFFFFF
+
+
+def _laszip_vlr(header: Any) -> bytes:
+    vlr = next((v for v in header.vlrs if getattr(v, "user_id", "") == "laszip encoded"), None)
+    return bytes(getattr(vlr, "record_data", b"") or b"")
+
+
+def _check_laz_chunk_size(path: Path, header: Any) -> None:
+    """The laszip VLR's chunk size (u4 at byte 12) must be one a writer uses: lazrs allocates a
+    whole chunk of decoded points (a flipped bit: gigabytes, or an abort), and divides by it."""
+    data = _laszip_vlr(header)
+    if len(data) < 16:
+        return
+    chunk = struct.unpack_from("<I", data, 12)[0]
+    if chunk == _VARIABLE_CHUNKS:
+        return
+    raw = max(int(header.point_format.size), 1)
+    if chunk == 0 or (
+        chunk > max(int(header.point_count), 1) and chunk * raw > _MAX_LAZ_CHUNK_BYTES
+    ):
+        raise ParseError(
+            f"damaged LAZ header: chunk size {chunk} points for {header.point_count} points"
+            f" (expected 1 to {max(int(header.point_count), _MAX_LAZ_CHUNK_BYTES // raw)}, or"
+            " variable)",
+            source=path,
+        )
+
+
 #: Layers of the LAZ 1.4 (item version 3) items: POINT14, RGB14, RGBNIR14, WAVEPACKET14.
 _LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
 
@@ -344,8 +383,7 @@ _LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
 def _check_laz_layers(path: Path, header: Any, first: int, table: int, n_chunks: int) -> None:
     """Each layered chunk's layer sizes must fit before the chunk table (lazrs allocates and
     reads what they say: a flipped bit there costs seconds and gigabytes)."""
-    vlr = next((v for v in header.vlrs if getattr(v, "user_id", "") == "laszip encoded"), None)
-    data = bytes(getattr(vlr, "record_data", b"") or b"")
+    data = _laszip_vlr(header)
     if len(data) < 34:
         return
     n_items = struct.unpack_from("<H", data, 32)[0]
@@ -372,6 +410,17 @@ def _check_laz_layers(path: Path, header: Any, first: int, table: int, n_chunks:
                     offset=pos,
                 )
             pos = end
+
+
+def _points_that_fit(path: Path, header: Any) -> int:
+    """Whole point records between the start of point data and the end of an uncompressed file
+    (or its first extended VLR)."""
+    end = path.stat().st_size
+    evlr = int(getattr(header, "start_of_first_evlr", 0) or 0)
+    if int(getattr(header, "number_of_evlrs", 0) or 0) and 0 < evlr < end:
+        end = evlr
+    size = max(int(header.point_format.size), 1)
+    return max(end - int(header.offset_to_point_data), 0) // size
 
 
 def _check_unfinished(path: Path, header: Any, expected: int, report: ReadReport) -> None:
