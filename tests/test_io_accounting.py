@@ -358,3 +358,20 @@ def test_a_damaged_las_citation_starts_no_crs_search():
     t0 = time.perf_counter()
     assert crs_from_text("amsTag") is None and crs_from_text("@e 11N") is None
     assert time.perf_counter() - t0 < 0.05
+
+
+def test_laz_items_that_do_not_make_the_point_record_are_refused(tmp_path):
+    """Found by benchmarks/fuzz.py: an extra-bytes item of 38,181 bytes (for 37) made lazrs
+    allocate 400 MB and fail after 1.5 s."""
+    import struct
+
+    from mobilemap.io.las import read_las
+
+    p, b = _small_las(tmp_path, ".laz")
+    data = b.index(b"laszip encoded") + 16 + 2 + 2 + 32
+    n_items = struct.unpack_from("<H", b, data + 32)[0]
+    last = data + 34 + 6 * (n_items - 1)
+    struct.pack_into("<H", b, last + 2, 38_181)
+    p.write_bytes(bytes(b))
+    with pytest.raises(MobilemapError, match="items describe 382..-byte points, the header 67"):
+        read_las(p, on_error="skip")

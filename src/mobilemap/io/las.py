@@ -357,14 +357,25 @@ def _laszip_vlr(header: Any) -> bytes:
 
 def _check_laz_chunk_size(path: Path, header: Any) -> None:
     """The laszip VLR's chunk size (u4 at byte 12) must be one a writer uses: lazrs allocates a
-    whole chunk of decoded points (a flipped bit: gigabytes, or an abort), and divides by it."""
+    whole chunk of decoded points (a flipped bit: gigabytes, or an abort), and divides by it;
+    and its items must describe the header's point record."""
     data = _laszip_vlr(header)
     if len(data) < 16:
         return
+    raw = max(int(header.point_format.size), 1)
+    if len(data) >= 34:  # the items' sizes add up to a point record (lazrs allocates by them)
+        n_items = struct.unpack_from("<H", data, 32)[0]
+        sizes = [struct.unpack_from("<H", data, 36 + 6 * k)[0] for k in range(n_items)
+                 if 34 + 6 * k + 6 <= len(data)]  # fmt: skip
+        if sizes and sum(sizes) != raw:
+            raise ParseError(
+                f"damaged LAZ header: its laszip items describe {sum(sizes)}-byte points, the"
+                f" header {raw}-byte points",
+                source=path,
+            )
     chunk = struct.unpack_from("<I", data, 12)[0]
     if chunk == _VARIABLE_CHUNKS:
         return
-    raw = max(int(header.point_format.size), 1)
     if chunk == 0 or (
         chunk > max(int(header.point_count), 1) and chunk * raw > _MAX_LAZ_CHUNK_BYTES
     ):
