@@ -375,3 +375,7 @@ def test_laz_items_that_do_not_make_the_point_record_are_refused(tmp_path):
     p.write_bytes(bytes(b))
     with pytest.raises(MobilemapError, match="items describe 382..-byte points, the header 67"):
         read_las(p, on_error="skip")
+    struct.pack_into("<H", b, data + 32, 0)  # no item at all: lazrs divided by zero (a panic)
+    p.write_bytes(bytes(b))
+    with pytest.raises(MobilemapError, match="items describe 0-byte points, the header 67"):
+        read_las(p, on_error="skip")

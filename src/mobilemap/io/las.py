@@ -367,7 +367,7 @@ def _check_laz_chunk_size(path: Path, header: Any) -> None:
         n_items = struct.unpack_from("<H", data, 32)[0]
         sizes = [struct.unpack_from("<H", data, 36 + 6 * k)[0] for k in range(n_items)
                  if 34 + 6 * k + 6 <= len(data)]  # fmt: skip
-        if sizes and sum(sizes) != raw:
+        if sum(sizes) != raw:  # no item at all: lazrs divides by zero (a Rust panic)
             raise ParseError(
                 f"damaged LAZ header: its laszip items describe {sum(sizes)}-byte points, the"
                 f" header {raw}-byte points",
