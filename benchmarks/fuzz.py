@@ -282,6 +282,22 @@ def _one(
     call(path, pol)
 
 
+def make_input(
+    name: str, seeds: list[tuple[str, bytes]], i: int, seed: int
+) -> tuple[str, bytes, str]:
+    """(suffix, bytes, on_error policy) of input ``i`` of reader ``name``."""
+    rng = random.Random(f"{seed}:{name}:{i}")
+    suffix, base = seeds[i % len(seeds)]
+    r = rng.random()
+    if r < 0.001:
+        data = base
+    elif r < 0.003:
+        data = rng.randbytes(rng.randrange(0, 2000))
+    else:
+        data = mutate(rng, base, [d for _, d in seeds], name in TEXT_READERS)
+    return suffix, data, "raise" if rng.random() < 0.5 else "skip"
+
+
 def fuzz_reader(
     name: str,
     seeds: list[tuple[str, bytes]],
@@ -300,21 +316,12 @@ def fuzz_reader(
     processes reads the same inputs.
     """
     direct, call = _readers()[name]
-    pool = [d for _, d in seeds]
-    text = name in TEXT_READERS
     out = Outcome()
     t_start = time.perf_counter()
+    at = tmp / "at"  # the input being read: what a crashed process was reading
     for i in range(start, start + n):
-        rng = random.Random(f"{seed}:{name}:{i}")
-        suffix, base = seeds[i % len(seeds)]
-        r = rng.random()
-        if r < 0.001:
-            data = base
-        elif r < 0.003:
-            data = rng.randbytes(rng.randrange(0, 2000))
-        else:
-            data = mutate(rng, base, pool, text)
-        pol = "raise" if rng.random() < 0.5 else "skip"
+        suffix, data, pol = make_input(name, seeds, i, seed)
+        at.write_text(str(i))
         kind = ""
         t0 = time.perf_counter()
         signal.setitimer(signal.ITIMER_REAL, max(timeout_s * 5, 5.0))
@@ -352,39 +359,69 @@ def fuzz_reader(
 _Part = tuple[str, list[tuple[str, bytes]], int, int, argparse.Namespace, Path]
 
 
-def _fuzz_part(job: _Part) -> Outcome:
+def _fuzz_part(job: _Part, conn: Any) -> None:
     name, seeds, start, n, args, tmp = job
     tmp.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGALRM, _on_alarm)
     kw = {"seed": args.seed, "tmp": tmp, "timeout_s": args.timeout_s, "save": args.save}
-    return fuzz_reader(name, seeds, n, start=start, **kw)
+    conn.send(fuzz_reader(name, seeds, n, start=start, **kw))
+    conn.close()
 
 
 def _fuzz_parallel(
     name: str, seeds: list[tuple[str, bytes]], args: argparse.Namespace, work: Path
 ) -> Outcome:
-    """The reader's inputs split in ``--jobs`` contiguous index ranges, one process each."""
+    """The reader's inputs split in ``--jobs`` contiguous index ranges, one process each.
+
+    A process that dies (an abort in compiled code, the kernel's OOM killer) is a failure of
+    kind ``crash`` at the input it was reading; the range goes on after it in a new process.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
     jobs = max(1, args.jobs)
     bounds = np.linspace(0, args.inputs, jobs + 1).astype(int)
-    parts = [
-        (name, seeds, int(a), int(b - a), args, work / f"in-{name}-{k}")
-        for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))
-    ]
-    t0 = time.perf_counter()
-    if jobs == 1:
-        results = [_fuzz_part(parts[0])]
-    else:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(jobs) as workers:
-            results = workers.map(_fuzz_part, parts)
+    todo = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
     out = Outcome()
-    for r in results:
-        out.inputs += r.inputs
-        out.failures += r.failures
-        for k, v in r.kinds.items():
-            out.kinds[k] = out.kinds.get(k, 0) + v
-        out.examples += r.examples[: max(0, 5 - len(out.examples))]
+    t0 = time.perf_counter()
+    running: list[tuple[Any, Any, int, int, Path]] = []
+    serial = 0
+    while todo or running:
+        while todo and len(running) < jobs:
+            a, b = todo.pop(0)
+            tmp = work / f"in-{name}-{serial}"
+            serial += 1
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_fuzz_part, args=((name, seeds, a, b - a, args, tmp), send))
+            proc.start()
+            send.close()
+            running.append((proc, recv, a, b, tmp))
+        proc, recv, a, b, tmp = running.pop(0)
+        try:
+            part: Outcome | None = recv.recv()
+        except EOFError:
+            part = None
+        proc.join()
+        if part is not None:
+            out.inputs += part.inputs
+            out.failures += part.failures
+            for k, v in part.kinds.items():
+                out.kinds[k] = out.kinds.get(k, 0) + v
+            out.examples += part.examples[: max(0, 5 - len(out.examples))]
+            continue
+        at = tmp / "at"
+        i = int(at.read_text()) if at.is_file() else a
+        out.inputs += i - a + 1  # the inputs before the crash are lost from the tallies of
+        out.failures += 1  # other kinds: rare enough (a crash is fixed before a long run)
+        kind = f"crash (exit code {proc.exitcode})"
+        out.kinds[kind] = out.kinds.get(kind, 0) + 1
+        suffix, data, pol = make_input(name, seeds, i, args.seed)
+        if len(out.examples) < 5:
+            out.examples.append(f"{name} input {i} ({pol}): {kind}")
+        if args.save is not None:
+            (args.save / f"{name}-{i}-{pol}-crash{suffix}").write_bytes(data)
+        if i + 1 < b:
+            todo.insert(0, (i + 1, b))
     out.wall_s = time.perf_counter() - t0
     return out
 
