@@ -79,9 +79,10 @@ def test_resolve_refuses(site, path, status) -> None:
     assert exc.value.status == status
 
 
-def _get(port: int, path: str) -> tuple[int, bytes]:
+def _get(port: int, path: str, host: str = "") -> tuple[int, bytes]:
+    host = host or f"127.0.0.1:{port}"
     with socket.create_connection((LOOPBACK, port), timeout=5) as c:
-        c.sendall(f"GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+        c.sendall(f"GET {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n".encode())
         data = b""
         while b := c.recv(65536):
             data += b
@@ -105,6 +106,10 @@ def test_live_server_answers_and_refuses(site) -> None:
     st, body = _get(port, "/")
     assert st == 200 and b"<script>" in body
     assert _get(port, "/products/calibration.toml") == (200, b"[boresight]\n")
+    assert _get(port, "/products/calibration.toml", f"localhost:{port}")[0] == 200
+    # another site's name resolving to 127.0.0.1 (DNS rebinding) is not answered
+    st, body = _get(port, "/products/calibration.toml", f"evil.example:{port}")
+    assert st == 403 and b"boresight" not in body
     for bad in (
         "/../project.toml",
         "/%2e%2e/project.toml",

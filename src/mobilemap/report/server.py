@@ -10,8 +10,10 @@ Routes (the same relative layout as :func:`mobilemap.report.viewer_data.write_st
 A path is percent-decoded once, split on ``/``; an empty, ``.`` or ``..`` segment, a backslash
 or a NUL is refused (400). The file is resolved with every symbolic link followed and must lie
 inside its route's folder, itself resolved (403 otherwise: a link in ``products/`` that leads
-out of it is refused); anything else that is not a regular file is 404. The server binds to
-127.0.0.1 (``::1`` is not needed: ``localhost`` resolves to both) and stops on Ctrl-C.
+out of it is refused); anything else that is not a regular file is 404. A request whose
+``Host`` is not this server's loopback name and port is refused (403: DNS rebinding, a page of
+another site reaching the server through a name that resolves to 127.0.0.1). The server binds
+to 127.0.0.1 only and stops on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -93,6 +95,13 @@ class _Handler(http.server.BaseHTTPRequestHandler):
     log: Callable[[str], None] | None = None
 
     def _answer(self, head_only: bool) -> None:
+        # DNS rebinding: a page of another site whose name resolves to 127.0.0.1 sends its own
+        # host name; only the loopback names of this server are answered
+        host = (self.headers.get("Host") or "").strip().lower()
+        port = self.server.server_address[1]
+        if host not in {f"{LOOPBACK}:{port}", f"localhost:{port}", LOOPBACK, "localhost"}:
+            self.send_error(403, "unexpected Host header")
+            return
         try:
             path = resolve_request(self.path, self.routes, self.index)
         except (Refused, UnicodeDecodeError) as exc:
