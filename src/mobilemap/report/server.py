@@ -98,7 +98,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         # DNS rebinding: a page of another site whose name resolves to 127.0.0.1 sends its own
         # host name; only the loopback names of this server are answered
         host = (self.headers.get("Host") or "").strip().lower()
-        port = self.server.server_address[1]
+        port = self.server.server_address[1]  # type: ignore[index]
         if host not in {f"{LOOPBACK}:{port}", f"localhost:{port}", LOOPBACK, "localhost"}:
             self.send_error(403, "unexpected Host header")
             return
