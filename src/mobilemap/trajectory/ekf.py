@@ -40,8 +40,10 @@ epoch: everything :func:`mobilemap.trajectory.rts.rts_smooth` needs.
 Layout: :mod:`~mobilemap.trajectory.ekf_config` (settings), :mod:`~mobilemap.trajectory.ekf_state`
 (state layout, prediction and Kalman update), :mod:`~mobilemap.trajectory.ekf_measurements`
 (measurement models), :mod:`~mobilemap.trajectory.ekf_align` (levelling, stationary detection),
-:mod:`~mobilemap.trajectory.ekf_result` (:class:`ForwardPass`); this module holds the forward pass
-and :func:`ekf_trajectory`, and re-exports the public names of the others.
+:mod:`~mobilemap.trajectory.ekf_result` (:class:`ForwardPass`); every measurement, the Mag/IMU
+attitude of 9.4.1.2 included, runs in the compiled loop :mod:`~mobilemap.trajectory.ekf_kernel`
+(models in :mod:`mobilemap.trajectory.measurements`); this module prepares its inputs, holds
+:func:`ekf_trajectory`, and re-exports the public names of the others.
 """
 
 from __future__ import annotations
@@ -59,21 +61,15 @@ from mobilemap.trajectory.ekf_kernel import CFG_NAMES, COUNT_NAMES, run_forward
 from mobilemap.trajectory.ekf_measurements import (
     _fix_sd,
     _fix_speed,
-    _interp_row,
-    _offset_ned,
     _reaid_rate,
-    _rotate_yaw,
-    _vee,
-    _yaw_row,
 )
 from mobilemap.trajectory.ekf_result import ForwardPass, psi2rpy_jacobian
-from mobilemap.trajectory.ekf_state import _DEG, _MG, GE, MB, N_STATES, _Filter
+from mobilemap.trajectory.ekf_state import _DEG, _MG, MB, N_STATES, _Filter
 from mobilemap.trajectory.magimu import (
-    conditions_met,
+    MagImuConfig,
     correct_iron,
     field_norm_dip,
     mag_heading,
-    mag_imu_measurement,
 )
 from mobilemap.trajectory.mechanization import (
     ATT,
@@ -82,10 +78,6 @@ from mobilemap.trajectory.mechanization import (
     POS,
     VEL,
     NavState,
-    earth_terms,
-    exp_so3,
-    mechanize_step,
-    orthonormalise,
 )
 
 __all__ = [
@@ -136,10 +128,7 @@ def ekf_forward(
     EstimationError
         No GNSS fix inside the inertial span, or too few inertial samples.
     """
-    prep = _prepare(gnss, imu, ahrs, hs, output_times_s, config)
-    if prep["cfg"].magimu is not None and prep["use_magimu"]:
-        return _ekf_forward_python(prep)
-    return _ekf_forward_compiled(prep)
+    return _ekf_forward_compiled(_prepare(gnss, imu, ahrs, hs, output_times_s, config))
 
 
 def _prepare(
@@ -365,375 +354,6 @@ def _prepare(
     return dict(locals())
 
 
-def _ekf_forward_python(prep: dict[str, Any]) -> ForwardPass:
-    """The forward loop in Python: the path of the Mag/IMU heading aid (``config.magimu``),
-    which the compiled loop does not have."""
-    cfg = prep["cfg"]
-    imu = prep["imu"]
-    g = prep["g"]
-    t_imu = prep["t_imu"]
-    sd_fix = prep["sd_fix"]
-    speed_fix = prep["speed_fix"]
-    dt_imu = prep["dt_imu"]
-    stationary = prep["stationary"]
-    zupt_ok = prep["zupt_ok"]
-    i_start = prep["i_start"]
-    has_mag = prep["has_mag"]
-    yaw_from_mag = prep["yaw_from_mag"]
-    yaw_from_course = prep["yaw_from_course"]
-    nav = prep["nav"]
-    lever = prep["lever"]
-    flt = prep["flt"]
-    heading_done = prep["heading_done"]
-    mag_ref_norm = prep["mag_ref_norm"]
-    mag_ref_dip = prep["mag_ref_dip"]
-    last_mag_t = prep["last_mag_t"]
-    last_nhc_t = prep["last_nhc_t"]
-    t0 = prep["t0"]
-    fix_t = prep["fix_t"]
-    ev_t = prep["ev_t"]
-    is_out = prep["is_out"]
-    reaid = prep["reaid"]
-    fix_idx = prep["fix_idx"]
-    vel_idx = prep["vel_idx"]
-    hs_idx = prep["hs_idx"]
-    ahrs_idx = prep["ahrs_idx"]
-    ahrs_imu = prep["ahrs_imu"]
-    hs_sel: Any = prep.get("hs_sel")
-    ahrs_dcm: Any = prep.get("ahrs_dcm")
-    mag_s: Any = prep.get("mag_s")
-    mnorm_s: Any = prep.get("mnorm_s")
-    mcfg: Any = prep.get("mcfg")
-    use_magimu: Any = prep.get("use_magimu")
-    mi_m: Any = prep.get("mi_m")
-    mi_f: Any = prep.get("mi_f")
-    mi_ref_norm: Any = prep.get("mi_ref_norm")
-    mi_ref_dip: Any = prep.get("mi_ref_dip")
-    last_mi_t: Any = prep.get("last_mi_t")
-    k_ev = ev_t.size
-    rec_lat = np.empty(k_ev)
-    rec_lon = np.empty(k_ev)
-    rec_h = np.empty(k_ev)
-    rec_v = np.empty((k_ev, 3))
-    rec_r = np.empty((k_ev, 3, 3))
-    rec_dx = np.zeros((k_ev, N_STATES))
-    rec_pm = np.empty((k_ev, N_STATES, N_STATES))
-    rec_pp = np.empty((k_ev, N_STATES, N_STATES))
-    rec_phi = np.empty((k_ev, N_STATES, N_STATES))
-    rec_reset = np.zeros(k_ev, dtype=bool)
-    rec_bias = np.zeros((k_ev, 7))
-
-    phi_acc = np.eye(N_STATES)
-    last_fix_t = float(fix_t[0])
-    last_quality = int(g.quality[0])
-    reject_run = 0
-    last_speed = 0.0
-    i = i_start
-    tc = t0
-    terms = earth_terms(flt.nav)
-    terms_t = tc
-    gyro, acc = imu.gyro_radps, imu.accel_mps2
-    w_lp = max(int(round(0.5 / dt_imu)), 1)
-    acc_lp = np.stack(
-        [np.convolve(acc[:, k], np.ones(w_lp) / w_lp, mode="same") for k in range(3)], axis=-1
-    )
-    rate_lp = np.stack(
-        [np.convolve(gyro[:, k], np.ones(w_lp * 2) / (w_lp * 2), mode="same") for k in range(3)],
-        axis=-1,
-    )
-    # body vibration angles: integrated rate minus its centred 1 s moving average (a turn or
-    # a bias, linear in time, averages to itself and leaves nothing)
-    theta = np.cumsum(gyro * dt_imu, axis=0)
-    w_v = max(int(round(1.0 / dt_imu)), 1)
-    vib_b = theta - np.stack(
-        [
-            np.convolve(
-                np.pad(theta[:, k], (w_v // 2, w_v - 1 - w_v // 2), mode="edge"),
-                np.ones(w_v) / w_v,
-                mode="valid",
-            )
-            for k in range(3)
-        ],
-        axis=-1,
-    )
-    # sd of one gyro sample (white rate noise at the inertial rate), for the lever-arm velocity
-    sd_rate_sample = cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(dt_imu)
-    t_prev_ep = tc
-    eye = np.eye(N_STATES)
-    for e in range(k_ev):
-        te = float(ev_t[e])
-        flt.t_now = te
-        # --- propagate from tc to te at the inertial rate
-        while tc < te - 1e-9:
-            while i + 1 < len(imu) and t_imu[i + 1] <= tc + 1e-9:
-                i += 1
-            t_next = float(t_imu[i + 1]) if i + 1 < len(imu) else te
-            t_step = min(te, t_next)
-            dt = t_step - tc
-            if i + 1 < len(imu):
-                # point samples: interpolate at mid-step; interval means (AHRS output): the
-                # sample at t[i+1] is the mean over (t[i], t[i+1]]
-                a_w = (
-                    1.0
-                    if ahrs_imu
-                    else (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
-                )
-                w_b = (1 - a_w) * gyro[i] + a_w * gyro[i + 1] - flt.bg
-                f_b = (1 - a_w) * acc[i] + a_w * acc[i + 1] - flt.ba
-            else:
-                w_b, f_b = gyro[i] - flt.bg, acc[i] - flt.ba
-            if tc - terms_t > 0.1:
-                terms = earth_terms(flt.nav)
-                terms_t = tc
-            flt.nav = mechanize_step(flt.nav, w_b, f_b, dt, terms)
-            flt.ge = flt.ge * np.exp(-dt / flt.tau_ge)
-            tc = t_step
-        # covariance over the epoch interval, with the low-passed specific force: the white
-        # noise of single samples would otherwise make the heading spuriously observable
-        dt_ep = te - t_prev_ep
-        if dt_ep > 0:
-            j_f = min(int(np.searchsorted(t_imu, 0.5 * (te + t_prev_ep))), len(imu) - 1)
-            if stationary[j_f]:
-                # at rest the specific force is known: gravity alone. The estimate's residual
-                # horizontal part comes from its own tilt/bias errors, and would feed the
-                # heading a spurious second-order observability
-                f_model = flt.nav.r_b_n.T @ np.array([0.0, 0.0, -terms.g_mps2])
-            else:
-                f_model = acc_lp[j_f] - flt.ba
-            # rate averaged over 1 s: drives the scale-factor and magnetic-bias noise. The
-            # vibration (degrees at 1-4 Hz, rates of several deg/s) averages out: a scale error
-            # on an oscillating rate gives a bounded oscillating angle, not a random walk
-            flt.omega_b = rate_lp[j_f] - flt.bg
-            flt.ba_reaid_h = float(reaid[e])
-            phi = flt.transition(f_model, dt_ep, terms)
-            flt.p = phi @ flt.p @ phi.T + np.diag(flt.q_matrix() * dt_ep)
-            phi_acc = phi
-        t_prev_ep = te
-        flt.nav.r_b_n = orthonormalise(flt.nav.r_b_n)
-        flt.p = 0.5 * (flt.p + flt.p.T)
-        rec_pm[e] = flt.p
-        rec_phi[e] = phi_acc
-        phi_acc = eye.copy()
-        flt.dx_epoch = np.zeros(N_STATES)
-        i_now = min(int(np.searchsorted(t_imu, te, side="right")) - 1, len(imu) - 1)
-        moving_now = not stationary[i_now]
-        nav = flt.nav
-        # --- GNSS
-        fi = int(fix_idx[e])
-        if fi >= 0:
-            q_fix = int(g.quality[fi])
-            outage = te - last_fix_t
-            sd = sd_fix[fi]
-            frac = cfg.gnss_correlated_fraction
-            tau = cfg.gnss_tau_s.get(q_fix, 30.0)
-            if q_fix != last_quality or outage > tau:
-                # new error process: restart the correlated GNSS error state
-                flt.p[GE, :] = 0.0
-                flt.p[:, GE] = 0.0
-                flt.p[GE, GE] = np.diag(frac * sd**2)
-                flt.ge = np.zeros(3)
-                # part of the prediction: GE rows of the transition become zero, the new
-                # variance is process noise; this keeps the smoother's prior consistent
-                rec_pm[e] = flt.p
-                rec_phi[e][GE, :] = 0.0
-            flt.tau_ge = tau
-            flt.sd_ge = np.sqrt(frac) * sd
-            meas = _offset_ned(nav, float(g.lat_rad[fi]), float(g.lon_rad[fi]), float(g.h_m[fi]))
-            cl = nav.r_b_n @ lever
-            y = cl + flt.ge - meas
-            h = np.zeros((3, N_STATES))
-            h[:, POS] = np.eye(3)
-            h[:, ATT] = -frames.skew(cl)
-            h[:, GE] = np.eye(3)
-            r = np.diag((1.0 - frac) * sd**2 + 1e-6)
-            accepted = flt.update(y, h, r, "gnss_pos")
-            if accepted:
-                reject_run = 0
-            else:
-                reject_run += 1
-                if outage > cfg.restart_after_s or reject_run >= cfg.reject_run_max:
-                    # the free-inertial error outgrew the model: widen position and velocity
-                    # by process noise sized on the innovation (recorded as part of this
-                    # epoch's prediction, so the smoother still bridges the outage), then
-                    # take the fix
-                    inflate = np.zeros(N_STATES)
-                    inflate[POS] = 4.0 * y**2 + sd**2
-                    inflate[VEL] = (2.0 * np.abs(y) / max(outage, 1.0)) ** 2 + 0.01
-                    flt.p = flt.p + np.diag(inflate)
-                    rec_pm[e] = flt.p
-                    flt.update(y, h, r, "gnss_pos", gate=False)
-                    flt.counts["restarts"] += 1
-                    reject_run = 0
-            last_fix_t = float(te)
-            last_quality = q_fix
-        # --- GNSS velocity (at its own epoch when it lags, ``velocity_lag_s``)
-        vi = int(vel_idx[e])
-        if vi >= 0:
-            vel = g.vel_ned_mps[vi]
-            s_v = (
-                float(g.sd_vel_mps[vi]) if np.isfinite(g.sd_vel_mps[vi]) else cfg.vel_sd_default_mps
-            )
-            s_v *= cfg.gnss_sd_scale
-            flt.vel_update(vel, s_v, _interp_row(t_imu, gyro, te), sd_rate_sample, "gnss_vel")
-            # heading from the course at the first motion
-            speed = float(np.hypot(vel[0], vel[1]))
-            if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
-                course = float(np.arctan2(vel[1], vel[0]))
-                yaw = float(frames.dcm2rpy(flt.nav.r_b_n)[2])
-                dyaw = float(frames.wrap_angle(course - yaw))
-                sd_c = np.hypot(s_v / speed, 3.0 * _DEG)
-                if (yaw_from_mag or yaw_from_course) and abs(dyaw) < 4.0 * np.hypot(
-                    np.sqrt(flt.p[8, 8]), sd_c
-                ):
-                    # the start agrees: the filter refines it (NHC, GNSS), and the
-                    # smoother carries the result back to the static start
-                    heading_done = True
-                    dyaw = 0.0
-            if not heading_done and speed > cfg.course_min_speed_mps and moving_now:
-                flt.nav.r_b_n = _rotate_yaw(flt.nav.r_b_n, dyaw)
-                flt.p[8, :] = 0.0
-                flt.p[:, 8] = 0.0
-                flt.p[8, 8] = sd_c**2
-                heading_done = True
-                rec_reset[e] = True
-                flt.counts["heading_resets"] += 1
-        # --- velocity of the high-sensitivity receiver while RTK is absent (8.1.2)
-        hi = int(hs_idx[e])
-        if hi >= 0:
-            vel_hs = hs_sel.vel_ned_mps[hi]
-            if te - last_fix_t > cfg.hs_after_s:
-                s_hs = float(hs_sel.sd_vel_mps[hi])
-                if not (np.isfinite(s_hs) and s_hs > 0):
-                    s_hs = 0.1
-                flt.vel_update(
-                    vel_hs,
-                    s_hs * cfg.hs_vel_sd_scale,
-                    _interp_row(t_imu, gyro, te),
-                    sd_rate_sample,
-                    "hs_vel",
-                )
-                last_speed = float(np.linalg.norm(vel_hs))
-        # --- zero-velocity update
-        if fi >= 0 and np.isfinite(speed_fix[fi]):
-            last_speed = float(speed_fix[fi])
-        # the IMU window lags the start of motion: GNSS speed vetoes a stop
-        if cfg.zupt and zupt_ok[i_now] and last_speed < 0.1:
-            hz = np.zeros((3, N_STATES))
-            hz[:, VEL] = np.eye(3)
-            flt.update(
-                flt.nav.vel_ned_mps.copy(), hz, np.eye(3) * cfg.zupt_sd_mps**2, "zupt", gate=False
-            )
-        # --- non-holonomic constraint: no lateral / vertical body velocity while rolling
-        if (
-            cfg.nhc
-            and moving_now
-            and te - last_nhc_t >= cfg.nhc_interval_s - 1e-6
-            and float(np.linalg.norm(flt.nav.vel_ned_mps)) > cfg.nhc_min_speed_mps
-        ):
-            # constrain the vibration-free body axes: projecting the velocity on the vibrating
-            # axes would shorten it by v (1 - cos(vibration)) at every update, a systematic
-            # deceleration (rectification) that builds up metres in an outage
-            r_nb = (flt.nav.r_b_n @ exp_so3(-vib_b[i_now])).T
-            v_b = r_nb @ flt.nav.vel_ned_mps
-            hn = np.zeros((2, N_STATES))
-            hn[:, VEL] = r_nb[1:]
-            hn[:, ATT] = (r_nb @ frames.skew(flt.nav.vel_ned_mps))[1:]
-            flt.update(v_b[1:], hn, np.eye(2) * cfg.nhc_sd_mps**2, "nhc")
-            last_nhc_t = te
-        # --- AHRS attitude observation
-        if cfg.use_ahrs_attitude and ahrs_idx[e] >= 0:
-            r_m = ahrs_dcm[int(ahrs_idx[e])]
-            y_a = _vee(flt.nav.r_b_n @ r_m.T)
-            ha = np.zeros((3, N_STATES))
-            ha[:, ATT] = np.eye(3)
-            sd_r = np.radians(np.asarray(cfg.ahrs_sd_rpy_deg))
-            flt.update(y_a, ha, np.diag(sd_r**2), "ahrs")
-        # --- Mag/IMU heading aid (9.4.1.2)
-        if use_magimu and mcfg is not None and te - last_mi_t >= mcfg.interval_s - 1e-6:
-            f_now = mi_f[i_now] - flt.ba
-            # eq. 9.6: a_dyn (neglected, gated by |f| - g) + omega_ib^b x v_b from this filter
-            a_kin = np.cross(rate_lp[i_now] - flt.bg, flt.nav.r_b_n.T @ flt.nav.vel_ned_mps)
-            cond = conditions_met(
-                gnss_gap_s=float(te - last_fix_t),
-                gyro_bias_b_radps=flt.bg,
-                r_b_n=flt.nav.r_b_n,
-                m_b=mi_m[i_now],
-                f_b=f_now - a_kin,
-                ref_norm_gauss=mi_ref_norm,
-                ref_dip_rad=mi_ref_dip,
-                g_mps2=terms.g_mps2,
-                config=mcfg,
-            )
-            if cond.ok:
-                rpy_z, r_z = mag_imu_measurement(
-                    f_now,
-                    mi_m[i_now],
-                    declination_rad=mcfg.declination_rad,
-                    sd_f=mcfg.sd_f_mps2,
-                    sd_m=mcfg.sd_m_gauss,
-                    a_kin_b=a_kin,
-                    diagonal=mcfg.diagonal,
-                )
-                rpy_h = frames.dcm2rpy(flt.nav.r_b_n)
-                y_z = np.asarray(frames.wrap_angle(rpy_h - rpy_z))
-                h_z = np.zeros((3, N_STATES))
-                h_z[:, ATT] = psi2rpy_jacobian(rpy_h)
-                if flt.update(y_z, h_z, r_z, "magimu"):
-                    last_mi_t = te
-        if has_mag and cfg.mag_aid and not use_magimu:
-            rpy = frames.dcm2rpy(flt.nav.r_b_n)
-            norm_ok = abs(mnorm_s[i_now] / mag_ref_norm - 1.0) < cfg.mag_norm_gate
-            m_n = flt.nav.r_b_n @ mag_s[i_now]
-            dip = float(np.arctan2(m_n[2], np.hypot(m_n[0], m_n[1])))
-            dip_ok = abs(dip - mag_ref_dip) < cfg.mag_dip_gate_deg * _DEG
-            psi_mag = float(mag_heading(mag_s[i_now], rpy[0], rpy[1], cfg.mag_declination_rad)[0])
-            gnss_gap = float(te - last_fix_t)
-            if (
-                norm_ok
-                and dip_ok
-                and (heading_done or yaw_from_mag)
-                and gnss_gap >= cfg.mag_aid_after_s
-                and te - last_mag_t >= cfg.mag_interval_s - 1e-6
-            ):
-                # psi_mag = yaw + b_mag + noise: the bias state takes the iron/declination
-                # error, learnt whenever the heading is observable (motion with GNSS)
-                y_m = float(frames.wrap_angle(rpy[2] + flt.mb - psi_mag))
-                hm = np.zeros((1, N_STATES))
-                hm[0, ATT] = _yaw_row(flt.nav.r_b_n)
-                hm[0, MB] = 1.0
-                flt.update(
-                    np.array([y_m]),
-                    hm,
-                    np.array([[(cfg.mag_heading_sd_deg * _DEG) ** 2]]),
-                    "mag",
-                )
-                last_mag_t = te
-        # --- record
-        nav = flt.nav
-        rec_lat[e], rec_lon[e], rec_h[e] = nav.lat_rad, nav.lon_rad, nav.h_m
-        rec_v[e] = nav.vel_ned_mps
-        rec_r[e] = nav.r_b_n
-        rec_dx[e] = flt.dx_epoch
-        rec_pp[e] = flt.p
-        rec_bias[e, :3], rec_bias[e, 3:6], rec_bias[e, 6] = flt.ba, flt.bg, flt.mb
-    return ForwardPass(
-        t_gps_s=ev_t,
-        lat_rad=rec_lat,
-        lon_rad=rec_lon,
-        h_m=rec_h,
-        vel_ned_mps=rec_v,
-        r_b_n=rec_r,
-        dx=rec_dx,
-        p_prior=rec_pm,
-        p_post=rec_pp,
-        phi=rec_phi,
-        reset=rec_reset,
-        is_output=is_out,
-        n_updates=dict(flt.counts),
-        bias_est=rec_bias,
-    )
-
-
 def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> ForwardPass:
     """The forward loop compiled (:func:`mobilemap.trajectory.ekf_kernel.run_forward`).
 
@@ -758,7 +378,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
     i_now = np.minimum(np.searchsorted(t_imu, ev_t, side="right") - 1, n_imu - 1)
     i_now = np.maximum(i_now, 0)
     vib_b = _vibration(gyro, dt_imu)
-    ev_vec = np.zeros((k_ev, 22))
+    ev_vec = np.zeros((k_ev, 28))
     ev_vec[:, 0:3] = acc_lp[j_f]
     ev_vec[:, 3:6] = rate_lp[j_f]
     # the rate at the epoch (lever-arm velocity), with the sd of that interpolation. Read at
@@ -782,6 +402,10 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         ev_vec[:, 12:15] = prep["mag_s"][i_now]
         ev_vec[:, 15] = prep["mnorm_s"][i_now]
         ev_flags[:, 3] = 1
+    mcfg = cfg.magimu if prep["use_magimu"] else None
+    if mcfg is not None:
+        ev_vec[:, 22:25] = prep["mi_f"][i_now]
+        ev_vec[:, 25:28] = prep["mi_m"][i_now]
     # per-fix arrays
     sd_fix = prep["sd_fix"]
     s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, cfg.vel_sd_default_mps)
@@ -805,6 +429,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         mag_ref_dip=float(prep["mag_ref_dip"]) if use_mag else 0.0,
         # the 1 s window mean of the rate (rate_lp): the angle random walk over 1 s
         zaru_sd=cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(2 * w_lp * dt_imu),
+        **(_magimu_settings(mcfg, prep) if mcfg is not None else {}),
     )
     nav = flt.nav
     out = kernel(
@@ -855,6 +480,25 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         n_updates={k: int(c) for k, c in zip(COUNT_NAMES, counts, strict=True)},
         bias_est=bias,
     )
+
+
+def _magimu_settings(mcfg: MagImuConfig, prep: dict[str, Any]) -> dict[str, float]:
+    """The Mag/IMU entries of :func:`config_vector` (its reference field from the alignment)."""
+    return {
+        "mi_on": 1.0,
+        "mi_dt": mcfg.interval_s,
+        "mi_absent": mcfg.gnss_absent_s,
+        "mi_bias_min": mcfg.gyro_bias_vertical_min_dps * _DEG,
+        "mi_norm_gate": mcfg.norm_gate,
+        "mi_dip_gate": mcfg.dip_gate_deg * _DEG,
+        "mi_sf_gate": mcfg.sf_gate_mps2,
+        "mi_decl": mcfg.declination_rad,
+        "mi_sdf": mcfg.sd_f_mps2,
+        "mi_sdm": mcfg.sd_m_gauss,
+        "mi_diag": float(mcfg.diagonal),
+        "mi_ref_norm": float(prep["mi_ref_norm"]),
+        "mi_ref_dip": float(prep["mi_ref_dip"]),
+    }
 
 
 def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
@@ -908,6 +552,19 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "hold": float(cfg.rest_attitude_hold),
         "zaru_sd": cfg.gyro_arw_dpsh / 60.0 * _DEG,
         "zaru_dt": cfg.zaru_interval_s,
+        "mi_on": 0.0,
+        "mi_dt": 1.0,
+        "mi_absent": 5.0,
+        "mi_bias_min": 0.0,
+        "mi_norm_gate": 0.05,
+        "mi_dip_gate": 0.05,
+        "mi_sf_gate": 0.3,
+        "mi_decl": 0.0,
+        "mi_sdf": 0.05,
+        "mi_sdm": 0.004,
+        "mi_diag": 0.0,
+        "mi_ref_norm": 1.0,
+        "mi_ref_dip": 0.0,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])

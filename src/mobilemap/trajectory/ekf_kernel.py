@@ -40,6 +40,7 @@ from mobilemap.trajectory.measurements.gnss_velocity import (
     gnss_velocity_horizontal,
 )
 from mobilemap.trajectory.measurements.mag_heading import mag_heading_measurement
+from mobilemap.trajectory.measurements.mag_imu import mag_imu, mag_imu_conditions
 from mobilemap.trajectory.measurements.nhc import nhc
 from mobilemap.trajectory.measurements.zaru import zaru
 from mobilemap.trajectory.measurements.zupt import zupt
@@ -103,6 +104,19 @@ CFG_NAMES = (
     "hold",  # 1: attitude held at rest (zero rate), gyro bias observed (ZARU)
     "zaru_sd",  # sd of the window-mean rate at rest, rad/s
     "zaru_dt",  # interval of the zero-rate updates, s
+    "mi_on",  # 1: Mag/IMU attitude observation of 9.4.1.2 (magimu)
+    "mi_dt",  # its interval, s
+    "mi_absent",  # condition 1: GNSS absent for more than this, s
+    "mi_bias_min",  # condition 2: vertical gyro bias above this, rad/s (0: dropped)
+    "mi_norm_gate",  # condition 3: relative field norm gate
+    "mi_dip_gate",  # condition 3: field dip gate, rad
+    "mi_sf_gate",  # condition 3: | |f| - g | gate, m/s^2
+    "mi_decl",  # declination, rad
+    "mi_sdf",  # sd of one specific-force component, m/s^2
+    "mi_sdm",  # sd of one field component, gauss
+    "mi_diag",  # 1: diagonal R (annex F)
+    "mi_ref_norm",  # reference field norm (iron-corrected), gauss
+    "mi_ref_dip",  # reference dip, rad
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -151,6 +165,19 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _HOLD,
     _ZARUSD,
     _ZARUDT,
+    _MION,
+    _MIDT,
+    _MIABS,
+    _MIBMIN,
+    _MINGATE,
+    _MIDGATE,
+    _MISFGATE,
+    _MIDECL,
+    _MISDF,
+    _MISDM,
+    _MIDIAG,
+    _MIREFN,
+    _MIREFD,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -454,10 +481,11 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
         velocity and the AHRS attitude observed at each epoch, -1 for none
     ev_flags : (K, 5) int8: stationary at the mid-interval sample, moving, ZUPT allowed,
         magnetic field available, at rest over the whole interval ending at the epoch
-    ev_vec : (K, 22): low-passed specific force at mid-interval (3), low-passed rate there
+    ev_vec : (K, 28): low-passed specific force at mid-interval (3), low-passed rate there
         (3), raw rate at the epoch (3), vibration angle (3), smoothed field (3), its norm (1),
         the raw rate averaged over the ZUPT window centred on the epoch (3), sd of the rate
-        interpolated at the epoch (3)
+        interpolated at the epoch (3), the Mag/IMU smoothed specific force (3) and
+        iron-corrected field (3) at the epoch
     ev_reaid : (K,) extra horizontal accelerometer bias noise of the interval, (m/s^2)^2/s
     fix_pos : (F, 3) lat, lon (rad), h (m); fix_sd (F, 3) NED sigmas, m; fix_q (F,) quality;
         fix_tau (F,) correlation time of its error, s; fix_vel (F, 3) NED velocity (NaN down:
@@ -512,6 +540,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     last_mag_t = -np.inf
     last_course_t = -np.inf
     last_zaru_t = -np.inf
+    last_mi_t = -np.inf
     heading_done = cf[_HCOURSE] < 0.5
     i = i_start
     tc = t_imu[i_start]
@@ -743,6 +772,38 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 counts[_N_AH] += 1
             else:
                 counts[_N_REJ] += 1
+        # --- Mag/IMU attitude (9.4.1.2) under the thesis' three conditions
+        if cf[_MION] > 0.5 and te - last_mi_t >= cf[_MIDT] - 1e-6:
+            f_now = ev_vec[e, 22:25] - ba
+            m_now = ev_vec[e, 25:28].copy()
+            # eq. 9.6: a_dyn (neglected, gated by |f| - g) + omega_ib^b x v_b from this filter
+            a_kin = np.cross(ev_vec[e, 16:19] - bg, r.T @ v)
+            if mag_imu_conditions(
+                te - last_fix_t if have_fix else 0.0,
+                bg,
+                r,
+                m_now,
+                f_now - a_kin,
+                cf[_MIREFN],
+                cf[_MIREFD],
+                g,
+                cf[_MIABS],
+                cf[_MIBMIN],
+                cf[_MINGATE],
+                cf[_MIDGATE],
+                cf[_MISFGATE],
+            ):
+                y, hm, rm = mag_imu(
+                    r, f_now, m_now, a_kin, cf[_MIDECL], cf[_MISDF], cf[_MISDM], cf[_MIDIAG] > 0.5
+                )
+                ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
+                if ok:
+                    pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
+                    dx_ep += dx
+                    counts[_N_MI] += 1
+                    last_mi_t = te
+                else:
+                    counts[_N_REJ] += 1
         # --- magnetic heading (gated on an undisturbed field)
         if cf[_USEMAG] > 0.5 and ev_flags[e, 3]:
             m_s = ev_vec[e, 12:15].copy()
