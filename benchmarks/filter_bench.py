@@ -9,7 +9,9 @@ threads set to 1 before the imports). The rate is the number of IMU samples the 
 integrated over the wall time (mobilemap: the best of ``--repeat`` runs). Also the smoother
 alone: its epochs per second on the drive's forward pass.
 
-Prints ``filter_smoother_rate``, ``rts_rate``, ``pyins_rate`` as ``<name> <value> <unit>``.
+Prints ``filter_smoother_rate`` (wall), ``filter_smoother_cpu_rate`` (the same on the process's
+CPU time, for a machine shared with other jobs), ``forward_rate``, ``rts_rate`` (filter epochs
+per second) and ``pyins_rate`` as ``<name> <value> <unit>``.
 
 Run: ``python benchmarks/filter_bench.py [--repeat 3] [--no-pyins]``.
 """
@@ -47,17 +49,27 @@ def main() -> None:
     rts_smooth(fwd)
     t_imu = drive.imu.t_gps_s
     n_imu = int(np.count_nonzero((t_imu >= fwd.t_gps_s[0]) & (t_imu <= fwd.t_gps_s[-1])))
-    best, best_rts = np.inf, np.inf
+    best, best_fwd, best_rts, best_cpu = np.inf, np.inf, np.inf, np.inf
     for _ in range(max(a.repeat, 1)):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         fwd = ekf_forward(drive.gnss, drive.imu, config=cfg)
         t1 = time.perf_counter()
         rts_smooth(fwd)
         t2 = time.perf_counter()
+        best_cpu = min(best_cpu, time.process_time() - c0)
         best = min(best, t2 - t0)
+        best_fwd = min(best_fwd, t1 - t0)
         best_rts = min(best_rts, t2 - t1)
-    print(f"mobilemap: {n_imu} IMU epochs, {fwd.t_gps_s.size} filter epochs, {best:.3f} s")
+    print(
+        f"mobilemap: {n_imu} IMU epochs, {fwd.t_gps_s.size} filter epochs, {best:.3f} s wall, "
+        f"{best_cpu:.3f} s CPU, load average {os.getloadavg()[0]:.1f}"
+    )
     dc.print_line("filter_smoother_rate", n_imu / best, "epochs/s")
+    # the same on the process's CPU time: on a machine shared with other jobs the wall time
+    # counts their time slices too (one thread: CPU time <= wall time)
+    dc.print_line("filter_smoother_cpu_rate", n_imu / best_cpu, "epochs/s")
+    dc.print_line("forward_rate", n_imu / best_fwd, "epochs/s")
     dc.print_line("rts_rate", fwd.t_gps_s.size / best_rts, "epochs/s")
     if a.no_pyins:
         return

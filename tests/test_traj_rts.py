@@ -53,11 +53,12 @@ def _reference(fwd: ForwardPass) -> ForwardPass:
     ds_all = np.zeros_like(fwd.dx)
     n = fwd.dx.shape[1]
     ds = np.zeros(n)
+    phi_all = fwd.phi
     for k in range(fwd.t_gps_s.size - 2, -1, -1):
         if fwd.reset[k + 1]:
             ds = np.zeros(n)
             continue
-        p_post, p_prior, phi = fwd.p_post[k], fwd.p_prior[k + 1], fwd.phi[k + 1]
+        p_post, p_prior, phi = fwd.p_post[k], fwd.p_prior[k + 1], phi_all[k + 1]
         try:
             a = np.linalg.solve(p_prior, phi @ p_post).T
         except np.linalg.LinAlgError:
@@ -99,7 +100,8 @@ def _check_same(fwd: ForwardPass) -> ForwardPass:
     assert max(diffs.values()) <= 1e-9, diffs
     np.testing.assert_array_equal(got.t_gps_s, fwd.t_gps_s)
     np.testing.assert_array_equal(got.p_prior, fwd.p_prior)
-    np.testing.assert_array_equal(got.phi, fwd.phi)
+    np.testing.assert_array_equal(got.phi_ins, fwd.phi_ins)
+    np.testing.assert_array_equal(got.phi_diag, fwd.phi_diag)
     return got
 
 

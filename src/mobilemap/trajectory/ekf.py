@@ -463,7 +463,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         np.ascontiguousarray(flt.p, dtype=float),
         np.asarray(flt.bg, dtype=float),
     )
-    pos, vel, rr, dx, pm, pp, phi, reset, bias, counts = out
+    pos, vel, rr, dx, pm, pp, phi_ins, phi_diag, reset, bias, counts = out
     return ForwardPass(
         t_gps_s=ev_t,
         lat_rad=pos[:, 0],
@@ -474,7 +474,8 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         dx=dx,
         p_prior=pm,
         p_post=pp,
-        phi=phi,
+        phi_ins=phi_ins,
+        phi_diag=phi_diag,
         reset=reset,
         is_output=prep["is_out"],
         n_updates={k: int(c) for k, c in zip(COUNT_NAMES, counts, strict=True)},

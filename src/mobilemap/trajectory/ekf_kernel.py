@@ -31,6 +31,11 @@ from mobilemap.trajectory.measurements.geometry import (
     V0,
     earth_terms,
     exp_so3,
+    exp_so3_into,
+    mm3,
+    mtv3,
+    mul33_into,
+    mv3,
     skew,
 )
 from mobilemap.trajectory.measurements.gnss_course import gnss_course
@@ -56,6 +61,9 @@ __all__ = [
     "run_forward",
     "transition",
 ]
+
+# fast-math without the no-NaN / no-infinity assumptions (a NaN must stay visible)
+_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 #: settings of the loop, in the order of the float vector it takes (radians, SI units)
 CFG_NAMES = (
@@ -213,7 +221,7 @@ COUNT_NAMES = (
 ) = range(len(COUNT_NAMES))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mechanize(
     pos: np.ndarray,
     v: np.ndarray,
@@ -226,34 +234,51 @@ def mechanize(
     g: float,
     m: float,
     n: float,
-    hold: bool = False,
-) -> tuple:
-    """One strapdown step (:func:`mobilemap.trajectory.mechanization.mechanize_step`).
+    hold: bool,
+    wk: np.ndarray,
+) -> None:
+    """One strapdown step in place (:func:`mobilemap.trajectory.mechanization.mechanize_step`).
 
-    ``pos`` is (lat, lon, h); returns the new (pos, v, r). ``hold``: the platform is at rest,
-    its heading does not change (the vertical gyro noise is not integrated; roll and pitch still
-    follow the gyros, corrected by the ZUPT through the specific force).
+    ``pos`` is (lat, lon, h), updated with ``v`` (3,) and ``r`` (3, 3); ``wk`` (3, 3, 3) is
+    scratch. ``hold``: the platform is at rest, its heading does not change (the vertical gyro
+    noise is not integrated; roll and pitch still follow the gyros, corrected by the ZUPT
+    through the specific force).
     """
-    r_new = exp_so3(-(w_ie + w_en) * dt) @ r @ exp_so3(w_b * dt)
+    ea, eb, t1 = wk[0], wk[1], wk[2]
+    # specific force at mid-step (sculling-free rotation by half the step), in n with the
+    # attitude at the start of the step
+    hx, hy, hz = 0.5 * w_b[0] * dt, 0.5 * w_b[1] * dt, 0.5 * w_b[2] * dt
+    fx = f_b[0] + hy * f_b[2] - hz * f_b[1]
+    fy = f_b[1] + hz * f_b[0] - hx * f_b[2]
+    fz = f_b[2] + hx * f_b[1] - hy * f_b[0]
+    fnx = r[0, 0] * fx + r[0, 1] * fy + r[0, 2] * fz
+    fny = r[1, 0] * fx + r[1, 1] * fy + r[1, 2] * fz
+    fnz = r[2, 0] * fx + r[2, 1] * fy + r[2, 2] * fz
+    yaw0 = math.atan2(r[1, 0], r[0, 0]) if hold else 0.0
+    exp_so3_into(
+        -(w_ie[0] + w_en[0]) * dt, -(w_ie[1] + w_en[1]) * dt, -(w_ie[2] + w_en[2]) * dt, ea
+    )
+    exp_so3_into(w_b[0] * dt, w_b[1] * dt, w_b[2] * dt, eb)
+    mul33_into(r, eb, t1)
+    mul33_into(ea, t1, r)
     if hold:
-        d = math.atan2(r_new[1, 0], r_new[0, 0]) - math.atan2(r[1, 0], r[0, 0])
-        r_new = exp_so3(np.array([0.0, 0.0, -d])) @ r_new
-    half = 0.5 * w_b * dt
-    f_mid = f_b + np.cross(half, f_b)
-    f_n = r @ f_mid
-    acc = f_n - np.cross(2.0 * w_ie + w_en, v)
-    acc[2] += g
-    v_new = v + acc * dt
-    vm = 0.5 * (v + v_new)
-    h = pos[2]
-    out = np.empty(3)
-    out[0] = pos[0] + vm[0] / (m + h) * dt
-    out[1] = pos[1] + vm[1] / ((n + h) * math.cos(pos[0])) * dt
-    out[2] = h - vm[2] * dt
-    return out, v_new, r_new
+        exp_so3_into(0.0, 0.0, yaw0 - math.atan2(r[1, 0], r[0, 0]), ea)
+        mul33_into(ea, r, t1)
+        for i in range(3):
+            for j in range(3):
+                r[i, j] = t1[i, j]
+    cx, cy, cz = 2.0 * w_ie[0] + w_en[0], 2.0 * w_ie[1] + w_en[1], 2.0 * w_ie[2] + w_en[2]
+    vx = v[0] + (fnx - (cy * v[2] - cz * v[1])) * dt
+    vy = v[1] + (fny - (cz * v[0] - cx * v[2])) * dt
+    vz = v[2] + (fnz - (cx * v[1] - cy * v[0]) + g) * dt
+    lat, h = pos[0], pos[2]
+    pos[0] = lat + 0.5 * (v[0] + vx) / (m + h) * dt
+    pos[1] = pos[1] + 0.5 * (v[1] + vy) / ((n + h) * math.cos(lat)) * dt
+    pos[2] = h - 0.5 * (v[2] + vz) * dt
+    v[0], v[1], v[2] = vx, vy, vz
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def transition(
     r: np.ndarray,
     f_b: np.ndarray,
@@ -275,7 +300,7 @@ def transition(
     # F dt written straight into phi (no separate F, F dt and identity), then the second-order
     # term of the INS block and the identity added in place
     phi = np.zeros((N_STATES, N_STATES))
-    f_n = r @ f_b
+    f_n = mv3(r, f_b)
     s1 = skew(2.0 * w_ie + w_en)
     s2 = skew(f_n)
     s3 = skew(w_ie + w_en)
@@ -292,9 +317,15 @@ def transition(
         phi[BG0 + i, BG0 + i] = -dt / tau_g
         phi[GE0 + i, GE0 + i] = -dt / tau_ge
     phi[5, 2] = 2.0 * g / 6378137.0 * dt
-    # the second-order term block by block: the GNSS error and magnetic states do not couple
-    f15 = np.ascontiguousarray(phi[:15, :15])
-    sq = f15 @ f15
+    # the second-order term block by block: the GNSS error and magnetic states do not couple;
+    # F dt is sparse (blocks of 3), its zeros skipped
+    sq = np.zeros((15, 15))
+    for i in range(15):
+        for k in range(15):
+            fik = phi[i, k]
+            if fik != 0.0:
+                for j in range(15):
+                    sq[i, j] += fik * phi[k, j]
     for i in range(15):
         for j in range(15):
             phi[i, j] += 0.5 * sq[i, j]
@@ -305,33 +336,43 @@ def transition(
     return phi
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def propagate(p: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """``Phi P Phi^T`` for the block structure of :func:`transition` (INS block dense, the
-    other states diagonal and uncoupled in ``Phi``)."""
+    """``Phi P Phi^T`` for the block structure of :func:`transition` (INS block sparse-dense,
+    the other states diagonal and uncoupled in ``Phi``; zeros of ``Phi`` skipped)."""
     ns = N_STATES
-    ph15 = np.ascontiguousarray(phi[:15, :15])
-    d = np.empty(ns - 15)
-    for i in range(ns - 15):
-        d[i] = phi[15 + i, 15 + i]
-    a = ph15 @ np.ascontiguousarray(p[:15, :])
-    b = np.ascontiguousarray(a[:, :15]) @ np.ascontiguousarray(ph15.T)
+    nx = ns - 15
+    a = np.zeros((15, ns))  # Phi_15 P[:15, :]
+    for i in range(15):
+        for k in range(15):
+            f = phi[i, k]
+            if f != 0.0:
+                for j in range(ns):
+                    a[i, j] += f * p[k, j]
+    b = np.zeros((15, 15))  # a[:, :15] Phi_15^T
+    for j in range(15):
+        for k in range(15):
+            f = phi[j, k]
+            if f != 0.0:
+                for i in range(15):
+                    b[i, j] += a[i, k] * f
     out = np.empty((ns, ns))
     for i in range(15):
         out[i, i] = b[i, i]
         for j in range(i):
             out[i, j] = out[j, i] = 0.5 * (b[i, j] + b[j, i])
-    for i in range(15):
-        for j in range(ns - 15):
-            out[i, 15 + j] = a[i, 15 + j] * d[j]
+    for j in range(nx):
+        d = phi[15 + j, 15 + j]
+        for i in range(15):
+            out[i, 15 + j] = a[i, 15 + j] * d
             out[15 + j, i] = out[i, 15 + j]
-    for i in range(ns - 15):
-        for j in range(ns - 15):
-            out[15 + i, 15 + j] = d[i] * p[15 + i, 15 + j] * d[j]
+    for i in range(nx):
+        for j in range(nx):
+            out[15 + i, 15 + j] = phi[15 + i, 15 + i] * p[15 + i, 15 + j] * phi[15 + j, 15 + j]
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def process_noise(
     cf: np.ndarray,
     sd_ge: np.ndarray,
@@ -356,31 +397,101 @@ def process_noise(
     return q
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _inv_small(s: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive definite (m, m) matrix, m <= 3 written out (adjugate),
+    larger by LAPACK."""
+    m = s.shape[0]
+    out = np.empty((m, m))
+    if m == 1:
+        out[0, 0] = 1.0 / s[0, 0]
+    elif m == 2:
+        d = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
+        out[0, 0] = s[1, 1] / d
+        out[1, 1] = s[0, 0] / d
+        out[0, 1] = -s[0, 1] / d
+        out[1, 0] = -s[1, 0] / d
+    elif m == 3:
+        c00 = s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1]
+        c01 = s[1, 2] * s[2, 0] - s[1, 0] * s[2, 2]
+        c02 = s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]
+        d = s[0, 0] * c00 + s[0, 1] * c01 + s[0, 2] * c02
+        out[0, 0] = c00 / d
+        out[1, 0] = c01 / d
+        out[2, 0] = c02 / d
+        out[0, 1] = (s[0, 2] * s[2, 1] - s[0, 1] * s[2, 2]) / d
+        out[1, 1] = (s[0, 0] * s[2, 2] - s[0, 2] * s[2, 0]) / d
+        out[2, 1] = (s[0, 1] * s[2, 0] - s[0, 0] * s[2, 1]) / d
+        out[0, 2] = (s[0, 1] * s[1, 2] - s[0, 2] * s[1, 1]) / d
+        out[1, 2] = (s[0, 2] * s[1, 0] - s[0, 0] * s[1, 2]) / d
+        out[2, 2] = (s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]) / d
+    else:
+        out[:, :] = np.linalg.inv(s)
+    return out
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def kalman_update(
     p: np.ndarray, y: np.ndarray, h: np.ndarray, r: np.ndarray, gate_chi2: float, gate: bool
 ) -> tuple:
-    """Gated Kalman update: (accepted, nis, dx, p_new).
+    """Gated Kalman update: (accepted, nis, dx, p_new); ``p`` is updated in place when accepted.
 
     The gate is ``nis > gate_chi2 * max(m / 3, 1)`` for an innovation of ``m`` components.
+    ``P - K S K^T = P - K (P H^T)^T``, symmetrised: m (N_STATES)^2 operations instead of the
+    Joseph form's 2 (N_STATES)^3, the same to rounding for a gain computed in double. H is
+    sparse (a few blocks of 3): its zero entries are skipped.
     """
     m = y.size
-    ph = p @ h.T
-    s = h @ ph + r
-    s_inv = np.linalg.inv(s)
-    nis = float(y @ (s_inv @ y))
+    ns = p.shape[0]
+    ph = np.zeros((ns, m))  # P H^T
+    for a in range(m):
+        for j in range(ns):
+            hj = h[a, j]
+            if hj != 0.0:
+                for i in range(ns):
+                    ph[i, a] += p[i, j] * hj
+    s = r.copy()
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for j in range(ns):
+                acc += h[a, j] * ph[j, b]
+            s[a, b] += acc
+    s_inv = _inv_small(s)
+    nis = 0.0
+    for a in range(m):
+        for b in range(m):
+            nis += y[a] * s_inv[a, b] * y[b]
+    dx = np.zeros(ns)
     if gate and nis > gate_chi2 * max(m / 3.0, 1.0):
-        return False, nis, np.zeros(N_STATES), p
-    k = ph @ s_inv
-    dx = k @ y
-    # P - K S K^T = P - K (P H^T)^T, symmetrised: m (N_STATES)^2 operations instead of the
-    # Joseph form's 2 (N_STATES)^3, the same to rounding for a gain computed in double
-    p_new = p - k @ ph.T
-    p_new = 0.5 * (p_new + p_new.T)
-    return True, nis, dx, p_new
+        return False, nis, dx, p
+    k = ph @ s_inv if m > 3 else np.zeros((ns, m))
+    if m <= 3:
+        for i in range(ns):
+            for b in range(m):
+                acc = 0.0
+                for a in range(m):
+                    acc += ph[i, a] * s_inv[a, b]
+                k[i, b] = acc
+    for i in range(ns):
+        acc = 0.0
+        for a in range(m):
+            acc += k[i, a] * y[a]
+        dx[i] = acc
+    for i in range(ns):
+        for j in range(i, ns):
+            acc_ij = 0.0
+            acc_ji = 0.0
+            for a in range(m):
+                acc_ij += k[i, a] * ph[j, a]
+                acc_ji += k[j, a] * ph[i, a]
+            pij = 0.5 * ((p[i, j] - acc_ij) + (p[j, i] - acc_ji))
+            p[i, j] = pij
+            p[j, i] = pij
+    return True, nis, dx, p
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def apply_correction(
     pos: np.ndarray,
     v: np.ndarray,
@@ -391,27 +502,29 @@ def apply_correction(
     mb: float,
     dx: np.ndarray,
 ) -> tuple:
-    """Feed the estimated errors back into the nominal state (closed loop): new (pos, ..., mb)."""
+    """Feed the estimated errors back into the nominal state (closed loop), in place; returns
+    (pos, v, r, ba, bg, ge, mb) (the same arrays, the new magnetic bias)."""
     s2 = math.sin(pos[0]) ** 2
     w2 = 1.0 - 6.69437999014e-3 * s2
     n = 6378137.0 / math.sqrt(w2)
     m = 6378137.0 * (1.0 - 6.69437999014e-3) / (w2 * math.sqrt(w2))
-    p2 = pos.copy()
-    p2[0] = pos[0] - dx[0] / (m + pos[2])
-    p2[1] = pos[1] - dx[1] / ((n + pos[2]) * math.cos(p2[0]))
-    p2[2] = pos[2] + dx[2]
-    return (
-        p2,
-        v - dx[V0 : V0 + 3],
-        exp_so3(-dx[A0 : A0 + 3]) @ r,
-        ba - dx[BA0 : BA0 + 3],
-        bg - dx[BG0 : BG0 + 3],
-        ge - dx[GE0 : GE0 + 3],
-        mb - dx[MB],
-    )
+    pos[0] = pos[0] - dx[0] / (m + pos[2])
+    pos[1] = pos[1] - dx[1] / ((n + pos[2]) * math.cos(pos[0]))
+    pos[2] = pos[2] + dx[2]
+    rot = exp_so3(-dx[A0 : A0 + 3])
+    r_new = np.empty((3, 3))
+    mul33_into(rot, r, r_new)
+    for i in range(3):
+        v[i] -= dx[V0 + i]
+        ba[i] -= dx[BA0 + i]
+        bg[i] -= dx[BG0 + i]
+        ge[i] -= dx[GE0 + i]
+        for j in range(3):
+            r[i, j] = r_new[i, j]
+    return pos, v, r, ba, bg, ge, mb - dx[MB]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _offset_ned(pos: np.ndarray, lat: float, lon: float, h: float) -> np.ndarray:
     """NED offset (m) of a geodetic point from ``pos`` (first order)."""
     s2 = math.sin(pos[0]) ** 2
@@ -426,18 +539,19 @@ def _offset_ned(pos: np.ndarray, lat: float, lon: float, h: float) -> np.ndarray
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _orthonormalise(r: np.ndarray) -> np.ndarray:
     """``R (3 I - R^T R) / 2``: removes the first-order drift of repeated products (1e-15 per
     step), as the SVD would, at a fraction of its cost."""
-    e = r.T @ r
-    a = -0.5 * e
+    a = np.empty((3, 3))
     for i in range(3):
+        for j in range(3):
+            a[i, j] = -0.5 * (r[0, i] * r[0, j] + r[1, i] * r[1, j] + r[2, i] * r[2, j])
         a[i, i] += 1.5
-    return r @ a
+    return mm3(r, a)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     cf: np.ndarray,
     t_imu: np.ndarray,
@@ -497,8 +611,9 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
 
     Returns
     -------
-    tuple of arrays: pos (K, 3), vel (K, 3), r (K, 3, 3), dx (K, N_STATES), p_prior, p_post,
-    phi (K, N_STATES, N_STATES), reset (K,), bias (K, 7), counts (len(COUNT_NAMES),)
+    tuple of arrays: pos (K, 3), vel (K, 3), r (K, 3, 3), dx (K, N_STATES), p_prior, p_post
+    (K, N_STATES, N_STATES), the transition's INS block (K, 15, 15) and the diagonal of the
+    other states (K, N_STATES - 15), reset (K,), bias (K, 7), counts (len(COUNT_NAMES),)
     """
     n_imu = t_imu.size
     k_ev = ev_t.size
@@ -509,7 +624,8 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     rec_dx = np.zeros((k_ev, ns))
     rec_pm = np.empty((k_ev, ns, ns))
     rec_pp = np.empty((k_ev, ns, ns))
-    rec_phi = np.empty((k_ev, ns, ns))
+    rec_phi = np.empty((k_ev, 15, 15))
+    rec_phid = np.empty((k_ev, ns - 15))
     rec_reset = np.zeros(k_ev, dtype=np.bool_)
     rec_bias = np.zeros((k_ev, 7))
     counts = np.zeros(len(COUNT_NAMES), dtype=np.int64)
@@ -526,6 +642,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     sd_ge = np.zeros(3)
     eye = np.eye(ns)
     dx_ep = np.zeros(ns)
+    wk3 = np.empty((3, 3, 3))
     w_b = np.zeros(3)
     f_b = np.zeros(3)
     last_fix_t = -np.inf
@@ -578,8 +695,10 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             if tc - terms_t > 0.1:
                 w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
                 terms_t = tc
-            pos, v, r = mechanize(pos, v, r, w_b, f_b, dt, w_ie, w_en, g, m_r, n_r, hold)
-            ge = ge * math.exp(-dt / tau_ge)
+            mechanize(pos, v, r, w_b, f_b, dt, w_ie, w_en, g, m_r, n_r, hold, wk3)
+            dec = math.exp(-dt / tau_ge)
+            for k in range(3):
+                ge[k] *= dec
             tc = t_step
         # --- covariance over the epoch interval, with the low-passed specific force (the white
         # noise of single samples would make the heading spuriously observable)
@@ -587,7 +706,9 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
         if dt_ep > 0:
             if ev_flags[e, 0]:
                 # at rest the specific force is gravity alone
-                f_model = r.T @ np.array([0.0, 0.0, -g])
+                f_model = np.empty(3)
+                for k in range(3):
+                    f_model[k] = -g * r[2, k]
             else:
                 f_model = ev_vec[e, 0:3] - ba
             omega_b = ev_vec[e, 3:6] - bg
@@ -596,9 +717,12 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             p = propagate(p, phi)
             for k in range(ns):
                 p[k, k] += q[k] * dt_ep
-            rec_phi[e] = phi
+            rec_phi[e] = phi[:15, :15]
+            for k in range(ns - 15):
+                rec_phid[e, k] = phi[15 + k, 15 + k]
         else:
-            rec_phi[e] = eye
+            rec_phi[e] = eye[:15, :15]
+            rec_phid[e] = 1.0
         t_prev_ep = te
         r = _orthonormalise(r)
         rec_pm[e] = p
@@ -622,8 +746,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                         p[k, GE0 + kk] = 0.0
                 for kk in range(3):
                     p[GE0 + kk, GE0 + kk] = cf[_FRAC] * sd[kk] ** 2
-                    for k in range(ns):
-                        rec_phi[e, GE0 + kk, k] = 0.0
+                    rec_phid[e, GE0 - 15 + kk] = 0.0
                 ge = np.zeros(3)
                 rec_pm[e] = p
             tau_ge = tau
@@ -687,7 +810,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 if cf[_YAWKNOWN] > 0.5 and abs(dyaw) < 4.0 * math.hypot(math.sqrt(p[8, 8]), sd_c):
                     heading_done = True  # the start heading agrees: the filter refines it
                 else:
-                    r = exp_so3(np.array([0.0, 0.0, dyaw])) @ r
+                    r = mm3(exp_so3(np.array([0.0, 0.0, dyaw])), r)
                     for k in range(ns):
                         p[8, k] = 0.0
                         p[k, 8] = 0.0
@@ -777,7 +900,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             f_now = ev_vec[e, 22:25] - ba
             m_now = ev_vec[e, 25:28].copy()
             # eq. 9.6: a_dyn (neglected, gated by |f| - g) + omega_ib^b x v_b from this filter
-            a_kin = np.cross(ev_vec[e, 16:19] - bg, r.T @ v)
+            a_kin = np.cross(ev_vec[e, 16:19] - bg, mtv3(r, v))
             if mag_imu_conditions(
                 te - last_fix_t if have_fix else 0.0,
                 bg,
@@ -808,7 +931,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
         if cf[_USEMAG] > 0.5 and ev_flags[e, 3]:
             m_s = ev_vec[e, 12:15].copy()
             norm_ok = abs(ev_vec[e, 15] / cf[_MREFN] - 1.0) < cf[_MNGATE]
-            m_n = r @ m_s
+            m_n = mv3(r, m_s)
             dip = math.atan2(m_n[2], math.hypot(m_n[0], m_n[1]))
             dip_ok = abs(dip - cf[_MREFD]) < cf[_MDGATE]
             if (
@@ -844,6 +967,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
         rec_pm,
         rec_pp,
         rec_phi,
+        rec_phid,
         rec_reset,
         rec_bias,
         counts,

@@ -28,9 +28,12 @@ class ForwardPass:
     lat_rad, lon_rad, h_m : (K,) corrected (a posteriori) nominal position
     vel_ned_mps : (K, 3)
     r_b_n : (K, 3, 3) attitude
-    dx : (K, 18) correction applied at the epoch (zero without measurement)
-    p_prior, p_post : (K, 18, 18) covariances before and after the update
-    phi : (K, 18, 18) transition matrix from the previous epoch (identity at the first)
+    dx : (K, N) correction applied at the epoch (zero without measurement), N = 19 states
+    p_prior, p_post : (K, N, N) covariances before and after the update
+    phi_ins, phi_diag : (K, 15, 15), (K, N - 15) transition matrix from the previous epoch
+        (identity at the first): its inertial block and the diagonal of the other states (the
+        correlated GNSS error and the magnetic bias do not couple in it); :attr:`phi` is the
+        whole (K, N, N) matrix
     reset : (K,) bool, the filter was re-initialised at this epoch (no smoothing across it)
     is_output : (K,) bool, epoch requested as output
     n_updates : dict, number of updates of each kind and rejected fixes
@@ -47,11 +50,23 @@ class ForwardPass:
     dx: np.ndarray
     p_prior: np.ndarray
     p_post: np.ndarray
-    phi: np.ndarray
+    phi_ins: np.ndarray
+    phi_diag: np.ndarray
     reset: np.ndarray
     is_output: np.ndarray
     n_updates: dict[str, int]
     bias_est: np.ndarray
+
+    @property
+    def phi(self) -> np.ndarray:
+        """(K, N, N) transition matrices, assembled from :attr:`phi_ins` and :attr:`phi_diag`."""
+        k, nb = self.phi_ins.shape[:2]
+        n = nb + self.phi_diag.shape[1]
+        out = np.zeros((k, n, n))
+        out[:, :nb, :nb] = self.phi_ins
+        i = np.arange(nb, n)
+        out[:, i, i] = self.phi_diag
+        return out
 
     def to_trajectory(self, method: str = "ekf") -> Trajectory:
         """The a posteriori solution at the output epochs."""

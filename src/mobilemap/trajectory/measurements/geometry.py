@@ -26,6 +26,11 @@ __all__ = [
     "dcm2rpy",
     "earth_terms",
     "exp_so3",
+    "exp_so3_into",
+    "mm3",
+    "mtv3",
+    "mul33_into",
+    "mv3",
     "skew",
     "vee",
     "yaw_row",
@@ -45,7 +50,7 @@ _K = frames._SOMIGLIANA_K
 _MR = frames._M_RATIO
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v x]`` (3, 3) of a 3-vector."""
     out = np.zeros((3, 3))
@@ -55,7 +60,7 @@ def skew(v: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def vee(a: np.ndarray) -> np.ndarray:
     """Rotation vector of a nearly skew (3, 3) matrix (the antisymmetric part)."""
     out = np.empty(3)
@@ -65,7 +70,7 @@ def vee(a: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``phi`` (3,) rad (Rodrigues)."""
     x, y, z = phi[0], phi[1], phi[2]
@@ -88,7 +93,63 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def exp_so3_into(x: float, y: float, z: float, out: np.ndarray) -> None:
+    """:func:`exp_so3` of the rotation vector (x, y, z) rad written into ``out`` (3, 3)."""
+    a2 = x * x + y * y + z * z
+    if a2 < 1e-18:
+        s, c = 1.0, 0.5
+    else:
+        a = math.sqrt(a2)
+        s, c = math.sin(a) / a, (1.0 - math.cos(a)) / a2
+    out[0, 0] = 1.0 - c * (y * y + z * z)
+    out[1, 1] = 1.0 - c * (x * x + z * z)
+    out[2, 2] = 1.0 - c * (x * x + y * y)
+    out[0, 1] = -s * z + c * x * y
+    out[1, 0] = s * z + c * x * y
+    out[0, 2] = s * y + c * x * z
+    out[2, 0] = -s * y + c * x * z
+    out[1, 2] = -s * x + c * y * z
+    out[2, 1] = s * x + c * y * z
+
+
+@njit(cache=True, error_model="numpy")
+def mul33_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for (3, 3) arrays (``out`` distinct from both). Small products are
+    written out: numba's ``@`` calls BLAS, whose call costs more than the product."""
+    for i in range(3):
+        a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
+        for j in range(3):
+            out[i, j] = a0 * b[0, j] + a1 * b[1, j] + a2 * b[2, j]
+
+
+@njit(cache=True, error_model="numpy")
+def mm3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` (3, 3) of (3, 3) arrays, written out."""
+    out = np.empty((3, 3))
+    mul33_into(a, b, out)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def mv3(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``a @ x`` (3,) of a (3, 3) array and a 3-vector, written out."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[i, 0] * x[0] + a[i, 1] * x[1] + a[i, 2] * x[2]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def mtv3(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``a.T @ x`` (3,) of a (3, 3) array and a 3-vector, written out."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[0, i] * x[0] + a[1, i] * x[1] + a[2, i] * x[2]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def dcm2rpy(r: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw (rad) of ``R = Rz Ry Rx`` (away from the pitch singularity)."""
     out = np.empty(3)
@@ -98,7 +159,7 @@ def dcm2rpy(r: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def yaw_row(r: np.ndarray) -> np.ndarray:
     """d yaw / d psi (3,): derivative of ``atan2(R10, R00)`` under ``R <- (I + [psi x]) R``."""
     d = r[0, 0] ** 2 + r[1, 0] ** 2
@@ -109,7 +170,7 @@ def yaw_row(r: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def earth_terms(lat: float, h: float, v: np.ndarray) -> tuple:
     """Earth rate and transport rate in n (3,), normal gravity, meridian and normal radii."""
     s = math.sin(lat)

@@ -19,7 +19,7 @@ from mobilemap.trajectory.measurements.geometry import A0, N_STATES, yaw_row
 __all__ = ["gnss_course"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gnss_course(
     meas_ne_mps: np.ndarray, r_b_n: np.ndarray, sd_mps: float, crab_sd_rad: float
 ) -> tuple:

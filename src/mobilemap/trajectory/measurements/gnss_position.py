@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mobilemap.trajectory.measurements.geometry import A0, GE0, N_STATES, P0, skew
+from mobilemap.trajectory.measurements.geometry import A0, GE0, N_STATES, P0, mv3, skew
 
 __all__ = ["gnss_position"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gnss_position(
     meas_ned_m: np.ndarray,
     r_b_n: np.ndarray,
@@ -29,7 +29,7 @@ def gnss_position(
     sd_m : (3,) m, the fix's NED sigmas; correlated_fraction : share of their variance that
         the correlated state carries (the rest is white)
     """
-    cl = r_b_n @ lever_b_m
+    cl = mv3(r_b_n, lever_b_m)
     y = cl + ge_m - meas_ned_m
     h = np.zeros((3, N_STATES))
     sk = skew(cl)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mobilemap.trajectory.measurements.geometry import A0, BG0, N_STATES, V0, skew
+from mobilemap.trajectory.measurements.geometry import A0, BG0, N_STATES, V0, mm3, mv3, skew
 
 __all__ = ["gnss_velocity", "gnss_velocity_horizontal"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gnss_velocity(
     meas_ned_mps: np.ndarray,
     vel_ned_mps: np.ndarray,
@@ -30,11 +30,11 @@ def gnss_velocity(
     ``vertical_factor * sd_mps``.
     """
     wl = np.cross(rate_b_radps, lever_b_m)
-    rwl = r_b_n @ wl
+    rwl = mv3(r_b_n, wl)
     y = vel_ned_mps + rwl - meas_ned_mps
     h = np.zeros((3, N_STATES))
     sk = skew(rwl)
-    rl = r_b_n @ skew(lever_b_m)
+    rl = mm3(r_b_n, skew(lever_b_m))
     for i in range(3):
         h[i, V0 + i] = 1.0
         for j in range(3):
@@ -53,7 +53,7 @@ def gnss_velocity(
     return y, h, r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gnss_velocity_horizontal(
     meas_ne_mps: np.ndarray,
     vel_ned_mps: np.ndarray,

@@ -12,7 +12,7 @@ from mobilemap.trajectory.measurements.geometry import A0, MB, N_STATES, dcm2rpy
 __all__ = ["mag_heading_measurement", "tilt_heading"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tilt_heading(m_b: np.ndarray, roll: float, pitch: float, declination_rad: float) -> float:
     """Tilt-compensated heading (eq. 4.5) of the body field ``m_b``, plus the declination, rad."""
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
@@ -22,7 +22,7 @@ def tilt_heading(m_b: np.ndarray, roll: float, pitch: float, declination_rad: fl
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mag_heading_measurement(
     r_b_n: np.ndarray, m_b: np.ndarray, bias_rad: float, declination_rad: float, sd_rad: float
 ) -> tuple:

@@ -15,12 +15,12 @@ import math
 import numpy as np
 from numba import njit
 
-from mobilemap.trajectory.measurements.geometry import A0, N_STATES, dcm2rpy
+from mobilemap.trajectory.measurements.geometry import A0, N_STATES, dcm2rpy, mv3
 
 __all__ = ["mag_imu", "mag_imu_conditions", "psi2rpy"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def psi2rpy(rpy: np.ndarray) -> np.ndarray:
     """``d(roll, pitch, yaw) / d psi`` (3, 3) for ``R_hat = (I + [psi x]) R``, ``R = Rz Ry Rx``.
 
@@ -40,7 +40,7 @@ def psi2rpy(rpy: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mag_imu_conditions(
     gnss_gap_s: float,
     bias_b_radps: np.ndarray,
@@ -68,7 +68,7 @@ def mag_imu_conditions(
         bz = abs(r_b_n[2, 0] * b[0] + r_b_n[2, 1] * b[1] + r_b_n[2, 2] * b[2])
         if not bz > bias_min_radps:
             return False
-    m_n = r_b_n @ m_b
+    m_n = mv3(r_b_n, m_b)
     norm = math.sqrt(m_n[0] ** 2 + m_n[1] ** 2 + m_n[2] ** 2)
     if not abs(norm / ref_norm - 1.0) < norm_gate:
         return False
@@ -80,7 +80,7 @@ def mag_imu_conditions(
     return abs(fn - g_mps2) < sf_gate_mps2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mag_imu(
     r_b_n: np.ndarray,
     f_b: np.ndarray,

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mobilemap.trajectory.measurements.geometry import A0, N_STATES, V0, exp_so3, skew
+from mobilemap.trajectory.measurements.geometry import A0, N_STATES, V0, exp_so3, mm3, mv3, skew
 
 __all__ = ["nhc"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def nhc(vel_ned_mps: np.ndarray, r_b_n: np.ndarray, vib_b_rad: np.ndarray, sd_mps: float) -> tuple:
     """Innovation (2,), H (2, N_STATES), R (2, 2) of ``v_y^b = v_z^b = 0``.
 
@@ -19,9 +19,9 @@ def nhc(vel_ned_mps: np.ndarray, r_b_n: np.ndarray, vib_b_rad: np.ndarray, sd_mp
     shorten the velocity by ``v (1 - cos(vibration))`` at every update, a systematic
     deceleration that builds up metres in an outage.
     """
-    r_nb = (r_b_n @ exp_so3(-vib_b_rad)).T
-    v_b = r_nb @ vel_ned_mps
-    hv = r_nb @ skew(vel_ned_mps)
+    r_nb = mm3(r_b_n, exp_so3(-vib_b_rad)).T.copy()
+    v_b = mv3(r_nb, vel_ned_mps)
+    hv = mm3(r_nb, skew(vel_ned_mps))
     h = np.zeros((2, N_STATES))
     for i in range(2):
         for j in range(3):

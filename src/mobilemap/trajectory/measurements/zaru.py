@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mobilemap.trajectory.measurements.geometry import BG0, N_STATES
+from mobilemap.trajectory.measurements.geometry import BG0, N_STATES, mtv3
 
 __all__ = ["zaru"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def zaru(
     bias_b_radps: np.ndarray,
     mean_rate_b_radps: np.ndarray,
@@ -24,7 +24,7 @@ def zaru(
     sd of that mean (the angle random walk over the window's length). The attitude term of the
     Earth rate (15 deg/h times the attitude error) is negligible beside it.
     """
-    y = bias_b_radps - (mean_rate_b_radps - r_b_n.T @ w_ie_n_radps)
+    y = bias_b_radps - (mean_rate_b_radps - mtv3(r_b_n, w_ie_n_radps))
     h = np.zeros((3, N_STATES))
     for i in range(3):
         h[i, BG0 + i] = 1.0
