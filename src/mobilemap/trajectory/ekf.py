@@ -530,6 +530,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "zupt_sd": cfg.zupt_sd_mps,
         "nhc": float(cfg.nhc),
         "nhc_sd": cfg.nhc_sd_mps,
+        "nhc_sd_v": cfg.nhc_sd_mps if cfg.nhc_vertical_sd_mps is None else cfg.nhc_vertical_sd_mps,
         "nhc_min": cfg.nhc_min_speed_mps,
         "nhc_dt": cfg.nhc_interval_s,
         "ahrs_imu": 0.0,

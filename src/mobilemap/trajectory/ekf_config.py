@@ -75,6 +75,12 @@ class EkfConfig:
         veto and ``ahrs_imu_reaid_*``); 0.05 instead of 0.02 still lowers the smoothed
         attitude NEES of trailer seeds 3 and 5 from 1.8 / 1.5 to 1.5 / 1.3 per dof, left
         for a later look (it would also loosen the boulevard runs).
+    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s (None: ``nhc_sd_mps``).
+        On the simulated cart (AHRS440 A1 samples, 0.6 m/s) that row turns a centimetre-per-second
+        vertical velocity error into a pitch error of 1-2 deg held with a 0.14 deg sd: with it
+        off (1 m/s) boulevard seed 51 has 0.38 instead of 1.19 deg pitch rms inside its outage
+        and a smoothed attitude NEES of 1.35 instead of 29 per dof there; 0.1 or 0.3 m/s still
+        give 22 and 7. Not changed by default until that is understood.
     static_max_s : longest initial static period used for alignment, s.
     heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
     mag_declination_rad : magnetic declination added to magnetic headings.
@@ -186,6 +192,7 @@ class EkfConfig:
     vel_sd_vertical_factor: float = 1.7
     nhc: bool = True
     nhc_sd_mps: float = 0.02
+    nhc_vertical_sd_mps: float | None = None
     nhc_min_speed_mps: float = 0.2
     nhc_interval_s: float = 0.1
     zupt: bool = True

@@ -125,6 +125,7 @@ CFG_NAMES = (
     "mi_diag",  # 1: diagonal R (annex F)
     "mi_ref_norm",  # reference field norm (iron-corrected), gauss
     "mi_ref_dip",  # reference dip, rad
+    "nhc_sd_v",  # sd of the vertical row of the non-holonomic constraint, m/s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -186,6 +187,7 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _MIDIAG,
     _MIREFN,
     _MIREFD,
+    _NHCSDV,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -875,7 +877,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             and te - last_nhc_t >= cf[_NHCDT] - 1e-6
             and math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) > cf[_NHCMIN]
         ):
-            y, hm, rm = nhc(v, r, ev_vec[e, 9:12].copy(), cf[_NHCSD])
+            y, hm, rm = nhc(v, r, ev_vec[e, 9:12].copy(), cf[_NHCSD], cf[_NHCSDV])
             ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
             if ok:
                 pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)

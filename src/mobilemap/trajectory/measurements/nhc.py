@@ -11,8 +11,16 @@ __all__ = ["nhc"]
 
 
 @njit(cache=True, error_model="numpy")
-def nhc(vel_ned_mps: np.ndarray, r_b_n: np.ndarray, vib_b_rad: np.ndarray, sd_mps: float) -> tuple:
+def nhc(
+    vel_ned_mps: np.ndarray,
+    r_b_n: np.ndarray,
+    vib_b_rad: np.ndarray,
+    sd_mps: float,
+    sd_vertical_mps: float,
+) -> tuple:
     """Innovation (2,), H (2, N_STATES), R (2, 2) of ``v_y^b = v_z^b = 0``.
+
+    ``sd_mps`` is the sd of the lateral row, ``sd_vertical_mps`` that of the vertical one.
 
     ``vib_b_rad`` is the body vibration angle (integrated rate minus its 1 s average): the
     constraint holds in the vibration-free body axes. Projecting on the vibrating axes would
@@ -27,4 +35,7 @@ def nhc(vel_ned_mps: np.ndarray, r_b_n: np.ndarray, vib_b_rad: np.ndarray, sd_mp
         for j in range(3):
             h[i, V0 + j] = r_nb[i + 1, j]
             h[i, A0 + j] = hv[i + 1, j]
-    return v_b[1:].copy(), h, np.eye(2) * sd_mps**2
+    r = np.zeros((2, 2))
+    r[0, 0] = sd_mps**2
+    r[1, 1] = sd_vertical_mps**2
+    return v_b[1:].copy(), h, r

@@ -1,0 +1,76 @@
+"""Honest smoothed sigmas inside RTK outages, on simulator seeds that no tuning used (issue 11.5).
+
+Mean NEES per degree of freedom of the smoothed (``ekf-rts``) position and attitude, over the
+epochs inside the RTK outages only, pooled over two boulevard (cart, AHRS440 A1 samples, HS
+receiver) and two trailer surveys of 150 s run through the pipeline as a user runs them
+(``mobilemap trajectory``, each project's defaults). Target: between 0.7 and 1.5.
+
+Seeds. The filter defaults (the cart and trailer presets of ``trajectory/platform.py`` are the
+``EkfConfig`` defaults) were tuned on boulevard seeds 0-9 (``benchmarks/bench_trajectory.py``),
+13, 16, 26, 30 (``test_traj_outages.py``), 1-3 and 5 (``test_traj_embedded.py``, issue 11) and
+trailer seeds 1-6 (``test_traj_trailer.py``, ``EkfConfig`` docstring); the car preset on the real
+drive. Seeds 51 of both scenarios served the investigation of this test's failure (below). The
+seeds here, 52 and 53 of each scenario, were used for nothing else.
+
+Measured (commit of this test): boulevard 52/53 and trailer 52/53 give the figures in
+``test_smoothed_nees_inside_outages``; the attitude NEES is far above 1.5 on the boulevard: the
+pitch drifts by 1-2 deg while its sd says 0.14 deg. The vertical row of the non-holonomic
+constraint is what makes it so: with it off (``nhc_vertical_sd_mps = 1``) boulevard seed 51 goes
+from 3.91 / 29.2 (position / attitude NEES inside its 40 s outage) to 0.76 / 1.35, trailer 51 from
+1.75 / 3.48 to 0.47 / 2.85 (its yaw, 0.36 deg rms against a 0.15 deg sd, remains); a loosened row
+(0.1 or 0.3 m/s) still gives 22 and 7. The test stays a strict expected failure until that is
+understood and fixed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mobilemap.io.truth import truth_outages, truth_trajectory
+from mobilemap.pipeline.trajectory_step import run_trajectory
+from mobilemap.sim.project import simulate_project
+from mobilemap.trajectory.evaluate import errors_vs_truth
+
+#: test seeds, not used by any tuning (see the module docstring)
+SEEDS = {"boulevard": (52, 53), "trailer": (52, 53)}
+DURATION_S = 150.0
+
+
+def _inside_nees(scenario: str, seed: int, root: Path) -> tuple[np.ndarray, np.ndarray]:
+    """NEES (3 dof each) of position and attitude at the epochs inside the RTK outages."""
+    simulate_project(
+        root, scenario, seed=seed, duration_s=DURATION_S, camera=False, reference=False
+    )
+    traj, _ = run_trajectory(root, method="ekf-rts")
+    e = errors_vs_truth(traj, truth_trajectory(root / "truth" / "trajectory.npz"))
+    inside = np.zeros(e.t_gps_s.size, dtype=bool)
+    for a, b in truth_outages(root / "truth"):
+        inside |= (e.t_gps_s >= a) & (e.t_gps_s <= b)
+    assert inside.sum() > 100, (scenario, seed, "no RTK outage in the survey")
+    return e.nees_pos[inside], e.nees_att[inside]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="smoothed attitude optimistic inside outages (boulevard pitch, the vertical NHC row)",
+)
+def test_smoothed_nees_inside_outages(tmp_path_factory: pytest.TempPathFactory) -> None:
+    pos, att, per_run = [], [], {}
+    for scenario, seeds in SEEDS.items():
+        for seed in seeds:
+            p, a = _inside_nees(scenario, seed, tmp_path_factory.mktemp(f"{scenario}{seed}"))
+            pos.append(p)
+            att.append(a)
+            per_run[f"{scenario}{seed}"] = (
+                round(float(np.nanmean(p) / 3.0), 2),
+                round(float(np.nanmean(a) / 3.0), 2),
+            )
+    per_dof_pos = float(np.nanmean(np.concatenate(pos)) / 3.0)
+    per_dof_att = float(np.nanmean(np.concatenate(att)) / 3.0)
+    print(per_run, per_dof_pos, per_dof_att)
+    assert 0.7 < per_dof_pos < 1.5, (per_dof_pos, per_run)
+    assert 0.7 < per_dof_att < 1.5, (per_dof_att, per_run)
