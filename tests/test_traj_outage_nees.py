@@ -12,9 +12,10 @@ trailer seeds 1-6 (``test_traj_trailer.py``, ``EkfConfig`` docstring); the car p
 drive. Seeds 51 of both scenarios served the investigation of this test's failure (below). The
 seeds here, 52 and 53 of each scenario, were used for nothing else.
 
-Measured (commit of this test): boulevard 52/53 and trailer 52/53 give the figures in
-``test_smoothed_nees_inside_outages``; the attitude NEES is far above 1.5 on the boulevard: the
-pitch drifts by 1-2 deg while its sd says 0.14 deg. The vertical row of the non-holonomic
+Measured when this test was written (position / attitude NEES per dof inside the outages):
+boulevard 52 10.99 / 6.57, boulevard 53 1.20 / 1.00, trailer 52 2.02 / 1.10, trailer 53
+1.91 / 1.05; pooled 3.88 / 2.35. On boulevard seed 51 (200 s, a 40 s outage) the pitch drifts by
+1-2 deg while its sd says 0.14 deg. The vertical row of the non-holonomic
 constraint is what makes it so: with it off (``nhc_vertical_sd_mps = 1``) boulevard seed 51 goes
 from 3.91 / 29.2 (position / attitude NEES inside its 40 s outage) to 0.76 / 1.35, trailer 51 from
 1.75 / 3.48 to 0.47 / 2.85 (its yaw, 0.36 deg rms against a 0.15 deg sd, remains); a loosened row

@@ -10,6 +10,10 @@ by the caller; the loop takes plain arrays and the settings as one float vector
 (:data:`CFG_NAMES`, :func:`config_vector`).
 
 The ``.py_func`` of :func:`run_forward` runs the same code in Python (tested to agree).
+
+Caching: numba's on-disk cache of :func:`run_forward` is keyed on this file only; a change to a
+measurement module alone can leave the cached loop running the former code (seen while
+developing). After such an edit delete ``src/mobilemap/trajectory/**/__pycache__/*.nb[ic]``.
 """
 
 from __future__ import annotations
