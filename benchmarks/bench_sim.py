@@ -1,11 +1,20 @@
-"""Benchmark: simulate a 10-minute boulevard survey (target: under 60 s on one core, under 500 MB).
+"""Benchmark: simulate a 10-minute boulevard survey (target: under 20 s wall on 2 cores).
 
-Prints one line per figure: ``<name> <value> <unit>``: the wall-clock time, the size of the
-project folder written (photos and reference data included) and the peak resident memory.
+Prints one line per figure: ``<name> <value> <unit>``: ``simulate_600s_wall`` (the whole
+:func:`simulate_project`, seconds of wall clock), ``simulate_600s_cpu`` (CPU seconds of the
+process, every thread), the wall and CPU time of each part (the simulator's progress steps:
+``sim_part_<step>_wall`` / ``_cpu``), the size of the project folder written and the peak resident
+memory. The machine's load average is printed too (``load_1min``): on a shared machine the
+wall time depends on it, the CPU time much less.
+
+Usage: ``python benchmarks/bench_sim.py [DURATION_S] [SEED]`` (default 600 s, seed 21: the survey
+``../shared/checks/10-throughput.sh`` times with ``mobilemap simulate``). Run it twice: the first
+run of a new source compiles the numba kernels (cached on disk for the next process).
 """
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import tempfile
@@ -13,25 +22,56 @@ import time
 from pathlib import Path
 
 
-def run(duration_s: float = 600.0) -> list[tuple[str, float, str]]:
-    """Simulate a boulevard survey of ``duration_s`` and measure time and peak memory."""
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def run(duration_s: float = 600.0, seed: int = 21) -> list[tuple[str, float, str]]:
+    """Simulate a boulevard survey of ``duration_s`` and measure time, parts and peak memory."""
     from mobilemap.sim.project import simulate_project
 
+    parts: dict[str, list[float]] = {}
+    state = {"name": "setup", "wall": time.perf_counter(), "cpu": _cpu_s()}
+
+    def progress(name: str, _frac: float) -> None:
+        if name == state["name"]:
+            return
+        now, cpu = time.perf_counter(), _cpu_s()
+        acc = parts.setdefault(str(state["name"]), [0.0, 0.0])
+        acc[0] += now - float(state["wall"])
+        acc[1] += cpu - float(state["cpu"])
+        state.update(name=name, wall=now, cpu=cpu)
+
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        simulate_project(Path(tmp) / "sim", "boulevard", seed=0, duration_s=duration_s)
-        dt = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), _cpu_s()
+        state.update(wall=t0, cpu=c0)
+        simulate_project(
+            Path(tmp) / "sim", "boulevard", seed=seed, duration_s=duration_s, progress=progress
+        )
+        dt, dc = time.perf_counter() - t0, _cpu_s() - c0
         size = sum(p.stat().st_size for p in (Path(tmp) / "sim").rglob("*") if p.is_file())
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
-    minutes = round(duration_s / 60.0)
-    return [
-        (f"sim_boulevard_{minutes}min_time", dt, "s"),
-        (f"sim_boulevard_{minutes}min_size", size / 2**20, "MB"),
-        (f"sim_boulevard_{minutes}min_peak_mem", peak_kb / 1024.0, "MB"),
+    tag = f"{round(duration_s)}s"
+    out = [
+        (f"simulate_{tag}_wall", dt, "s"),
+        (f"simulate_{tag}_cpu", dc, "s"),
+        ("load_1min", load, ""),
     ]
+    for name, (w, c) in parts.items():
+        key = name.replace(" ", "_")
+        out.append((f"sim_part_{key}_wall", w, "s"))
+        out.append((f"sim_part_{key}_cpu", c, "s"))
+    out += [
+        (f"simulate_{tag}_size", size / 2**20, "MB"),
+        (f"simulate_{tag}_peak_mem", peak_kb / 1024.0, "MB"),
+    ]
+    return out
 
 
 if __name__ == "__main__":
     dur = float(sys.argv[1]) if len(sys.argv) > 1 else 600.0
-    for name, value, unit in run(dur):
-        print(f"{name} {value:.2f} {unit}")
+    sd = int(sys.argv[2]) if len(sys.argv) > 2 else 21
+    for name, value, unit in run(dur, sd):
+        print(f"{name} {value:.2f} {unit}".rstrip())

@@ -50,6 +50,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import tomli_w
 
@@ -407,6 +408,7 @@ _BASE = np.array([_BASE_RGB[m.name] for m in MATERIALS])
 _SKY_ZENITH = np.array([0.45, 0.62, 0.88])
 _SKY_HORIZON = np.array([0.80, 0.86, 0.94])
 
+_WEIGHTS = (0.35, 0.25, 0.15)  # of the texture's three lattice scales
 _M1 = np.uint64(0x9E3779B97F4A7C15)
 _M2 = np.uint64(0xBF58476D1CE4E5B9)
 _M3 = np.uint64(0x94D049BB133111EB)
@@ -424,6 +426,61 @@ def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: int) -> np.nda
     h = (h ^ (h >> np.uint64(27))) * _M3
     h = h ^ (h >> np.uint64(31))
     return np.asarray((h >> np.uint64(11)).astype(np.float64) * (1.0 / 2.0**53))
+
+
+@numba.njit(cache=True, inline="always")
+def _hash01_one(ix: int, iy: int, iz: int, salt: int) -> float:
+    """:func:`_hash01` of one cell (the same splitmix64, bit for bit)."""
+    h = (
+        np.uint64(ix) * np.uint64(0x9E3779B97F4A7C15)
+        ^ (np.uint64(iy) * np.uint64(0xBF58476D1CE4E5B9))
+        ^ (np.uint64(iz) * np.uint64(0x94D049BB133111EB))
+        ^ np.uint64(salt)
+    )
+    h = (h ^ (h >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    h = (h ^ (h >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    h = h ^ (h >> np.uint64(31))
+    return float(h >> np.uint64(11)) * (1.0 / 2.0**53)
+
+
+@numba.njit(cache=True, parallel=True)
+def _shade_kernel(  # noqa: ANN001
+    o3, d, rng_m, mat, cos_i, base, sky_h, sky_dzh,
+    off, cells, weights, salts, dot_cell, dot_salt, dot_fraction,
+    img,
+):  # fmt: skip
+    """The colour (N, 3), 0-1, of every pixel ray: :meth:`FacadeTexture.rgb` at the hit, the
+    sky gradient where nothing was hit; the arithmetic of the numpy forms, in their order."""
+    n = d.shape[0]
+    for i in numba.prange(n):
+        r = rng_m[i]
+        if not np.isfinite(r):
+            el = min(max(-d[i, 2], 0.0), 1.0)
+            se = np.sqrt(el)
+            for c in range(3):
+                img[i, c] = sky_h[c] + sky_dzh[c] * se
+            continue
+        p0 = o3[0] + r * d[i, 0]
+        p1 = o3[1] + r * d[i, 1]
+        p2 = o3[2] + r * d[i, 2]
+        v = 1.0
+        for k in range(3):
+            cell = cells[k]
+            q0 = np.int64(np.floor(p0 / cell + off[k, 0]))
+            q1 = np.int64(np.floor(p1 / cell + off[k, 1]))
+            q2 = np.int64(np.floor(p2 / cell + off[k, 2]))
+            w = weights[k]
+            v *= 1.0 - w + w * _hash01_one(q0, q1, q2, salts[k])
+        q0 = np.int64(np.floor(p0 / dot_cell + off[3, 0]))
+        q1 = np.int64(np.floor(p1 / dot_cell + off[3, 1]))
+        q2 = np.int64(np.floor(p2 / dot_cell + off[3, 2]))
+        if _hash01_one(q0, q1, q2, dot_salt) < dot_fraction:
+            v *= 0.3
+        shade = 0.35 + 0.65 * min(max(cos_i[i], 0.0), 1.0)
+        vs = v * shade
+        m = mat[i]
+        for c in range(3):
+            img[i, c] = base[m, c] * vs
 
 
 @dataclass(frozen=True)
@@ -446,8 +503,7 @@ class FacadeTexture:
         p = np.asarray(p_ned_m, dtype=float).reshape(-1, 3)
         off = np.random.default_rng(self.seed).random((4, 3))
         v = np.ones(p.shape[0])
-        weights = (0.35, 0.25, 0.15)
-        for k, (cell, w) in enumerate(zip(self.cells_m, weights, strict=True)):
+        for k, (cell, w) in enumerate(zip(self.cells_m, _WEIGHTS, strict=True)):
             q = np.floor(p / cell + off[k]).astype(np.int64)
             v *= 1.0 - w + w * _hash01(q[:, 0], q[:, 1], q[:, 2], self.seed * 8 + k)
         q = np.floor(p / self.dot_cell_m + off[3]).astype(np.int64)
@@ -462,6 +518,34 @@ class FacadeTexture:
         m = np.asarray(material)
         shade = 0.35 + 0.65 * np.clip(np.asarray(cos_incidence, dtype=float), 0.0, 1.0)
         return np.asarray(_BASE[m] * (self.value(p_ned_m) * shade)[:, None])
+
+    def shade_rays(
+        self, origin_ned_m: np.ndarray, d: np.ndarray, range_m: np.ndarray, material: np.ndarray,
+        cos_incidence: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        """Colour (N, 3), 0-1, of rays from ``origin_ned_m`` (3,) m along ``d`` (N, 3): the
+        shaded texture (:meth:`rgb`) at their hits (``range_m`` finite), the sky gradient
+        elsewhere; one compiled pass, equal to the numpy forms."""
+        n = d.shape[0]
+        img = np.empty((n, 3))
+        k = len(self.cells_m)
+        if k != 3:
+            raise ValueError(f"FacadeTexture holds 3 cell sizes, got {k}")
+        _shade_kernel(
+            np.ascontiguousarray(origin_ned_m, dtype=np.float64),
+            np.ascontiguousarray(d, dtype=np.float64),
+            np.ascontiguousarray(range_m, dtype=np.float64),
+            np.ascontiguousarray(material, dtype=np.int64),
+            np.ascontiguousarray(cos_incidence, dtype=np.float64),
+            _BASE, _SKY_HORIZON, _SKY_ZENITH - _SKY_HORIZON,
+            np.random.default_rng(self.seed).random((4, 3)),
+            np.asarray(self.cells_m, dtype=np.float64),
+            np.asarray(_WEIGHTS, dtype=np.float64),
+            np.array([self.seed * 8 + j for j in range(3)], dtype=np.int64),
+            float(self.dot_cell_m), int(self.seed * 8 + 7), float(self.dot_fraction),
+            img,
+        )  # fmt: skip
+        return img
 
 
 class PhotoRenderer:
@@ -508,14 +592,9 @@ class PhotoRenderer:
         hits = self.scene.cast(
             np.broadcast_to(o3, (n, 3)), d, opaque=True, max_range_m=self.max_range_m
         )
-        rng_m, mat, cos_i = hits.range_m, hits.material, hits.cos_incidence
-        ok = np.isfinite(rng_m)
-        img = np.empty((n, 3))
-        # sky: from the horizon colour to the zenith colour with the elevation (z is down)
-        el = np.clip(-d[~ok, 2], 0.0, 1.0)[:, None]
-        img[~ok] = _SKY_HORIZON + (_SKY_ZENITH - _SKY_HORIZON) * np.sqrt(el)
-        p = o3 + rng_m[ok, None] * d[ok]
-        img[ok] = self.texture.rgb(p, mat[ok], cos_i[ok])
+        # the texture where a ray hits, else the sky: from the horizon colour to the zenith
+        # colour with the elevation (z is down)
+        img = self.texture.shade_rays(o3, d, hits.range_m, hits.material, hits.cos_incidence)
         out = np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8)
         return out.reshape(io.height_px, io.width_px, 3)
 

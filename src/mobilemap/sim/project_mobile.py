@@ -11,7 +11,6 @@ options a data sheet gives.
 
 from __future__ import annotations
 
-import gzip
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
+from mobilemap.io.csvfast import Column, format_csv
 from mobilemap.records import Calibration, Motion, ScanShots
 from mobilemap.sim.clocks import LaptopClock, quantise_us
 from mobilemap.sim.project_common import (
@@ -125,45 +125,45 @@ def _trim_heap() -> None:
         pass
 
 
-def _fmt_cols(cols: list[tuple[str, np.ndarray]]) -> bytes:
-    parts = []
-    for fmt, c in cols:
-        parts.append(np.char.mod(fmt, c))
-    rows = parts[0]
-    for p in parts[1:]:
-        rows = np.char.add(np.char.add(rows, ","), p)
-    return ("\n".join(rows.tolist()) + "\n").encode("ascii")
+#: zlib level of the gzip truth tables: fast (they are read once, by the tests and checks)
+_GZIP_LEVEL = 1
+
+
+def _shot_columns(
+    scan: ScanSim, motion: Motion, crs: str, is_zero: np.ndarray, sl: slice
+) -> dict[str, Column]:
+    """The columns of truth/shots.csv.gz for the shots ``sl``: name -> (values, format)."""
+    hit = scan.hit_ned_m[sl]
+    lat, lon, h = frames.ned2geodetic(
+        hit[:, 0], hit[:, 1], hit[:, 2], motion.lat0_rad, motion.lon0_rad, motion.h0_m
+    )
+    x, y, z = to_output_crs(crs, lat, lon, h)
+    return {
+        "shot_id": (np.arange(sl.start, sl.stop), "%d"),
+        "t_gps_s": (scan.t_gps_s[sl], "%.7f"),
+        "x": (x, "%.7f"),
+        "y": (y, "%.7f"),
+        "z": (z, "%.7f"),
+        "is_zero": (is_zero[sl], "%d"),
+    }
 
 
 def _write_shots_csv(path: Path, scan: ScanSim, motion: Motion, crs: str) -> None:
-    """truth/shots.csv.gz, streamed in blocks (bounded memory), byte-reproducible gzip."""
+    """truth/shots.csv.gz (:func:`_shot_columns`), in blocks formatted and compressed in a
+    thread pool (bounded memory), byte-reproducible gzip."""
+    from functools import partial
+
+    from mobilemap.io.csvfast import write_csv_gz
+
     zero = scan.is_zero
     n = len(scan)
-    step = 20_000
-    with (
-        path.open("wb") as raw,
-        gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=3) as gz,
-    ):
-        gz.write(b"shot_id,t_gps_s,x,y,z,is_zero\n")
-        for a in range(0, n, step):
-            sl = slice(a, min(a + step, n))
-            hit = scan.hit_ned_m[sl]
-            lat, lon, h = frames.ned2geodetic(
-                hit[:, 0], hit[:, 1], hit[:, 2], motion.lat0_rad, motion.lon0_rad, motion.h0_m
-            )
-            x, y, z = to_output_crs(crs, lat, lon, h)
-            gz.write(
-                _fmt_cols(
-                    [
-                        ("%d", np.arange(sl.start, sl.stop)),
-                        ("%.7f", scan.t_gps_s[sl]),
-                        ("%.7f", x),
-                        ("%.7f", y),
-                        ("%.7f", z),
-                        ("%d", zero[sl].astype(np.int8)),
-                    ]
-                )
-            )
+    step = 100_000
+    header = ",".join(_shot_columns(scan, motion, crs, zero, slice(0, 0)))
+    blocks = (
+        partial(_shot_columns, scan, motion, crs, zero, slice(a, min(a + step, n)))
+        for a in range(0, n, step)
+    )
+    write_csv_gz(path, header, blocks, level=_GZIP_LEVEL)
 
 
 def _write_arrival(
@@ -187,7 +187,13 @@ def _write_arrival(
     t_arr = t_gps + wire + cc.ahrs_delay_s + rng.exponential(0.0005, n)
     t_pc = clock.gps2pc(t_arr, rng)
     t_pc = np.maximum.accumulate(t_pc)  # a log is written in arrival order
-    body = _fmt_cols([("%d", np.arange(n)), ("%d", np.arange(n) * size), ("%.6f", t_pc)])
+    body = format_csv(
+        {
+            "packet_index": (np.arange(n), "%d"),
+            "byte_offset": (np.arange(n) * size, "%d"),
+            "t_pc_s": (t_pc, "%.6f"),
+        }
+    )
     path.write_bytes(b"packet_index,byte_offset,t_pc_s\n" + body)
     return t_pc
 
@@ -348,9 +354,10 @@ def _simulate_mobile(
     _trim_heap()
     scan = simulate_scanner(sc, motion, scene, cal, rng["scanner"])
     # the truth of the shots first, then drop its big arrays before the capture is built
-    step("truth", 0.5)
+    step("truth shots", 0.5)
     files["truth_shots"] = out / "truth" / "shots.csv.gz"
     _write_shots_csv(files["truth_shots"], scan, motion, sc.output_crs)
+    step("truth npz", 0.55)
     rec = scan.recorded
     files["truth_shots_scanner"] = out / "truth" / "shots_scanner.npz"
     _savez(

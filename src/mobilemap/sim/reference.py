@@ -224,12 +224,15 @@ def sample_als(
     box = float(np.prod(hi - lo))
     n_box = int(rng.poisson(cfg.als_density_per_m2 * box))
     xy = lo + rng.random((n_box, 2)) * (hi - lo)
-    inside = tree.query(xy)[0] <= m
+    # a search bounded just past the margin: the same distances up to it, inf beyond (fast)
+    ub = m * (1.0 + 1e-9) + 1e-9
+    inside = tree.query(xy, distance_upper_bound=ub, workers=-1)[0] <= m
     xy = xy[inside]
     # the covered area, by the same test on a fine grid (0.5 m)
     g = 0.5
     gx, gy = np.meshgrid(np.arange(lo[0], hi[0], g) + g / 2, np.arange(lo[1], hi[1], g) + g / 2)
-    area = float((tree.query(np.column_stack([gx.ravel(), gy.ravel()]))[0] <= m).sum() * g * g)
+    d_grid = tree.query(np.column_stack([gx.ravel(), gy.ravel()]), distance_upper_bound=ub, workers=-1)[0]
+    area = float((d_grid <= m).sum() * g * g)
     n = xy.shape[0]
     # a north-south flight line: the beam tilts east or west by up to the half angle
     ang = np.deg2rad(cfg.als_half_angle_deg) * (2.0 * rng.random(n) - 1.0)

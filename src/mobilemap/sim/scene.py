@@ -173,7 +173,7 @@ def _cast_kernel(  # noqa: ANN001
     p0, u, v, nrm, uu, vv, mat, kind,
     sc, srad, smat, sdens,
     gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
-    ground_z,
+    ground_z, top_z,
     out_t, out_m, out_c,
 ):  # fmt: skip
     n = orig.shape[0]
@@ -184,7 +184,7 @@ def _cast_kernel(  # noqa: ANN001
             p0, u, v, nrm, uu, vv, mat, kind,
             sc, srad, smat, sdens,
             gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
-            ground_z,
+            ground_z, top_z,
             out_t, out_m, out_c,
         )  # fmt: skip
 
@@ -195,7 +195,7 @@ def _cast_block(  # noqa: ANN001
     p0, u, v, nrm, uu, vv, mat, kind,
     sc, srad, smat, sdens,
     gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
-    ground_z,
+    ground_z, top_z,
     out_t, out_m, out_c,
 ):  # fmt: skip
     res = np.empty(3)
@@ -238,6 +238,11 @@ def _cast_block(  # noqa: ANN001
         else:
             tmax_y = np.inf
             tdy = np.inf
+        # an upward ray is above every item of the grid (z < top_z) beyond t_top: the walk can
+        # stop there (sky rays of the photos would otherwise cross the whole range)
+        t_top = np.inf
+        if d[2] < -1e-12:
+            t_top = max((top_z - o[2]) / d[2], 0.0)
         t_enter = 0.0
         while True:
             if 0 <= ix < nx and 0 <= iy < ny:
@@ -250,7 +255,7 @@ def _cast_block(  # noqa: ANN001
                     best = _ray_spheres(o, d, sids, sc, srad, smat, sdens, best, uni[i, 0],
                                         uni[i, 1], opaque, res)  # fmt: skip
             t_exit = min(tmax_x, tmax_y)
-            if best <= t_exit or t_enter >= best or hx < 1e-9:
+            if best <= t_exit or t_enter >= best or hx < 1e-9 or t_exit > t_top:
                 break
             # leave the grid: nothing more to hit
             if (ix < 0 and step_x < 0) or (ix >= nx and step_x > 0):
@@ -349,6 +354,8 @@ class Scene:
             uu=np.einsum("ij,ij->i", self.u, self.u),
             vv=np.einsum("ij,ij->i", self.v, self.v),
             geo=np.array([gx0, gy0, nx, ny], dtype=float),
+            # 1 um above the highest point of any rectangle or sphere (z down: the smallest z)
+            top_z=np.array(float(bb_min[:, 2].min(initial=np.inf)) - 1e-6),
             rstart=rstart,
             ritems=ritems,
             sstart=sstart,
@@ -401,7 +408,7 @@ class Scene:
             self.p0, self.u, self.v, g["nrm"], g["uu"], g["vv"], self.material, _KIND,
             self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
             gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"], g["sitems"],
-            self.ground_z_m,
+            self.ground_z_m, float(g["top_z"]),
             out_t, out_m, out_c,
         )  # fmt: skip
         return Hits(range_m=out_t, material=out_m, cos_incidence=out_c)
