@@ -3,7 +3,7 @@
 Prints one line per figure: ``<name> <value> <unit>``: ``simulate_600s_wall`` (the whole
 :func:`simulate_project`, seconds of wall clock), ``simulate_600s_cpu`` (CPU seconds of the
 process, every thread), the wall and CPU time of each part (the simulator's progress steps:
-``sim_part_<step>_wall`` / ``_cpu``), the size of the project folder written and the peak resident
+``sim_part_<step>_wall`` / ``_thread_cpu``; parts overlap, each thread's part timed apart), the size of the project folder written and the peak resident
 memory. The machine's load average is printed too (``load_1min``): on a shared machine the
 wall time depends on it, the CPU time much less.
 
@@ -18,6 +18,7 @@ import os
 import resource
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -32,21 +33,28 @@ def run(duration_s: float = 600.0, seed: int = 21) -> list[tuple[str, float, str
     from mobilemap.sim.project import simulate_project
 
     parts: dict[str, list[float]] = {}
-    state = {"name": "setup", "wall": time.perf_counter(), "cpu": _cpu_s()}
+    # the simulator's parts run in several threads: one current part per thread, timed by the
+    # wall clock and by that thread's CPU time (the compiled kernels' worker threads excluded)
+    states: dict[int, dict[str, float | str]] = {}
+    lock = threading.Lock()
 
     def progress(name: str, _frac: float) -> None:
-        if name == state["name"]:
-            return
-        now, cpu = time.perf_counter(), _cpu_s()
-        acc = parts.setdefault(str(state["name"]), [0.0, 0.0])
-        acc[0] += now - float(state["wall"])
-        acc[1] += cpu - float(state["cpu"])
-        state.update(name=name, wall=now, cpu=cpu)
+        now, cpu = time.perf_counter(), time.thread_time()
+        with lock:
+            st = states.get(threading.get_ident())
+            if st is None:  # a thread's first part starts
+                states[threading.get_ident()] = {"name": name, "wall": now, "cpu": cpu}
+                return
+            if name == st["name"]:
+                return
+            acc = parts.setdefault(str(st["name"]), [0.0, 0.0])
+            acc[0] += now - float(st["wall"])
+            acc[1] += cpu - float(st["cpu"])
+            st.update(name=name, wall=now, cpu=cpu)
 
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         t0, c0 = time.perf_counter(), _cpu_s()
-        state.update(wall=t0, cpu=c0)
         simulate_project(
             Path(tmp) / "sim", "boulevard", seed=seed, duration_s=duration_s, progress=progress
         )
@@ -62,7 +70,7 @@ def run(duration_s: float = 600.0, seed: int = 21) -> list[tuple[str, float, str
     for name, (w, c) in parts.items():
         key = name.replace(" ", "_")
         out.append((f"sim_part_{key}_wall", w, "s"))
-        out.append((f"sim_part_{key}_cpu", c, "s"))
+        out.append((f"sim_part_{key}_thread_cpu", c, "s"))
     out += [
         (f"simulate_{tag}_size", size / 2**20, "MB"),
         (f"simulate_{tag}_peak_mem", peak_kb / 1024.0, "MB"),

@@ -46,6 +46,7 @@ import struct
 import tomllib
 import zlib
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -408,6 +409,8 @@ _BASE = np.array([_BASE_RGB[m.name] for m in MATERIALS])
 _SKY_ZENITH = np.array([0.45, 0.62, 0.88])
 _SKY_HORIZON = np.array([0.80, 0.86, 0.94])
 
+#: zlib level of the photos: fast (the texture's flat cells compress about as well as at 6)
+_PNG_LEVEL = 1
 _WEIGHTS = (0.35, 0.25, 0.15)  # of the texture's three lattice scales
 _M1 = np.uint64(0x9E3779B97F4A7C15)
 _M2 = np.uint64(0xBF58476D1CE4E5B9)
@@ -807,11 +810,23 @@ def write_photos(
     t_cam = clock.gps2pc(t + cfg.file_delay_s) + cam_offset_s
     make, model = _make_model(cfg.model)
     tags = [{"Make": make, "Model": model, **tt} for tt in exif_time_tags(t_cam, ex)]
-    for k in range(t.size):
-        img = renderer.render(poses.origin_ned_m[k], poses.r_c_n0[k])
-        write_png(pdir / names[k], img, exif=build_exif(tags[k]))
-        if progress is not None and k % 10 == 0:
-            progress("camera", k / max(t.size, 1))
+    # PNG encoding (zlib, which releases the GIL) in a thread while the next photo renders;
+    # a few photos in flight at most (bounded memory)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="png") as pool:
+        pending: list[Future[bytes]] = []
+        for k in range(t.size):
+            img = renderer.render(poses.origin_ned_m[k], poses.r_c_n0[k])
+            pending.append(
+                pool.submit(
+                    write_png, pdir / names[k], img, level=_PNG_LEVEL, exif=build_exif(tags[k])
+                )
+            )
+            while len(pending) > 2:
+                pending.pop(0).result()
+            if progress is not None and k % 10 == 0:
+                progress("camera", k / max(t.size, 1))
+        for f in pending:
+            f.result()
     t_pc = _floor_ms(clock.gps2pc(t + cfg.file_delay_s, r_clk))
     files: dict[str, Path] = {"photos": pdir, "photo_times": pdir / "times.csv"}
     lines = ["file,t_pc_s"] + [f"{n},{tp:.3f}" for n, tp in zip(names, t_pc, strict=True)]

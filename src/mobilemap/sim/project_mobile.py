@@ -11,6 +11,7 @@ options a data sheet gives.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -283,6 +284,49 @@ def _write_rtk_arrival(
     return link.to_dict()
 
 
+def _write_views(
+    out: Path,
+    sc: Scenario,
+    motion: Motion,
+    scene: Scene,
+    cal: Calibration,
+    clock: LaptopClock,
+    rng: dict[str, np.random.Generator],
+    step: ProgressFn,
+) -> tuple[dict[str, Path], dict[str, int]]:
+    """The photos (:func:`mobilemap.sim.camera.write_photos`) and the reference data
+    (:func:`mobilemap.sim.reference.write_reference`): their files and counts."""
+    files: dict[str, Path] = {}
+    counts: dict[str, int] = {}
+    if sc.camera is not None:
+        from mobilemap.sim.camera import write_photos
+
+        step("camera", 0.85)
+        ph = write_photos(
+            out, sc.camera, motion, scene, cal, clock, sc.output_crs, rng["camera"], step
+        )
+        files.update(ph["files"])
+        counts["photos"] = len(ph["names"])
+        del ph
+    if sc.reference is not None:
+        from mobilemap.sim.reference import write_reference
+
+        step("reference", 0.95)
+        ref = write_reference(
+            out,
+            sc.reference,
+            scene,
+            motion,
+            sc.output_crs,
+            rng["reference"],
+            nav_height_m=sc.motion.nav_height_m,
+        )
+        files.update({f"reference_{k}": v for k, v in ref["files"].items()})
+        counts.update(ref["counts"])
+    step("views done", 0.95)
+    return files, counts
+
+
 def _mobile_options(sc: Scenario) -> dict[str, Any]:
     """:func:`_stage_options` plus what the surveyor knows of the RTK link: its baud rate and
     the logger's delay (not the receiver's output delay, which the pipeline's default covers)."""
@@ -353,71 +397,53 @@ def _simulate_mobile(
     del imu
     _trim_heap()
     scan = simulate_scanner(sc, motion, scene, cal, rng["scanner"])
-    # the truth of the shots first, then drop its big arrays before the capture is built
-    step("truth shots", 0.5)
-    files["truth_shots"] = out / "truth" / "shots.csv.gz"
-    _write_shots_csv(files["truth_shots"], scan, motion, sc.output_crs)
-    step("truth npz", 0.55)
-    rec = scan.recorded
-    files["truth_shots_scanner"] = out / "truth" / "shots_scanner.npz"
-    _savez(
-        files["truth_shots_scanner"],
-        shot_id=rec.shot_id,
-        t_gps_s=scan.t_gps_s,
-        column_id=scan.column_id,
-        file_index=rec.file_index,
-        h_true_rad=scan.h_true_rad,
-        v_true_rad=scan.v_true_rad,
-        range_true_m=scan.range_true_m,
-        xyz_true_s_m=scan.xyz_true_s_m,
-        h_rec_rad=rec.h_angle_rad,
-        v_rec_rad=rec.v_angle_rad,
-        range_rec_m=rec.range_m,
-        xyz_rec_s_m=rec.xyz_s_m,
-        intensity=rec.intensity,
-        material=scan.material,
-        hit_ned_m=scan.hit_ned_m,
-    )
-    n_shots, n_zero = len(scan), int(scan.is_zero.sum())
-    link = _ScanLink.of(scan)
-    del scan, rec
-    _trim_heap()
-    step("scanner link", 0.6)
-    files["scanner"] = out / "raw" / "scanner.pcap"
-    cap = _write_capture(files["scanner"], link, clock, sc, rng["capture"], step)
-    link = replace(link, recorded=None)  # free the recorded shots
-    _trim_heap()
-    step("truth", 0.8)
-    _write_common_truth(out, sc, motion, scene, cal, files)
-    files["truth_sky"] = out / "truth" / "sky.npz"
-    _savez(files["truth_sky"], t_gps_s=motion.t_gps_s, masked=masked, masked_hs=masked_hs)
-    cam_counts: dict[str, int] = {}
-    if sc.camera is not None:
-        from mobilemap.sim.camera import write_photos
-
-        step("camera", 0.85)
-        ph = write_photos(
-            out, sc.camera, motion, scene, cal, clock, sc.output_crs, rng["camera"], step
+    # From here on the writers overlap (the same bytes as one after the other: every part has
+    # its own random stream): the photos and the reference data (compiled ray casting) in one
+    # thread, the shots truth (compiled formatting, zlib) in a pool, while this thread builds
+    # the scanner capture (Python). Only the photo thread launches parallel kernels.
+    with ThreadPoolExecutor(max_workers=3, thread_name_prefix="sim") as pool:
+        f_views = pool.submit(_write_views, out, sc, motion, scene, cal, clock, rng, step)
+        step("truth shots", 0.5)
+        files["truth_shots"] = out / "truth" / "shots.csv.gz"
+        f_shots = pool.submit(_write_shots_csv, files["truth_shots"], scan, motion, sc.output_crs)
+        rec = scan.recorded
+        files["truth_shots_scanner"] = out / "truth" / "shots_scanner.npz"
+        f_npz = pool.submit(
+            _savez,
+            files["truth_shots_scanner"],
+            shot_id=rec.shot_id,
+            t_gps_s=scan.t_gps_s,
+            column_id=scan.column_id,
+            file_index=rec.file_index,
+            h_true_rad=scan.h_true_rad,
+            v_true_rad=scan.v_true_rad,
+            range_true_m=scan.range_true_m,
+            xyz_true_s_m=scan.xyz_true_s_m,
+            h_rec_rad=rec.h_angle_rad,
+            v_rec_rad=rec.v_angle_rad,
+            range_rec_m=rec.range_m,
+            xyz_rec_s_m=rec.xyz_s_m,
+            intensity=rec.intensity,
+            material=scan.material,
+            hit_ned_m=scan.hit_ned_m,
         )
-        files.update(ph["files"])
-        cam_counts["photos"] = len(ph["names"])
-        del ph
+        n_shots, n_zero = len(scan), int(scan.is_zero.sum())
+        link = _ScanLink.of(scan)
+        del scan, rec  # the writers hold what they need until they are done
+        step("scanner link", 0.6)
+        files["scanner"] = out / "raw" / "scanner.pcap"
+        cap = _write_capture(files["scanner"], link, clock, sc, rng["capture"], step)
+        link = replace(link, recorded=None)  # free the recorded shots
+        step("truth", 0.8)
+        _write_common_truth(out, sc, motion, scene, cal, files)
+        files["truth_sky"] = out / "truth" / "sky.npz"
+        _savez(files["truth_sky"], t_gps_s=motion.t_gps_s, masked=masked, masked_hs=masked_hs)
+        f_shots.result()
+        f_npz.result()
         _trim_heap()
-    if sc.reference is not None:
-        from mobilemap.sim.reference import write_reference
-
-        step("reference", 0.95)
-        ref = write_reference(
-            out,
-            sc.reference,
-            scene,
-            motion,
-            sc.output_crs,
-            rng["reference"],
-            nav_height_m=sc.motion.nav_height_m,
-        )
-        files.update({f"reference_{k}": v for k, v in ref["files"].items()})
-        cam_counts.update(ref["counts"])
+        view_files, cam_counts = f_views.result()
+    files.update(view_files)
+    _trim_heap()
     outages = _runs(masked, motion.t_gps_s)
     files["truth_clocks"] = out / "truth" / "clocks.toml"
     _toml(

@@ -172,7 +172,7 @@ def _cast_kernel(  # noqa: ANN001
     orig, dirs, uni, max_range, opaque,
     p0, u, v, nrm, uu, vv, mat, kind,
     sc, srad, smat, sdens,
-    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
+    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems, ctop,
     ground_z, top_z,
     out_t, out_m, out_c,
 ):  # fmt: skip
@@ -183,7 +183,7 @@ def _cast_kernel(  # noqa: ANN001
             orig, dirs, uni, max_range, opaque,
             p0, u, v, nrm, uu, vv, mat, kind,
             sc, srad, smat, sdens,
-            gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
+            gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems, ctop,
             ground_z, top_z,
             out_t, out_m, out_c,
         )  # fmt: skip
@@ -194,7 +194,7 @@ def _cast_block(  # noqa: ANN001
     a0, a1, orig, dirs, uni, max_range, opaque,
     p0, u, v, nrm, uu, vv, mat, kind,
     sc, srad, smat, sdens,
-    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
+    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems, ctop,
     ground_z, top_z,
     out_t, out_m, out_c,
 ):  # fmt: skip
@@ -245,7 +245,12 @@ def _cast_block(  # noqa: ANN001
             t_top = max((top_z - o[2]) / d[2], 0.0)
         t_enter = 0.0
         while True:
-            if 0 <= ix < nx and 0 <= iy < ny:
+            t_exit = min(tmax_x, tmax_y)
+            # the lowest point of the ray in this cell (z down); above the top of every item
+            # of the cell, nothing there can be hit (an item whose hit lies in a later cell is
+            # tested there again)
+            z_low = o[2] + (t_enter if d[2] < 0.0 else min(t_exit, best)) * d[2]
+            if 0 <= ix < nx and 0 <= iy < ny and z_low >= ctop[ix * ny + iy]:
                 cid = ix * ny + iy
                 ids = ritems[rstart[cid] : rstart[cid + 1]]
                 best = _ray_rects(o, d, ids, p0, u, v, nrm, uu, vv, mat, kind, best, uni[i, 0],
@@ -254,7 +259,6 @@ def _cast_block(  # noqa: ANN001
                 if sids.size:
                     best = _ray_spheres(o, d, sids, sc, srad, smat, sdens, best, uni[i, 0],
                                         uni[i, 1], opaque, res)  # fmt: skip
-            t_exit = min(tmax_x, tmax_y)
             if best <= t_exit or t_enter >= best or hx < 1e-9 or t_exit > t_top:
                 break
             # leave the grid: nothing more to hit
@@ -349,7 +353,14 @@ class Scene:
         m = self.p0.shape[0]
         rstart, ritems = _build_grid(bb_min[:m], bb_max[:m], gx0, gy0, nx, ny)
         sstart, sitems = _build_grid(bb_min[m:], bb_max[m:], gx0, gy0, nx, ny)
+        # per cell: 1 um above the highest point of its items (+inf when empty)
+        ctop = np.full(nx * ny, np.inf)
+        cell_of = np.repeat(np.arange(nx * ny), np.diff(rstart))
+        np.minimum.at(ctop, cell_of, bb_min[ritems, 2] - 1e-6)
+        cell_of = np.repeat(np.arange(nx * ny), np.diff(sstart))
+        np.minimum.at(ctop, cell_of, bb_min[m + sitems, 2] - 1e-6)
         self._grid.update(
+            ctop=ctop,
             nrm=np.ascontiguousarray(nrm),
             uu=np.einsum("ij,ij->i", self.u, self.u),
             vv=np.einsum("ij,ij->i", self.v, self.v),
@@ -408,7 +419,7 @@ class Scene:
             self.p0, self.u, self.v, g["nrm"], g["uu"], g["vv"], self.material, _KIND,
             self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
             gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"], g["sitems"],
-            self.ground_z_m, float(g["top_z"]),
+            g["ctop"], self.ground_z_m, float(g["top_z"]),
             out_t, out_m, out_c,
         )  # fmt: skip
         return Hits(range_m=out_t, material=out_m, cos_incidence=out_c)
