@@ -56,6 +56,73 @@ class _Conn:
         self.acked = [isn_b, isn_a]
 
 
+def _fold(s: np.ndarray) -> np.ndarray:
+    """Ones' complement checksum of 16-bit word sums (int64): fold the carries, invert."""
+    for _ in range(3):
+        s = (s & 0xFFFF) + (s >> 16)
+    return np.asarray(~s & 0xFFFF)
+
+
+def _tcp_frames(
+    src: tuple[bytes, bytes, int],
+    dst: tuple[bytes, bytes, int],
+    seq: np.ndarray,
+    ack: np.ndarray,
+    flags: int,
+    ipid: np.ndarray,
+    payload: np.ndarray,
+) -> np.ndarray:
+    """K Ethernet/IPv4/TCP frames with equal payloads' length, as rows of a (K, 54 + L) array.
+
+    The bytes dpkt gives (:meth:`ScannerLinkWriter._frame`): IPv4 with DF, TTL 64, no options;
+    TCP without options, window 65535; both checksums computed, in numpy for all frames at once.
+
+    Parameters
+    ----------
+    src, dst : (mac, ip, port) of the sender and receiver.
+    seq, ack : (K,) sequence and acknowledgement numbers (already mod 2**32; ack 0 without ACK).
+    flags : TCP flags.
+    ipid : (K,) IP identification.
+    payload : (K, L) uint8.
+    """
+    (smac, sip, sport), (dmac, dip, dport) = src, dst
+    k, pl = payload.shape
+    tcp_len = 20 + pl
+    hdr = bytearray(54)
+    hdr[0:6], hdr[6:12], hdr[12:14] = dmac, smac, b"\x08\x00"
+    hdr[14:16] = b"\x45\x00"
+    hdr[16:18] = (20 + tcp_len).to_bytes(2, "big")
+    hdr[20:24] = b"\x40\x00\x40\x06"  # DF, no offset; TTL 64, TCP
+    hdr[26:30], hdr[30:34] = sip, dip
+    hdr[34:36], hdr[36:38] = sport.to_bytes(2, "big"), dport.to_bytes(2, "big")
+    hdr[46], hdr[47] = 0x50, flags
+    hdr[48:50] = b"\xff\xff"
+    a = np.empty((k, 54 + pl), dtype=np.uint8)
+    a[:, :54] = np.frombuffer(bytes(hdr), dtype=np.uint8)
+    a[:, 54:] = payload
+    seq = np.asarray(seq, dtype=np.int64) & 0xFFFFFFFF
+    ack = np.asarray(ack, dtype=np.int64) & 0xFFFFFFFF
+    ipid = np.asarray(ipid, dtype=np.int64) & 0xFFFF
+    a[:, 18:20] = ipid.astype(">u2").view(np.uint8).reshape(k, 2)
+    a[:, 38:42] = seq.astype(">u4").view(np.uint8).reshape(k, 4)
+    a[:, 42:46] = ack.astype(">u4").view(np.uint8).reshape(k, 4)
+    # IP header: the constant words plus the identification
+    w = np.frombuffer(bytes(hdr[14:34]), dtype=">u2").astype(np.int64)
+    a[:, 24:26] = _fold(int(w.sum()) + ipid).astype(">u2").view(np.uint8).reshape(k, 2)
+    # TCP: pseudo header, header words (checksum 0) and the payload's words (odd: zero-padded)
+    const = int(np.frombuffer(sip + dip, dtype=">u2").astype(np.int64).sum()) + 6 + tcp_len
+    const += int(np.frombuffer(bytes(hdr[34:54]), dtype=">u2").astype(np.int64).sum())
+    s = const + (seq >> 16) + (seq & 0xFFFF) + (ack >> 16) + (ack & 0xFFFF)
+    if pl:
+        even = pl - pl % 2
+        if even:
+            s = s + payload[:, :even].copy().view(">u2").astype(np.int64).sum(axis=1)
+        if pl % 2:
+            s = s + (payload[:, -1].astype(np.int64) << 8)
+    a[:, 50:52] = _fold(s).astype(">u2").view(np.uint8).reshape(k, 2)
+    return a
+
+
 _SCANNER_MAC = bytes.fromhex("0050c200000a")
 _LAPTOP_MAC = bytes.fromhex("001b21000002")
 
@@ -185,6 +252,51 @@ class ScannerLinkWriter:
         ip.df = 1
         eth = dpkt.ethernet.Ethernet(src=smac, dst=dmac, type=dpkt.ethernet.ETH_TYPE_IP, data=ip)
         return bytes(eth)
+
+    def _data_frames(
+        self,
+        conn: _Conn,
+        snd: int,
+        rcv: int,
+        data: bytes,
+        val: np.ndarray,
+        kind: np.ndarray,
+        ipid: np.ndarray,
+        isn_snd: int,
+        ack_rcv: int,
+    ) -> list[bytes]:
+        """The frames of one transfer (:func:`_tcp_frames`), in ``kind``'s order: data segment
+        ``val`` (kind 0, PSH|ACK from ``snd``) or the receiver's ACK up to byte ``val`` (1)."""
+        mss, n = self.mss, len(data)
+        buf = np.frombuffer(data, dtype=np.uint8)
+        out: list[bytes] = [b""] * kind.size
+        snd_end, rcv_end = conn.ends[snd], conn.ends[rcv]
+        # groups of equal payload length: the full segments, the last one, the ACKs
+        seg_len = np.minimum(mss, n - val * mss)
+        groups = [
+            (kind == 0) & (seg_len == mss),
+            (kind == 0) & (seg_len != mss),
+            kind == 1,
+        ]
+        for g, sel in enumerate(groups):
+            idx = np.flatnonzero(sel)
+            if idx.size == 0:
+                continue
+            if g < 2:
+                ln = int(seg_len[idx[0]])
+                pay = buf[(val[idx] * mss)[:, None] + np.arange(ln)]
+                rows = _tcp_frames(
+                    snd_end, rcv_end, isn_snd + val[idx] * mss,
+                    np.full(idx.size, ack_rcv), PSH | ACK, ipid[idx], pay,
+                )  # fmt: skip
+            else:
+                rows = _tcp_frames(
+                    rcv_end, snd_end, np.full(idx.size, ack_rcv), isn_snd + val[idx], ACK,
+                    ipid[idx], np.zeros((idx.size, 0), dtype=np.uint8),
+                )  # fmt: skip
+            for j, r in zip(idx.tolist(), rows, strict=True):
+                out[j] = r.tobytes()
+        return out
 
     def _push(self, t: float, frame: bytes) -> None:
         if not np.isfinite(t) or t < 0:
@@ -348,19 +460,30 @@ class ScannerLinkWriter:
         )
         isn_snd = conn.seq[snd]
         ack_rcv = conn.seq[rcv]
+        # the frames in the order they are made (each takes the next IP identification): a data
+        # segment (pushed once, twice when duplicated) and, every ack_every slots, an ACK
         upto = 0  # highest byte received (the receiver saw every segment; the capture may not)
+        order: list[tuple[int, int, float]] = []  # (kind 0 data / 1 ack, seg or upto, time)
         for slot, seg in enumerate(content):
             a = starts[seg]
-            payload = data[a : a + mss]
             ts = slots[slot]
-            upto = max(upto, a + len(payload))
+            upto = max(upto, min(a + mss, n))
             if (file_name, seg) not in self.drop:
-                fr = self._frame(conn, snd, isn_snd + a, ack_rcv, PSH | ACK, payload)
-                self._push(ts, fr)
-                if dup[seg]:
-                    self._push(ts + d / 2, fr)
+                order.append((0, seg, ts))
             if (slot + 1) % self.ack_every == 0 or slot == len(content) - 1:
-                self._push(ts + d / 10, self._frame(conn, rcv, ack_rcv, isn_snd + upto, ACK, b""))
+                order.append((1, upto, ts))
+        kind = np.array([o[0] for o in order], dtype=np.int64)
+        val = np.array([o[1] for o in order], dtype=np.int64)
+        ipid = (self._ipid + 1 + np.arange(kind.size)) & 0xFFFF
+        self._ipid = (self._ipid + kind.size) & 0xFFFF
+        frames = self._data_frames(conn, snd, rcv, data, val, kind, ipid, isn_snd, ack_rcv)
+        for (knd, v, ts), fr in zip(order, frames, strict=True):
+            if knd == 0:
+                self._push(ts, fr)
+                if dup[v]:
+                    self._push(ts + d / 2, fr)
+            else:
+                self._push(ts + d / 10, fr)
         conn.seq[snd] = isn_snd + n
         t_end = (slots[-1] if slots else t) + d
         t_end = self._teardown(t_end, conn, snd)

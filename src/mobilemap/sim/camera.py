@@ -62,7 +62,7 @@ from mobilemap.records import Calibration, Motion
 from mobilemap.sim.clocks import LaptopClock
 from mobilemap.sim.scanner import true_pose
 from mobilemap.sim.scenario import CameraConfig
-from mobilemap.sim.scene import MATERIALS, Scene
+from mobilemap.sim.scene import MATERIALS, PARALLEL_LOCK, Scene
 
 __all__ = [
     "ExifSettings",
@@ -534,6 +534,11 @@ class FacadeTexture:
         k = len(self.cells_m)
         if k != 3:
             raise ValueError(f"FacadeTexture holds 3 cell sizes, got {k}")
+        with PARALLEL_LOCK:
+            self._shade(origin_ned_m, d, range_m, material, cos_incidence, img)
+        return img
+
+    def _shade(self, origin_ned_m, d, range_m, material, cos_incidence, img) -> None:  # noqa: ANN001
         _shade_kernel(
             np.ascontiguousarray(origin_ned_m, dtype=np.float64),
             np.ascontiguousarray(d, dtype=np.float64),
@@ -548,7 +553,6 @@ class FacadeTexture:
             float(self.dot_cell_m), int(self.seed * 8 + 7), float(self.dot_fraction),
             img,
         )  # fmt: skip
-        return img
 
 
 class PhotoRenderer:

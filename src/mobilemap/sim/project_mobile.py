@@ -11,7 +11,7 @@ options a data sheet gives.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -352,6 +352,27 @@ def _simulate_mobile(
     rng: dict[str, np.random.Generator],
     step: ProgressFn,
 ) -> SimSummary:
+    # The photos and the reference data (:func:`_write_views`) need only the motion, scene and
+    # calibration: they are written in a thread of their own while this one simulates and
+    # writes the sensors (the same bytes as one after the other: every part has its own random
+    # stream, and the parallel kernels take turns, scene.PARALLEL_LOCK)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sim-views") as views:
+        f_views = views.submit(_write_views, out, sc, motion, scene, cal, clock, rng, step)
+        return _simulate_sensors(out, sc, seed, motion, scene, cal, clock, rng, step, f_views)
+
+
+def _simulate_sensors(
+    out: Path,
+    sc: Scenario,
+    seed: int,
+    motion: Motion,
+    scene: Scene,
+    cal: Calibration,
+    clock: LaptopClock,
+    rng: dict[str, np.random.Generator],
+    step: ProgressFn,
+    f_views: Future[tuple[dict[str, Path], dict[str, int]]],
+) -> SimSummary:
     from mobilemap.io.ahrs440_writer import write_ahrs440
     from mobilemap.io.nmea import write_nmea
     from mobilemap.io.ubx import write_ubx
@@ -397,12 +418,9 @@ def _simulate_mobile(
     del imu
     _trim_heap()
     scan = simulate_scanner(sc, motion, scene, cal, rng["scanner"])
-    # From here on the writers overlap (the same bytes as one after the other: every part has
-    # its own random stream): the photos and the reference data (compiled ray casting) in one
-    # thread, the shots truth (compiled formatting, zlib) in a pool, while this thread builds
-    # the scanner capture (Python). Only the photo thread launches parallel kernels.
-    with ThreadPoolExecutor(max_workers=3, thread_name_prefix="sim") as pool:
-        f_views = pool.submit(_write_views, out, sc, motion, scene, cal, clock, rng, step)
+    # the shots truth (compiled formatting, zlib: they release the GIL) in a pool, while this
+    # thread builds the scanner capture (Python)
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="sim-truth") as pool:
         step("truth shots", 0.5)
         files["truth_shots"] = out / "truth" / "shots.csv.gz"
         f_shots = pool.submit(_write_shots_csv, files["truth_shots"], scan, motion, sc.output_crs)
