@@ -60,10 +60,19 @@ def true_pose(motion: Motion, t_gps_s: np.ndarray) -> tuple[np.ndarray, ...]:
     r_b_n : (N, 3, 3), ``R_b^n`` against the local level at the interpolated position.
     """
     t = np.asarray(t_gps_s, dtype=float)
-    lat = np.interp(t, motion.t_gps_s, motion.lat_rad)
-    lon = np.interp(t, motion.t_gps_s, motion.lon_rad)
-    h = np.interp(t, motion.t_gps_s, motion.h_m)
-    r_b_n = frames.interp_dcm(t, motion.t_gps_s, frames.rpy2dcm(motion.rpy_rad))
+    # only the samples around the queried span (a block of shots needs a few seconds of the
+    # motion); two more on each side keep every query in the same interval, with the same
+    # interpolation, as over all the samples
+    tm = motion.t_gps_s
+    lo, hi = 0, tm.size
+    if t.size:
+        lo = max(int(np.searchsorted(tm, t.min(), "right")) - 2, 0)
+        hi = min(int(np.searchsorted(tm, t.max(), "right")) + 2, tm.size)
+    s = slice(lo, hi)
+    lat = np.interp(t, tm[s], motion.lat_rad[s])
+    lon = np.interp(t, tm[s], motion.lon_rad[s])
+    h = np.interp(t, tm[s], motion.h_m[s])
+    r_b_n = frames.interp_dcm(t, tm[s], frames.rpy2dcm(motion.rpy_rad[s]))
     return lat, lon, h, r_b_n
 
 
