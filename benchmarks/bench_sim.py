@@ -3,9 +3,10 @@
 Prints one line per figure: ``<name> <value> <unit>``: ``simulate_600s_wall`` (the whole
 :func:`simulate_project`, seconds of wall clock), ``simulate_600s_cpu`` (CPU seconds of the
 process, every thread), the wall and CPU time of each part (the simulator's progress steps:
-``sim_part_<step>_wall`` / ``_thread_cpu``; parts overlap, each thread's part timed apart), the size of the project folder written and the peak resident
-memory. The machine's load average is printed too (``load_1min``): on a shared machine the
-wall time depends on it, the CPU time much less.
+``sim_part_<step>_wall`` / ``_thread_cpu``; parts overlap, each thread's part timed apart),
+the size of the project folder written and the peak resident memory. The machine's load
+average is printed too (``load_1min``): on a shared machine the wall time depends on it, the
+CPU time much less.
 
 Usage: ``python benchmarks/bench_sim.py [DURATION_S] [SEED]`` (default 600 s, seed 21: the survey
 ``../shared/checks/10-throughput.sh`` times with ``mobilemap simulate``). Run it twice: the first

@@ -65,9 +65,8 @@ def test_mixed_columns_and_errors():
     i = rng.integers(-(2**55), 2**55, 3000)
     f = i / 3.0
     got = format_csv({"i": (i, "%d"), "b": (i > 0, "%d"), "f": (f, "%.2f")}).decode()
-    want = "".join(
-        "%d,%d,%.2f\n" % r for r in zip(i.tolist(), (i > 0).astype(int).tolist(), f.tolist())
-    )
+    rows = zip(i.tolist(), (i > 0).astype(int).tolist(), f.tolist(), strict=True)
+    want = "".join("%d,%d,%.2f\n" % r for r in rows)  # noqa: UP031 (the reference is %)
     assert got == want
     with pytest.raises(ValueError, match="format"):
         format_csv({"a": (f, "%g")})

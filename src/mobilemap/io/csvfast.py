@@ -186,7 +186,7 @@ def format_csv(columns: Mapping[str, Column]) -> bytes:
     # widest field: sign, 19 integer digits, point and decimals; one comma or newline each
     width = int(np.sum(np.where(kind == 0, 21, 22 + dec)))
     buf = np.empty(n * width, dtype=np.uint8)
-    scale_i = np.array([10**int(d) for d in dec], dtype=np.int64)
+    scale_i = np.array([10 ** int(d) for d in dec], dtype=np.int64)
     m = _format_rows(i2, f2, kind, idx, dec, scale_i.astype(np.float64), scale_i, buf)
     return buf[:m].tobytes()
 
@@ -217,8 +217,9 @@ def write_csv_gz(
     path : path of the ``.csv.gz`` file (written atomically).
     header : the header line, without its newline.
     blocks : callables each returning the columns of one block of rows (see
-        :func:`format_csv`), named as the header; they are called in the pool, at most ``2 * workers`` ahead of the
-        writing (bounded memory), so they should release the GIL where they can.
+        :func:`format_csv`), named as the header; they are called in the pool, at most
+        ``2 * workers`` ahead of the writing (bounded memory), so they should release the GIL
+        where they can.
     level : zlib compression level (1-9).
     workers : threads; the bytes do not depend on it.
     """

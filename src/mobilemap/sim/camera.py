@@ -432,7 +432,7 @@ def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: int) -> np.nda
 
 
 @numba.njit(cache=True, inline="always")
-def _hash01_one(ix: int, iy: int, iz: int, salt: int) -> float:
+def _hash01_one(ix, iy, iz, salt):  # noqa: ANN001, ANN202
     """:func:`_hash01` of one cell (the same splitmix64, bit for bit)."""
     h = (
         np.uint64(ix) * np.uint64(0x9E3779B97F4A7C15)

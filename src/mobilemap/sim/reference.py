@@ -231,7 +231,9 @@ def sample_als(
     # the covered area, by the same test on a fine grid (0.5 m)
     g = 0.5
     gx, gy = np.meshgrid(np.arange(lo[0], hi[0], g) + g / 2, np.arange(lo[1], hi[1], g) + g / 2)
-    d_grid = tree.query(np.column_stack([gx.ravel(), gy.ravel()]), distance_upper_bound=ub, workers=-1)[0]
+    d_grid = tree.query(
+        np.column_stack([gx.ravel(), gy.ravel()]), distance_upper_bound=ub, workers=-1
+    )[0]
     area = float((d_grid <= m).sum() * g * g)
     n = xy.shape[0]
     # a north-south flight line: the beam tilts east or west by up to the half angle
