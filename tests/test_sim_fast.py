@@ -119,6 +119,7 @@ def test_capture_frames_are_dpkt_frames(tmp_path, kw, mss):
         data = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
         w.announce(11.0 + j, f"f{j}")
         w.transfer(11.01 + j, f"f{j}", data)
+    w.close()  # the control connection's frames are made here
     n_tcp = 0
     for _t, _o, fr in w._frames:
         eth = dpkt.ethernet.Ethernet(fr)
@@ -128,7 +129,6 @@ def test_capture_frames_are_dpkt_frames(tmp_path, kw, mss):
         assert bytes(eth) == fr  # dpkt recomputes both checksums: the same bytes
         n_tcp += 1
     assert n_tcp > 40
-    w.close()
 
 
 # ---------------------------------------------------------------------------- photo shading

@@ -56,6 +56,21 @@ class _Conn:
         self.acked = [isn_b, isn_a]
 
 
+_TCP_HDR = struct.Struct(">HHIIBBHHH")
+_IP_HDR = struct.Struct(">BBHHHBBH4s4s")
+_PSEUDO = struct.Struct(">HH")  # zero byte and protocol, TCP length
+
+
+def _cksum(b: bytes) -> int:
+    """Internet checksum (RFC 1071) of ``b``."""
+    if len(b) % 2:
+        b += b"\x00"
+    s = sum(struct.unpack(f">{len(b) // 2}H", b))
+    while s >> 16:
+        s = (s & 0xFFFF) + (s >> 16)
+    return ~s & 0xFFFF
+
+
 def _fold(s: np.ndarray) -> np.ndarray:
     """Ones' complement checksum of 16-bit word sums (int64): fold the carries, invert."""
     for _ in range(3):
@@ -237,21 +252,24 @@ class ScannerLinkWriter:
     def _frame(
         self, conn: _Conn, side: int, seq: int, ack: int, flags: int, payload: bytes
     ) -> bytes:
+        # the bytes dpkt builds (Ethernet II, IPv4 with DF and TTL 64, TCP without options,
+        # window 65535, both checksums), packed directly: dpkt's objects cost ~20x more
         (smac, sip, sport), (dmac, dip, dport) = conn.ends[side], conn.ends[1 - side]
-        tcp = dpkt.tcp.TCP(
-            sport=sport,
-            dport=dport,
-            seq=seq & 0xFFFFFFFF,
-            ack=(ack & 0xFFFFFFFF) if flags & ACK else 0,
-            flags=flags,
-            win=65535,
-            data=payload,
-        )
         self._ipid = (self._ipid + 1) & 0xFFFF
-        ip = dpkt.ip.IP(src=sip, dst=dip, p=dpkt.ip.IP_PROTO_TCP, ttl=64, id=self._ipid, data=tcp)
-        ip.df = 1
-        eth = dpkt.ethernet.Ethernet(src=smac, dst=dmac, type=dpkt.ethernet.ETH_TYPE_IP, data=ip)
-        return bytes(eth)
+        ack = (ack & 0xFFFFFFFF) if flags & ACK else 0
+        tcp_len = 20 + len(payload)
+        tcp = _TCP_HDR.pack(sport, dport, seq & 0xFFFFFFFF, ack, 0x50, flags, 65535, 0, 0)
+        c_tcp = _cksum(sip + dip + _PSEUDO.pack(6, tcp_len) + tcp + payload)
+        ip = _IP_HDR.pack(0x45, 0, 20 + tcp_len, self._ipid, 0x4000, 64, 6, 0, sip, dip)
+        c_ip = _cksum(ip)
+        return b"".join(
+            (
+                dmac, smac, b"\x08\x00",
+                ip[:10], c_ip.to_bytes(2, "big"), ip[12:],
+                tcp[:16], c_tcp.to_bytes(2, "big"), tcp[18:],
+                payload,
+            )
+        )  # fmt: skip
 
     def _data_frames(
         self,
