@@ -62,7 +62,7 @@ from mobilemap.records import Calibration, Motion
 from mobilemap.sim.clocks import LaptopClock
 from mobilemap.sim.scanner import true_pose
 from mobilemap.sim.scenario import CameraConfig
-from mobilemap.sim.scene import MATERIALS, PARALLEL_LOCK, Scene
+from mobilemap.sim.scene import MATERIALS, Scene
 
 __all__ = [
     "ExifSettings",
@@ -446,7 +446,9 @@ def _hash01_one(ix, iy, iz, salt):  # noqa: ANN001, ANN202
     return float(h >> np.uint64(11)) * (1.0 / 2.0**53)
 
 
-@numba.njit(cache=True, parallel=True)
+# serial and without the GIL: a photo's shading is a few ms, and a parallel kernel would take
+# the cores from the ray casting (and cost seconds more to compile on a first run)
+@numba.njit(cache=True, nogil=True)
 def _shade_kernel(  # noqa: ANN001
     o3, d, rng_m, mat, cos_i, base, sky_h, sky_dzh,
     off, cells, weights, salts, dot_cell, dot_salt, dot_fraction,
@@ -455,7 +457,7 @@ def _shade_kernel(  # noqa: ANN001
     """The colour (N, 3), 0-1, of every pixel ray: :meth:`FacadeTexture.rgb` at the hit, the
     sky gradient where nothing was hit; the arithmetic of the numpy forms, in their order."""
     n = d.shape[0]
-    for i in numba.prange(n):
+    for i in range(n):
         r = rng_m[i]
         if not np.isfinite(r):
             el = min(max(-d[i, 2], 0.0), 1.0)
@@ -534,11 +536,6 @@ class FacadeTexture:
         k = len(self.cells_m)
         if k != 3:
             raise ValueError(f"FacadeTexture holds 3 cell sizes, got {k}")
-        with PARALLEL_LOCK:
-            self._shade(origin_ned_m, d, range_m, material, cos_incidence, img)
-        return img
-
-    def _shade(self, origin_ned_m, d, range_m, material, cos_incidence, img) -> None:  # noqa: ANN001
         _shade_kernel(
             np.ascontiguousarray(origin_ned_m, dtype=np.float64),
             np.ascontiguousarray(d, dtype=np.float64),
@@ -553,6 +550,7 @@ class FacadeTexture:
             float(self.dot_cell_m), int(self.seed * 8 + 7), float(self.dot_fraction),
             img,
         )  # fmt: skip
+        return img
 
 
 class PhotoRenderer:
