@@ -18,7 +18,8 @@ probability that grows with the path length through it.
 
 Ray casting walks a uniform 2D grid of 8 m cells (each rectangle and sphere registered in the
 cells its footprint touches) with a numba kernel, stopping at the first cell whose exit is beyond
-the nearest hit found.
+the nearest hit found, skipping the cells whose items all lie below the ray's segment in them, and
+stopping once a rising ray is above every item of the scene (the same hits, fewer tests).
 """
 
 from __future__ import annotations
@@ -67,8 +68,9 @@ _MID = {m.name: m.id for m in MATERIALS}
 
 _CELL = 8.0  # grid cell size, m
 
-#: Held while a parallel kernel runs: the simulator's threads take turns (numba's workqueue
-#: threading layer must not be entered by two threads at once; the others would oversubscribe)
+#: Held while the parallel ray-casting kernel runs: the simulator's threads take turns (numba's
+#: workqueue threading layer must not be entered by two threads at once; the others would
+#: oversubscribe the cores)
 PARALLEL_LOCK = threading.Lock()
 
 
@@ -420,20 +422,15 @@ class Scene:
         g = self._grid
         gx0, gy0, nx, ny = g["geo"]
         with PARALLEL_LOCK:
-            self._cast(o, d, uni, float(max_range_m), bool(opaque), out_t, out_m, out_c)
+            _cast_kernel(
+                o, d, uni, float(max_range_m), bool(opaque),
+                self.p0, self.u, self.v, g["nrm"], g["uu"], g["vv"], self.material, _KIND,
+                self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
+                gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"],
+                g["sitems"], g["ctop"], self.ground_z_m, float(g["top_z"]),
+                out_t, out_m, out_c,
+            )  # fmt: skip
         return Hits(range_m=out_t, material=out_m, cos_incidence=out_c)
-
-    def _cast(self, o, d, uni, max_range_m, opaque, out_t, out_m, out_c) -> None:  # noqa: ANN001
-        g = self._grid
-        gx0, gy0, nx, ny = g["geo"]
-        _cast_kernel(
-            o, d, uni, max_range_m, opaque,
-            self.p0, self.u, self.v, g["nrm"], g["uu"], g["vv"], self.material, _KIND,
-            self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
-            gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"], g["sitems"],
-            g["ctop"], self.ground_z_m, float(g["top_z"]),
-            out_t, out_m, out_c,
-        )  # fmt: skip
 
     def sky_masked(self, pos_ned_m: np.ndarray, *, cutoff_fraction: float = 0.6) -> np.ndarray:
         """Whether buildings, canopies or arcades block the sky at each position.
