@@ -285,6 +285,7 @@ def _write_rtk_arrival(
 
 
 def _write_views(
+    part: str,
     out: Path,
     sc: Scenario,
     motion: Motion,
@@ -294,11 +295,12 @@ def _write_views(
     rng: dict[str, np.random.Generator],
     step: ProgressFn,
 ) -> tuple[dict[str, Path], dict[str, int]]:
-    """The photos (:func:`mobilemap.sim.camera.write_photos`) and the reference data
-    (:func:`mobilemap.sim.reference.write_reference`): their files and counts."""
+    """The photos (``part`` "camera": :func:`mobilemap.sim.camera.write_photos`) or the
+    reference data ("reference": :func:`mobilemap.sim.reference.write_reference`): their files
+    and counts (none when the scenario has no such part)."""
     files: dict[str, Path] = {}
     counts: dict[str, int] = {}
-    if sc.camera is not None:
+    if part == "camera" and sc.camera is not None:
         from mobilemap.sim.camera import write_photos
 
         step("camera", 0.85)
@@ -308,7 +310,7 @@ def _write_views(
         files.update(ph["files"])
         counts["photos"] = len(ph["names"])
         del ph
-    if sc.reference is not None:
+    if part == "reference" and sc.reference is not None:
         from mobilemap.sim.reference import write_reference
 
         step("reference", 0.95)
@@ -323,7 +325,7 @@ def _write_views(
         )
         files.update({f"reference_{k}": v for k, v in ref["files"].items()})
         counts.update(ref["counts"])
-    step("views done", 0.95)
+    step(f"{part} done", 0.95)
     return files, counts
 
 
@@ -353,11 +355,14 @@ def _simulate_mobile(
     step: ProgressFn,
 ) -> SimSummary:
     # The photos and the reference data (:func:`_write_views`) need only the motion, scene and
-    # calibration: they are written in a thread of their own while this one simulates and
+    # calibration: they are written in two threads of their own while this one simulates and
     # writes the sensors (the same bytes as one after the other: every part has its own random
     # stream, and the parallel kernels take turns, scene.PARALLEL_LOCK)
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sim-views") as views:
-        f_views = views.submit(_write_views, out, sc, motion, scene, cal, clock, rng, step)
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="sim-views") as views:
+        f_views = [
+            views.submit(_write_views, part, out, sc, motion, scene, cal, clock, rng, step)
+            for part in ("camera", "reference")
+        ]
         return _simulate_sensors(out, sc, seed, motion, scene, cal, clock, rng, step, f_views)
 
 
@@ -371,7 +376,7 @@ def _simulate_sensors(
     clock: LaptopClock,
     rng: dict[str, np.random.Generator],
     step: ProgressFn,
-    f_views: Future[tuple[dict[str, Path], dict[str, int]]],
+    f_views: list[Future[tuple[dict[str, Path], dict[str, int]]]],
 ) -> SimSummary:
     from mobilemap.io.ahrs440_writer import write_ahrs440
     from mobilemap.io.nmea import write_nmea
@@ -459,8 +464,11 @@ def _simulate_sensors(
         f_shots.result()
         f_npz.result()
         _trim_heap()
-        view_files, cam_counts = f_views.result()
-    files.update(view_files)
+        cam_counts: dict[str, int] = {}
+        for f in f_views:
+            view_files, view_counts = f.result()
+            files.update(view_files)
+            cam_counts.update(view_counts)
     _trim_heap()
     outages = _runs(masked, motion.t_gps_s)
     files["truth_clocks"] = out / "truth" / "clocks.toml"
