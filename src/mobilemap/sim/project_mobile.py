@@ -11,7 +11,7 @@ options a data sheet gives.
 
 from __future__ import annotations
 
-import gzip
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -20,6 +20,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError
+from mobilemap.io.csvfast import Column, format_csv
 from mobilemap.records import Calibration, Motion, ScanShots
 from mobilemap.sim.clocks import LaptopClock, quantise_us
 from mobilemap.sim.project_common import (
@@ -125,45 +126,45 @@ def _trim_heap() -> None:
         pass
 
 
-def _fmt_cols(cols: list[tuple[str, np.ndarray]]) -> bytes:
-    parts = []
-    for fmt, c in cols:
-        parts.append(np.char.mod(fmt, c))
-    rows = parts[0]
-    for p in parts[1:]:
-        rows = np.char.add(np.char.add(rows, ","), p)
-    return ("\n".join(rows.tolist()) + "\n").encode("ascii")
+#: zlib level of the gzip truth tables: fast (they are read once, by the tests and checks)
+_GZIP_LEVEL = 1
+
+
+def _shot_columns(
+    scan: ScanSim, motion: Motion, crs: str, is_zero: np.ndarray, sl: slice
+) -> dict[str, Column]:
+    """The columns of truth/shots.csv.gz for the shots ``sl``: name -> (values, format)."""
+    hit = scan.hit_ned_m[sl]
+    lat, lon, h = frames.ned2geodetic(
+        hit[:, 0], hit[:, 1], hit[:, 2], motion.lat0_rad, motion.lon0_rad, motion.h0_m
+    )
+    x, y, z = to_output_crs(crs, lat, lon, h)
+    return {
+        "shot_id": (np.arange(sl.start, sl.stop), "%d"),
+        "t_gps_s": (scan.t_gps_s[sl], "%.7f"),
+        "x": (x, "%.7f"),
+        "y": (y, "%.7f"),
+        "z": (z, "%.7f"),
+        "is_zero": (is_zero[sl], "%d"),
+    }
 
 
 def _write_shots_csv(path: Path, scan: ScanSim, motion: Motion, crs: str) -> None:
-    """truth/shots.csv.gz, streamed in blocks (bounded memory), byte-reproducible gzip."""
+    """truth/shots.csv.gz (:func:`_shot_columns`), in blocks formatted and compressed in a
+    thread pool (bounded memory), byte-reproducible gzip."""
+    from functools import partial
+
+    from mobilemap.io.csvfast import write_csv_gz
+
     zero = scan.is_zero
     n = len(scan)
-    step = 20_000
-    with (
-        path.open("wb") as raw,
-        gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=3) as gz,
-    ):
-        gz.write(b"shot_id,t_gps_s,x,y,z,is_zero\n")
-        for a in range(0, n, step):
-            sl = slice(a, min(a + step, n))
-            hit = scan.hit_ned_m[sl]
-            lat, lon, h = frames.ned2geodetic(
-                hit[:, 0], hit[:, 1], hit[:, 2], motion.lat0_rad, motion.lon0_rad, motion.h0_m
-            )
-            x, y, z = to_output_crs(crs, lat, lon, h)
-            gz.write(
-                _fmt_cols(
-                    [
-                        ("%d", np.arange(sl.start, sl.stop)),
-                        ("%.7f", scan.t_gps_s[sl]),
-                        ("%.7f", x),
-                        ("%.7f", y),
-                        ("%.7f", z),
-                        ("%d", zero[sl].astype(np.int8)),
-                    ]
-                )
-            )
+    step = 100_000
+    header = ",".join(_shot_columns(scan, motion, crs, zero, slice(0, 0)))
+    blocks = (
+        partial(_shot_columns, scan, motion, crs, zero, slice(a, min(a + step, n)))
+        for a in range(0, n, step)
+    )
+    write_csv_gz(path, header, blocks, level=_GZIP_LEVEL)
 
 
 def _write_arrival(
@@ -187,7 +188,13 @@ def _write_arrival(
     t_arr = t_gps + wire + cc.ahrs_delay_s + rng.exponential(0.0005, n)
     t_pc = clock.gps2pc(t_arr, rng)
     t_pc = np.maximum.accumulate(t_pc)  # a log is written in arrival order
-    body = _fmt_cols([("%d", np.arange(n)), ("%d", np.arange(n) * size), ("%.6f", t_pc)])
+    body = format_csv(
+        {
+            "packet_index": (np.arange(n), "%d"),
+            "byte_offset": (np.arange(n) * size, "%d"),
+            "t_pc_s": (t_pc, "%.6f"),
+        }
+    )
     path.write_bytes(b"packet_index,byte_offset,t_pc_s\n" + body)
     return t_pc
 
@@ -277,6 +284,51 @@ def _write_rtk_arrival(
     return link.to_dict()
 
 
+def _write_views(
+    part: str,
+    out: Path,
+    sc: Scenario,
+    motion: Motion,
+    scene: Scene,
+    cal: Calibration,
+    clock: LaptopClock,
+    rng: dict[str, np.random.Generator],
+    step: ProgressFn,
+) -> tuple[dict[str, Path], dict[str, int]]:
+    """The photos (``part`` "camera": :func:`mobilemap.sim.camera.write_photos`) or the
+    reference data ("reference": :func:`mobilemap.sim.reference.write_reference`): their files
+    and counts (none when the scenario has no such part)."""
+    files: dict[str, Path] = {}
+    counts: dict[str, int] = {}
+    if part == "camera" and sc.camera is not None:
+        from mobilemap.sim.camera import write_photos
+
+        step("camera", 0.85)
+        ph = write_photos(
+            out, sc.camera, motion, scene, cal, clock, sc.output_crs, rng["camera"], step
+        )
+        files.update(ph["files"])
+        counts["photos"] = len(ph["names"])
+        del ph
+    if part == "reference" and sc.reference is not None:
+        from mobilemap.sim.reference import write_reference
+
+        step("reference", 0.95)
+        ref = write_reference(
+            out,
+            sc.reference,
+            scene,
+            motion,
+            sc.output_crs,
+            rng["reference"],
+            nav_height_m=sc.motion.nav_height_m,
+        )
+        files.update({f"reference_{k}": v for k, v in ref["files"].items()})
+        counts.update(ref["counts"])
+    step(f"{part} done", 0.95)
+    return files, counts
+
+
 def _mobile_options(sc: Scenario) -> dict[str, Any]:
     """:func:`_stage_options` plus what the surveyor knows of the RTK link: its baud rate and
     the logger's delay (not the receiver's output delay, which the pipeline's default covers)."""
@@ -301,6 +353,30 @@ def _simulate_mobile(
     clock: LaptopClock,
     rng: dict[str, np.random.Generator],
     step: ProgressFn,
+) -> SimSummary:
+    # The photos and the reference data (:func:`_write_views`) need only the motion, scene and
+    # calibration: they are written in two threads of their own while this one simulates and
+    # writes the sensors (the same bytes as one after the other: every part has its own random
+    # stream, and the parallel kernels take turns, scene.PARALLEL_LOCK)
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="sim-views") as views:
+        f_views = [
+            views.submit(_write_views, part, out, sc, motion, scene, cal, clock, rng, step)
+            for part in ("camera", "reference")
+        ]
+        return _simulate_sensors(out, sc, seed, motion, scene, cal, clock, rng, step, f_views)
+
+
+def _simulate_sensors(
+    out: Path,
+    sc: Scenario,
+    seed: int,
+    motion: Motion,
+    scene: Scene,
+    cal: Calibration,
+    clock: LaptopClock,
+    rng: dict[str, np.random.Generator],
+    step: ProgressFn,
+    f_views: list[Future[tuple[dict[str, Path], dict[str, int]]]],
 ) -> SimSummary:
     from mobilemap.io.ahrs440_writer import write_ahrs440
     from mobilemap.io.nmea import write_nmea
@@ -347,70 +423,53 @@ def _simulate_mobile(
     del imu
     _trim_heap()
     scan = simulate_scanner(sc, motion, scene, cal, rng["scanner"])
-    # the truth of the shots first, then drop its big arrays before the capture is built
-    step("truth", 0.5)
-    files["truth_shots"] = out / "truth" / "shots.csv.gz"
-    _write_shots_csv(files["truth_shots"], scan, motion, sc.output_crs)
-    rec = scan.recorded
-    files["truth_shots_scanner"] = out / "truth" / "shots_scanner.npz"
-    _savez(
-        files["truth_shots_scanner"],
-        shot_id=rec.shot_id,
-        t_gps_s=scan.t_gps_s,
-        column_id=scan.column_id,
-        file_index=rec.file_index,
-        h_true_rad=scan.h_true_rad,
-        v_true_rad=scan.v_true_rad,
-        range_true_m=scan.range_true_m,
-        xyz_true_s_m=scan.xyz_true_s_m,
-        h_rec_rad=rec.h_angle_rad,
-        v_rec_rad=rec.v_angle_rad,
-        range_rec_m=rec.range_m,
-        xyz_rec_s_m=rec.xyz_s_m,
-        intensity=rec.intensity,
-        material=scan.material,
-        hit_ned_m=scan.hit_ned_m,
-    )
-    n_shots, n_zero = len(scan), int(scan.is_zero.sum())
-    link = _ScanLink.of(scan)
-    del scan, rec
-    _trim_heap()
-    step("scanner link", 0.6)
-    files["scanner"] = out / "raw" / "scanner.pcap"
-    cap = _write_capture(files["scanner"], link, clock, sc, rng["capture"], step)
-    link = replace(link, recorded=None)  # free the recorded shots
-    _trim_heap()
-    step("truth", 0.8)
-    _write_common_truth(out, sc, motion, scene, cal, files)
-    files["truth_sky"] = out / "truth" / "sky.npz"
-    _savez(files["truth_sky"], t_gps_s=motion.t_gps_s, masked=masked, masked_hs=masked_hs)
-    cam_counts: dict[str, int] = {}
-    if sc.camera is not None:
-        from mobilemap.sim.camera import write_photos
-
-        step("camera", 0.85)
-        ph = write_photos(
-            out, sc.camera, motion, scene, cal, clock, sc.output_crs, rng["camera"], step
+    # the shots truth (compiled formatting, zlib: they release the GIL) in a pool, while this
+    # thread builds the scanner capture (Python)
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="sim-truth") as pool:
+        step("truth shots", 0.5)
+        files["truth_shots"] = out / "truth" / "shots.csv.gz"
+        f_shots = pool.submit(_write_shots_csv, files["truth_shots"], scan, motion, sc.output_crs)
+        rec = scan.recorded
+        files["truth_shots_scanner"] = out / "truth" / "shots_scanner.npz"
+        f_npz = pool.submit(
+            _savez,
+            files["truth_shots_scanner"],
+            shot_id=rec.shot_id,
+            t_gps_s=scan.t_gps_s,
+            column_id=scan.column_id,
+            file_index=rec.file_index,
+            h_true_rad=scan.h_true_rad,
+            v_true_rad=scan.v_true_rad,
+            range_true_m=scan.range_true_m,
+            xyz_true_s_m=scan.xyz_true_s_m,
+            h_rec_rad=rec.h_angle_rad,
+            v_rec_rad=rec.v_angle_rad,
+            range_rec_m=rec.range_m,
+            xyz_rec_s_m=rec.xyz_s_m,
+            intensity=rec.intensity,
+            material=scan.material,
+            hit_ned_m=scan.hit_ned_m,
         )
-        files.update(ph["files"])
-        cam_counts["photos"] = len(ph["names"])
-        del ph
+        n_shots, n_zero = len(scan), int(scan.is_zero.sum())
+        link = _ScanLink.of(scan)
+        del scan, rec  # the writers hold what they need until they are done
+        step("scanner link", 0.6)
+        files["scanner"] = out / "raw" / "scanner.pcap"
+        cap = _write_capture(files["scanner"], link, clock, sc, rng["capture"], step)
+        link = replace(link, recorded=None)  # free the recorded shots
+        step("truth", 0.8)
+        _write_common_truth(out, sc, motion, scene, cal, files)
+        files["truth_sky"] = out / "truth" / "sky.npz"
+        _savez(files["truth_sky"], t_gps_s=motion.t_gps_s, masked=masked, masked_hs=masked_hs)
+        f_shots.result()
+        f_npz.result()
         _trim_heap()
-    if sc.reference is not None:
-        from mobilemap.sim.reference import write_reference
-
-        step("reference", 0.95)
-        ref = write_reference(
-            out,
-            sc.reference,
-            scene,
-            motion,
-            sc.output_crs,
-            rng["reference"],
-            nav_height_m=sc.motion.nav_height_m,
-        )
-        files.update({f"reference_{k}": v for k, v in ref["files"].items()})
-        cam_counts.update(ref["counts"])
+        cam_counts: dict[str, int] = {}
+        for f in f_views:
+            view_files, view_counts = f.result()
+            files.update(view_files)
+            cam_counts.update(view_counts)
+    _trim_heap()
     outages = _runs(masked, motion.t_gps_s)
     files["truth_clocks"] = out / "truth" / "clocks.toml"
     _toml(

@@ -18,11 +18,13 @@ probability that grows with the path length through it.
 
 Ray casting walks a uniform 2D grid of 8 m cells (each rectangle and sphere registered in the
 cells its footprint touches) with a numba kernel, stopping at the first cell whose exit is beyond
-the nearest hit found.
+the nearest hit found, skipping the cells whose items all lie below the ray's segment in them, and
+stopping once a rising ray is above every item of the scene (the same hits, fewer tests).
 """
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numba
@@ -65,6 +67,11 @@ REFLECTIVITY = np.array([m.reflectivity for m in MATERIALS])
 _MID = {m.name: m.id for m in MATERIALS}
 
 _CELL = 8.0  # grid cell size, m
+
+#: Held while the parallel ray-casting kernel runs: the simulator's threads take turns (numba's
+#: workqueue threading layer must not be entered by two threads at once; the others would
+#: oversubscribe the cores)
+PARALLEL_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,8 +179,8 @@ def _cast_kernel(  # noqa: ANN001
     orig, dirs, uni, max_range, opaque,
     p0, u, v, nrm, uu, vv, mat, kind,
     sc, srad, smat, sdens,
-    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
-    ground_z,
+    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems, ctop,
+    ground_z, top_z,
     out_t, out_m, out_c,
 ):  # fmt: skip
     n = orig.shape[0]
@@ -183,8 +190,8 @@ def _cast_kernel(  # noqa: ANN001
             orig, dirs, uni, max_range, opaque,
             p0, u, v, nrm, uu, vv, mat, kind,
             sc, srad, smat, sdens,
-            gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
-            ground_z,
+            gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems, ctop,
+            ground_z, top_z,
             out_t, out_m, out_c,
         )  # fmt: skip
 
@@ -194,8 +201,8 @@ def _cast_block(  # noqa: ANN001
     a0, a1, orig, dirs, uni, max_range, opaque,
     p0, u, v, nrm, uu, vv, mat, kind,
     sc, srad, smat, sdens,
-    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
-    ground_z,
+    gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems, ctop,
+    ground_z, top_z,
     out_t, out_m, out_c,
 ):  # fmt: skip
     res = np.empty(3)
@@ -238,9 +245,19 @@ def _cast_block(  # noqa: ANN001
         else:
             tmax_y = np.inf
             tdy = np.inf
+        # an upward ray is above every item of the grid (z < top_z) beyond t_top: the walk can
+        # stop there (sky rays of the photos would otherwise cross the whole range)
+        t_top = np.inf
+        if d[2] < -1e-12:
+            t_top = max((top_z - o[2]) / d[2], 0.0)
         t_enter = 0.0
         while True:
-            if 0 <= ix < nx and 0 <= iy < ny:
+            t_exit = min(tmax_x, tmax_y)
+            # the lowest point of the ray in this cell (z down); above the top of every item
+            # of the cell, nothing there can be hit (an item whose hit lies in a later cell is
+            # tested there again)
+            z_low = o[2] + (t_enter if d[2] < 0.0 else min(t_exit, best)) * d[2]
+            if 0 <= ix < nx and 0 <= iy < ny and z_low >= ctop[ix * ny + iy]:
                 cid = ix * ny + iy
                 ids = ritems[rstart[cid] : rstart[cid + 1]]
                 best = _ray_rects(o, d, ids, p0, u, v, nrm, uu, vv, mat, kind, best, uni[i, 0],
@@ -249,8 +266,7 @@ def _cast_block(  # noqa: ANN001
                 if sids.size:
                     best = _ray_spheres(o, d, sids, sc, srad, smat, sdens, best, uni[i, 0],
                                         uni[i, 1], opaque, res)  # fmt: skip
-            t_exit = min(tmax_x, tmax_y)
-            if best <= t_exit or t_enter >= best or hx < 1e-9:
+            if best <= t_exit or t_enter >= best or hx < 1e-9 or t_exit > t_top:
                 break
             # leave the grid: nothing more to hit
             if (ix < 0 and step_x < 0) or (ix >= nx and step_x > 0):
@@ -344,11 +360,20 @@ class Scene:
         m = self.p0.shape[0]
         rstart, ritems = _build_grid(bb_min[:m], bb_max[:m], gx0, gy0, nx, ny)
         sstart, sitems = _build_grid(bb_min[m:], bb_max[m:], gx0, gy0, nx, ny)
+        # per cell: 1 um above the highest point of its items (+inf when empty)
+        ctop = np.full(nx * ny, np.inf)
+        cell_of = np.repeat(np.arange(nx * ny), np.diff(rstart))
+        np.minimum.at(ctop, cell_of, bb_min[ritems, 2] - 1e-6)
+        cell_of = np.repeat(np.arange(nx * ny), np.diff(sstart))
+        np.minimum.at(ctop, cell_of, bb_min[m + sitems, 2] - 1e-6)
         self._grid.update(
+            ctop=ctop,
             nrm=np.ascontiguousarray(nrm),
             uu=np.einsum("ij,ij->i", self.u, self.u),
             vv=np.einsum("ij,ij->i", self.v, self.v),
             geo=np.array([gx0, gy0, nx, ny], dtype=float),
+            # 1 um above the highest point of any rectangle or sphere (z down: the smallest z)
+            top_z=np.array(float(bb_min[:, 2].min(initial=np.inf)) - 1e-6),
             rstart=rstart,
             ritems=ritems,
             sstart=sstart,
@@ -396,14 +421,15 @@ class Scene:
         out_c = np.empty(n)
         g = self._grid
         gx0, gy0, nx, ny = g["geo"]
-        _cast_kernel(
-            o, d, uni, float(max_range_m), bool(opaque),
-            self.p0, self.u, self.v, g["nrm"], g["uu"], g["vv"], self.material, _KIND,
-            self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
-            gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"], g["sitems"],
-            self.ground_z_m,
-            out_t, out_m, out_c,
-        )  # fmt: skip
+        with PARALLEL_LOCK:
+            _cast_kernel(
+                o, d, uni, float(max_range_m), bool(opaque),
+                self.p0, self.u, self.v, g["nrm"], g["uu"], g["vv"], self.material, _KIND,
+                self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
+                gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"],
+                g["sitems"], g["ctop"], self.ground_z_m, float(g["top_z"]),
+                out_t, out_m, out_c,
+            )  # fmt: skip
         return Hits(range_m=out_t, material=out_m, cos_incidence=out_c)
 
     def sky_masked(self, pos_ned_m: np.ndarray, *, cutoff_fraction: float = 0.6) -> np.ndarray:
