@@ -22,7 +22,9 @@ Files written (mobile scenarios ``boulevard`` and ``trailer``)::
     truth/calibration.toml       true boresight, lever arms, scanner latency
     truth/shots.csv.gz           shot_id, t_gps_s, x, y, z, is_zero: every shot, zero shots
                                  included, x y z in the output CRS (easting, northing, ellipsoidal
-                                 height), written "nan" for zero shots (is_zero = 1)
+                                 height), written "nan" for zero shots (is_zero = 1);
+                                 surface_id (scene rectangle hit, -1 for none, the ground plane
+                                 or a sphere), surface_class (material name, "none" for no hit)
     truth/shots_scanner.npz      per shot: shot_id, t_gps_s, column_id, file_index, true
                                  h/v angle, range, xyz (scanner frame), recorded h/v/range/xyz as
                                  in the file, material id, hit_ned_m (scene frame)

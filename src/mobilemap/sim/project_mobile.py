@@ -36,7 +36,7 @@ from mobilemap.sim.project_common import (
 )
 from mobilemap.sim.scanner import ScanFile, ScanSim, simulate_scanner
 from mobilemap.sim.scenario import Scenario
-from mobilemap.sim.scene import Scene
+from mobilemap.sim.scene import MATERIALS, Scene
 
 
 def survey_calibration(
@@ -144,7 +144,8 @@ def _write_shots_csv(path: Path, scan: ScanSim, motion: Motion, crs: str) -> Non
         path.open("wb") as raw,
         gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=3) as gz,
     ):
-        gz.write(b"shot_id,t_gps_s,x,y,z,is_zero\n")
+        gz.write(b"shot_id,t_gps_s,x,y,z,is_zero,surface_id,surface_class\n")
+        names = np.array([m.name for m in MATERIALS] + ["none"])  # material -1: "none"
         for a in range(0, n, step):
             sl = slice(a, min(a + step, n))
             hit = scan.hit_ned_m[sl]
@@ -161,6 +162,8 @@ def _write_shots_csv(path: Path, scan: ScanSim, motion: Motion, crs: str) -> Non
                         ("%.7f", y),
                         ("%.7f", z),
                         ("%d", zero[sl].astype(np.int8)),
+                        ("%d", scan.surface_id[sl]),
+                        ("%s", names[scan.material[sl]]),
                     ]
                 )
             )

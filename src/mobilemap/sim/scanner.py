@@ -104,6 +104,7 @@ class ScanSim:
     xyz_true_s_m : (S, 3) m, true scanner-frame measurement (0 for a zero shot).
     hit_ned_m : (S, 3) m, true point in the scene frame (NaN for a zero shot).
     material : (S,) material id hit (-1 for none).
+    surface_id : (S,) index of the scene rectangle hit (-1 for none, the ground plane or a sphere).
     recorded : ScanShots, what the scanner records (noisy; t_gps_s NaN as in a real record).
     files : list of ScanFile.
     pauses_gps_s : (P, 2) s, start and end of each pause.
@@ -118,6 +119,7 @@ class ScanSim:
     xyz_true_s_m: np.ndarray
     hit_ned_m: np.ndarray
     material: np.ndarray
+    surface_id: np.ndarray
     recorded: ScanShots
     files: list[ScanFile]
     pauses_gps_s: np.ndarray
@@ -242,6 +244,7 @@ def simulate_scanner(
     uni = rng.random((n, 2))
     r_true = np.zeros(n)
     mat = np.full(n, -1, dtype=np.int64)
+    rect = np.full(n, -1, dtype=np.int32)
     cos_inc = np.zeros(n)
     hit = np.full((n, 3), np.nan)
     for a in range(0, n, _CHUNK):
@@ -257,6 +260,7 @@ def simulate_scanner(
         rr = np.where(ok, hits.range_m, 0.0)
         r_true[sl] = rr
         mat[sl] = hits.material
+        rect[sl] = hits.rect
         cos_inc[sl] = hits.cos_incidence
         hit[sl] = np.where(ok[:, None], o + rr[:, None] * d, np.nan)
     del uni, i_in  # bound the peak memory: the per-shot temporaries go as soon as unused
@@ -270,6 +274,7 @@ def simulate_scanner(
     lost |= (mat >= 0) & (cos_inc < 0.03)
     r_true[lost] = 0.0
     mat[lost] = -1
+    rect[lost] = -1
     zero = r_true == 0.0
     # re-derive the hit points of the echoes (they moved along the ray) and zero shots
     if echo.any() or zero.any():
@@ -335,6 +340,7 @@ def simulate_scanner(
         xyz_true_s_m=xyz_true,
         hit_ned_m=hit,
         material=mat.astype(np.int8),
+        surface_id=rect,
         recorded=recorded,
         files=files,
         pauses_gps_s=pauses,

@@ -76,11 +76,13 @@ class Hits:
     range_m : (N,) m, distance to the hit along the unit direction; inf when nothing was hit.
     material : (N,) int, material id of the hit, -1 when nothing was hit.
     cos_incidence : (N,) cosine of the angle between the ray and the surface normal (0-1).
+    rect : (N,) int, index of the rectangle hit, -1 for none, the ground plane or a sphere.
     """
 
     range_m: np.ndarray
     material: np.ndarray
     cos_incidence: np.ndarray
+    rect: np.ndarray
 
 
 @numba.njit(cache=True)
@@ -115,6 +117,7 @@ def _ray_rects(o, d, ids, p0, u, v, nrm, uu, vv, mat, kind, tbest, u_fol, opaque
         out[0] = t
         out[1] = m
         out[2] = abs(dn)
+        out[3] = k
     return best
 
 
@@ -159,6 +162,7 @@ def _ray_spheres(o, d, ids, c, rad, mat, density, tbest, u_fol, u_depth, opaque,
         n1 = (o[1] + t0 * d[1] - c[k, 1]) / rad[k]
         n2 = (o[2] + t0 * d[2] - c[k, 2]) / rad[k]
         out[2] = abs(n0 * d[0] + n1 * d[1] + n2 * d[2])
+        out[3] = -1.0
     return best
 
 
@@ -174,7 +178,7 @@ def _cast_kernel(  # noqa: ANN001
     sc, srad, smat, sdens,
     gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
     ground_z,
-    out_t, out_m, out_c,
+    out_t, out_m, out_c, out_r,
 ):  # fmt: skip
     n = orig.shape[0]
     for blk in numba.prange((n + _CAST_BLOCK - 1) // _CAST_BLOCK):
@@ -185,7 +189,7 @@ def _cast_kernel(  # noqa: ANN001
             sc, srad, smat, sdens,
             gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
             ground_z,
-            out_t, out_m, out_c,
+            out_t, out_m, out_c, out_r,
         )  # fmt: skip
 
 
@@ -196,9 +200,9 @@ def _cast_block(  # noqa: ANN001
     sc, srad, smat, sdens,
     gx0, gy0, cell, nx, ny, rstart, ritems, sstart, sitems,
     ground_z,
-    out_t, out_m, out_c,
+    out_t, out_m, out_c, out_r,
 ):  # fmt: skip
-    res = np.empty(3)
+    res = np.empty(4)
     for i in range(a0, a1):
         o = orig[i]
         d = dirs[i]
@@ -206,6 +210,7 @@ def _cast_block(  # noqa: ANN001
         res[0] = np.inf
         res[1] = -1.0
         res[2] = 0.0
+        res[3] = -1.0
         # the ground plane z = ground_z (down positive): solid everywhere
         if d[2] > 1e-12:
             tg = (ground_z - o[2]) / d[2]
@@ -214,6 +219,7 @@ def _cast_block(  # noqa: ANN001
                 res[0] = tg
                 res[1] = 0.0
                 res[2] = d[2]
+                res[3] = -1.0
         # 2D DDA through the grid
         x = (o[0] - gx0) / cell
         y = (o[1] - gy0) / cell
@@ -270,6 +276,7 @@ def _cast_block(  # noqa: ANN001
         out_t[i] = res[0]
         out_m[i] = int(res[1])
         out_c[i] = res[2]
+        out_r[i] = int(res[3])
 
 
 def _build_grid(
@@ -394,6 +401,7 @@ class Scene:
         out_t = np.empty(n)
         out_m = np.empty(n, dtype=np.int64)
         out_c = np.empty(n)
+        out_r = np.empty(n, dtype=np.int64)
         g = self._grid
         gx0, gy0, nx, ny = g["geo"]
         _cast_kernel(
@@ -402,9 +410,9 @@ class Scene:
             self.sphere_center, self.sphere_radius, _MID["crown"], self.foliage_density_per_m,
             gx0, gy0, _CELL, int(nx), int(ny), g["rstart"], g["ritems"], g["sstart"], g["sitems"],
             self.ground_z_m,
-            out_t, out_m, out_c,
+            out_t, out_m, out_c, out_r,
         )  # fmt: skip
-        return Hits(range_m=out_t, material=out_m, cos_incidence=out_c)
+        return Hits(range_m=out_t, material=out_m, cos_incidence=out_c, rect=out_r)
 
     def sky_masked(self, pos_ned_m: np.ndarray, *, cutoff_fraction: float = 0.6) -> np.ndarray:
         """Whether buildings, canopies or arcades block the sky at each position.
