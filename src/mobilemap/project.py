@@ -105,6 +105,7 @@ __all__ = [
     "GnssSensor",
     "ImuSensor",
     "LatencyBenchFiles",
+    "ModelOptions",
     "ProjectConfig",
     "RawFiles",
     "ReferenceFiles",
@@ -500,6 +501,47 @@ class AssessOptions(_Model):
     chunk_points: Annotated[int, Field(ge=1000)] = 2_000_000
 
 
+class ModelOptions(_Model):
+    """``[options.model]``: settings of ``mobilemap model`` (thesis 12, 8.2); lengths in m.
+
+    Read by :mod:`mobilemap.model` (RANSAC planes, contours, vegetation, profiles).
+    """
+
+    #: a point is an inlier within kappa times its propagated sd along the plane's normal ...
+    kappa: _Positive = 1.0
+    #: ... and at least this ...
+    min_threshold_m: _Positive = 0.02
+    #: ... and at most this share of the horizontal resolution (the thesis' threshold), at least
+    #: max_threshold_floor_m
+    max_threshold_resolution: _Positive = 1.0
+    max_threshold_floor_m: _Positive = 0.08
+    #: a point's local normal within this angle of the candidate's
+    normal_tolerance_deg: Annotated[float, Field(gt=0, le=90)] = 20.0
+    #: least points and area of a plane
+    min_points: Annotated[int, Field(ge=3)] = 200
+    min_area_m2: _NonNeg = 0.5
+    max_planes: Annotated[int, Field(ge=1)] = 400
+    #: candidates per round, and the sample of free points that scores them
+    candidates: Annotated[int, Field(ge=1)] = 64
+    sample: Annotated[int, Field(ge=1000)] = 40_000
+    #: a plane's patch grid cell, in horizontal resolutions
+    patch_cell_resolution: _Positive = 3.0
+    #: correlation time of the trajectory's errors (the plane sds' correlated share), s
+    correlation_time_s: _Positive = 10.0
+    #: contours: longest Delaunay edge, in horizontal resolutions (at least min_alpha_m); the
+    #: simplification tolerance, in resolutions
+    alpha_resolution: _Positive = 4.0
+    min_alpha_m: _Positive = 0.5
+    simplify_resolution: _Positive = 0.5
+    #: vegetation: region growing step, least share of zero-point neighbours and scatter
+    veg_grow_m: _Positive = 0.5
+    veg_min_zero_share: _NonNeg = 0.06
+    veg_min_scatter: _NonNeg = 0.04
+    #: profiles for sections every this many metres along the track (0: none)
+    profile_interval_m: _NonNeg = 10.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
 #: The model of each ``[options.<stage>]`` table; None: a table validated by its stage's own
 #: model (``[options.trajectory]``, EkfConfig's fields).
 STAGE_OPTIONS: dict[str, type[_Model] | None] = {
@@ -507,6 +549,7 @@ STAGE_OPTIONS: dict[str, type[_Model] | None] = {
     "calibration": CalibrationOptions,
     "georeference": GeoreferenceOptions,
     "assess": AssessOptions,
+    "model": ModelOptions,
     "trajectory": None,  # TrajectoryOptions, registered below its definition
 }
 

@@ -1,0 +1,300 @@
+"""Sequential weighted adaptive RANSAC with connectivity (thesis 12.1.2.1).
+
+Each round draws candidate planes through seed points (a free point with a planar neighbourhood
+and the normal of that neighbourhood, see :mod:`.normals`), scores them by *weighted support*
+(the sum of the weights ``1 / sigma_0`` of eq. 12.2 over their inliers, on a seeded sample of the
+free points) and keeps the best. A point is an inlier of a plane when its distance is under its
+own threshold ``clip(kappa * sigma_n, min_threshold_m, max_threshold)`` -- ``sigma_n`` its
+propagated sd along the candidate normal, ``max_threshold`` a share of the local horizontal
+resolution (the thesis sets the threshold to that resolution) -- and its local normal agrees
+with the plane's. The inliers are cut to their largest connected patch (an 8-connected grid in the
+plane, cells of a few profile spacings): a plane is one connected surface, not every coplanar
+point of the street. The plane is refitted by weighted least squares (:mod:`.plane_fit`), its
+inliers re-selected, and removed before the next round. Rounds stop after ``max_misses`` rounds in
+a row without a plane.
+
+Finally every point of the cloud goes to the nearest plane whose threshold it meets over that
+plane's (slightly dilated) patch, edge points included, and each plane is refitted on its points.
+The hot loops (scoring candidates, selecting inliers) are numba kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from scipy import ndimage
+
+from mobilemap.model.normals import LocalShape
+from mobilemap.model.plane_fit import fit_weighted_plane, sigma_along
+
+__all__ = ["RansacSettings", "Segmentation", "segment_planes"]
+
+
+@dataclass(frozen=True)
+class RansacSettings:
+    """Settings of :func:`segment_planes` (lengths in m)."""
+
+    kappa: float = 1.0
+    min_threshold_m: float = 0.02
+    max_threshold_resolution: float = 1.0
+    max_threshold_floor_m: float = 0.08
+    normal_tolerance_deg: float = 20.0
+    seed_planarity: float = 0.5
+    candidates: int = 64
+    sample: int = 40_000
+    min_points: int = 200
+    min_area_m2: float = 0.5
+    max_planes: int = 400
+    max_misses: int = 25
+    patch_cell_resolution: float = 3.0
+    min_patch_cell_m: float = 0.3
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Planes found in a cloud.
+
+    Attributes
+    ----------
+    labels : ndarray of shape (N,), int64
+        Plane of each point, 0..K-1, or -1.
+    normals, offsets_m : ndarray of shape (K, 3), (K,)
+        ``normal . x = offset`` in the local frame of the points given.
+    thresholds_m : ndarray of shape (K,)
+        Median inlier threshold of each plane.
+    rounds : int
+        RANSAC rounds run.
+    """
+
+    labels: np.ndarray
+    normals: np.ndarray
+    offsets_m: np.ndarray
+    thresholds_m: np.ndarray
+    rounds: int
+
+
+@numba.njit(cache=True, parallel=True)
+def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
+    """Weighted support of each candidate over the points ``idx``."""
+    nc = cn.shape[0]
+    out = np.zeros(nc)
+    for c in numba.prange(nc):
+        n0, n1, n2, d = cn[c, 0], cn[c, 1], cn[c, 2], cd[c]
+        s = 0.0
+        for ii in range(idx.size):
+            i = idx[ii]
+            dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
+            if dist > tmax:
+                continue
+            if has_cov:
+                var = (cov[i, 0] * n0 * n0 + cov[i, 1] * n1 * n1 + cov[i, 2] * n2 * n2
+                       + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2))
+                tau = kappa * math.sqrt(max(var, 0.0))
+                tau = min(max(tau, tmin), tmax)
+                if dist > tau:
+                    continue
+            if abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin:
+                continue
+            s += w[i]
+        out[c] = s
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _inliers(p, cov, nrm, idx, n, d, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
+    """(len(idx),) bool: the points of ``idx`` within their threshold, normal agreeing."""
+    out = np.zeros(idx.size, dtype=np.bool_)
+    n0, n1, n2 = n[0], n[1], n[2]
+    for ii in numba.prange(idx.size):
+        i = idx[ii]
+        dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
+        if dist > tmax:
+            continue
+        if has_cov:
+            var = (cov[i, 0] * n0 * n0 + cov[i, 1] * n1 * n1 + cov[i, 2] * n2 * n2
+                   + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2))
+            tau = min(max(kappa * math.sqrt(max(var, 0.0)), tmin), tmax)
+            if dist > tau:
+                continue
+        if cosmin > 0.0 and abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin:
+            continue
+        out[ii] = True
+    return out
+
+
+def _plane_axes(n: np.ndarray) -> np.ndarray:
+    """(2, 3) unit axes completing ``n`` (any in-plane pair)."""
+    a = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1)
+    return np.vstack([e1, np.cross(n, e1)])
+
+
+def _cells(uv: np.ndarray, cell: float) -> np.ndarray:
+    ij = np.floor(uv / cell).astype(np.int64) + (1 << 30)
+    return (ij[:, 0] << 32) | ij[:, 1]
+
+
+def _largest_patch(uv: np.ndarray, cell: float) -> tuple[np.ndarray, int]:
+    """Points of the largest 8-connected patch of occupied cells, and its cell count."""
+    ij = np.floor((uv - uv.min(axis=0)) / cell).astype(np.int64)
+    shape = tuple(int(s) for s in ij.max(axis=0) + 1)
+    if shape[0] * shape[1] > 50_000_000:  # a sliver kilometres long: no patch analysis
+        return np.ones(uv.shape[0], bool), int(np.unique(_cells(uv, cell)).size)
+    grid = np.zeros(shape, bool)
+    grid[ij[:, 0], ij[:, 1]] = True
+    lab, nlab = ndimage.label(grid, structure=np.ones((3, 3), bool))
+    pl = lab[ij[:, 0], ij[:, 1]]
+    counts = np.bincount(pl, minlength=nlab + 1)
+    counts[0] = 0
+    best = int(np.argmax(counts))
+    return pl == best, int((lab == best).sum())
+
+
+def _dilated(keys: np.ndarray) -> np.ndarray:
+    """Cell keys of the patch and its 8 neighbours, sorted unique."""
+    i, j = keys >> 32, keys & 0xFFFFFFFF
+    out = [((i + a) << 32) | (j + b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    return np.unique(np.concatenate(out))
+
+
+def segment_planes(
+    xyz_m: np.ndarray,
+    cov6_m2: np.ndarray | None,
+    shape: LocalShape,
+    resolution_m: float,
+    settings: RansacSettings | None = None,
+) -> Segmentation:
+    """Planes of a cloud (module docstring).
+
+    Parameters
+    ----------
+    xyz_m : ndarray of shape (N, 3), m
+        Coordinates about a local origin.
+    cov6_m2 : ndarray of shape (N, 6), optional
+        Per-point covariance; None: every point has the largest threshold and weight 1.
+    shape : LocalShape
+        Local normals and planarity of the points.
+    resolution_m : float
+        Horizontal resolution of the cloud (distance between profiles).
+    settings : RansacSettings, optional
+    """
+    s = settings or RansacSettings()
+    p = np.ascontiguousarray(xyz_m, dtype=np.float64)
+    n_all = p.shape[0]
+    has_cov = cov6_m2 is not None
+    cov = np.ascontiguousarray(cov6_m2 if has_cov else np.zeros((1, 6)), dtype=np.float64)
+    if has_cov:
+        w = 1.0 / np.sqrt(np.maximum(cov[:, :3].sum(axis=1), 1e-12))  # w0 of eq. 12.2
+        w = w / np.median(w)
+    else:
+        w = np.ones(n_all)
+    nrm = np.ascontiguousarray(shape.normal, dtype=np.float64)
+    res = resolution_m if math.isfinite(resolution_m) and resolution_m > 0 else 0.2
+    tmax = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
+    tmin = s.min_threshold_m
+    cell = max(s.patch_cell_resolution * res, s.min_patch_cell_m)
+    cosmin = math.cos(math.radians(s.normal_tolerance_deg))
+    rng = np.random.default_rng(s.seed)
+    free = np.ones(n_all, bool)
+    seedable = shape.planarity >= s.seed_planarity
+    planes: list[tuple[np.ndarray, float, np.ndarray]] = []  # normal, offset, dilated patch
+    misses = rounds = 0
+    while len(planes) < s.max_planes and misses < s.max_misses:
+        rounds += 1
+        fidx = np.flatnonzero(free)
+        pool = fidx[seedable[fidx]]
+        if pool.size < s.min_points:
+            break
+        seeds = rng.choice(pool, min(s.candidates, pool.size), replace=False)
+        cn = np.ascontiguousarray(nrm[seeds])
+        cd = np.einsum("ij,ij->i", p[seeds], cn)
+        samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
+        score = _score(p, cov, w, nrm, samp, cn, cd, s.kappa, tmin, tmax, cosmin, has_cov)
+        best = int(np.argmax(score))
+        n, d = cn[best].copy(), float(cd[best])
+        inl = np.zeros(0, np.int64)
+        ncell = 0
+        axes = _plane_axes(n)
+        for _ in range(3):  # select, cut to the largest patch, refit
+            sel = fidx[_inliers(p, cov, nrm, fidx, n, d, s.kappa, tmin, tmax, cosmin, has_cov)]
+            if sel.size < s.min_points:
+                inl = sel
+                break
+            axes = _plane_axes(n)
+            keep, ncell = _largest_patch(p[sel] @ axes.T, cell)
+            inl = sel[keep]
+            if inl.size < 3:
+                break
+            try:
+                f = fit_weighted_plane(p[inl], cov[inl] if has_cov else None)
+            except Exception:  # noqa: BLE001 - a degenerate patch: no plane this round
+                inl = inl[:0]
+                break
+            n, d = f.normal, float(f.normal @ f.centre_m)
+        area = ncell * cell * cell
+        if inl.size < s.min_points or area < s.min_area_m2:
+            # not a plane: its seed (and the points it gathered) seed no candidate again
+            seedable[seeds[best]] = False
+            seedable[inl] = False
+            misses += 1
+            continue
+        misses = 0
+        free[inl] = False
+        axes = _plane_axes(n)
+        planes.append((n, d, _dilated(np.unique(_cells(p[inl] @ axes.T, cell)))))
+    return _assign(p, cov if has_cov else None, planes, s, tmin, tmax, cell, rounds)
+
+
+def _assign(
+    p: np.ndarray,
+    cov: np.ndarray | None,
+    planes: list[tuple[np.ndarray, float, np.ndarray]],
+    s: RansacSettings,
+    tmin: float,
+    tmax: float,
+    cell: float,
+    rounds: int,
+) -> Segmentation:
+    """Every point to the nearest plane it is an inlier of (no normal test: edges included)."""
+    n_all = p.shape[0]
+    owner = np.full(n_all, -1, np.int64)
+    best = np.full(n_all, np.inf)
+    thr = np.zeros(len(planes))
+    for k, (n, d, patch) in enumerate(planes):
+        dist = np.abs(p @ n - d)
+        cand = np.flatnonzero(dist < np.minimum(tmax, best))
+        if cov is not None and cand.size:
+            tau = np.clip(s.kappa * sigma_along(cov[cand], n), tmin, tmax)
+            cand = cand[dist[cand] < tau]
+            thr[k] = float(np.median(tau)) if tau.size else tmax
+        else:
+            thr[k] = tmax
+        if cand.size == 0:
+            continue
+        keys = _cells(p[cand] @ _plane_axes(n).T, cell)
+        pos = np.clip(np.searchsorted(patch, keys), 0, patch.size - 1)
+        cand = cand[patch[pos] == keys]
+        owner[cand] = k
+        best[cand] = dist[cand]
+    normals, offsets, keep_thr = [], [], []
+    labels = np.full(n_all, -1, np.int64)
+    for k in range(len(planes)):
+        idx = np.flatnonzero(owner == k)
+        if idx.size < s.min_points:
+            continue
+        labels[idx] = len(normals)
+        normals.append(planes[k][0])
+        offsets.append(planes[k][1])
+        keep_thr.append(thr[k])
+    return Segmentation(
+        labels=labels,
+        normals=np.array(normals).reshape(-1, 3),
+        offsets_m=np.array(offsets),
+        thresholds_m=np.array(keep_thr),
+        rounds=rounds,
+    )

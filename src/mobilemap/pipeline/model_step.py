@@ -1,0 +1,220 @@
+"""``mobilemap model``: products/cloud.laz in, :mod:`mobilemap.model` calls, products out.
+
+Reads ``products/cloud.laz`` (and, for the stations of the profiles, the newest
+``products/trajectory-*.npz``); writes ``products/planes.csv``, ``planes.geojson``,
+``contours.geojson``, ``contours.dxf``, ``profiles.csv``, ``cloud-model.laz`` (the cloud with a
+``segment_id`` extra byte and the LAS classes; cloud.laz, the georeferencing's product, is left as
+it is) and ``model.json`` (counts, resolution, notes); with ``plot``, ``products/model/planes.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mobilemap.errors import ConfigError, ValidationError
+from mobilemap.project import ModelOptions
+
+__all__ = ["model_project", "settings_from_options"]
+
+
+def settings_from_options(opts: ModelOptions) -> Any:
+    """The :class:`mobilemap.model.street.ModelSettings` of ``[options.model]``."""
+    from mobilemap.model.ransac import RansacSettings
+    from mobilemap.model.street import ModelSettings
+    from mobilemap.model.vegetation import VegetationSettings
+
+    r = RansacSettings(
+        kappa=opts.kappa,
+        min_threshold_m=opts.min_threshold_m,
+        max_threshold_resolution=opts.max_threshold_resolution,
+        max_threshold_floor_m=opts.max_threshold_floor_m,
+        normal_tolerance_deg=opts.normal_tolerance_deg,
+        candidates=opts.candidates,
+        sample=opts.sample,
+        min_points=opts.min_points,
+        min_area_m2=opts.min_area_m2,
+        max_planes=opts.max_planes,
+        patch_cell_resolution=opts.patch_cell_resolution,
+        seed=opts.seed,
+    )
+    v = VegetationSettings(
+        grow_m=opts.veg_grow_m,
+        min_zero_share=opts.veg_min_zero_share,
+        min_scatter=opts.veg_min_scatter,
+    )
+    return ModelSettings(
+        ransac=r,
+        vegetation=v,
+        correlation_time_s=opts.correlation_time_s,
+        alpha_resolution=opts.alpha_resolution,
+        min_alpha_m=opts.min_alpha_m,
+        simplify_resolution=opts.simplify_resolution,
+    )
+
+
+def _track_stations(products: Path) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """Epoch times and cumulative distance of the newest trajectory product (speed integrated)."""
+    from mobilemap.records import Trajectory
+
+    trajs = sorted(products.glob("trajectory-*.npz"), key=lambda p: p.stat().st_mtime)
+    if not trajs:
+        return None, None, "no products/trajectory-*.npz: profile stations from the column ranks"
+    tr = Trajectory.load(trajs[-1])
+    if tr.vel_ned_mps is None or not np.any(np.isfinite(tr.vel_ned_mps)):
+        return None, None, f"{trajs[-1].name} has no velocity: stations from the column ranks"
+    sp = np.nan_to_num(np.linalg.norm(tr.vel_ned_mps, axis=1))
+    st = np.r_[0.0, np.cumsum(0.5 * (sp[1:] + sp[:-1]) * np.diff(tr.t_gps_s))]
+    return tr.t_gps_s, st, ""
+
+
+def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
+    """Model ``products/cloud.laz`` of a project and write the products (module docstring).
+
+    Returns
+    -------
+    dict
+        The summary written to ``products/model.json`` (``warnings``: what the caller should say).
+    """
+    from mobilemap.io.las import read_las
+    from mobilemap.io.las_extra import write_las_segments
+    from mobilemap.io.model_products import (
+        write_contours_dxf,
+        write_contours_geojson,
+        write_planes_csv,
+        write_planes_geojson,
+        write_profiles_csv,
+    )
+    from mobilemap.model.profiles import fixed_interval_profiles
+    from mobilemap.model.street import model_cloud
+    from mobilemap.project import load_project
+
+    root = Path(project)
+    cfg = load_project(root)
+    opts = ModelOptions.model_validate(cfg.stage_options("model"))
+    products = root / "products"
+    cloud_path = products / "cloud.laz"
+    if not cloud_path.exists():
+        raise ConfigError(f"{cloud_path}: no cloud to model (run `mobilemap run` first)")
+    res = read_las(cloud_path)
+    cloud = res.data
+    if len(cloud) == 0:
+        raise ValidationError(f"{cloud_path}: the cloud is empty (no point): nothing to model")
+    dims = set(res.report.extra.get("extra_dimensions", []))
+    cov = cloud.cov6_m2 if {"sigma_x", "sigma_y", "sigma_z"} <= dims else None
+    if cov is not None and not {"cov_xy", "cov_xz", "cov_yz"} <= dims:
+        cov = cov.copy()
+        cov[:, 3:] = 0.0  # sigmas without correlations: a diagonal covariance
+    t = cloud.t_gps_s
+    if t is not None and (not np.all(np.isfinite(t)) or float(np.ptp(t)) == 0.0):
+        t = None
+    said: list[str] = []
+    if cov is None:
+        said.append(
+            f"{cloud_path}: no covariance extra bytes (sigma_x, sigma_y, sigma_z): planes fitted"
+            " unweighted, their sds from the residuals only"
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said above, once, naming the file
+        model = model_cloud(
+            cloud.xyz_m,
+            cov6_m2=cov,
+            t_gps_s=t,
+            column_id=cloud.column_id if "column_id" in dims else None,
+            zero_neighbour=cloud.zero_neighbour if "zero_neighbour" in dims else None,
+            settings=settings_from_options(opts),
+        )
+    said += [n for n in model.notes if "covariance" not in n]
+    crs_name = cfg.crs.output
+    write_planes_csv(products / "planes.csv", model.planes)
+    write_planes_geojson(products / "planes.geojson", model.planes, crs_name)
+    write_contours_geojson(products / "contours.geojson", model.planes, crs_name)
+    write_contours_dxf(products / "contours.dxf", model.planes)
+    write_las_segments(
+        cloud_path, products / "cloud-model.laz", model.segment_id, model.classification
+    )
+    tt, st, note = _track_stations(products)
+    if note and opts.profile_interval_m > 0:
+        said.append(note)
+    profs = fixed_interval_profiles(
+        cloud.column_id if "column_id" in dims else np.zeros(len(cloud), np.int64),
+        t,
+        opts.profile_interval_m,
+        shot_id=cloud.shot_id if "shot_id" in dims else None,
+        track_t_s=tt,
+        track_station_m=st,
+        resolution_m=model.resolution.horizontal_m
+        if math.isfinite(model.resolution.horizontal_m)
+        else 0.2,
+    )
+    rows = []
+    for pr in profs:
+        c = cloud.xyz_m[pr.index].mean(axis=0)
+        rows.append(
+            {"profile_id": pr.profile_id, "column_id": pr.column_id,
+             "station_m": f"{pr.station_m:.3f}", "t_gps_s": f"{pr.t_gps_s:.6f}",
+             "n_points": int(pr.index.size), "x_m": f"{c[0]:.4f}", "y_m": f"{c[1]:.4f}",
+             "z_m": f"{c[2]:.4f}"}
+        )  # fmt: skip
+    write_profiles_csv(products / "profiles.csv", rows)
+    cls, cnt = np.unique(model.classification, return_counts=True)
+    summary: dict[str, Any] = {
+        "cloud": str(cloud_path),
+        "n_points": len(cloud),
+        "n_planes": len(model.planes),
+        "points_in_planes": int((model.segment_id > 0).sum()),
+        "weighted": model.weighted,
+        "rounds": model.rounds,
+        "resolution_m": {
+            "horizontal": model.resolution.horizontal_m,
+            "vertical": model.resolution.vertical_m,
+        },
+        "classes": {str(int(c)): int(k) for c, k in zip(cls, cnt, strict=True)},
+        "n_profiles": len(profs),
+        "products": [
+            str(products / n)
+            for n in ("planes.csv", "planes.geojson", "contours.geojson", "contours.dxf",
+                      "cloud-model.laz", "profiles.csv")
+        ],  # fmt: skip
+        "warnings": said,
+        "options": opts.model_dump(),
+    }
+    if plot:
+        summary["figures"] = [_plot(products / "model", cloud.xyz_m, model)]
+    tmp = products / "model.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2, default=float) + "\n", encoding="utf-8")
+    tmp.replace(products / "model.json")
+    return summary
+
+
+def _plot(folder: Path, xyz: np.ndarray, model: Any) -> str:
+    """Plan view of the planes (coloured by id) and the classes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    step = max(1, xyz.shape[0] // 300_000)
+    p = xyz[::step] - xyz.min(axis=0)
+    seg = model.segment_id[::step]
+    fig, ax = plt.subplots(1, 2, figsize=(14, 6), sharex=True, sharey=True)
+    ax[0].scatter(p[seg == 0, 0], p[seg == 0, 1], s=0.2, c="0.8")
+    ax[0].scatter(p[seg > 0, 0], p[seg > 0, 1], s=0.2, c=seg[seg > 0] % 20, cmap="tab20")
+    ax[0].set_title(f"{len(model.planes)} planes")
+    ax[1].scatter(p[:, 0], p[:, 1], s=0.2, c=model.classification[::step], cmap="tab10", vmin=0,
+                  vmax=9)  # fmt: skip
+    ax[1].set_title("classes: 1 unclassified, 2 ground, 3-5 vegetation, 6 building")
+    for a in ax:
+        a.set_aspect("equal")
+        a.set_xlabel("x - min, m")
+    ax[0].set_ylabel("y - min, m")
+    out = folder / "planes.png"
+    fig.savefig(out, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return str(out)
