@@ -1,7 +1,7 @@
 """Weighted plane fit with an honest covariance (thesis 12.1.2.1, eq. 12.1-12.2).
 
-The point is the weighted barycentre of eq. 12.1 (per-axis weights ``1 / sigma_x`` ...), the
-normal the eigenvector of the smallest eigenvalue of ``B = A^T W A`` (eq. 12.2, ``w0 = 1 /
+The point is the weighted barycentre of eq. 12.1, with the one weight ``w0`` per point of eq.
+12.2 rather than a weight per axis (see :func:`fit_weighted_plane`), the normal the eigenvector of the smallest eigenvalue of ``B = A^T W A`` (eq. 12.2, ``w0 = 1 /
 sigma_0``, ``sigma_0 = sqrt(sigma_x^2 + sigma_y^2 + sigma_z^2)``). Without per-point sigmas the
 weights are equal.
 
@@ -149,8 +149,11 @@ def fit_weighted_plane(
     cov = None if cov6_m2 is None else np.asarray(cov6_m2, float)
     if cov is not None and not np.all(np.isfinite(cov[:, :3])):
         cov = None
-    w_axis, w0 = _weights(cov, n)
-    c = (p * w_axis).sum(axis=0) / w_axis.sum(axis=0)  # eq. 12.1
+    _, w0 = _weights(cov, n)
+    # eq. 12.1 weighs each axis apart (1 / sigma_x, ...), which moves the barycentre off the plane
+    # of eq. 12.2 when the axes' sigmas differ (centimetres on an oblique facade); one weight per
+    # point, w0, keeps it on the plane
+    c = (p * w0[:, None]).sum(axis=0) / w0.sum()
     a = p - c
     b = (a * w0[:, None]).T @ a  # eq. 12.2
     val, vec = np.linalg.eigh(b / w0.sum())

@@ -29,6 +29,7 @@ from scipy import ndimage
 
 from mobilemap.model.normals import LocalShape
 from mobilemap.model.plane_fit import fit_weighted_plane, sigma_along
+from mobilemap.model.resolution import local_resolution
 
 __all__ = ["RansacSettings", "Segmentation", "segment_planes"]
 
@@ -49,6 +50,8 @@ class RansacSettings:
     min_area_m2: float = 0.5
     max_planes: int = 400
     max_misses: int = 25
+    refit_sample: int = 150_000
+    max_refits: int = 8
     patch_cell_resolution: float = 3.0
     min_patch_cell_m: float = 0.3
     seed: int = 0
@@ -168,6 +171,7 @@ def segment_planes(
     shape: LocalShape,
     resolution_m: float,
     settings: RansacSettings | None = None,
+    column_id: np.ndarray | None = None,
 ) -> Segmentation:
     """Planes of a cloud (module docstring).
 
@@ -180,8 +184,10 @@ def segment_planes(
     shape : LocalShape
         Local normals and planarity of the points.
     resolution_m : float
-        Horizontal resolution of the cloud (distance between profiles).
+        Horizontal resolution of the cloud (distance between profiles): the first thresholds.
     settings : RansacSettings, optional
+    column_id : ndarray of shape (N,), optional
+        Profiles: each plane's own resolution (its threshold and patch cell) from its points.
     """
     s = settings or RansacSettings()
     p = np.ascontiguousarray(xyz_m, dtype=np.float64)
@@ -194,15 +200,16 @@ def segment_planes(
     else:
         w = np.ones(n_all)
     nrm = np.ascontiguousarray(shape.normal, dtype=np.float64)
-    res = resolution_m if math.isfinite(resolution_m) and resolution_m > 0 else 0.2
-    tmax = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
+    res0 = resolution_m if math.isfinite(resolution_m) and resolution_m > 0 else 0.2
     tmin = s.min_threshold_m
-    cell = max(s.patch_cell_resolution * res, s.min_patch_cell_m)
     cosmin = math.cos(math.radians(s.normal_tolerance_deg))
     rng = np.random.default_rng(s.seed)
     free = np.ones(n_all, bool)
     seedable = shape.planarity >= s.seed_planarity
-    planes: list[tuple[np.ndarray, float, np.ndarray]] = []  # normal, offset, dilated patch
+    # the refits run on a fixed seeded sample of the cloud; the last pass on every free point
+    in_sub = np.zeros(n_all, bool)
+    in_sub[rng.choice(n_all, min(n_all, s.refit_sample), replace=False)] = True
+    planes: list[_Found] = []
     misses = rounds = 0
     while len(planes) < s.max_planes and misses < s.max_misses:
         rounds += 1
@@ -213,51 +220,117 @@ def segment_planes(
         seeds = rng.choice(pool, min(s.candidates, pool.size), replace=False)
         cn = np.ascontiguousarray(nrm[seeds])
         cd = np.einsum("ij,ij->i", p[seeds], cn)
+        tmax = max(s.max_threshold_resolution * res0, s.max_threshold_floor_m, tmin)
         samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
         score = _score(p, cov, w, nrm, samp, cn, cd, s.kappa, tmin, tmax, cosmin, has_cov)
         best = int(np.argmax(score))
-        n, d = cn[best].copy(), float(cd[best])
-        inl = np.zeros(0, np.int64)
-        ncell = 0
-        axes = _plane_axes(n)
-        for _ in range(3):  # select, cut to the largest patch, refit
-            sel = fidx[_inliers(p, cov, nrm, fidx, n, d, s.kappa, tmin, tmax, cosmin, has_cov)]
-            if sel.size < s.min_points:
-                inl = sel
-                break
-            axes = _plane_axes(n)
-            keep, ncell = _largest_patch(p[sel] @ axes.T, cell)
-            inl = sel[keep]
-            if inl.size < 3:
-                break
-            try:
-                f = fit_weighted_plane(p[inl], cov[inl] if has_cov else None)
-            except Exception:  # noqa: BLE001 - a degenerate patch: no plane this round
-                inl = inl[:0]
-                break
-            n, d = f.normal, float(f.normal @ f.centre_m)
-        area = ncell * cell * cell
-        if inl.size < s.min_points or area < s.min_area_m2:
+        found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best], float(cd[best]),
+                      s, res0, cosmin, column_id)  # fmt: skip
+        if found is None or found.inliers.size < s.min_points or found.area_m2 < s.min_area_m2:
             # not a plane: its seed (and the points it gathered) seed no candidate again
             seedable[seeds[best]] = False
-            seedable[inl] = False
+            if found is not None:
+                seedable[found.inliers] = False
             misses += 1
             continue
         misses = 0
-        free[inl] = False
-        axes = _plane_axes(n)
-        planes.append((n, d, _dilated(np.unique(_cells(p[inl] @ axes.T, cell)))))
-    return _assign(p, cov if has_cov else None, planes, s, tmin, tmax, cell, rounds)
+        free[found.inliers] = False
+        planes.append(found)
+    return _assign(p, cov if has_cov else None, planes, s, tmin, rounds)
+
+
+@dataclass(frozen=True)
+class _Found:
+    normal: np.ndarray
+    offset: float
+    patch: np.ndarray  # dilated cell keys
+    cell: float
+    tmax: float
+    inliers: np.ndarray
+    area_m2: float
+
+
+def _select(
+    p: np.ndarray,
+    cov: np.ndarray | None,
+    nrm: np.ndarray,
+    idx: np.ndarray,
+    n: np.ndarray,
+    d: float,
+    s: RansacSettings,
+    tmax: float,
+    cosmin: float,
+    cell: float,
+) -> tuple[np.ndarray, int]:
+    """Inliers of ``idx`` cut to their largest patch, and the patch's cell count."""
+    c = np.zeros((1, 6)) if cov is None else cov
+    sel = idx[_inliers(p, c, nrm, idx, n, d, s.kappa, s.min_threshold_m, tmax, cosmin,
+                       cov is not None)]  # fmt: skip
+    if sel.size < 3:
+        return sel, 0
+    keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell)
+    return sel[keep], ncell
+
+
+def _grow(
+    p: np.ndarray,
+    cov: np.ndarray | None,
+    nrm: np.ndarray,
+    fidx: np.ndarray,
+    in_sub: np.ndarray,
+    n: np.ndarray,
+    d: float,
+    s: RansacSettings,
+    res0: float,
+    cosmin: float,
+    column_id: np.ndarray | None,
+) -> _Found | None:
+    """Refit a candidate to convergence on the sample, with its own resolution, then once on
+    every free point; None when it gathers too few points."""
+    sub = fidx[in_sub[fidx]]
+    res = res0
+    frac = max(sub.size / max(fidx.size, 1), 1e-3)
+    inl = sub[:0]
+    for it in range(s.max_refits + 1):
+        last = it == s.max_refits
+        idx = fidx if last else sub
+        tmax = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
+        # the sample is sparser than the cloud: its patch cells are larger by 1/sqrt(frac)
+        cell = max(s.patch_cell_resolution * res, s.min_patch_cell_m)
+        cell_i = cell if last else cell / math.sqrt(min(1.0, frac * 4.0))
+        new, ncell = _select(p, cov, nrm, idx, n, d, s, tmax, cosmin, cell_i)
+        need = s.min_points if last else max(3, int(s.min_points * frac))
+        if new.size < need:
+            return None if last or it == 0 else _Found(n, d, np.zeros(0, np.int64), cell, tmax,
+                                                       new, 0.0)  # fmt: skip
+        try:
+            f = fit_weighted_plane(p[new], None if cov is None else cov[new])
+        except Exception:  # noqa: BLE001 - a degenerate patch (a line): no plane
+            return None
+        n, d = f.normal, float(f.normal @ f.centre_m)
+        if column_id is not None and it < 2:
+            r = local_resolution(p[new], column_id[new], max_points=3000).horizontal_m
+            if math.isfinite(r) and r > 0:
+                res = r
+        if last:
+            inl = new
+            area = ncell * cell * cell
+            keys = np.unique(_cells(p[inl] @ _plane_axes(n).T, cell))
+            return _Found(n, d, _dilated(keys), cell, tmax, inl, area)
+        if it > 0 and new.size == inl.size:
+            # converged on the sample: straight to the pass on every free point
+            inl = new
+            continue
+        inl = new
+    return None
 
 
 def _assign(
     p: np.ndarray,
     cov: np.ndarray | None,
-    planes: list[tuple[np.ndarray, float, np.ndarray]],
+    planes: list[_Found],
     s: RansacSettings,
     tmin: float,
-    tmax: float,
-    cell: float,
     rounds: int,
 ) -> Segmentation:
     """Every point to the nearest plane it is an inlier of (no normal test: edges included)."""
@@ -265,7 +338,8 @@ def _assign(
     owner = np.full(n_all, -1, np.int64)
     best = np.full(n_all, np.inf)
     thr = np.zeros(len(planes))
-    for k, (n, d, patch) in enumerate(planes):
+    for k, f in enumerate(planes):
+        n, d, patch, tmax = f.normal, f.offset, f.patch, f.tmax
         dist = np.abs(p @ n - d)
         cand = np.flatnonzero(dist < np.minimum(tmax, best))
         if cov is not None and cand.size:
@@ -276,7 +350,7 @@ def _assign(
             thr[k] = tmax
         if cand.size == 0:
             continue
-        keys = _cells(p[cand] @ _plane_axes(n).T, cell)
+        keys = _cells(p[cand] @ _plane_axes(n).T, f.cell)
         pos = np.clip(np.searchsorted(patch, keys), 0, patch.size - 1)
         cand = cand[patch[pos] == keys]
         owner[cand] = k
@@ -288,8 +362,8 @@ def _assign(
         if idx.size < s.min_points:
             continue
         labels[idx] = len(normals)
-        normals.append(planes[k][0])
-        offsets.append(planes[k][1])
+        normals.append(planes[k].normal)
+        offsets.append(planes[k].offset)
         keep_thr.append(thr[k])
     return Segmentation(
         labels=labels,

@@ -175,7 +175,7 @@ def model_cloud(
     res = local_resolution(p, column_id)
     r_h = res.horizontal_m if math.isfinite(res.horizontal_m) else 0.2
     shape = local_shape(p, cell_m=s.normal_cell_m, k=s.normal_k)
-    seg = segment_planes(p, cov, shape, r_h, s.ransac)
+    seg = segment_planes(p, cov, shape, r_h, s.ransac, column_id)
     planes: list[PlaneModel] = []
     labels = np.full(n, -1, np.int64)
     fits: list[tuple[int, PlaneFit, np.ndarray]] = []
