@@ -49,7 +49,8 @@ class RansacSettings:
     min_points: int = 200
     min_area_m2: float = 0.5
     max_planes: int = 400
-    max_misses: int = 25
+    max_misses: int = 12
+    tries: int = 6
     refit_sample: int = 150_000
     max_refits: int = 8
     patch_cell_resolution: float = 3.0
@@ -210,6 +211,12 @@ def segment_planes(
     in_sub = np.zeros(n_all, bool)
     in_sub[rng.choice(n_all, min(n_all, s.refit_sample), replace=False)] = True
     planes: list[_Found] = []
+    # a failed candidate retires the seeds of its 1 m block (the same blob would win again)
+    from mobilemap.model.normals import voxel_keys
+
+    block, _ = voxel_keys(p, 1.0)
+    border = np.argsort(block, kind="stable")
+    bstart = np.searchsorted(block[border], np.arange(int(block.max()) + 2))
     misses = rounds = 0
     while len(planes) < s.max_planes and misses < s.max_misses:
         rounds += 1
@@ -223,19 +230,27 @@ def segment_planes(
         tmax = max(s.max_threshold_resolution * res0, s.max_threshold_floor_m, tmin)
         samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
         score = _score(p, cov, w, nrm, samp, cn, cd, s.kappa, tmin, tmax, cosmin, has_cov)
-        best = int(np.argmax(score))
-        found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best], float(cd[best]),
-                      s, res0, cosmin, column_id)  # fmt: skip
-        if found is None or found.inliers.size < s.min_points or found.area_m2 < s.min_area_m2:
-            # not a plane: its seed (and the points it gathered) seed no candidate again
-            seedable[seeds[best]] = False
+        got = None
+        for best in np.argsort(-score)[: s.tries]:
+            if not seedable[seeds[best]]:
+                continue  # retired by a failure of this round
+            found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best],
+                          float(cd[best]), s, res0, cosmin, column_id)  # fmt: skip
+            if found is not None and found.inliers.size >= s.min_points and (
+                found.area_m2 >= s.min_area_m2
+            ):
+                got = found
+                break
+            b_ = block[seeds[best]]
+            seedable[border[bstart[b_] : bstart[b_ + 1]]] = False
             if found is not None:
                 seedable[found.inliers] = False
+        if got is None:
             misses += 1
             continue
         misses = 0
-        free[found.inliers] = False
-        planes.append(found)
+        free[got.inliers] = False
+        planes.append(got)
     return _assign(p, cov if has_cov else None, planes, s, tmin, rounds)
 
 
@@ -258,18 +273,27 @@ def _select(
     n: np.ndarray,
     d: float,
     s: RansacSettings,
-    tmax: float,
+    res: float,
     cosmin: float,
-    cell: float,
-) -> tuple[np.ndarray, int]:
-    """Inliers of ``idx`` cut to their largest patch, and the patch's cell count."""
+    column_id: np.ndarray | None,
+) -> tuple[np.ndarray, int, float, float]:
+    """Inliers of ``idx`` cut to their largest patch, the patch's cell count, the cell and the
+    largest threshold. The patch cell follows the spacing of the selected points themselves (a
+    sparse sample, a far roof, a gable seen at a grazing angle)."""
     c = np.zeros((1, 6)) if cov is None else cov
+    tmax = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
     sel = idx[_inliers(p, c, nrm, idx, n, d, s.kappa, s.min_threshold_m, tmax, cosmin,
                        cov is not None)]  # fmt: skip
     if sel.size < 3:
-        return sel, 0
+        return sel, 0, s.min_patch_cell_m, tmax
+    spacing = res
+    if column_id is not None:
+        r = local_resolution(p[sel], column_id[sel], max_points=2000).horizontal_m
+        if math.isfinite(r) and r > 0:
+            spacing = max(r, res)
+    cell = max(s.patch_cell_resolution * spacing, s.min_patch_cell_m)
     keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell)
-    return sel[keep], ncell
+    return sel[keep], ncell, cell, tmax
 
 
 def _grow(
@@ -285,44 +309,40 @@ def _grow(
     cosmin: float,
     column_id: np.ndarray | None,
 ) -> _Found | None:
-    """Refit a candidate to convergence on the sample, with its own resolution, then once on
-    every free point; None when it gathers too few points."""
+    """Refit a candidate to convergence on the sample, then on every free point (twice: the
+    second pass with the plane's own resolution); None when it gathers too few points."""
     sub = fidx[in_sub[fidx]]
-    res = res0
     frac = max(sub.size / max(fidx.size, 1), 1e-3)
-    inl = sub[:0]
-    for it in range(s.max_refits + 1):
-        last = it == s.max_refits
-        idx = fidx if last else sub
-        tmax = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
-        # the sample is sparser than the cloud: its patch cells are larger by 1/sqrt(frac)
-        cell = max(s.patch_cell_resolution * res, s.min_patch_cell_m)
-        cell_i = cell if last else cell / math.sqrt(min(1.0, frac * 4.0))
-        new, ncell = _select(p, cov, nrm, idx, n, d, s, tmax, cosmin, cell_i)
-        need = s.min_points if last else max(3, int(s.min_points * frac))
-        if new.size < need:
-            return None if last or it == 0 else _Found(n, d, np.zeros(0, np.int64), cell, tmax,
-                                                       new, 0.0)  # fmt: skip
+    need_sub = max(3, int(s.min_points * frac))
+    res = res0
+    last_size = -1
+    for _ in range(s.max_refits):
+        new, ncell, cell, tmax = _select(p, cov, nrm, sub, n, d, s, res, cosmin, None)
+        if new.size < need_sub:
+            return None
         try:
             f = fit_weighted_plane(p[new], None if cov is None else cov[new])
         except Exception:  # noqa: BLE001 - a degenerate patch (a line): no plane
             return None
         n, d = f.normal, float(f.normal @ f.centre_m)
-        if column_id is not None and it < 2:
+        if new.size == last_size:
+            break
+        last_size = new.size
+    for k in range(2):
+        new, ncell, cell, tmax = _select(p, cov, nrm, fidx, n, d, s, res, cosmin, column_id)
+        if new.size < s.min_points:
+            return _Found(n, d, np.zeros(0, np.int64), cell, tmax, new, 0.0)
+        try:
+            f = fit_weighted_plane(p[new], None if cov is None else cov[new])
+        except Exception:  # noqa: BLE001
+            return None
+        n, d = f.normal, float(f.normal @ f.centre_m)
+        if k == 0 and column_id is not None:
             r = local_resolution(p[new], column_id[new], max_points=3000).horizontal_m
             if math.isfinite(r) and r > 0:
                 res = r
-        if last:
-            inl = new
-            area = ncell * cell * cell
-            keys = np.unique(_cells(p[inl] @ _plane_axes(n).T, cell))
-            return _Found(n, d, _dilated(keys), cell, tmax, inl, area)
-        if it > 0 and new.size == inl.size:
-            # converged on the sample: straight to the pass on every free point
-            inl = new
-            continue
-        inl = new
-    return None
+    keys = np.unique(_cells(p[new] @ _plane_axes(n).T, cell))
+    return _Found(n, d, _dilated(keys), cell, tmax, new, ncell * cell * cell)
 
 
 def _assign(
