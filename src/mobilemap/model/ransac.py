@@ -43,14 +43,17 @@ class RansacSettings:
     max_threshold_resolution: float = 1.0
     max_threshold_floor_m: float = 0.08
     normal_tolerance_deg: float = 20.0
-    seed_planarity: float = 0.5
+    seed_planarity: float = 0.2
     candidates: int = 64
     sample: int = 40_000
     min_points: int = 200
     min_area_m2: float = 0.5
     max_planes: int = 400
-    max_misses: int = 12
-    tries: int = 6
+    max_misses: int = 15
+    merge_angle_deg: float = 2.0
+    merge_rms: float = 3.0
+    edge_rms: float = 2.5
+    tries: int = 10
     refit_sample: int = 150_000
     max_refits: int = 8
     patch_cell_resolution: float = 3.0
@@ -251,7 +254,53 @@ def segment_planes(
         misses = 0
         free[got.inliers] = False
         planes.append(got)
-    return _assign(p, cov if has_cov else None, planes, s, tmin, rounds)
+    planes = _merge(p, cov if has_cov else None, planes, s)
+    return _assign(p, cov if has_cov else None, nrm, planes, s, tmin, cosmin, rounds)
+
+
+def _merge(
+    p: np.ndarray, cov: np.ndarray | None, planes: list[_Found], s: RansacSettings
+) -> list[_Found]:
+    """Merge planes that are one surface: normals within ``merge_angle_deg``, each centroid
+    within ``merge_rms`` RMS of the other plane, and patches that touch (a warped facade found in
+    pieces)."""
+    cos_m = math.cos(math.radians(s.merge_angle_deg))
+    out = list(planes)
+    changed = True
+    while changed:
+        changed = False
+        cen = [p[f.inliers].mean(axis=0) for f in out]
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                if abs(float(a.normal @ b.normal)) < cos_m:
+                    continue
+                # offsets within a few RMS: a parallel surface a curb's height away stays apart
+                tol = min(s.merge_rms * max(a.rms_m, b.rms_m, s.min_threshold_m / 2), a.tmax, b.tmax)
+                if abs(float(a.normal @ cen[j]) - a.offset) > tol:
+                    continue
+                if abs(float(b.normal @ cen[i]) - b.offset) > tol:
+                    continue
+                keys = _cells(p[b.inliers] @ _plane_axes(a.normal).T, a.cell)
+                pos = np.clip(np.searchsorted(a.patch, keys), 0, a.patch.size - 1)
+                if not np.any(a.patch[pos] == keys):
+                    continue
+                idx = np.concatenate([a.inliers, b.inliers])
+                try:
+                    f = fit_weighted_plane(p[idx], None if cov is None else cov[idx])
+                except Exception:  # noqa: BLE001 - cannot be: two planes' points
+                    continue
+                n, d = f.normal, float(f.normal @ f.centre_m)
+                cell = max(a.cell, b.cell)
+                patch = _dilated(np.unique(_cells(p[idx] @ _plane_axes(n).T, cell)))
+                out[i] = _Found(n, d, patch, cell, max(a.tmax, b.tmax), idx,
+                                a.area_m2 + b.area_m2, f.rms_m)  # fmt: skip
+                del out[j]
+                changed = True
+                break
+            if changed:
+                break
+    return out
 
 
 @dataclass(frozen=True)
@@ -263,6 +312,7 @@ class _Found:
     tmax: float
     inliers: np.ndarray
     area_m2: float
+    rms_m: float = 0.0
 
 
 def _select(
@@ -342,34 +392,43 @@ def _grow(
             if math.isfinite(r) and r > 0:
                 res = r
     keys = np.unique(_cells(p[new] @ _plane_axes(n).T, cell))
-    return _Found(n, d, _dilated(keys), cell, tmax, new, ncell * cell * cell)
+    return _Found(n, d, _dilated(keys), cell, tmax, new, ncell * cell * cell, f.rms_m)
 
 
 def _assign(
     p: np.ndarray,
     cov: np.ndarray | None,
+    nrm: np.ndarray,
     planes: list[_Found],
     s: RansacSettings,
     tmin: float,
+    cosmin: float,
     rounds: int,
 ) -> Segmentation:
-    """Every point to the nearest plane it is an inlier of (no normal test: edges included)."""
+    """Every point to the nearest plane it is an inlier of, the inliers of the extraction kept
+    unless a nearer plane takes them. Edge points (whose local normal disagrees) join when within
+    ``edge_rms`` times the plane's RMS: an edge, not the band of the next surface."""
     n_all = p.shape[0]
     owner = np.full(n_all, -1, np.int64)
     best = np.full(n_all, np.inf)
+    for k, f in enumerate(planes):
+        owner[f.inliers] = k
+        best[f.inliers] = np.abs(p[f.inliers] @ f.normal - f.offset)
     thr = np.zeros(len(planes))
     for k, f in enumerate(planes):
         n, d, patch, tmax = f.normal, f.offset, f.patch, f.tmax
         dist = np.abs(p @ n - d)
-        cand = np.flatnonzero(dist < np.minimum(tmax, best))
+        cand = np.flatnonzero((dist < np.minimum(tmax, best)) & (owner != k))
         if cov is not None and cand.size:
             tau = np.clip(s.kappa * sigma_along(cov[cand], n), tmin, tmax)
-            cand = cand[dist[cand] < tau]
             thr[k] = float(np.median(tau)) if tau.size else tmax
+            cand = cand[dist[cand] < tau]
         else:
             thr[k] = tmax
         if cand.size == 0:
             continue
+        agree = np.abs(nrm[cand] @ n) >= cosmin
+        cand = cand[agree | (dist[cand] < max(s.edge_rms * f.rms_m, tmin))]
         keys = _cells(p[cand] @ _plane_axes(n).T, f.cell)
         pos = np.clip(np.searchsorted(patch, keys), 0, patch.size - 1)
         cand = cand[patch[pos] == keys]
