@@ -169,7 +169,8 @@ def outline_rings(
         raise EstimationError(f"no outline: the {uv.shape[0]} points are collinear ({exc})") from None
     t = dt.simplices.copy()
     q = uv_u[t]
-    cw = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]) < 0
+    a, b = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+    cw = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] < 0
     t[cw] = t[cw][:, [0, 2, 1]]  # every triangle counter-clockwise
     q = uv_u[t]
     edge = np.stack([q[:, 1] - q[:, 0], q[:, 2] - q[:, 1], q[:, 0] - q[:, 2]], axis=1)

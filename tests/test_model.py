@@ -1,0 +1,210 @@
+"""mobilemap.model: weighted plane fit and its honest sds, contours, RANSAC planes and
+vegetation against the simulator's truth, bad input (thesis 12, 8.2)."""
+
+from __future__ import annotations
+
+import gzip
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mobilemap.errors import EstimationError, ValidationError
+from mobilemap.georef.neighbours import zero_neighbours
+from mobilemap.model.contour import outline_rings
+from mobilemap.model.plane_fit import fit_weighted_plane
+from mobilemap.model.profiles import fixed_interval_profiles
+from mobilemap.model.street import model_cloud
+
+E0 = np.array([651_000.0, 6_861_000.0, 150.0])  # projected coordinates: large numbers
+
+
+def _ou(t: np.ndarray, sd: float, tau: float, rng: np.random.Generator) -> np.ndarray:
+    """An Ornstein-Uhlenbeck process (sd, correlation time tau) sampled at sorted times t."""
+    out = np.empty(t.size)
+    out[0] = rng.normal(0.0, sd)
+    a = np.exp(-np.diff(t) / tau)
+    e = rng.normal(0.0, 1.0, t.size)
+    for i in range(1, t.size):
+        out[i] = a[i - 1] * out[i - 1] + sd * math.sqrt(1.0 - a[i - 1] ** 2) * e[i]
+    return out
+
+
+def test_plane_fit_sds_honest_with_correlated_errors() -> None:
+    """A facade scanned profile by profile over 40 s, its points moved together by a slowly
+    varying error (sd 3 cm, 10 s) plus 3 mm of noise: the offset and angle the fit claims match
+    the spread over 300 draws; treating the errors as independent claims far less."""
+    rng = np.random.default_rng(5)  # test seed
+    t_prof = np.linspace(0.0, 40.0, 120)
+    z = np.linspace(0.0, 10.0, 60)
+    tt = np.repeat(t_prof, z.size)
+    x = np.repeat(t_prof * 0.5, z.size)  # 20 m facade in x, normal along y
+    zz = np.tile(z, t_prof.size)
+    cov6 = np.zeros((tt.size, 6))
+    cov6[:, :3] = 0.03**2 + 0.003**2
+    offs, angs, sd_o, sd_a, sd_o_ind = [], [], [], [], []
+    for _ in range(300):
+        e_prof = _ou(t_prof, 0.03, 10.0, rng)
+        y = np.repeat(e_prof, z.size) + rng.normal(0.0, 0.003, tt.size)
+        f = fit_weighted_plane(np.c_[x, y, zz], cov6, tt, correlation_time_s=10.0)
+        n = f.normal if f.normal[1] > 0 else -f.normal
+        offs.append(f.centre_m[1])
+        angs.append(math.acos(min(1.0, n[1])))
+        sd_o.append(f.sd_offset_m)
+        sd_a.append(f.sd_angle_rad)
+        sd_o_ind.append(f.sd_offset_independent_m)
+    emp_o = float(np.std(offs))
+    emp_a = float(np.sqrt(np.mean(np.square(angs))))
+    assert 0.75 < np.median(sd_o) / emp_o < 1.33
+    assert 0.6 < np.median(sd_a) / emp_a < 1.6
+    assert np.median(sd_o_ind) < emp_o / 10  # the independent share alone is far too small
+
+
+def test_plane_fit_bad_input() -> None:
+    with pytest.raises(EstimationError, match="at least 3"):
+        fit_weighted_plane(np.zeros((2, 3)))
+    line = np.c_[np.linspace(0, 10, 50), np.zeros(50), np.zeros(50)]
+    with pytest.raises(EstimationError, match="line"):
+        fit_weighted_plane(line)
+    # large coordinates: precise about a local origin
+    rng = np.random.default_rng(2)
+    p = np.c_[rng.uniform(0, 10, 500), rng.uniform(0, 10, 500), rng.normal(0, 0.002, 500)]
+    f = fit_weighted_plane(p, origin_m=E0)
+    assert abs(abs(f.normal[2]) - 1.0) < 1e-5
+    assert abs(f.d_m - float(f.normal @ (E0 + [5.0, 5.0, 0.0]))) < 0.01
+
+
+def test_outline_of_a_wall_with_a_window() -> None:
+    """Profiles 0.15 m apart, points 4 cm apart along them, a 10 x 6 m wall with a 1.2 x 1.6 m
+    window: the outer ring's corners within 5 cm of the wall's, one hole of the window's area."""
+    u = np.arange(0.0, 10.0 + 1e-9, 0.15)
+    v = np.arange(0.0, 6.0 + 1e-9, 0.04)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    uv = np.c_[uu.ravel(), vv.ravel()]
+    win = (uv[:, 0] > 4.0) & (uv[:, 0] < 5.2) & (uv[:, 1] > 2.0) & (uv[:, 1] < 3.6)
+    rings = outline_rings(uv[~win], 0.6, tolerance_m=0.05)
+    outer = [r for r in rings if not r.hole]
+    holes = [r for r in rings if r.hole]
+    assert len(outer) == 1 and len(holes) == 1
+    last_u = u[-1]
+    for c in ([0, 0], [last_u, 0], [last_u, 6], [0, 6]):
+        d = np.min(np.hypot(*(outer[0].uv_m - c).T))
+        assert d < 0.05
+    assert abs(abs(holes[0].area_m2) - 1.2 * 1.6) < 0.6
+    assert np.all(outer[0].residual_m < 0.05)
+
+
+def test_model_bad_input() -> None:
+    with pytest.raises(ValidationError, match="no point"):
+        model_cloud(np.zeros((0, 3)))
+    with pytest.raises(ValidationError, match="rows"):
+        model_cloud(np.zeros((10, 3)), t_gps_s=np.zeros(5))
+
+
+def test_profiles_every_interval() -> None:
+    col = np.repeat(np.arange(100), 20)
+    t = np.repeat(np.arange(100) * 0.3, 20)
+    tr_t = np.linspace(0.0, 30.0, 301)
+    prof = fixed_interval_profiles(col, t, 5.0, track_t_s=tr_t, track_station_m=tr_t * 1.0)
+    st = np.array([p.station_m for p in prof])
+    assert prof and np.allclose(np.diff(st), 5.0, atol=0.31)
+    assert all(p.index.size == 20 for p in prof)
+
+
+# --- against the simulator's truth -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def survey(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 100 s boulevard survey (test seed 11; the defaults were tuned on other seeds)."""
+    from mobilemap.sim.project import simulate_project
+
+    out = tmp_path_factory.mktemp("model") / "s11"
+    simulate_project(out, "boulevard", seed=11, duration_s=100.0, camera=False, reference=False)
+    return out
+
+
+def _truth_cloud(root: Path, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The true shots as a cloud: a slowly varying error shared by the points of each moment
+    (sd 3 cm per axis, 10 s) plus 4 mm of noise, and the matching covariance."""
+    with gzip.open(root / "truth" / "shots.csv.gz", "rt") as fh:
+        head = fh.readline().strip().split(",")
+    a = np.loadtxt(root / "truth" / "shots.csv.gz", delimiter=",", skiprows=1,
+                   usecols=[head.index(c) for c in ("shot_id", "t_gps_s", "x", "y", "z",
+                                                    "is_zero", "surface_id")])  # fmt: skip
+    cls = np.loadtxt(root / "truth" / "shots.csv.gz", delimiter=",", skiprows=1, dtype=str,
+                     usecols=[head.index("surface_class")])  # fmt: skip
+    col = np.load(root / "truth" / "shots_scanner.npz")["column_id"]
+    zero = a[:, 5] > 0
+    zn = zero_neighbours(a[:, 0].astype(np.int64), col, zero)
+    keep = ~zero
+    t = a[keep, 1]
+    true = a[keep, 2:5]
+    err = np.column_stack([_ou(t, 0.03, 10.0, rng) for _ in range(3)])
+    xyz = true + err + rng.normal(0.0, 0.004, true.shape)
+    cov6 = np.zeros((t.size, 6))
+    cov6[:, :3] = 0.03**2 + 0.004**2
+    return dict(xyz=xyz, true=true, t=t, cov6=cov6, col=col[keep], zn=zn[keep].astype(np.uint8),
+                surf=a[keep, 6].astype(np.int64), cls=cls[keep])  # fmt: skip
+
+
+@pytest.mark.slow
+def test_model_against_simulated_truth(survey: Path) -> None:
+    rng = np.random.default_rng(12)  # test seed
+    c = _truth_cloud(survey, rng)
+    m = model_cloud(c["xyz"], cov6_m2=c["cov6"], t_gps_s=c["t"], column_id=c["col"],
+                    zero_neighbour=c["zn"])  # fmt: skip
+    seg = m.segment_id.astype(np.int64)
+    key = np.where(c["cls"] == "ground", 10_000, c["surf"])
+    solid = ~np.isin(c["cls"], ["glass", "crown", "canopy", "none"])
+    # precision: planes whose majority is one solid surface
+    good = 0
+    for p in m.planes:
+        k, cnt = np.unique(key[seg == p.plane_id], return_counts=True)
+        maj = k[np.argmax(cnt)]
+        good += int(maj >= 0 and solid[(seg == p.plane_id) & (key == maj)].all())
+    assert m.planes and good / len(m.planes) >= 0.9
+    # recall of the large facades, each against its true plane: errors honest against the sds
+    z = []
+    big = [s for s in np.unique(c["surf"][c["cls"] == "facade"])
+           if (c["surf"] == s).sum() >= 3000]  # fmt: skip
+    assert big
+    for s in big:
+        segs, cnt = np.unique(seg[(c["surf"] == s) & (seg > 0)], return_counts=True)
+        assert segs.size, f"facade {s} in no plane"
+        p = m.planes[int(segs[np.argmax(cnt)]) - 1]
+        assert cnt.max() >= 0.8 * (c["surf"] == s).sum()
+        tp = c["true"][c["surf"] == s]
+        cen = tp.mean(axis=0)
+        n_true = np.linalg.svd(tp - cen, full_matrices=False)[2][2]
+        ang = math.acos(min(1.0, abs(float(p.fit.normal @ n_true))))
+        off = float(n_true @ (p.fit.centre_m - cen))
+        assert math.degrees(ang) < 1.0 and abs(off) < 0.12
+        z += [ang / p.fit.sd_angle_rad, off / p.fit.sd_offset_m]
+    assert 0.2 < float(np.sqrt(np.mean(np.square(z)))) < 3.0
+    # vegetation against the true crowns
+    veg = np.isin(m.classification, [3, 4, 5])
+    tv = c["cls"] == "crown"
+    use = c["cls"] != "trunk"
+    tp_, fp, fn = (veg & tv & use).sum(), (veg & ~tv & use).sum(), (~veg & tv & use).sum()
+    assert tv.sum() > 500
+    f1 = 2 * tp_ / (2 * tp_ + fp + fn)
+    assert f1 >= 0.8
+    # ground under the street, buildings on the facades
+    assert np.mean(m.classification[c["cls"] == "ground"] == 2) > 0.8
+    assert np.mean(m.classification[c["cls"] == "facade"] == 6) > 0.8
+
+
+@pytest.mark.slow
+def test_model_without_covariance_warns(survey: Path) -> None:
+    """No covariance: unweighted with a warning, the sds from the residuals only."""
+    c = _truth_cloud(survey, np.random.default_rng(13))  # test seed
+    sub = slice(None, None, 3)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        m = model_cloud(c["xyz"][sub], column_id=c["col"][sub])
+    assert any("unweighted" in str(w.message) for w in rec)
+    assert not m.weighted and m.planes
+    assert all(p.fit.sd_offset_m == p.fit.sd_offset_independent_m for p in m.planes)
