@@ -90,8 +90,10 @@ def main() -> None:
         _, inl = rest.segment_plane(distance_threshold=0.08, ransac_n=3, num_iterations=1000)
         rest = rest.select_by_index(inl, invert=True)
     dt_o = time.perf_counter() - t0
-    print(f"open3d_rate {p.shape[0] / dt_o:.0f} points/s (Open3D {o3d.__version__} segment_plane,"
-          f" {k} planes in sequence, 0.08 m, 1000 iterations each; no weights, no connectivity)")
+    print(
+        f"open3d_rate {p.shape[0] / dt_o:.0f} points/s (Open3D {o3d.__version__} segment_plane,"
+        f" {k} planes in sequence, 0.08 m, 1000 iterations each; no weights, no connectivity)"
+    )
 
 
 if __name__ == "__main__":

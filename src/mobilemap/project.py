@@ -512,9 +512,10 @@ class ModelOptions(_Model):
     #: ... and at least this ...
     min_threshold_m: _Positive = 0.02
     #: ... and at most this share of the horizontal resolution (the thesis' threshold), at least
-    #: max_threshold_floor_m
+    #: max_threshold_floor_m, at most max_threshold_cap_m (under a curb's height)
     max_threshold_resolution: _Positive = 1.0
     max_threshold_floor_m: _Positive = 0.08
+    max_threshold_cap_m: _Positive = 0.1
     #: a point's local normal within this angle of the candidate's
     normal_tolerance_deg: Annotated[float, Field(gt=0, le=90)] = 20.0
     #: least points and area of a plane

@@ -58,7 +58,11 @@ def _dp(pts: np.ndarray, tol: float) -> list[int]:
         seg = pts[b] - pts[a]
         ln = float(np.hypot(*seg))
         q = pts[a + 1 : b] - pts[a]
-        dist = np.abs(q[:, 0] * seg[1] - q[:, 1] * seg[0]) / ln if ln > 0 else np.hypot(q[:, 0], q[:, 1])
+        dist = (
+            np.abs(q[:, 0] * seg[1] - q[:, 1] * seg[0]) / ln
+            if ln > 0
+            else np.hypot(q[:, 0], q[:, 1])
+        )
         k = int(np.argmax(dist))
         if dist[k] > tol:
             m = a + 1 + k
@@ -166,7 +170,9 @@ def outline_rings(
     try:
         dt = Delaunay(uv_u)
     except QhullError as exc:
-        raise EstimationError(f"no outline: the {uv.shape[0]} points are collinear ({exc})") from None
+        raise EstimationError(
+            f"no outline: the {uv.shape[0]} points are collinear ({exc})"
+        ) from None
     t = dt.simplices.copy()
     q = uv_u[t]
     a, b = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]

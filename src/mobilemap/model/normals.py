@@ -67,7 +67,9 @@ def local_shape(xyz_m: np.ndarray, *, cell_m: float = 0.15, k: int = 16) -> Loca
     inv, uniq = voxel_keys(p, cell_m)
     nv = uniq.size
     cnt = np.bincount(inv, minlength=nv).astype(float)
-    cen = np.column_stack([np.bincount(inv, p[:, a], minlength=nv) for a in range(3)]) / cnt[:, None]
+    cen = (
+        np.column_stack([np.bincount(inv, p[:, a], minlength=nv) for a in range(3)]) / cnt[:, None]
+    )
     kk = min(k, nv)
     if kk < 3:
         z = np.zeros(p.shape[0])

@@ -1,7 +1,8 @@
 """Weighted plane fit with an honest covariance (thesis 12.1.2.1, eq. 12.1-12.2).
 
 The point is the weighted barycentre of eq. 12.1, with the one weight ``w0`` per point of eq.
-12.2 rather than a weight per axis (see :func:`fit_weighted_plane`), the normal the eigenvector of the smallest eigenvalue of ``B = A^T W A`` (eq. 12.2, ``w0 = 1 /
+12.2 rather than a weight per axis (see :func:`fit_weighted_plane`), the normal the eigenvector
+of the smallest eigenvalue of ``B = A^T W A`` (eq. 12.2, ``w0 = 1 /
 sigma_0``, ``sigma_0 = sqrt(sigma_x^2 + sigma_y^2 + sigma_z^2)``). Without per-point sigmas the
 weights are equal.
 

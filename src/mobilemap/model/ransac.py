@@ -42,6 +42,7 @@ class RansacSettings:
     min_threshold_m: float = 0.02
     max_threshold_resolution: float = 1.0
     max_threshold_floor_m: float = 0.08
+    max_threshold_cap_m: float = 0.1
     normal_tolerance_deg: float = 20.0
     seed_planarity: float = 0.2
     candidates: int = 64
@@ -98,8 +99,12 @@ def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # 
             if dist > tmax:
                 continue
             if has_cov:
-                var = (cov[i, 0] * n0 * n0 + cov[i, 1] * n1 * n1 + cov[i, 2] * n2 * n2
-                       + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2))
+                var = (
+                    cov[i, 0] * n0 * n0
+                    + cov[i, 1] * n1 * n1
+                    + cov[i, 2] * n2 * n2
+                    + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
+                )
                 tau = kappa * math.sqrt(max(var, 0.0))
                 tau = min(max(tau, tmin), tmax)
                 if dist > tau:
@@ -122,8 +127,12 @@ def _inliers(p, cov, nrm, idx, n, d, kappa, tmin, tmax, cosmin, has_cov):  # noq
         if dist > tmax:
             continue
         if has_cov:
-            var = (cov[i, 0] * n0 * n0 + cov[i, 1] * n1 * n1 + cov[i, 2] * n2 * n2
-                   + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2))
+            var = (
+                cov[i, 0] * n0 * n0
+                + cov[i, 1] * n1 * n1
+                + cov[i, 2] * n2 * n2
+                + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
+            )
             tau = min(max(kappa * math.sqrt(max(var, 0.0)), tmin), tmax)
             if dist > tau:
                 continue
@@ -230,7 +239,7 @@ def segment_planes(
         seeds = rng.choice(pool, min(s.candidates, pool.size), replace=False)
         cn = np.ascontiguousarray(nrm[seeds])
         cd = np.einsum("ij,ij->i", p[seeds], cn)
-        tmax = max(s.max_threshold_resolution * res0, s.max_threshold_floor_m, tmin)
+        tmax = _tmax(s, res0)
         samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
         score = _score(p, cov, w, nrm, samp, cn, cd, s.kappa, tmin, tmax, cosmin, has_cov)
         got = None
@@ -239,8 +248,10 @@ def segment_planes(
                 continue  # retired by a failure of this round
             found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best],
                           float(cd[best]), s, res0, cosmin, column_id)  # fmt: skip
-            if found is not None and found.inliers.size >= s.min_points and (
-                found.area_m2 >= s.min_area_m2
+            if (
+                found is not None
+                and found.inliers.size >= s.min_points
+                and (found.area_m2 >= s.min_area_m2)
             ):
                 got = found
                 break
@@ -276,7 +287,8 @@ def _merge(
                 if abs(float(a.normal @ b.normal)) < cos_m:
                     continue
                 # offsets within a few RMS: a parallel surface a curb's height away stays apart
-                tol = min(s.merge_rms * max(a.rms_m, b.rms_m, s.min_threshold_m / 2), a.tmax, b.tmax)
+                rms = max(a.rms_m, b.rms_m, s.min_threshold_m / 2)
+                tol = min(s.merge_rms * rms, a.tmax, b.tmax)
                 if abs(float(a.normal @ cen[j]) - a.offset) > tol:
                     continue
                 if abs(float(b.normal @ cen[i]) - b.offset) > tol:
@@ -301,6 +313,13 @@ def _merge(
             if changed:
                 break
     return out
+
+
+def _tmax(s: RansacSettings, res: float) -> float:
+    """Largest inlier threshold: a share of the resolution, within the floor and the cap (under
+    a curb's height: the sidewalk and the road stay apart)."""
+    t = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
+    return min(t, max(s.max_threshold_cap_m, s.min_threshold_m))
 
 
 @dataclass(frozen=True)
@@ -331,7 +350,7 @@ def _select(
     largest threshold. The patch cell follows the spacing of the selected points themselves (a
     sparse sample, a far roof, a gable seen at a grazing angle)."""
     c = np.zeros((1, 6)) if cov is None else cov
-    tmax = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
+    tmax = _tmax(s, res)
     sel = idx[_inliers(p, c, nrm, idx, n, d, s.kappa, s.min_threshold_m, tmax, cosmin,
                        cov is not None)]  # fmt: skip
     if sel.size < 3:
@@ -434,7 +453,9 @@ def _assign(
         cand = cand[patch[pos] == keys]
         owner[cand] = k
         best[cand] = dist[cand]
-    normals, offsets, keep_thr = [], [], []
+    normals: list[np.ndarray] = []
+    offsets: list[float] = []
+    keep_thr: list[float] = []
     labels = np.full(n_all, -1, np.int64)
     for k in range(len(planes)):
         idx = np.flatnonzero(owner == k)

@@ -47,6 +47,8 @@ class ModelSettings:
     ground_cell_m: float = 5.0
     ground_max_height_m: float = 0.6
     horizontal_deg: float = 15.0
+    max_plane_scatter: float = 0.05
+    screen_min_points: int = 2000
 
 
 @dataclass(frozen=True)
@@ -193,6 +195,21 @@ def model_cloud(
             continue
         fits.append((k, f, idx))
     fits.sort(key=lambda x: -x[2].size)
+    # porous or scattered "planes" (a canopy sheet, a slice of a crown) are foliage, not planes
+    zn_all = None if zero_neighbour is None else np.asarray(zero_neighbour) > 0
+    porous_pts = np.zeros(n, bool)
+    kept = []
+    for k, f, idx in fits:
+        zshare = 0.0 if zn_all is None else float(zn_all[idx].mean())
+        if zshare >= s.vegetation.porous_plane_share or (
+            float(np.median(shape.scatter[idx])) >= s.max_plane_scatter
+        ):
+            porous_pts[idx] = True
+        else:
+            kept.append((k, f, idx))
+    if porous_pts.any():
+        notes.append(f"{len(fits) - len(kept)} porous or scattered planes taken as foliage")
+    fits = kept
     # classes: the ground under everything from the low near-horizontal planes
     cos_h = math.cos(math.radians(s.horizontal_deg))
     horiz = [abs(f.normal[2]) >= cos_h for _, f, _ in fits]
@@ -205,11 +222,11 @@ def model_cloud(
     cls = np.full(n, UNCLASSIFIED, np.uint8)
     building: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     plane_cls: list[int] = []
-    for (_, f, idx), h in zip(fits, horiz, strict=True):
+    for _, f, idx in fits:
         hi = float(np.percentile(above[idx], 90))
         c = GROUND if hi < s.ground_max_height_m else BUILDING
         plane_cls.append(c)
-        if c == BUILDING and abs(f.normal[2]) < 0.3:
+        if c == BUILDING and abs(f.normal[2]) < 0.3 and idx.size >= s.screen_min_points:
             uv = (p[idx] - f.centre_m) @ f.axes.T
             ext = np.column_stack([uv.min(axis=0), uv.max(axis=0)])
             building.append((f.normal, f.centre_m, f.axes, ext))
@@ -217,6 +234,7 @@ def model_cloud(
         labels[idx] = j
         cls[idx] = plane_cls[j]
     veg, porous = vegetation_mask(p, labels, zero_neighbour, shape.scatter, building, s.vegetation)
+    veg |= porous_pts
     if zero_neighbour is None:
         notes.append("no zero_neighbour flags: vegetation from the points' scatter alone")
     vcls = np.where(above < 0.5, LOW_VEG, np.where(above < 2.0, MEDIUM_VEG, HIGH_VEG))

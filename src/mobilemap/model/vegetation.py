@@ -1,4 +1,4 @@
-"""Vegetation from the zero points (thesis 8.2.3, 12.1.2 "la modélisation à l'aide des points zéros").
+"""Vegetation from the zero points (thesis 8.2.3, 12.1.2 "modélisation à l'aide des points zéros").
 
 A shot with a return next to a shot without one in its profile (``zero_neighbour``, flagged by
 the georeferencing) borders a break of the scan: foliage, where the beam passes as often as it is
@@ -54,8 +54,8 @@ def grow_regions(xyz_m: np.ndarray, grow_m: float) -> np.ndarray:
                 hit = uniq[pos] == k2
                 rows.append(np.flatnonzero(hit))
                 cols.append(pos[hit])
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    g = coo_matrix((np.ones(r.size), (r, c)), shape=(uniq.size, uniq.size))
+    ri, ci = np.concatenate(rows), np.concatenate(cols)
+    g = coo_matrix((np.ones(ri.size), (ri, ci)), shape=(uniq.size, uniq.size))
     _, lab = connected_components(g, directed=False)
     return lab[inv].astype(np.int64)
 

@@ -34,6 +34,7 @@ def settings_from_options(opts: ModelOptions) -> Any:
         min_threshold_m=opts.min_threshold_m,
         max_threshold_resolution=opts.max_threshold_resolution,
         max_threshold_floor_m=opts.max_threshold_floor_m,
+        max_threshold_cap_m=opts.max_threshold_cap_m,
         normal_tolerance_deg=opts.normal_tolerance_deg,
         candidates=opts.candidates,
         sample=opts.sample,
@@ -110,7 +111,7 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
     if cov is not None and not {"cov_xy", "cov_xz", "cov_yz"} <= dims:
         cov = cov.copy()
         cov[:, 3:] = 0.0  # sigmas without correlations: a diagonal covariance
-    t = cloud.t_gps_s
+    t: np.ndarray | None = cloud.t_gps_s
     if t is not None and (not np.all(np.isfinite(t)) or float(np.ptp(t)) == 0.0):
         t = None
     said: list[str] = []
@@ -178,8 +179,14 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
         "n_profiles": len(profs),
         "products": [
             str(products / n)
-            for n in ("planes.csv", "planes.geojson", "contours.geojson", "contours.dxf",
-                      "cloud-model.laz", "profiles.csv")
+            for n in (
+                "planes.csv",
+                "planes.geojson",
+                "contours.geojson",
+                "contours.dxf",
+                "cloud-model.laz",
+                "profiles.csv",
+            )
         ],  # fmt: skip
         "warnings": said,
         "options": opts.model_dump(),
