@@ -128,7 +128,8 @@ def survey(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _truth_cloud(root: Path, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """The true shots as a cloud: a slowly varying error shared by the points of each moment
-    (sd 3 cm per axis, 10 s) plus 4 mm of noise, and the matching covariance."""
+    (sd 2 cm per axis, 20 s: the scale of the pipeline's clouds, whose facades keep about 1 cm
+    RMS about their plane) plus 4 mm of noise, and the matching covariance."""
     with gzip.open(root / "truth" / "shots.csv.gz", "rt") as fh:
         head = fh.readline().strip().split(",")
     a = np.loadtxt(root / "truth" / "shots.csv.gz", delimiter=",", skiprows=1,
@@ -142,10 +143,10 @@ def _truth_cloud(root: Path, rng: np.random.Generator) -> dict[str, np.ndarray]:
     keep = ~zero
     t = a[keep, 1]
     true = a[keep, 2:5]
-    err = np.column_stack([_ou(t, 0.03, 10.0, rng) for _ in range(3)])
+    err = np.column_stack([_ou(t, 0.02, 20.0, rng) for _ in range(3)])
     xyz = true + err + rng.normal(0.0, 0.004, true.shape)
     cov6 = np.zeros((t.size, 6))
-    cov6[:, :3] = 0.03**2 + 0.004**2
+    cov6[:, :3] = 0.02**2 + 0.004**2
     return dict(xyz=xyz, true=true, t=t, cov6=cov6, col=col[keep], zn=zn[keep].astype(np.uint8),
                 surf=a[keep, 6].astype(np.int64), cls=cls[keep])  # fmt: skip
 

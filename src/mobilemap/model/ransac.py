@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from mobilemap.model.normals import LocalShape
 from mobilemap.model.plane_fit import fit_weighted_plane, sigma_along
@@ -43,6 +44,7 @@ class RansacSettings:
     max_threshold_resolution: float = 1.0
     max_threshold_floor_m: float = 0.08
     max_threshold_cap_m: float = 0.1
+    step_m: float = 0.08
     normal_tolerance_deg: float = 20.0
     seed_planarity: float = 0.2
     candidates: int = 64
@@ -155,20 +157,40 @@ def _cells(uv: np.ndarray, cell: float) -> np.ndarray:
     return (ij[:, 0] << 32) | ij[:, 1]
 
 
-def _largest_patch(uv: np.ndarray, cell: float) -> tuple[np.ndarray, int]:
-    """Points of the largest 8-connected patch of occupied cells, and its cell count."""
-    ij = np.floor((uv - uv.min(axis=0)) / cell).astype(np.int64)
-    shape = tuple(int(s) for s in ij.max(axis=0) + 1)
-    if shape[0] * shape[1] > 50_000_000:  # a sliver kilometres long: no patch analysis
-        return np.ones(uv.shape[0], bool), int(np.unique(_cells(uv, cell)).size)
-    grid = np.zeros(shape, bool)
-    grid[ij[:, 0], ij[:, 1]] = True
-    lab, nlab = ndimage.label(grid, structure=np.ones((3, 3), bool))
-    pl = lab[ij[:, 0], ij[:, 1]]
-    counts = np.bincount(pl, minlength=nlab + 1)
-    counts[0] = 0
+def _largest_patch(
+    uv: np.ndarray, cell: float, r: np.ndarray | None = None, step_m: float = np.inf
+) -> tuple[np.ndarray, int]:
+    """Points of the largest 8-connected patch of occupied cells, and its cell count.
+
+    With ``r`` (the points' signed distances to the plane), neighbouring cells whose mean
+    distances differ by ``step_m`` or more are not connected: a step (a curb between a sidewalk
+    and the road) parts two parallel surfaces that a thick threshold would join.
+    """
+    keys = _cells(uv, cell)
+    uniq, inv = np.unique(keys, return_inverse=True)
+    nc = uniq.size
+    if nc <= 1:
+        return np.ones(uv.shape[0], bool), nc
+    mean_r = (
+        np.zeros(nc)
+        if r is None
+        else np.bincount(inv, r, minlength=nc) / np.bincount(inv, minlength=nc)
+    )
+    rows, cols = [], []
+    for a, b in ((1, -1), (1, 0), (1, 1), (0, 1)):
+        k2 = uniq + (a << 32) + b
+        pos = np.clip(np.searchsorted(uniq, k2), 0, nc - 1)
+        hit = uniq[pos] == k2
+        i, j = np.flatnonzero(hit), pos[hit]
+        ok = np.abs(mean_r[i] - mean_r[j]) < step_m
+        rows.append(i[ok])
+        cols.append(j[ok])
+    ri, ci = np.concatenate(rows), np.concatenate(cols)
+    g = coo_matrix((np.ones(ri.size), (ri, ci)), shape=(nc, nc))
+    _, lab = connected_components(g, directed=False)
+    counts = np.bincount(lab[inv], minlength=int(lab.max()) + 1)
     best = int(np.argmax(counts))
-    return pl == best, int((lab == best).sum())
+    return lab[inv] == best, int((lab == best).sum())
 
 
 def _dilated(keys: np.ndarray) -> np.ndarray:
@@ -345,6 +367,7 @@ def _select(
     res: float,
     cosmin: float,
     column_id: np.ndarray | None,
+    full: bool = False,
 ) -> tuple[np.ndarray, int, float, float]:
     """Inliers of ``idx`` cut to their largest patch, the patch's cell count, the cell and the
     largest threshold. The patch cell follows the spacing of the selected points themselves (a
@@ -361,7 +384,9 @@ def _select(
         if math.isfinite(r) and r > 0:
             spacing = max(r, res)
     cell = max(s.patch_cell_resolution * spacing, s.min_patch_cell_m)
-    keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell)
+    # the step test on the full cloud only: the sample's sparse cells are too noisy for it
+    step = s.step_m if full else math.inf
+    keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell, p[sel] @ n - d, step)
     return sel[keep], ncell, cell, tmax
 
 
@@ -398,7 +423,7 @@ def _grow(
             break
         last_size = new.size
     for k in range(2):
-        new, ncell, cell, tmax = _select(p, cov, nrm, fidx, n, d, s, res, cosmin, column_id)
+        new, ncell, cell, tmax = _select(p, cov, nrm, fidx, n, d, s, res, cosmin, column_id, True)
         if new.size < s.min_points:
             return _Found(n, d, np.zeros(0, np.int64), cell, tmax, new, 0.0)
         try:
