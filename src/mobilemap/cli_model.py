@@ -34,5 +34,7 @@ def model(
         f" building {cls.get('6', 0)}, vegetation {veg}, unclassified {cls.get('1', 0)} points;"
         f" {doc['n_profiles']} profiles"
     )
+    for n in doc["notes"]:
+        typer.echo(f"note: {n}")
     for p in doc["products"] + doc.get("figures", []):
         typer.echo(f"  {p}")

@@ -55,6 +55,7 @@ class RansacSettings:
     max_misses: int = 15
     merge_angle_deg: float = 2.0
     merge_rms: float = 3.0
+    merge_min_m: float = 0.06
     edge_rms: float = 2.5
     tries: int = 10
     refit_sample: int = 150_000
@@ -310,7 +311,7 @@ def _merge(
                     continue
                 # offsets within a few RMS: a parallel surface a curb's height away stays apart
                 rms = max(a.rms_m, b.rms_m, s.min_threshold_m / 2)
-                tol = min(s.merge_rms * rms, a.tmax, b.tmax)
+                tol = min(max(s.merge_rms * rms, s.merge_min_m), a.tmax, b.tmax)
                 if abs(float(a.normal @ cen[j]) - a.offset) > tol:
                     continue
                 if abs(float(b.normal @ cen[i]) - b.offset) > tol:

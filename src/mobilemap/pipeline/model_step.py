@@ -130,7 +130,7 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             zero_neighbour=cloud.zero_neighbour if "zero_neighbour" in dims else None,
             settings=settings_from_options(opts),
         )
-    said += [n for n in model.notes if "covariance" not in n]
+    notes = [n for n in model.notes if "covariance" not in n]
     crs_name = cfg.crs.output
     write_planes_csv(products / "planes.csv", model.planes)
     write_planes_geojson(products / "planes.geojson", model.planes, crs_name)
@@ -189,6 +189,7 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             )
         ],  # fmt: skip
         "warnings": said,
+        "notes": notes,
         "options": opts.model_dump(),
     }
     if plot:
