@@ -76,6 +76,18 @@ def test_mixed_columns_and_errors():
         format_csv({"a": (np.array([1e18]), "%.3f")})
 
 
+def test_string_columns_equal_python_percent():
+    rng = np.random.default_rng(4)  # test seed
+    names = np.array(["facade", "ground", "none", "tree", "glass", ""])
+    s1, s2 = names[rng.integers(0, 6, 500)], names[rng.integers(0, 3, 500)]
+    i = rng.integers(-5, 5, 500)
+    got = format_csv({"a": (s1, "%s"), "i": (i, "%d"), "b": (s2, "%s")}).decode()
+    want = "".join("%s,%d,%s\n" % r for r in zip(s1, i.tolist(), s2, strict=True))  # noqa: UP031
+    assert got == want
+    with pytest.raises(ValueError, match="comma"):
+        format_csv({"a": (np.array(["a,b"]), "%s")})
+
+
 def test_csv_gz_members_decode_and_bytes_do_not_depend_on_threads(tmp_path):
     rng = np.random.default_rng(3)  # test seed
     x = rng.normal(0, 1e3, 25_000)

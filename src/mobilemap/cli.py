@@ -862,6 +862,8 @@ def _print_warning(message: str) -> None:
     sys.stderr.write(f"mobilemap: warning: {' '.join(message.split())}\n")
 
 
+from mobilemap import cli_model as _cli_model  # noqa: E402,F401
+
 if __name__ == "__main__":
     main()
 from mobilemap import cli_report as _cli_report  # noqa: E402,F401

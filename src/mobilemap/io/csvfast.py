@@ -25,7 +25,8 @@ from mobilemap.io.atomic import atomic_write
 
 __all__ = ["Column", "format_csv", "gzip_member", "write_csv_gz"]
 
-#: A column: its values (N,) and a format, ``"%d"`` (integers) or ``"%.<N>f"`` (N decimals).
+#: A column: its values (N,) and a format, ``"%d"`` (integers), ``"%.<N>f"`` (N decimals) or
+#: ``"%s"`` (strings without comma, quote or line break).
 Column = tuple[np.ndarray, str]
 
 _FIXED = re.compile(r"%\.(\d+)f")
@@ -110,11 +111,12 @@ def _put_fixed(buf, pos, v, dec, scale, iscale):  # noqa: ANN001
 
 
 @numba.njit(cache=True, nogil=True)
-def _format_rows(ints, floats, kind, idx, dec, scale_f, scale_i, buf):  # noqa: ANN001
+def _format_rows(ints, floats, kind, idx, dec, scale_f, scale_i, labels, lab_off, buf):  # noqa: ANN001
     """Rows of the table into ``buf``; returns the number of bytes written.
 
     Column c is ``ints[idx[c]]`` (kind 0) or ``floats[idx[c]]`` with ``dec[c]`` decimals
-    (kind 1; ``scale_f[c]``, ``scale_i[c]``: 10**dec[c] as float and as integer).
+    (kind 1; ``scale_f[c]``, ``scale_i[c]``: 10**dec[c] as float and as integer), or the label
+    ``ints[idx[c]]`` + ``dec[c]`` (kind 2: bytes ``labels[lab_off[j]:lab_off[j + 1]]``).
     """
     ncol = kind.size
     n = ints.shape[1] if ints.shape[0] else floats.shape[1]
@@ -124,7 +126,12 @@ def _format_rows(ints, floats, kind, idx, dec, scale_f, scale_i, buf):  # noqa: 
             if c:
                 buf[pos] = 44  # ,
                 pos += 1
-            if kind[c] == 0:
+            if kind[c] == 2:
+                j = ints[idx[c], i] + dec[c]
+                for b in range(lab_off[j], lab_off[j + 1]):
+                    buf[pos] = labels[b]
+                    pos += 1
+            elif kind[c] == 0:
                 k = ints[idx[c], i]
                 if k < 0:
                     buf[pos] = 45
@@ -142,18 +149,23 @@ def _parse(fmt: str) -> tuple[int, int]:
     """(kind, decimals) of a column format."""
     if fmt == "%d":
         return 0, 0
+    if fmt == "%s":
+        return 2, 0
     m = _FIXED.fullmatch(fmt)
     if m is None or int(m.group(1)) > _MAX_DEC:
-        raise ValueError(f"column format {fmt!r}: expected '%d' or '%.Nf' with N <= {_MAX_DEC}")
+        raise ValueError(
+            f"column format {fmt!r}: expected '%d', '%s' or '%.Nf' with N <= {_MAX_DEC}"
+        )
     return 1, int(m.group(1))
 
 
 def format_csv(columns: Mapping[str, Column]) -> bytes:
     """The CSV rows (no header) of ``columns``, name -> (values (N,), format), in their order.
 
-    Formats: ``"%d"`` (integer or boolean values, as int64) or ``"%.<N>f"`` (float64, N <= 15
-    decimals, each value at most 9.2e18 / 10**N in magnitude); every value is formatted as
-    ``fmt % value`` would. Rows end with ``\\n``.
+    Formats: ``"%d"`` (integer or boolean values, as int64), ``"%.<N>f"`` (float64, N <= 15
+    decimals, each value at most 9.2e18 / 10**N in magnitude) or ``"%s"`` (strings without
+    comma, quote or line break); every value is formatted as ``fmt % value`` would. Rows end
+    with ``\\n``.
 
     Raises
     ------
@@ -167,13 +179,28 @@ def format_csv(columns: Mapping[str, Column]) -> bytes:
     for (a, _, _), name in zip(specs, columns, strict=True):
         if a.shape != (n,):
             raise ValueError(f"column {name!r} has shape {a.shape}, expected ({n},)")
-    ints = [a.astype(np.int64) for a, k, _ in specs if k == 0]
+    # a string column: the codes of its distinct labels (kind 2), its first label's index in dec
+    label_list: list[bytes] = []
+    for c, ((a, k, _), name) in enumerate(zip(specs, columns, strict=True)):
+        if k == 2:
+            uniq, codes = np.unique(a.astype(str), return_inverse=True)
+            enc = [str(u).encode() for u in uniq]
+            if any(set(e) & {44, 34, 10, 13} for e in enc):
+                raise ValueError(f"column {name!r} holds a comma, a quote or a line break")
+            specs[c] = (codes.reshape(n), 2, len(label_list))
+            label_list += enc
+    ints = [a.astype(np.int64) for a, k, _ in specs if k != 1]
     flts = [a.astype(np.float64) for a, k, _ in specs if k == 1]
     kind = np.array([k for _, k, _ in specs], dtype=np.int64)
     dec = np.array([d for _, _, d in specs], dtype=np.int64)
     idx = np.zeros(kind.size, dtype=np.int64)
-    idx[kind == 0] = np.arange(len(ints))
+    idx[kind != 1] = np.arange(len(ints))
     idx[kind == 1] = np.arange(len(flts))
+    labels = (
+        np.frombuffer(b"".join(label_list), dtype=np.uint8) if label_list else np.zeros(0, np.uint8)
+    )
+    lab_off = np.cumsum([0] + [len(e) for e in label_list]).astype(np.int64)
+    lab_width = max((len(e) for e in label_list), default=0)
     if any(a.size and a.min() == np.iinfo(np.int64).min for a in ints):
         raise ValueError("an integer column holds -2**63, which has no positive counterpart")
     i2 = np.stack(ints) if ints else np.zeros((0, n), dtype=np.int64)
@@ -184,10 +211,14 @@ def format_csv(columns: Mapping[str, Column]) -> bytes:
         if big >= lim:
             raise ValueError(f"a value of {big:g} is too large for {dec[kind == 1].max()} decimals")
     # widest field: sign, 19 integer digits, point and decimals; one comma or newline each
-    width = int(np.sum(np.where(kind == 0, 21, 22 + dec)))
+    width = int(np.sum(np.where(kind == 0, 21, np.where(kind == 2, lab_width + 1, 22 + dec))))
     buf = np.empty(n * width, dtype=np.uint8)
-    scale_i = np.array([10 ** int(d) for d in dec], dtype=np.int64)
-    m = _format_rows(i2, f2, kind, idx, dec, scale_i.astype(np.float64), scale_i, buf)
+    scale_i = np.array(
+        [10 ** int(d) if k == 1 else 1 for d, k in zip(dec, kind, strict=True)], dtype=np.int64
+    )
+    m = _format_rows(
+        i2, f2, kind, idx, dec, scale_i.astype(np.float64), scale_i, labels, lab_off, buf
+    )
     return buf[:m].tobytes()
 
 

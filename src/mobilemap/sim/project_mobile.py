@@ -37,7 +37,7 @@ from mobilemap.sim.project_common import (
 )
 from mobilemap.sim.scanner import ScanFile, ScanSim, simulate_scanner
 from mobilemap.sim.scenario import Scenario
-from mobilemap.sim.scene import Scene
+from mobilemap.sim.scene import MATERIALS, Scene
 
 
 def survey_calibration(
@@ -128,6 +128,7 @@ def _trim_heap() -> None:
 
 #: zlib level of the gzip truth tables: fast (they are read once, by the tests and checks)
 _GZIP_LEVEL = 1
+_SURFACE_CLASS = np.array([m.name for m in MATERIALS] + ["none"])
 
 
 def _shot_columns(
@@ -146,6 +147,8 @@ def _shot_columns(
         "y": (y, "%.7f"),
         "z": (z, "%.7f"),
         "is_zero": (is_zero[sl], "%d"),
+        "surface_id": (scan.surface_id[sl], "%d"),
+        "surface_class": (_SURFACE_CLASS[scan.material[sl]], "%s"),  # material -1: "none"
     }
 
 

@@ -1,0 +1,500 @@
+"""Sequential weighted adaptive RANSAC with connectivity (thesis 12.1.2.1).
+
+Each round draws candidate planes through seed points (a free point with a planar neighbourhood
+and the normal of that neighbourhood, see :mod:`.normals`), scores them by *weighted support*
+(the sum of the weights ``1 / sigma_0`` of eq. 12.2 over their inliers, on a seeded sample of the
+free points) and keeps the best. A point is an inlier of a plane when its distance is under its
+own threshold ``clip(kappa * sigma_n, min_threshold_m, max_threshold)`` -- ``sigma_n`` its
+propagated sd along the candidate normal, ``max_threshold`` a share of the local horizontal
+resolution (the thesis sets the threshold to that resolution) -- and its local normal agrees
+with the plane's. The inliers are cut to their largest connected patch (an 8-connected grid in the
+plane, cells of a few profile spacings): a plane is one connected surface, not every coplanar
+point of the street. The plane is refitted by weighted least squares (:mod:`.plane_fit`), its
+inliers re-selected, and removed before the next round. Rounds stop after ``max_misses`` rounds in
+a row without a plane.
+
+Finally every point of the cloud goes to the nearest plane whose threshold it meets over that
+plane's (slightly dilated) patch, edge points included, and each plane is refitted on its points.
+The hot loops (scoring candidates, selecting inliers) are numba kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from mobilemap.model.normals import LocalShape
+from mobilemap.model.plane_fit import fit_weighted_plane, sigma_along
+from mobilemap.model.resolution import local_resolution
+
+__all__ = ["RansacSettings", "Segmentation", "segment_planes"]
+
+
+@dataclass(frozen=True)
+class RansacSettings:
+    """Settings of :func:`segment_planes` (lengths in m)."""
+
+    kappa: float = 1.0
+    min_threshold_m: float = 0.02
+    max_threshold_resolution: float = 1.0
+    max_threshold_floor_m: float = 0.08
+    max_threshold_cap_m: float = 0.1
+    step_m: float = 0.08
+    normal_tolerance_deg: float = 20.0
+    seed_planarity: float = 0.2
+    candidates: int = 64
+    sample: int = 40_000
+    min_points: int = 200
+    min_area_m2: float = 0.5
+    max_planes: int = 400
+    max_misses: int = 15
+    merge_angle_deg: float = 2.0
+    merge_rms: float = 3.0
+    merge_min_m: float = 0.06
+    edge_rms: float = 2.5
+    tries: int = 10
+    refit_sample: int = 150_000
+    max_refits: int = 8
+    patch_cell_resolution: float = 3.0
+    min_patch_cell_m: float = 0.3
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Planes found in a cloud.
+
+    Attributes
+    ----------
+    labels : ndarray of shape (N,), int64
+        Plane of each point, 0..K-1, or -1.
+    normals, offsets_m : ndarray of shape (K, 3), (K,)
+        ``normal . x = offset`` in the local frame of the points given.
+    thresholds_m : ndarray of shape (K,)
+        Median inlier threshold of each plane.
+    rounds : int
+        RANSAC rounds run.
+    """
+
+    labels: np.ndarray
+    normals: np.ndarray
+    offsets_m: np.ndarray
+    thresholds_m: np.ndarray
+    rounds: int
+
+
+@numba.njit(cache=True, parallel=True)
+def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
+    """Weighted support of each candidate over the points ``idx``."""
+    nc = cn.shape[0]
+    out = np.zeros(nc)
+    for c in numba.prange(nc):
+        n0, n1, n2, d = cn[c, 0], cn[c, 1], cn[c, 2], cd[c]
+        s = 0.0
+        for ii in range(idx.size):
+            i = idx[ii]
+            dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
+            if dist > tmax:
+                continue
+            if has_cov:
+                var = (
+                    cov[i, 0] * n0 * n0
+                    + cov[i, 1] * n1 * n1
+                    + cov[i, 2] * n2 * n2
+                    + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
+                )
+                tau = kappa * math.sqrt(max(var, 0.0))
+                tau = min(max(tau, tmin), tmax)
+                if dist > tau:
+                    continue
+            if abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin:
+                continue
+            s += w[i]
+        out[c] = s
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _inliers(p, cov, nrm, idx, n, d, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
+    """(len(idx),) bool: the points of ``idx`` within their threshold, normal agreeing."""
+    out = np.zeros(idx.size, dtype=np.bool_)
+    n0, n1, n2 = n[0], n[1], n[2]
+    for ii in numba.prange(idx.size):
+        i = idx[ii]
+        dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
+        if dist > tmax:
+            continue
+        if has_cov:
+            var = (
+                cov[i, 0] * n0 * n0
+                + cov[i, 1] * n1 * n1
+                + cov[i, 2] * n2 * n2
+                + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
+            )
+            tau = min(max(kappa * math.sqrt(max(var, 0.0)), tmin), tmax)
+            if dist > tau:
+                continue
+        if cosmin > 0.0 and abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin:
+            continue
+        out[ii] = True
+    return out
+
+
+def _plane_axes(n: np.ndarray) -> np.ndarray:
+    """(2, 3) unit axes completing ``n`` (any in-plane pair)."""
+    a = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1)
+    return np.vstack([e1, np.cross(n, e1)])
+
+
+def _cells(uv: np.ndarray, cell: float) -> np.ndarray:
+    ij = np.floor(uv / cell).astype(np.int64) + (1 << 30)
+    return (ij[:, 0] << 32) | ij[:, 1]
+
+
+def _largest_patch(
+    uv: np.ndarray, cell: float, r: np.ndarray | None = None, step_m: float = np.inf
+) -> tuple[np.ndarray, int]:
+    """Points of the largest 8-connected patch of occupied cells, and its cell count.
+
+    With ``r`` (the points' signed distances to the plane), neighbouring cells whose mean
+    distances differ by ``step_m`` or more are not connected: a step (a curb between a sidewalk
+    and the road) parts two parallel surfaces that a thick threshold would join.
+    """
+    keys = _cells(uv, cell)
+    uniq, inv = np.unique(keys, return_inverse=True)
+    nc = uniq.size
+    if nc <= 1:
+        return np.ones(uv.shape[0], bool), nc
+    mean_r = (
+        np.zeros(nc)
+        if r is None
+        else np.bincount(inv, r, minlength=nc) / np.bincount(inv, minlength=nc)
+    )
+    rows, cols = [], []
+    for a, b in ((1, -1), (1, 0), (1, 1), (0, 1)):
+        k2 = uniq + (a << 32) + b
+        pos = np.clip(np.searchsorted(uniq, k2), 0, nc - 1)
+        hit = uniq[pos] == k2
+        i, j = np.flatnonzero(hit), pos[hit]
+        ok = np.abs(mean_r[i] - mean_r[j]) < step_m
+        rows.append(i[ok])
+        cols.append(j[ok])
+    ri, ci = np.concatenate(rows), np.concatenate(cols)
+    g = coo_matrix((np.ones(ri.size), (ri, ci)), shape=(nc, nc))
+    _, lab = connected_components(g, directed=False)
+    counts = np.bincount(lab[inv], minlength=int(lab.max()) + 1)
+    best = int(np.argmax(counts))
+    return lab[inv] == best, int((lab == best).sum())
+
+
+def _dilated(keys: np.ndarray) -> np.ndarray:
+    """Cell keys of the patch and its 8 neighbours, sorted unique."""
+    i, j = keys >> 32, keys & 0xFFFFFFFF
+    out = [((i + a) << 32) | (j + b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    return np.unique(np.concatenate(out))
+
+
+def segment_planes(
+    xyz_m: np.ndarray,
+    cov6_m2: np.ndarray | None,
+    shape: LocalShape,
+    resolution_m: float,
+    settings: RansacSettings | None = None,
+    column_id: np.ndarray | None = None,
+) -> Segmentation:
+    """Planes of a cloud (module docstring).
+
+    Parameters
+    ----------
+    xyz_m : ndarray of shape (N, 3), m
+        Coordinates about a local origin.
+    cov6_m2 : ndarray of shape (N, 6), optional
+        Per-point covariance; None: every point has the largest threshold and weight 1.
+    shape : LocalShape
+        Local normals and planarity of the points.
+    resolution_m : float
+        Horizontal resolution of the cloud (distance between profiles): the first thresholds.
+    settings : RansacSettings, optional
+    column_id : ndarray of shape (N,), optional
+        Profiles: each plane's own resolution (its threshold and patch cell) from its points.
+    """
+    s = settings or RansacSettings()
+    p = np.ascontiguousarray(xyz_m, dtype=np.float64)
+    n_all = p.shape[0]
+    has_cov = cov6_m2 is not None
+    cov = np.ascontiguousarray(cov6_m2 if has_cov else np.zeros((1, 6)), dtype=np.float64)
+    if has_cov:
+        w = 1.0 / np.sqrt(np.maximum(cov[:, :3].sum(axis=1), 1e-12))  # w0 of eq. 12.2
+        w = w / np.median(w)
+    else:
+        w = np.ones(n_all)
+    nrm = np.ascontiguousarray(shape.normal, dtype=np.float64)
+    res0 = resolution_m if math.isfinite(resolution_m) and resolution_m > 0 else 0.2
+    tmin = s.min_threshold_m
+    cosmin = math.cos(math.radians(s.normal_tolerance_deg))
+    rng = np.random.default_rng(s.seed)
+    free = np.ones(n_all, bool)
+    seedable = shape.planarity >= s.seed_planarity
+    # the refits run on a fixed seeded sample of the cloud; the last pass on every free point
+    in_sub = np.zeros(n_all, bool)
+    in_sub[rng.choice(n_all, min(n_all, s.refit_sample), replace=False)] = True
+    planes: list[_Found] = []
+    # a failed candidate retires the seeds of its 1 m block (the same blob would win again)
+    from mobilemap.model.normals import voxel_keys
+
+    block, _ = voxel_keys(p, 1.0)
+    border = np.argsort(block, kind="stable")
+    bstart = np.searchsorted(block[border], np.arange(int(block.max()) + 2))
+    misses = rounds = 0
+    while len(planes) < s.max_planes and misses < s.max_misses:
+        rounds += 1
+        fidx = np.flatnonzero(free)
+        pool = fidx[seedable[fidx]]
+        if pool.size < s.min_points:
+            break
+        seeds = rng.choice(pool, min(s.candidates, pool.size), replace=False)
+        cn = np.ascontiguousarray(nrm[seeds])
+        cd = np.einsum("ij,ij->i", p[seeds], cn)
+        tmax = _tmax(s, res0)
+        samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
+        score = _score(p, cov, w, nrm, samp, cn, cd, s.kappa, tmin, tmax, cosmin, has_cov)
+        got = None
+        for best in np.argsort(-score)[: s.tries]:
+            if not seedable[seeds[best]]:
+                continue  # retired by a failure of this round
+            found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best],
+                          float(cd[best]), s, res0, cosmin, column_id)  # fmt: skip
+            if (
+                found is not None
+                and found.inliers.size >= s.min_points
+                and (found.area_m2 >= s.min_area_m2)
+            ):
+                got = found
+                break
+            b_ = block[seeds[best]]
+            seedable[border[bstart[b_] : bstart[b_ + 1]]] = False
+            if found is not None:
+                seedable[found.inliers] = False
+        if got is None:
+            misses += 1
+            continue
+        misses = 0
+        free[got.inliers] = False
+        planes.append(got)
+    planes = _merge(p, cov if has_cov else None, planes, s)
+    return _assign(p, cov if has_cov else None, nrm, planes, s, tmin, cosmin, rounds)
+
+
+def _merge(
+    p: np.ndarray, cov: np.ndarray | None, planes: list[_Found], s: RansacSettings
+) -> list[_Found]:
+    """Merge planes that are one surface: normals within ``merge_angle_deg``, each centroid
+    within ``merge_rms`` RMS of the other plane, and patches that touch (a warped facade found in
+    pieces)."""
+    cos_m = math.cos(math.radians(s.merge_angle_deg))
+    out = list(planes)
+    changed = True
+    while changed:
+        changed = False
+        cen = [p[f.inliers].mean(axis=0) for f in out]
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                if abs(float(a.normal @ b.normal)) < cos_m:
+                    continue
+                # offsets within a few RMS: a parallel surface a curb's height away stays apart
+                rms = max(a.rms_m, b.rms_m, s.min_threshold_m / 2)
+                tol = min(max(s.merge_rms * rms, s.merge_min_m), a.tmax, b.tmax)
+                if abs(float(a.normal @ cen[j]) - a.offset) > tol:
+                    continue
+                if abs(float(b.normal @ cen[i]) - b.offset) > tol:
+                    continue
+                keys = _cells(p[b.inliers] @ _plane_axes(a.normal).T, a.cell)
+                pos = np.clip(np.searchsorted(a.patch, keys), 0, a.patch.size - 1)
+                if not np.any(a.patch[pos] == keys):
+                    continue
+                idx = np.concatenate([a.inliers, b.inliers])
+                try:
+                    f = fit_weighted_plane(p[idx], None if cov is None else cov[idx])
+                except Exception:  # noqa: BLE001 - cannot be: two planes' points
+                    continue
+                n, d = f.normal, float(f.normal @ f.centre_m)
+                cell = max(a.cell, b.cell)
+                patch = _dilated(np.unique(_cells(p[idx] @ _plane_axes(n).T, cell)))
+                out[i] = _Found(n, d, patch, cell, max(a.tmax, b.tmax), idx,
+                                a.area_m2 + b.area_m2, f.rms_m)  # fmt: skip
+                del out[j]
+                changed = True
+                break
+            if changed:
+                break
+    return out
+
+
+def _tmax(s: RansacSettings, res: float) -> float:
+    """Largest inlier threshold: a share of the resolution, within the floor and the cap (under
+    a curb's height: the sidewalk and the road stay apart)."""
+    t = max(s.max_threshold_resolution * res, s.max_threshold_floor_m, s.min_threshold_m)
+    return min(t, max(s.max_threshold_cap_m, s.min_threshold_m))
+
+
+@dataclass(frozen=True)
+class _Found:
+    normal: np.ndarray
+    offset: float
+    patch: np.ndarray  # dilated cell keys
+    cell: float
+    tmax: float
+    inliers: np.ndarray
+    area_m2: float
+    rms_m: float = 0.0
+
+
+def _select(
+    p: np.ndarray,
+    cov: np.ndarray | None,
+    nrm: np.ndarray,
+    idx: np.ndarray,
+    n: np.ndarray,
+    d: float,
+    s: RansacSettings,
+    res: float,
+    cosmin: float,
+    column_id: np.ndarray | None,
+    full: bool = False,
+) -> tuple[np.ndarray, int, float, float]:
+    """Inliers of ``idx`` cut to their largest patch, the patch's cell count, the cell and the
+    largest threshold. The patch cell follows the spacing of the selected points themselves (a
+    sparse sample, a far roof, a gable seen at a grazing angle)."""
+    c = np.zeros((1, 6)) if cov is None else cov
+    tmax = _tmax(s, res)
+    sel = idx[_inliers(p, c, nrm, idx, n, d, s.kappa, s.min_threshold_m, tmax, cosmin,
+                       cov is not None)]  # fmt: skip
+    if sel.size < 3:
+        return sel, 0, s.min_patch_cell_m, tmax
+    spacing = res
+    if column_id is not None:
+        r = local_resolution(p[sel], column_id[sel], max_points=2000).horizontal_m
+        if math.isfinite(r) and r > 0:
+            spacing = max(r, res)
+    cell = max(s.patch_cell_resolution * spacing, s.min_patch_cell_m)
+    # the step test on the full cloud only: the sample's sparse cells are too noisy for it
+    step = s.step_m if full else math.inf
+    keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell, p[sel] @ n - d, step)
+    return sel[keep], ncell, cell, tmax
+
+
+def _grow(
+    p: np.ndarray,
+    cov: np.ndarray | None,
+    nrm: np.ndarray,
+    fidx: np.ndarray,
+    in_sub: np.ndarray,
+    n: np.ndarray,
+    d: float,
+    s: RansacSettings,
+    res0: float,
+    cosmin: float,
+    column_id: np.ndarray | None,
+) -> _Found | None:
+    """Refit a candidate to convergence on the sample, then on every free point (twice: the
+    second pass with the plane's own resolution); None when it gathers too few points."""
+    sub = fidx[in_sub[fidx]]
+    frac = max(sub.size / max(fidx.size, 1), 1e-3)
+    need_sub = max(3, int(s.min_points * frac))
+    res = res0
+    last_size = -1
+    for _ in range(s.max_refits):
+        new, ncell, cell, tmax = _select(p, cov, nrm, sub, n, d, s, res, cosmin, None)
+        if new.size < need_sub:
+            return None
+        try:
+            f = fit_weighted_plane(p[new], None if cov is None else cov[new])
+        except Exception:  # noqa: BLE001 - a degenerate patch (a line): no plane
+            return None
+        n, d = f.normal, float(f.normal @ f.centre_m)
+        if new.size == last_size:
+            break
+        last_size = new.size
+    for k in range(2):
+        new, ncell, cell, tmax = _select(p, cov, nrm, fidx, n, d, s, res, cosmin, column_id, True)
+        if new.size < s.min_points:
+            return _Found(n, d, np.zeros(0, np.int64), cell, tmax, new, 0.0)
+        try:
+            f = fit_weighted_plane(p[new], None if cov is None else cov[new])
+        except Exception:  # noqa: BLE001
+            return None
+        n, d = f.normal, float(f.normal @ f.centre_m)
+        if k == 0 and column_id is not None:
+            r = local_resolution(p[new], column_id[new], max_points=3000).horizontal_m
+            if math.isfinite(r) and r > 0:
+                res = r
+    keys = np.unique(_cells(p[new] @ _plane_axes(n).T, cell))
+    return _Found(n, d, _dilated(keys), cell, tmax, new, ncell * cell * cell, f.rms_m)
+
+
+def _assign(
+    p: np.ndarray,
+    cov: np.ndarray | None,
+    nrm: np.ndarray,
+    planes: list[_Found],
+    s: RansacSettings,
+    tmin: float,
+    cosmin: float,
+    rounds: int,
+) -> Segmentation:
+    """Every point to the nearest plane it is an inlier of, the inliers of the extraction kept
+    unless a nearer plane takes them. Edge points (whose local normal disagrees) join when within
+    ``edge_rms`` times the plane's RMS: an edge, not the band of the next surface."""
+    n_all = p.shape[0]
+    owner = np.full(n_all, -1, np.int64)
+    best = np.full(n_all, np.inf)
+    for k, f in enumerate(planes):
+        owner[f.inliers] = k
+        best[f.inliers] = np.abs(p[f.inliers] @ f.normal - f.offset)
+    thr = np.zeros(len(planes))
+    for k, f in enumerate(planes):
+        n, d, patch, tmax = f.normal, f.offset, f.patch, f.tmax
+        dist = np.abs(p @ n - d)
+        cand = np.flatnonzero((dist < np.minimum(tmax, best)) & (owner != k))
+        if cov is not None and cand.size:
+            tau = np.clip(s.kappa * sigma_along(cov[cand], n), tmin, tmax)
+            thr[k] = float(np.median(tau)) if tau.size else tmax
+            cand = cand[dist[cand] < tau]
+        else:
+            thr[k] = tmax
+        if cand.size == 0:
+            continue
+        agree = np.abs(nrm[cand] @ n) >= cosmin
+        cand = cand[agree | (dist[cand] < max(s.edge_rms * f.rms_m, tmin))]
+        keys = _cells(p[cand] @ _plane_axes(n).T, f.cell)
+        pos = np.clip(np.searchsorted(patch, keys), 0, patch.size - 1)
+        cand = cand[patch[pos] == keys]
+        owner[cand] = k
+        best[cand] = dist[cand]
+    normals: list[np.ndarray] = []
+    offsets: list[float] = []
+    keep_thr: list[float] = []
+    labels = np.full(n_all, -1, np.int64)
+    for k in range(len(planes)):
+        idx = np.flatnonzero(owner == k)
+        if idx.size < s.min_points:
+            continue
+        labels[idx] = len(normals)
+        normals.append(planes[k].normal)
+        offsets.append(planes[k].offset)
+        keep_thr.append(thr[k])
+    return Segmentation(
+        labels=labels,
+        normals=np.array(normals).reshape(-1, 3),
+        offsets_m=np.array(offsets),
+        thresholds_m=np.array(keep_thr),
+        rounds=rounds,
+    )
