@@ -428,6 +428,12 @@ def run(
         typer.Option("--strict", help="A failed cross-check (clock, chi-square) is an error."),
     ] = False,
     allow_outside_paths: AllowOutside = False,
+    workers: Annotated[
+        int | None, typer.Option(help="Georeference on a local dask cluster of N processes.")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Georeference on the dask cluster of this scheduler.")
+    ] = None,
 ) -> None:
     """Run calibration, sync, trajectory and georeferencing; write products/cloud.laz.
 
@@ -454,6 +460,8 @@ def run(
             progress=progress,
             strict=strict,
             allow_outside_paths=allow_outside_paths,
+            workers=workers,
+            scheduler=scheduler,
         )
     for w in result.failed_checks:
         _print_warning(w)

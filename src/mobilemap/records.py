@@ -155,11 +155,13 @@ class ArrayContainer:
     def replace(self, **changes: Any) -> Self:
         return dataclasses.replace(self, **changes)
 
-    def save(self, path: str | Path) -> None:
+    def save(self, path: str | Path, *, compress: bool = True) -> None:
         """Save to an ``.npz`` file (arrays plus a JSON header of the scalar attributes).
 
         The file is written under a temporary name in the same folder and renamed, so an
-        interrupted save leaves the previous file or none, never a truncated one.
+        interrupted save leaves the previous file or none, never a truncated one. ``compress``
+        False stores the arrays as they are (the pipeline's products: zlib costs seconds per
+        million shots, :meth:`load` reads both).
         """
         from mobilemap.io.atomic import atomic_path
 
@@ -170,7 +172,8 @@ class ArrayContainer:
         if path.suffix != ".npz":  # what numpy does with a name
             path = path.with_name(path.name + ".npz")
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez_compressed(fh, __header__=np.array(header), **arrays)  # type: ignore[arg-type]
+            save = np.savez_compressed if compress else np.savez
+            save(fh, __header__=np.array(header), **arrays)  # type: ignore[arg-type]
 
     @classmethod
     def load(cls, path: str | Path) -> Self:

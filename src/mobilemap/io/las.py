@@ -410,6 +410,12 @@ def _choose_scale_offset(xyz: np.ndarray, scale: float) -> tuple[np.ndarray, np.
     return scales, offsets
 
 
+def scales_offsets_for(lo: Any, hi: Any, scale: float = DEFAULT_SCALE_M) -> tuple[Any, Any]:
+    """Scales and offsets (3,) of a cloud that lies in the box ``[lo, hi]`` (the rule of the
+    module docstring), for a :class:`LasChunkWriter` whose first chunk is not the whole cloud."""
+    return _choose_scale_offset(np.vstack([np.asarray(lo, float), np.asarray(hi, float)]), scale)
+
+
 class LasChunkWriter:
     """Write a cloud to LAS/LAZ chunk by chunk (clouds that do not fit in memory).
 
@@ -594,4 +600,11 @@ def write_las(
         w.write(cloud)
 
 
-__all__ = ["CLOUD_EXTRA_BYTES", "LasChunkWriter", "iter_las_chunks", "read_las", "write_las"]
+__all__ = [
+    "CLOUD_EXTRA_BYTES",
+    "LasChunkWriter",
+    "iter_las_chunks",
+    "read_las",
+    "scales_offsets_for",
+    "write_las",
+]

@@ -107,7 +107,7 @@ def read_calibration(path: Path) -> Calibration:
 
 def write_shots(path: Path, shots: ScanShots) -> Path:
     with atomic(path) as tmp:
-        shots.save(tmp)
+        shots.save(tmp, compress=False)  # zlib took a third of the run
     return path
 
 
@@ -130,7 +130,7 @@ def write_trajectory(products: Path, traj: Trajectory, method: str) -> tuple[Pat
     with atomic(csv) as tmp:
         write_trajectory_csv(tmp, traj)
     with atomic(npz) as tmp:
-        traj.save(tmp)
+        traj.save(tmp, compress=False)
     return npz, csv
 
 

@@ -50,6 +50,8 @@ def run_project(
     progress: ProgressFn | None = None,
     strict: bool = False,
     allow_outside_paths: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
 ) -> RunResult:
     """Run every stage of a project and write ``products/cloud.laz``.
 
@@ -70,6 +72,9 @@ def run_project(
         A failed cross-check stops the run (EstimationError) instead of being a warning.
     allow_outside_paths : bool
         Accept ``project.toml`` paths that resolve outside the project folder.
+    workers, scheduler : optional
+        Georeference on a local dask.distributed cluster of ``workers`` processes, or on the
+        cluster of the scheduler at ``scheduler`` (the same cloud as in this process).
 
     Returns
     -------
@@ -155,9 +160,10 @@ def run_project(
     stage("trajectory", [traj_npz, traj_csv], build_traj, _trajectory_deps(inputs))
 
     cloud_out, shares_out = out / products.CLOUD, out / "shares.npz"
+    geo_parts: dict[str, float] = {}
 
     def build_geo() -> Built:
-        from mobilemap.georef import georeference_cloud
+        from mobilemap.pipeline.georef_step import write_georeferenced
 
         shots = products.read_shots(inputs.product(products.SHOTS))
         # the method is a dependency: the trajectory of another method is another file
@@ -165,19 +171,21 @@ def run_project(
         traj = products.read_trajectory(inputs.product(traj_name))
         cal = products.read_calibration(inputs.product(products.CALIBRATION))
         crs = inputs.setting("crs")
-        cloud, report = georeference_cloud(
+        # chunk by chunk to the LAZ file, here or on a dask cluster (the same file)
+        report = write_georeferenced(
             shots,
             traj,
             cal,
+            cloud_out,
             crs=crs.output,
             height=crs.height,
             scanner_errors=_scanner_errors(inputs.options("georeference")),
-            shares=inputs.arg("shares", False),
+            shares_path=shares_out if inputs.arg("shares", False) else None,
+            workers=workers,
+            scheduler=scheduler,
             progress=lambda s, f: step("georeference", 0.9 * f),
         )
-        products.write_cloud(cloud_out, cloud)
-        if shares:  # each source's share of every point's sigma_3d (thesis fig. 9.8, 10.14)
-            products.write_arrays(shares_out, {"shot_id": cloud.shot_id, **report.shares})
+        geo_parts.update(report.elapsed_s)
         acc = {
             "shots": report.n_shots,
             "shots_zero": report.n_zero,
@@ -189,6 +197,7 @@ def run_project(
 
     outs = [cloud_out, *([shares_out] if shares else [])]
     stage("georeference", outs, build_geo)
+    result.stages[-1].parts_s = geo_parts
     result.reports = {k: r.to_dict() for k, r in inputs.reports.items()}
     return result
 

@@ -32,6 +32,8 @@ class StageRun:
     warnings: list[str] = field(default_factory=list)
     failed_checks: list[str] = field(default_factory=list)
     accounting: dict[str, Any] = field(default_factory=dict)
+    #: seconds of the parts of a stage that ran (georeference: plan, georeference, write)
+    parts_s: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -43,6 +45,7 @@ class StageRun:
             "warnings": list(self.warnings),
             "failed_checks": list(self.failed_checks),
             "accounting": dict(self.accounting),
+            "parts_s": dict(self.parts_s),
         }
 
 
