@@ -88,6 +88,7 @@ def chunk_runner(workers: int | None = None, scheduler: str | None = None) -> It
             try:
                 client = stack.enter_context(Client(scheduler, timeout=30))
             except OSError as exc:
-                raise ConfigError(f"--scheduler {scheduler}: no dask scheduler there ({exc})") from exc
+                msg = f"--scheduler {scheduler}: no dask scheduler answers there ({exc})"
+                raise ConfigError(msg) from exc
         n = max(1, len(client.scheduler_info().get("workers", {})))
         yield _ordered(client, 2 * n)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mobilemap.errors import ConfigError
 from mobilemap.georef import GeorefReport
 from mobilemap.georef.chunks import CHUNK_POINTS, plan_chunks, run_chunk
 from mobilemap.io.las import LasChunkWriter, scales_offsets_for
@@ -24,7 +25,23 @@ from mobilemap.pipeline import products
 from mobilemap.pipeline.cluster import chunk_runner
 from mobilemap.records import Calibration, ScanShots, Trajectory
 
-__all__ = ["write_georeferenced"]
+__all__ = ["scanner_errors", "write_georeferenced"]
+
+_SCANNER_KEYS = ("range_sd_const_m", "range_sd_per_m", "h_angle_sd_rad", "v_angle_sd_rad")
+
+
+def scanner_errors(opts: dict[str, Any]) -> Any:
+    """The scanner error model of ``[options.georeference]`` (thesis defaults when absent)."""
+    from mobilemap.georef import ScannerErrorModel
+
+    given = {k: float(opts[k]) for k in _SCANNER_KEYS if k in opts}
+    unknown = set(opts) - set(_SCANNER_KEYS)
+    if unknown:
+        raise ConfigError(
+            f"project.toml [options.georeference]: unknown keys {sorted(unknown)};"
+            f" expected some of {list(_SCANNER_KEYS)}"
+        )
+    return ScannerErrorModel(**given) if given else None
 
 
 def write_georeferenced(

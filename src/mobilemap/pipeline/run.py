@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -19,6 +20,7 @@ from mobilemap.errors import ConfigError, EstimationError
 from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.report import OnError
 from mobilemap.pipeline import products
+from mobilemap.pipeline.background import Background, trajectory_built
 from mobilemap.pipeline.cache import StageCache, deps_key
 from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.runlog import RunResult, StageRun, append_log, report_accounting
@@ -36,7 +38,6 @@ _NOT_TRAJECTORY_RAW = frozenset(
     | {"ahrs_arrival", "rtk_arrival", "ahrs_runs", "latency_bench"}
 )
 _NOT_TRAJECTORY_SENSORS = frozenset({"scanner", "camera"})
-_SCANNER_KEYS = ("range_sd_const_m", "range_sd_per_m", "h_angle_sd_rad", "v_angle_sd_rad")
 Built = tuple[str, list[str], list[str], dict[str, Any]]  # summary, warnings, checks, accounting
 
 
@@ -96,12 +97,15 @@ def run_project(
         if progress is not None:
             progress(name, (STAGES.index(name) + min(max(frac, 0.0), 1.0)) / len(STAGES))
 
+    def fresh(name: str) -> bool:
+        recorded = None if force else cache.deps_of(name)
+        now = None if recorded is None else {d: _value(inputs, d) for d in recorded}
+        return now is not None and cache.fresh(name, deps_key(name, now))
+
     def stage(name: str, outputs: list[Path], build: Callable[[], Built], fixed=()) -> None:
         step(name, 0.0)
         t0 = time.perf_counter()
-        recorded = None if force else cache.deps_of(name)
-        now = None if recorded is None else {d: _value(inputs, d) for d in recorded}
-        if now is not None and cache.fresh(name, deps_key(name, now)):
+        if fresh(name):
             rep = cache.report_of(name)
             run = StageRun(name, True, time.perf_counter() - t0, "cached", outputs)
             run.warnings, run.accounting = rep.get("warnings", []), rep.get("accounting", {})
@@ -147,15 +151,20 @@ def run_project(
     sync_out = [out / products.SHOTS, out / products.SYNC]
     if inputs.cfg.raw.photos or inputs.cfg.raw.photo_times:
         sync_out.append(out / products.PHOTOS)
-    stage("sync", sync_out, build_sync)
+    # the trajectory reads nothing of the sync stage: built meanwhile in a child process
+    bg = None if fresh("trajectory") else Background(trajectory_built, root, chosen, on_error)
+    try:
+        stage("sync", sync_out, build_sync)
+    except BaseException:
+        if bg is not None:
+            bg.close()
+        raise
 
     traj_npz, traj_csv = (out / n for n in products.trajectory_names(chosen))
 
     def build_traj() -> Built:
-        from mobilemap.pipeline.trajectory_step import compute_trajectory
-
-        tr = compute_trajectory(root, method=chosen, on_error=on_error)  # type: ignore[arg-type]
-        return f"{chosen}: {len(tr.trajectory)} epochs", tr.warnings, [], {}
+        serial = partial(trajectory_built, root, chosen, on_error)
+        return bg.result(serial) if bg is not None else serial()  # type: ignore[no-any-return]
 
     stage("trajectory", [traj_npz, traj_csv], build_traj, _trajectory_deps(inputs))
 
@@ -163,7 +172,7 @@ def run_project(
     geo_parts: dict[str, float] = {}
 
     def build_geo() -> Built:
-        from mobilemap.pipeline.georef_step import write_georeferenced
+        from mobilemap.pipeline.georef_step import scanner_errors, write_georeferenced
 
         shots = products.read_shots(inputs.product(products.SHOTS))
         # the method is a dependency: the trajectory of another method is another file
@@ -179,7 +188,7 @@ def run_project(
             cloud_out,
             crs=crs.output,
             height=crs.height,
-            scanner_errors=_scanner_errors(inputs.options("georeference")),
+            scanner_errors=scanner_errors(inputs.options("georeference")),
             shares_path=shares_out if inputs.arg("shares", False) else None,
             workers=workers,
             scheduler=scheduler,
@@ -230,17 +239,3 @@ def _value(inputs: ProjectInputs, dep: str) -> str:
         return inputs.dep_value(dep)
     except (AttributeError, ValueError, ConfigError):
         return "<unknown>"  # a dependency that no longer exists: never equal to a recorded value
-
-
-def _scanner_errors(opts: dict[str, Any]) -> Any:
-    """The scanner error model of ``[options.georeference]`` (thesis defaults when absent)."""
-    from mobilemap.georef import ScannerErrorModel
-
-    given = {k: float(opts[k]) for k in _SCANNER_KEYS if k in opts}
-    unknown = set(opts) - set(_SCANNER_KEYS)
-    if unknown:
-        raise ConfigError(
-            f"project.toml [options.georeference]: unknown keys {sorted(unknown)};"
-            f" expected some of {list(_SCANNER_KEYS)}"
-        )
-    return ScannerErrorModel(**given) if given else None

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
+from numba import njit
 
 from mobilemap.errors import EstimationError, ValidationError
 
@@ -79,6 +79,33 @@ class ColumnSplit:
         return int(self.starts.size)
 
 
+@njit(cache=True)
+def _sliding_median(x: np.ndarray, w: int) -> np.ndarray:
+    """``np.median(sliding_window_view(x, w), axis=1)``, equal to the last bit (the mean of
+    the middle pair is ``(a + b) / 2`` in both), without sorting a copy of every window."""
+    n = x.size - w + 1
+    out = np.empty(max(n, 0))
+    buf = np.empty(w)
+    for k in range(n):
+        for j in range(w):  # insertion sort of the window (w is about 8)
+            v = x[k + j]
+            i = j
+            while i > 0 and buf[i - 1] > v:
+                buf[i] = buf[i - 1]
+                i -= 1
+            buf[i] = v
+        h = w // 2
+        out[k] = buf[h] if w % 2 else (buf[h - 1] + buf[h]) / 2.0
+    return out
+
+
+def _max_filter(x: np.ndarray, size: int) -> np.ndarray:
+    """``scipy.ndimage.maximum_filter1d(x, size, mode="nearest")`` for an odd ``size``."""
+    r = size // 2
+    pad = np.concatenate([np.full(r, x[0]), x, np.full(r, x[-1])])
+    return np.asarray(np.lib.stride_tricks.sliding_window_view(pad, size).max(axis=1))
+
+
 def _step_statistic(h: np.ndarray, window: int) -> np.ndarray:
     """d[i] = median(h[i+1 : i+1+w]) - median(h[i+1-w : i+1]): the step between i and i+1."""
     n = h.size
@@ -88,8 +115,7 @@ def _step_statistic(h: np.ndarray, window: int) -> np.ndarray:
     # unwrap so that a column near +/-pi does not look like a 2 pi jump
     hu = np.unwrap(h)
     pad = np.concatenate([np.full(w - 1, hu[0]), hu, np.full(w - 1, hu[-1])])
-    win = np.lib.stride_tricks.sliding_window_view(pad, w)
-    med = np.median(win, axis=1)  # med[k] = median(pad[k : k+w]) = median(hu[k-w+1 : k+1])
+    med = _sliding_median(pad, w)  # med[k] = median(pad[k : k+w]) = median(hu[k-w+1 : k+1])
     before = med[0 : n - 1]  # hu[i-w+1 .. i]
     after = med[w : w + n - 1]  # hu[i+1 .. i+w]
     return np.asarray(after - before)
@@ -221,7 +247,7 @@ def split_columns(
 
 def _peaks(stat: np.ndarray, mask: np.ndarray, window: int) -> np.ndarray:
     """Indices where ``mask`` holds and ``stat`` is the maximum over +/- window."""
-    loc = maximum_filter1d(stat, size=2 * window + 1, mode="nearest")
+    loc = _max_filter(stat, 2 * window + 1)
     cand = np.flatnonzero(mask & (stat >= loc))
     if cand.size < 2:
         return cand
@@ -242,12 +268,13 @@ def _refine(hv: np.ndarray, peaks: np.ndarray, w: int) -> np.ndarray:
         return peaks
     out = peaks.copy()
     offs = np.arange(-w + 1, w + 1)  # samples p-w+1 .. p+w around the step after sample p
+    med = _sliding_median(hv, w)  # med[j] = median(hv[j : j + w])
     for k, p in enumerate(peaks.tolist()):
         idx = p + offs
         if idx[0] < w or idx[-1] + w >= n:
             continue
-        b = float(np.median(hv[idx[0] - w : idx[0]]))
-        a = float(np.median(hv[idx[-1] + 1 : idx[-1] + 1 + w]))
+        b = float(med[idx[0] - w])
+        a = float(med[idx[-1] + 1])
         x = hv[idx]
         cb = np.concatenate([[0.0], np.cumsum(np.abs(x - b))])  # cost of samples before q
         ca = np.concatenate([np.cumsum(np.abs(x - a)[::-1])[::-1], [0.0]])
