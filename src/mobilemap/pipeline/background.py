@@ -3,8 +3,8 @@
 The trajectory reads none of the sync stage's files and the sync stage none of the trajectory's
 (both read only the calibration before them), so ``mobilemap run`` builds the trajectory in a
 child process while it decodes and time-stamps the scanner capture: on two cores the run takes
-the longer of the two instead of their sum. The child is forked when this process has not
-started numba's worker threads yet (nothing to re-import), else spawned.
+the longer of the two instead of their sum. The child is forked when this process runs no other
+thread (no progress bar, numba's workers not started: nothing to re-import), else spawned.
 
 Whatever goes wrong in the child (an error, a crash, an exception that does not pickle), the
 stage is built again in this process, so the error the user sees is the one of a serial run.
@@ -15,6 +15,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,8 @@ def _context() -> Any:
         threads = bool(parallel._is_initialized)
     except (ImportError, AttributeError):
         threads = True
-    fork = sys.platform.startswith("linux") and not threads
+    # a fork copies the locks other threads hold (a progress bar's, numba's pool): only alone
+    fork = sys.platform.startswith("linux") and not threads and threading.active_count() == 1
     return mp.get_context("fork" if fork else "spawn")
 
 
