@@ -15,6 +15,7 @@ once through ``run_project``. Against it:
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -87,6 +88,19 @@ def test_chunks_equal_one_call(project: Path, chunk_points: int) -> None:
     assert parts_rep["n_points"] == rep.n_points
     assert parts_rep["n_columns"] == rep.n_columns
     assert np.array_equal(parts_rep["skipped_shot_id"], rep.skipped_shot_id)  # type: ignore[arg-type]
+
+
+def test_exact_path_of_a_chunk(project: Path) -> None:
+    """A chunk without frame polynomials takes the per-point path (orthometric heights, a frame
+    the polynomials do not fit): the same points within the polynomials' stated error."""
+    shots, traj, cal, crs = _inputs(project)
+    plan = plan_chunks(shots, traj, cal, crs=crs, chunk_points=20_000)
+    assert plan.ftab is not None
+    c = next(iter(plan.chunks()))
+    fast, exact = run_chunk(c), run_chunk(dataclasses.replace(c, ftab=None))
+    assert np.abs(fast.xyz - exact.xyz).max() < 1e-6
+    scale = np.abs(exact.cov6[:, :3]).max(axis=1, keepdims=True)
+    assert np.nanmax(np.abs(fast.cov6 - exact.cov6) / scale) < 1e-9
 
 
 def _points(path: Path) -> np.ndarray:
