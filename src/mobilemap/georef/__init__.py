@@ -12,7 +12,9 @@ covariance, ``sigma_3d`` (eq. 9.21), column id and zero-neighbour flag, and a
 - :mod:`.kernel` the compiled, parallel pass of both, to ECEF or through
 - :mod:`.frame_table` the output frame fitted per track segment (no per-point pyproj call),
 - :mod:`.neighbours` zero-point neighbours, profiles, horizontal resolution (eq. 8.18),
-- :mod:`.output` projected / geographic / ECEF / local ENU, convergence-rotated covariances.
+- :mod:`.output` projected / geographic / ECEF / local ENU, convergence-rotated covariances,
+- :mod:`.chunks` the same cloud by time chunks that carry their trajectory segment (bounded
+  memory, other processes or machines: ``mobilemap run --workers``).
 """
 
 from __future__ import annotations
