@@ -16,7 +16,7 @@ from typing import Any
 
 from mobilemap.errors import ConfigError
 
-__all__ = ["MapFn", "chunk_runner"]
+__all__ = ["MapFn", "check_runner", "chunk_runner"]
 
 MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterator[Any]]
 
@@ -42,6 +42,14 @@ def _ordered(client: Any, window: int) -> MapFn:
     return run
 
 
+def check_runner(workers: int | None, scheduler: str | None) -> None:
+    """ConfigError for ``--workers`` and ``--scheduler`` together or fewer than 1 worker."""
+    if workers is not None and scheduler is not None:
+        raise ConfigError("--workers and --scheduler: give one of them, not both")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers {workers}: expected at least 1 worker process")
+
+
 @contextlib.contextmanager
 def chunk_runner(workers: int | None = None, scheduler: str | None = None) -> Iterator[MapFn]:
     """The ordered map of the chunks (see the module docstring).
@@ -62,10 +70,7 @@ def chunk_runner(workers: int | None = None, scheduler: str | None = None) -> It
     if workers is None and scheduler is None:
         yield _in_process
         return
-    if workers is not None and scheduler is not None:
-        raise ConfigError("--workers and --scheduler: give one of them, not both")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers {workers}: expected at least 1 worker process")
+    check_runner(workers, scheduler)
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:

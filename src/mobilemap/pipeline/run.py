@@ -22,6 +22,7 @@ from mobilemap.io.report import OnError
 from mobilemap.pipeline import products
 from mobilemap.pipeline.background import Background, trajectory_built
 from mobilemap.pipeline.cache import StageCache, deps_key
+from mobilemap.pipeline.cluster import check_runner
 from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.runlog import RunResult, StageRun, append_log, report_accounting
 
@@ -82,6 +83,7 @@ def run_project(
     RunResult
     """
     root = Path(project_dir)
+    check_runner(workers, scheduler)  # before any stage, cached or not
     inputs = ProjectInputs.load(root, on_error, allow_outside_paths=allow_outside_paths)
     traj_opts = inputs.cfg.stage_options("trajectory")
     chosen = method or traj_opts.get("method", "ekf-rts")
