@@ -139,7 +139,9 @@ def test_background_trajectory_is_the_serial_one(project: Path, tmp_path: Path, 
     ))  # fmt: skip
 
 
-def test_runner_arguments() -> None:
+def test_runner_arguments(project: Path) -> None:
+    with pytest.raises(ConfigError, match="at least 1"):
+        run_project(project, workers=0)  # refused although every stage is cached
     with pytest.raises(ConfigError, match="not both"), chunk_runner(2, "tcp://127.0.0.1:1"):
         pass
     with pytest.raises(ConfigError, match="at least 1"), chunk_runner(0):
