@@ -24,6 +24,7 @@ as a failure (MemoryError), not as a machine that swaps.
 
     python benchmarks/fuzz.py --inputs 2000            # a quick run
     python benchmarks/fuzz.py --readers ubx,nmea       # some readers only
+    python benchmarks/fuzz.py --jobs 8                 # the same inputs over 8 processes
 """
 
 from __future__ import annotations
@@ -281,6 +282,22 @@ def _one(
     call(path, pol)
 
 
+def make_input(
+    name: str, seeds: list[tuple[str, bytes]], i: int, seed: int
+) -> tuple[str, bytes, str]:
+    """(suffix, bytes, on_error policy) of input ``i`` of reader ``name``."""
+    rng = random.Random(f"{seed}:{name}:{i}")
+    suffix, base = seeds[i % len(seeds)]
+    r = rng.random()
+    if r < 0.001:
+        data = base
+    elif r < 0.003:
+        data = rng.randbytes(rng.randrange(0, 2000))
+    else:
+        data = mutate(rng, base, [d for _, d in seeds], name in TEXT_READERS)
+    return suffix, data, "raise" if rng.random() < 0.5 else "skip"
+
+
 def fuzz_reader(
     name: str,
     seeds: list[tuple[str, bytes]],
@@ -291,24 +308,20 @@ def fuzz_reader(
     timeout_s: float,
     save: Path | None,
     keep_examples: int = 5,
+    start: int = 0,
 ) -> Outcome:
+    """Inputs ``start`` to ``start + n - 1`` of reader ``name``.
+
+    Each input is a function of (``seed``, ``name``, its index) alone, so that a run split over
+    processes reads the same inputs.
+    """
     direct, call = _readers()[name]
-    pool = [d for _, d in seeds]
-    text = name in TEXT_READERS
     out = Outcome()
-    master = random.Random(f"{seed}:{name}")
     t_start = time.perf_counter()
-    for i in range(n):
-        rng = random.Random(master.getrandbits(64))
-        suffix, base = seeds[i % len(seeds)]
-        r = rng.random()
-        if r < 0.001:
-            data = base
-        elif r < 0.003:
-            data = rng.randbytes(rng.randrange(0, 2000))
-        else:
-            data = mutate(rng, base, pool, text)
-        pol = "raise" if rng.random() < 0.5 else "skip"
+    at = tmp / "at"  # the input being read: what a crashed process was reading
+    for i in range(start, start + n):
+        suffix, data, pol = make_input(name, seeds, i, seed)
+        at.write_text(str(i))
         kind = ""
         t0 = time.perf_counter()
         signal.setitimer(signal.ITIMER_REAL, max(timeout_s * 5, 5.0))
@@ -343,11 +356,82 @@ def fuzz_reader(
     return out
 
 
+_Part = tuple[str, list[tuple[str, bytes]], int, int, argparse.Namespace, Path]
+
+
+def _fuzz_part(job: _Part, conn: Any) -> None:
+    name, seeds, start, n, args, tmp = job
+    tmp.mkdir(parents=True, exist_ok=True)
+    signal.signal(signal.SIGALRM, _on_alarm)
+    kw = {"seed": args.seed, "tmp": tmp, "timeout_s": args.timeout_s, "save": args.save}
+    conn.send(fuzz_reader(name, seeds, n, start=start, **kw))
+    conn.close()
+
+
+def _fuzz_parallel(
+    name: str, seeds: list[tuple[str, bytes]], args: argparse.Namespace, work: Path
+) -> Outcome:
+    """The reader's inputs split in ``--jobs`` contiguous index ranges, one process each.
+
+    A process that dies (an abort in compiled code, the kernel's OOM killer) is a failure of
+    kind ``crash`` at the input it was reading; the range goes on after it in a new process.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    jobs = max(1, args.jobs)
+    bounds = np.linspace(0, args.inputs, jobs + 1).astype(int)
+    todo = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+    out = Outcome()
+    t0 = time.perf_counter()
+    running: list[tuple[Any, Any, int, int, Path]] = []
+    serial = 0
+    while todo or running:
+        while todo and len(running) < jobs:
+            a, b = todo.pop(0)
+            tmp = work / f"in-{name}-{serial}"
+            serial += 1
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_fuzz_part, args=((name, seeds, a, b - a, args, tmp), send))
+            proc.start()
+            send.close()
+            running.append((proc, recv, a, b, tmp))
+        proc, recv, a, b, tmp = running.pop(0)
+        try:
+            part: Outcome | None = recv.recv()
+        except EOFError:
+            part = None
+        proc.join()
+        if part is not None:
+            out.inputs += part.inputs
+            out.failures += part.failures
+            for k, v in part.kinds.items():
+                out.kinds[k] = out.kinds.get(k, 0) + v
+            out.examples += part.examples[: max(0, 5 - len(out.examples))]
+            continue
+        at = tmp / "at"
+        i = int(at.read_text()) if at.is_file() else a
+        out.inputs += i - a + 1  # the inputs before the crash are lost from the tallies of
+        out.failures += 1  # other kinds: rare enough (a crash is fixed before a long run)
+        kind = f"crash (exit code {proc.exitcode})"
+        out.kinds[kind] = out.kinds.get(kind, 0) + 1
+        suffix, data, pol = make_input(name, seeds, i, args.seed)
+        if len(out.examples) < 5:
+            out.examples.append(f"{name} input {i} ({pol}): {kind}")
+        if args.save is not None:
+            (args.save / f"{name}-{i}-{pol}-crash{suffix}").write_bytes(data)
+        if i + 1 < b:
+            todo.insert(0, (i + 1, b))
+    out.wall_s = time.perf_counter() - t0
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--inputs", type=int, default=1_000_000, help="inputs per reader")
     ap.add_argument("--readers", default="", help="comma-separated subset (default: all)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="processes per reader (same inputs)")
     ap.add_argument("--timeout-s", type=float, default=1.0)
     ap.add_argument("--save", type=Path, default=None, help="folder for failing inputs")
     ap.add_argument("--max-memory-gb", type=float, default=3.0)
@@ -384,17 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         work = Path(td)
         seeds = build_seeds(work)
         for name in names:
-            tmp = work / f"in-{name}"
-            tmp.mkdir()
-            res = fuzz_reader(
-                name,
-                seeds[name],
-                args.inputs,
-                seed=args.seed,
-                tmp=tmp,
-                timeout_s=args.timeout_s,
-                save=args.save,
-            )
+            res = _fuzz_parallel(name, seeds[name], args, work)
             total += res.failures
             print(f"{name}_fuzz_inputs {res.inputs} inputs")
             print(f"{name}_fuzz_failures {res.failures} failures")

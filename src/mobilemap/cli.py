@@ -556,7 +556,7 @@ def demo(
     seed: Annotated[int, typer.Option(help="Seed of the simulation.")] = 0,
     duration: Annotated[float, typer.Option(help="Survey duration, s.")] = 240.0,
 ) -> None:
-    """Simulate the boulevard survey, run the pipeline and evaluate it against the truth."""
+    """Simulate the boulevard survey, run the pipeline, evaluate it against the truth, report."""
     from mobilemap.pipeline.evaluate_step import evaluate_project
     from mobilemap.pipeline.run import run_project
     from mobilemap.sim.project import simulate_project
@@ -573,6 +573,9 @@ def demo(
     _print_evaluation(doc)
     typer.echo(f"cloud:   {result.cloud_path}")
     typer.echo(f"summary: {summary}")
+    from mobilemap.report import write_report
+
+    typer.echo(f"report:  {write_report(out).path}")
 
 
 @app.command()
@@ -869,3 +872,4 @@ def _print_warning(message: str) -> None:
 
 if __name__ == "__main__":
     main()
+from mobilemap import cli_report as _cli_report  # noqa: E402,F401
