@@ -124,19 +124,21 @@ def test_chunk_size_does_not_change_the_file(project: Path, tmp_path: Path) -> N
 
 
 def test_background_trajectory_is_the_serial_one(project: Path, tmp_path: Path, monkeypatch):
+    # both runs after the fixture's: numba's kernels come from its cache in both (a kernel
+    # compiled afresh can differ from its cached build in the last bits of the covariances)
     name = products.trajectory_names("ekf-rts")[0]
-    bg = Trajectory.load(project / "products" / name)
-    copy = tmp_path / "p"
-    shutil.copytree(project, copy)
-    monkeypatch.setenv("MOBILEMAP_SERIAL", "1")
-    res = run_project(copy, force=True)
-    assert [s.stage for s in res.stages if not s.cached] == [
-        "calibration", "sync", "trajectory", "georeference"
-    ]  # fmt: skip
-    assert Trajectory.load(copy / "products" / name) == bg
-    assert np.array_equal(_points(copy / "products" / "cloud.laz"), _points(
-        project / "products" / "cloud.laz"
-    ))  # fmt: skip
+    runs = {}
+    for serial in ("0", "1"):
+        copy = tmp_path / f"serial{serial}"
+        shutil.copytree(project, copy)
+        monkeypatch.setenv("MOBILEMAP_SERIAL", serial)
+        res = run_project(copy, force=True)
+        assert [s.stage for s in res.stages if not s.cached] == [
+            "calibration", "sync", "trajectory", "georeference"
+        ]  # fmt: skip
+        runs[serial] = copy / "products"
+    assert Trajectory.load(runs["0"] / name) == Trajectory.load(runs["1"] / name)
+    assert np.array_equal(_points(runs["0"] / "cloud.laz"), _points(runs["1"] / "cloud.laz"))
 
 
 def test_runner_arguments(project: Path) -> None:
