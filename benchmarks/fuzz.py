@@ -10,8 +10,10 @@ overwritten with a boundary value, splicing with another seed; for the text form
 number replaced by another token and lines duplicated, deleted or swapped.
 
 A failure is an input on which the reader raises anything other than a
-:class:`mobilemap.errors.MobilemapError` (what a reader raises on purpose for bad input), or takes
-over ``--timeout-s`` (1 s). Printed lines::
+:class:`mobilemap.errors.MobilemapError` (what a reader raises on purpose for bad input), takes
+over ``--timeout-s`` (1 s) of CPU time (``slow``; CPU, not wall time, so that the load of a shared
+machine is not counted against a reader), does not return within max(5 s, 5 x the timeout) of
+wall time (``hang``), or kills its process (``crash``). Printed lines::
 
     <reader>_fuzz_inputs <n> inputs
     <reader>_fuzz_failures <n> failures
@@ -323,7 +325,7 @@ def fuzz_reader(
         suffix, data, pol = make_input(name, seeds, i, seed)
         at.write_text(str(i))
         kind = ""
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time: a shared machine's load is not the reader's
         signal.setitimer(signal.ITIMER_REAL, max(timeout_s * 5, 5.0))
         try:
             _one(call, direct, data, suffix, tmp, pol)
@@ -340,11 +342,11 @@ def fuzz_reader(
                 out.examples.append(f"{name} input {i} ({pol}): {kind}: {detail[:300]}")
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
-        took = time.perf_counter() - t0
+        took = time.process_time() - t0
         if not kind and took > timeout_s:
             kind = "slow"
             if len(out.examples) < keep_examples and kind not in out.kinds:
-                out.examples.append(f"{name} input {i} ({pol}): {took:.2f} s, over {timeout_s} s")
+                out.examples.append(f"{name} input {i} ({pol}): {took:.2f} s CPU, over {timeout_s} s")
         if kind:
             out.failures += 1
             out.kinds[kind] = out.kinds.get(kind, 0) + 1
