@@ -346,7 +346,8 @@ def fuzz_reader(
         if not kind and took > timeout_s:
             kind = "slow"
             if len(out.examples) < keep_examples and kind not in out.kinds:
-                out.examples.append(f"{name} input {i} ({pol}): {took:.2f} s CPU, over {timeout_s} s")
+                msg = f"{took:.2f} s CPU, over {timeout_s} s"
+                out.examples.append(f"{name} input {i} ({pol}): {msg}")
         if kind:
             out.failures += 1
             out.kinds[kind] = out.kinds.get(kind, 0) + 1
