@@ -724,6 +724,7 @@ class TrajectoryOptions(_Model):
     # overrides of EkfConfig (None: the platform's preset, else the EkfConfig default)
     nhc: bool | None = None
     nhc_sd_mps: float | None = Field(default=None, gt=0)
+    nhc_vertical_sd_mps: float | None = Field(default=None, gt=0)
     nhc_min_speed_mps: float | None = Field(default=None, ge=0)
     zupt: bool | None = None
     zupt_sd_mps: float | None = Field(default=None, gt=0)

@@ -422,6 +422,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         sd_rate=cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(dt_imu),
         ba_extra=flt.ba_rw_extra,
         ahrs_imu=bool(prep["ahrs_imu"]),
+        nhc_sd_v=nhc_vertical_sd(cfg, bool(prep["ahrs_imu"])),
         heading_from_course=not prep["heading_done"],
         yaw_known=bool(prep["yaw_from_mag"] or prep["yaw_from_course"]),
         use_mag=use_mag,
@@ -502,6 +503,23 @@ def _magimu_settings(mcfg: MagImuConfig, prep: dict[str, Any]) -> dict[str, floa
     }
 
 
+#: sd of a dropped vertical NHC row, m/s (no information on any platform's vertical speed)
+NHC_VERTICAL_OFF_SD_MPS = 1.0e3
+
+
+def nhc_vertical_sd(cfg: EkfConfig, ahrs_imu: bool) -> float:
+    """sd of the vertical row of the non-holonomic constraint, m/s.
+
+    ``cfg.nhc_vertical_sd_mps`` when given; else none (:data:`NHC_VERTICAL_OFF_SD_MPS`) on the
+    AHRS's own output (``ahrs_imu``: its accelerations follow the AHRS's tilt, and the row turns
+    the resulting vertical velocity error into pitch, see ``EkfConfig``), ``cfg.nhc_sd_mps``
+    on raw inertial data.
+    """
+    if cfg.nhc_vertical_sd_mps is not None:
+        return float(cfg.nhc_vertical_sd_mps)
+    return NHC_VERTICAL_OFF_SD_MPS if ahrs_imu else float(cfg.nhc_sd_mps)
+
+
 def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
     """The settings of the compiled loop (:data:`~mobilemap.trajectory.ekf_kernel.CFG_NAMES`).
 
@@ -530,7 +548,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "zupt_sd": cfg.zupt_sd_mps,
         "nhc": float(cfg.nhc),
         "nhc_sd": cfg.nhc_sd_mps,
-        "nhc_sd_v": cfg.nhc_sd_mps if cfg.nhc_vertical_sd_mps is None else cfg.nhc_vertical_sd_mps,
+        "nhc_sd_v": nhc_vertical_sd(cfg, False),
         "nhc_min": cfg.nhc_min_speed_mps,
         "nhc_dt": cfg.nhc_interval_s,
         "ahrs_imu": 0.0,

@@ -75,12 +75,19 @@ class EkfConfig:
         veto and ``ahrs_imu_reaid_*``); 0.05 instead of 0.02 still lowers the smoothed
         attitude NEES of trailer seeds 3 and 5 from 1.8 / 1.5 to 1.5 / 1.3 per dof, left
         for a later look (it would also loosen the boulevard runs).
-    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s (None: ``nhc_sd_mps``).
-        On the simulated cart (AHRS440 A1 samples, 0.6 m/s) that row turns a centimetre-per-second
-        vertical velocity error into a pitch error of 1-2 deg held with a 0.14 deg sd: with it
-        off (1 m/s) boulevard seed 51 has 0.38 instead of 1.19 deg pitch rms inside its outage
-        and a smoothed attitude NEES of 1.35 instead of 29 per dof there; 0.1 or 0.3 m/s still
-        give 22 and 7. Not changed by default until that is understood.
+    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s. None (default): the
+        row is dropped on the AHRS's own output (``ahrs_imu``, the simulated cart and trailer)
+        and is ``nhc_sd_mps`` on raw inertial data (the car drive). The simulated truth obeys
+        the row (0.3 mm/s rms vertical body velocity in the vibration-free axes, boulevard seed
+        51); the A1 inputs do not: their accelerations are corrected by the AHRS's nav-frame
+        bias, which follows the AHRS's own tilt (on that seed the A1 forward acceleration steps
+        from +2 to -16 mg when the AHRS re-aids after the 40 s outage and decays over 60 s: a
+        1 deg tilt-like error), so the levelling and the row disagree, and at 0.6 m/s the row
+        trades each 1 cm/s of vertical velocity error for 1 deg of pitch.
+        Smoothed on boulevard seed 51 with the row: pitch 1.4 deg off inside the 40 s outage
+        (sd 0.13 deg) and 2.2 deg away from the smoothed velocity's own direction; attitude
+        NEES 29 per dof there, 0.1 or 0.3 m/s still 22 and 7; without the row 1.35 (position
+        3.91 -> 0.76), trailer seed 51 3.48 -> 2.85 (position 1.75 -> 0.47).
     static_max_s : longest initial static period used for alignment, s.
     heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
     mag_declination_rad : magnetic declination added to magnetic headings.
