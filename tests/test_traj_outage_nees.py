@@ -15,12 +15,17 @@ seeds here, 52 and 53 of each scenario, were used for nothing else.
 Measured when this test was written (position / attitude NEES per dof inside the outages):
 boulevard 52 10.99 / 6.57, boulevard 53 1.20 / 1.00, trailer 52 2.02 / 1.10, trailer 53
 1.91 / 1.05; pooled 3.88 / 2.35. On boulevard seed 51 (200 s, a 40 s outage) the pitch drifts by
-1-2 deg while its sd says 0.14 deg. The vertical row of the non-holonomic
-constraint is what makes it so: with it off (``nhc_vertical_sd_mps = 1``) boulevard seed 51 goes
-from 3.91 / 29.2 (position / attitude NEES inside its 40 s outage) to 0.76 / 1.35, trailer 51 from
-1.75 / 3.48 to 0.47 / 2.85 (its yaw, 0.36 deg rms against a 0.15 deg sd, remains); a loosened row
-(0.1 or 0.3 m/s) still gives 22 and 7. The test stays a strict expected failure until that is
-understood and fixed.
+1-2 deg while its sd says 0.14 deg. The vertical row of the non-holonomic constraint is what
+makes it so: the truth obeys it (0.3 mm/s in the vibration-free body axes) but the A1
+accelerations follow the AHRS's own tilt (a -16 mg forward step at its re-aiding after the
+outage), and at 0.6 m/s the row trades 1 cm/s of vertical velocity error for 1 deg of pitch.
+With it off boulevard seed 51 goes from 3.91 / 29.2 to 0.76 / 1.35, trailer 51 from 1.75 / 3.48
+to 0.47 / 2.85 (its yaw, 0.36 deg rms against a 0.15 deg sd, remains); a loosened row (0.1 or
+0.3 m/s) still gives 22 and 7. The row is now dropped on the AHRS's own output (``EkfConfig
+.nhc_vertical_sd_mps``). Measured after that change: boulevard 52 1.15 / 15.14, boulevard 53
+1.69 / 1.87, trailer 52 0.48 / 0.84, trailer 53 3.92 / 2.07; pooled 1.80 / 4.78: the position
+is closer to the target, the attitude of boulevard 52 is not (not investigated: these are test
+seeds). The test stays a strict expected failure.
 """
 
 from __future__ import annotations
@@ -57,7 +62,7 @@ def _inside_nees(scenario: str, seed: int, root: Path) -> tuple[np.ndarray, np.n
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="smoothed attitude optimistic inside outages (boulevard pitch, the vertical NHC row)",
+    reason="smoothed attitude optimistic inside outages (boulevard 52: 15 per dof)",
 )
 def test_smoothed_nees_inside_outages(tmp_path_factory: pytest.TempPathFactory) -> None:
     pos, att, per_run = [], [], {}
