@@ -25,7 +25,10 @@ to 0.47 / 2.85 (its yaw, 0.36 deg rms against a 0.15 deg sd, remains); a loosene
 .nhc_vertical_sd_mps``). Measured after that change: boulevard 52 1.15 / 15.14, boulevard 53
 1.69 / 1.87, trailer 52 0.48 / 0.84, trailer 53 3.92 / 2.07; pooled 1.80 / 4.78: the position
 is closer to the target, the attitude of boulevard 52 is not (not investigated: these are test
-seeds). The test stays a strict expected failure.
+seeds). On tuning seeds after it (150 s; 200 s for 51) roll and pitch are conservative (per-axis
+NEES 0.04-0.55, boulevard 16 roll 1.5); the yaw is what stays optimistic: trailer 51 yaw NEES 4.9
+(0.36 deg rms, sd 0.16), and a looser lateral row (``nhc_sd_mps = 0.05``) does not help (trailer
+51 yaw 5.2, boulevard 51 yaw 12). The test stays a strict expected failure.
 """
 
 from __future__ import annotations
