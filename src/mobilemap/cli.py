@@ -859,5 +859,8 @@ def _print_warning(message: str) -> None:
     sys.stderr.write(f"mobilemap: warning: {' '.join(message.split())}\n")
 
 
+from mobilemap import cli_photo as _cli_photo  # noqa: E402,F401
+
+
 if __name__ == "__main__":
     main()

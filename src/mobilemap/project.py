@@ -105,9 +105,11 @@ __all__ = [
     "GnssSensor",
     "ImuSensor",
     "LatencyBenchFiles",
+    "PhotoOptions",
     "ProjectConfig",
     "RawFiles",
     "ReferenceFiles",
+    "RunOptions",
     "ScannerSensor",
     "Sensors",
     "SimulationInfo",
@@ -500,6 +502,45 @@ class AssessOptions(_Model):
     chunk_points: Annotated[int, Field(ge=1000)] = 2_000_000
 
 
+class PhotoOptions(_Model):
+    """``[options.photo]``: the photogrammetric aid to navigation (thesis 11; ``mobilemap photo``).
+
+    Read by :mod:`mobilemap.pipeline.photo_adjust_step` for :mod:`mobilemap.photo`.
+    """
+
+    #: SIFT keypoints per photo, and photo i matched with photos i+1 .. i+max_gap
+    n_features: Annotated[int, Field(ge=100)] = 3000
+    max_gap: Annotated[int, Field(ge=1)] = 2
+    #: ratio test of the matches, RANSAC threshold of the fundamental matrix (pixels)
+    ratio: Annotated[float, Field(gt=0, lt=1)] = 0.75
+    ransac_px: _Positive = 1.0
+    #: a pair of photos with fewer RANSAC inliers does not overlap
+    min_inliers: Annotated[int, Field(ge=8)] = 20
+    #: tie points kept for the adjustment (the longest tracks first)
+    max_points: Annotated[int, Field(ge=10)] = 1500
+    #: a priori sd of an image measurement (re-estimated by the adjustment), pixels
+    sigma_px: _Positive = 0.5
+    #: normalised residual beyond which an observation is a blunder (data snooping)
+    reject_sigma: _Positive = 4.0
+    #: laser points within this many pixels of a tie point are its laser coordinates (11.5)
+    footprint_px: _Positive = 4.0
+    #: floor of a laser coordinate's sd (the thesis took the cloud's resolution, 15 cm), m
+    laser_sd_m: _NonNeg = 0.15
+    #: laser coordinates as weighted observations of the adjustment (else start values only)
+    laser_observations: bool = True
+    #: correlation time of the trajectory's errors between photos (priors and fusion), s
+    correlation_time_s: _Positive = 120.0
+    #: products/cloud-photo.laz re-georeferenced from the photo-fused trajectory
+    cloud: bool = True
+
+
+class RunOptions(_Model):
+    """``[options.run]``: what ``mobilemap run`` does beyond its four stages."""
+
+    #: run the photo step (``mobilemap photo``) after georeferencing
+    photo: bool = False
+
+
 #: The model of each ``[options.<stage>]`` table; None: a table validated by its stage's own
 #: model (``[options.trajectory]``, EkfConfig's fields).
 STAGE_OPTIONS: dict[str, type[_Model] | None] = {
@@ -508,6 +549,8 @@ STAGE_OPTIONS: dict[str, type[_Model] | None] = {
     "georeference": GeoreferenceOptions,
     "assess": AssessOptions,
     "trajectory": None,  # TrajectoryOptions, registered below its definition
+    "photo": PhotoOptions,
+    "run": RunOptions,
 }
 
 

@@ -544,3 +544,59 @@ class PhotoTimes:
 
     def __len__(self) -> int:
         return len(self.names)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraInterior:
+    """Interior orientation of a digital camera (``raw/camera.toml`` ``[interior]``, thesis 11.3).
+
+    Image coordinates (mm) are measured from the image centre, x right, y up; pixel
+    ``(col, row)`` has ``x = (col - (W - 1) / 2) pixel_mm``, ``y = ((H - 1) / 2 - row) pixel_mm``.
+    Radial distortion about the principal point: ``x_d - x0 = (x_u - x0)(1 + k1 r^2 + k2 r^4)``.
+    ``sd`` holds one-sigma values of ``focal_mm, x0_mm, y0_mm, k1_per_mm2, k2_per_mm4`` (0: fixed).
+    """
+
+    focal_mm: float
+    x0_mm: float = 0.0
+    y0_mm: float = 0.0
+    k1_per_mm2: float = 0.0
+    k2_per_mm4: float = 0.0
+    width_px: int
+    height_px: int
+    pixel_mm: float
+    model: str = ""
+    sd: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def params(self) -> np.ndarray:
+        """(5,) focal_mm, x0_mm, y0_mm, k1_per_mm2, k2_per_mm4."""
+        return np.array([self.focal_mm, self.x0_mm, self.y0_mm, self.k1_per_mm2, self.k2_per_mm4])
+
+
+@dataclass(frozen=True, eq=False)
+class PhotoOrientations:
+    """Exterior orientation of K photos with its covariance (``products/photo-eo.csv``, 11.4-11.6).
+
+    Attributes
+    ----------
+    names : tuple of str
+    t_gps_s : ndarray of shape (K,), s
+    xyz_m : ndarray of shape (K, 3), m
+        Projection centre in the output CRS (easting, northing, height).
+    r_c_n : ndarray of shape (K, 3, 3)
+        Camera to the local NED at the projection centre (``truth/photos.csv`` convention).
+    sd : ndarray of shape (K, 6)
+        sd of x, y, z (m) and of omega, phi, kappa (rad) of ``R_c^n = Rx(w) Ry(p) Rz(k)``.
+    source : tuple of str
+        ``"adjusted"`` or ``"direct"`` per row.
+    """
+
+    names: tuple[str, ...]
+    t_gps_s: np.ndarray
+    xyz_m: np.ndarray
+    r_c_n: np.ndarray
+    sd: np.ndarray
+    source: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.names)
