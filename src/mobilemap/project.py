@@ -527,9 +527,15 @@ class PhotoOptions(_Model):
     #: floor of a laser coordinate's sd (the thesis took the cloud's resolution, 15 cm), m
     laser_sd_m: _NonNeg = 0.15
     #: laser coordinates as weighted observations of the adjustment (else start values only)
-    laser_observations: bool = True
-    #: correlation time of the trajectory's errors between photos (priors and fusion), s
-    correlation_time_s: _Positive = 120.0
+    laser_observations: bool = False
+    #: the trajectory's errors between photos (priors and fusion): a part constant over the
+    #: strip (this fraction of the variance) plus a Gauss-Markov part of this correlation time
+    correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.8
+    correlation_time_s: _Positive = 10.0
+    #: keep the trajectory's correlations between roll, pitch and yaw in the priors
+    attitude_correlation: bool = False
+    #: keep the centre-attitude correlation of the priors that the camera lever arm makes
+    prior_cross_covariance: bool = True
     #: products/cloud-photo.laz re-georeferenced from the photo-fused trajectory
     cloud: bool = True
 

@@ -28,7 +28,7 @@ from mobilemap.errors import EstimationError
 from mobilemap.photo.collinearity import pixel2image, project, project_jacobian
 from mobilemap.records import CameraInterior
 
-__all__ = ["BundleInput", "BundleResult", "adjust_strip"]
+__all__ = ["BundleInput", "BundleResult", "adjust_strip", "error_correlation"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,25 +59,20 @@ class BundleInput:
     laser_sd: np.ndarray
     t_s: np.ndarray | None = None
     corr_time_s: float = 0.0
+    corr_fraction: float = 0.0
 
     @property
     def prior_cov(self) -> np.ndarray:
-        """(6K, 6K) covariance of the priors: ``cov6`` on the diagonal and, with a correlation
-        time, ``C_ij = S_i rho_ij S_j^T`` between photos (``S`` the Cholesky factors, ``rho``
-        ``exp(-|t_i - t_j| / corr_time_s)``): the trajectory's errors are slow."""
+        """(6K, 6K) covariance of the priors: ``cov6`` on the diagonal and ``C_ij = S_i rho_ij
+        S_j^T`` between photos (``S`` the Cholesky factors, ``rho`` :func:`error_correlation`):
+        the trajectory's errors are slow."""
         k = len(self.centre)
-        out = np.zeros((6 * k, 6 * k))
+        t = np.zeros(k) if self.t_s is None else np.asarray(self.t_s, float)
+        rho = error_correlation(t[:, None] - t[None, :], self.corr_time_s, self.corr_fraction)
+        if self.t_s is None:
+            rho = np.eye(k)
         sq = np.linalg.cholesky(self.cov6 + 1e-18 * np.eye(6))
-        for i in range(k):
-            for j in range(k):
-                if i == j:
-                    rho = 1.0
-                elif self.t_s is None or self.corr_time_s <= 0:
-                    continue
-                else:
-                    rho = float(np.exp(-abs(self.t_s[i] - self.t_s[j]) / self.corr_time_s))
-                out[6 * i : 6 * i + 6, 6 * j : 6 * j + 6] = rho * sq[i] @ sq[j].T
-        return out
+        return np.einsum("iab,ij,jcb->iajc", sq, rho, sq).reshape(6 * k, 6 * k)
 
 
 @dataclass(eq=False)
@@ -105,6 +100,15 @@ class BundleResult:
     kept: np.ndarray  # (N,) bool
     rejected: list[str] = field(default_factory=list)
     laser_rejected: int = 0
+
+
+def error_correlation(dt_s: np.ndarray, tau_s: float, fraction: float) -> np.ndarray:
+    """Correlation of the trajectory's errors ``dt_s`` apart: a part constant over the strip
+    (``fraction``) and a first-order Gauss-Markov part of correlation time ``tau_s``,
+    ``rho = fraction + (1 - fraction) exp(-|dt| / tau)`` (``tau_s <= 0``: white)."""
+    dt = np.abs(np.asarray(dt_s, float))
+    gm = np.exp(-dt / tau_s) if tau_s > 0 else (dt == 0).astype(float)
+    return np.asarray(fraction + (1.0 - fraction) * gm)
 
 
 def _rotvec(r: np.ndarray) -> np.ndarray:

@@ -74,9 +74,18 @@ def _interp(t: np.ndarray, tt: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 
 def direct_orientations(
-    traj: Trajectory, t_gps_s: np.ndarray, sd_t_s: np.ndarray, cal: Calibration
+    traj: Trajectory,
+    t_gps_s: np.ndarray,
+    sd_t_s: np.ndarray,
+    cal: Calibration,
+    *,
+    attitude_correlation: bool = True,
 ) -> DirectEO:
     """Each photo's exterior orientation from the trajectory (see the module docstring).
+
+    ``attitude_correlation=False`` keeps only the variances of roll, pitch and yaw (a filter's
+    correlations between them can be far from its errors' and would let a photo's yaw correction
+    steer the roll).
 
     Raises
     ------
@@ -104,6 +113,8 @@ def direct_orientations(
     rpy = frames.dcm2rpy(r_b_n)
     cov_p = _interp(t, tt, traj.cov_pos_ned_m2)
     cov_a = _interp(t, tt, traj.cov_rpy_rad2)
+    if not attitude_correlation:
+        cov_a = cov_a * np.eye(3)
     if not (np.isfinite(cov_p).all() and np.isfinite(cov_a).all()):
         raise ValidationError("the trajectory has no position or attitude covariance at a photo")
     vel = _interp(t, tt, np.nan_to_num(traj.vel_ned_mps))

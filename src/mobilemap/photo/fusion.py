@@ -1,9 +1,10 @@
 """Photo/INS fusion: the adjusted orientations back into the trajectory (thesis 11.7, eq. 11.29).
 
 The trajectory's error ``e(t)`` (navigation-centre position, NED m; attitude, a left small
-rotation in NED, rad) is modelled as a first-order Gauss-Markov process: at each epoch the
-covariance the trajectory reports, ``S(t) S(t)^T``, and between epochs the correlation
-``exp(-|t - t'| / tau)`` (``C(t, t') = S(t) rho S(t')^T``). The strip adjustment used the same
+rotation in NED, rad) is modelled as a slow process: at each epoch the covariance the
+trajectory reports, ``S(t) S(t)^T``, and between epochs ``C(t, t') = S(t) rho(t - t') S(t')^T``
+with ``rho`` a constant part plus a first-order Gauss-Markov part
+(:func:`mobilemap.photo.bundle.error_correlation`). The strip adjustment used the same
 model for its priors, so its corrections at the photo epochs ``d_K`` (adjusted minus direct, with
 their posterior covariance ``P_K``) are the state of the decentralised fusion at those epochs:
 the GPS/AHRS solution enters once, as the prior, and the photo information once, through the
@@ -21,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from mobilemap import frames
+from mobilemap.photo.bundle import error_correlation
 from mobilemap.photo.direct import rpy_left_jacobian
 from mobilemap.records import Trajectory
 
@@ -44,6 +46,7 @@ def fuse_trajectory(
     cov_corr: np.ndarray,
     sq_photo: np.ndarray,
     tau_s: float,
+    fraction: float = 0.0,
     *,
     chunk: int = 4096,
 ) -> Trajectory:
@@ -56,11 +59,12 @@ def fuse_trajectory(
     corr_ned : (K, 6) corrections at those epochs: position (m, NED) and attitude (rad).
     cov_corr : (6K, 6K) their posterior covariance.
     sq_photo : (K, 6, 6) Cholesky factors of the prior covariance at the photo epochs.
-    tau_s : float, correlation time of the trajectory's errors, s.
+    tau_s, fraction : float
+        The trajectory's error correlation (:func:`mobilemap.photo.bundle.error_correlation`).
     """
     k = len(t_photo_s)
     sq = trajectory_sqrt_cov(traj)
-    rho_kk = np.exp(-np.abs(t_photo_s[:, None] - t_photo_s[None, :]) / tau_s)
+    rho_kk = error_correlation(t_photo_s[:, None] - t_photo_s[None, :], tau_s, fraction)
     c_kk = np.einsum("iab,ij,jcb->iajc", sq_photo, rho_kk, sq_photo).reshape(6 * k, 6 * k)
     c_kk_inv = np.linalg.inv(c_kk + 1e-18 * np.eye(6 * k))
     alpha = c_kk_inv @ corr_ned.reshape(-1)
@@ -70,7 +74,7 @@ def fuse_trajectory(
     cov = np.zeros((n, 6, 6))
     for s in range(0, n, chunk):
         sl = slice(s, min(s + chunk, n))
-        rho = np.exp(-np.abs(traj.t_gps_s[sl, None] - t_photo_s[None, :]) / tau_s)
+        rho = error_correlation(traj.t_gps_s[sl, None] - t_photo_s[None, :], tau_s, fraction)
         c_tk = np.einsum("tab,tj,jcb->tajc", sq[sl], rho, sq_photo).reshape(-1, 6, 6 * k)
         d[sl] = c_tk @ alpha
         c_tt = sq[sl] @ np.transpose(sq[sl], (0, 2, 1))

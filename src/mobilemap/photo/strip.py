@@ -111,7 +111,8 @@ def photo_strip(
     if use.size == 0:
         return StripResult(_empty(), None, (), None, skipped=skipped, warnings=["no photo to orient"])
     names = [times.names[i] for i in use]
-    d = direct_orientations(traj, t[use], np.nan_to_num(times.sd_t_s[use]), cal)
+    d = direct_orientations(traj, t[use], np.nan_to_num(times.sd_t_s[use]), cal,
+                            attitude_correlation=bool(opts["attitude_correlation"]))
     frame = StripFrame(float(d.lat_rad[0]), float(d.lon_rad[0]), float(d.h_m[0]), crs)
     centre = frame.from_geodetic(d.lat_rad, d.lon_rad, d.h_m)
     turn = frame.turn(d.lat_rad, d.lon_rad)
@@ -145,7 +146,12 @@ def photo_strip(
         return res
     tr = select_tracks(tr, int(opts["max_points"]))
     res.tracks, res.strip_index = tr, np.asarray(strip, int)
-    sc, sr, scov = centre[strip], r_c_o[strip], cov6[strip]
+    sc, sr, scov = centre[strip], r_c_o[strip], cov6[strip].copy()
+    if not opts["prior_cross_covariance"]:
+        # the trajectory gives no position-attitude correlation; the lever arm's alone would
+        # let a centre correction steer the attitude (its roll about the track above all)
+        scov[:, :3, 3:] = 0.0
+        scov[:, 3:, :3] = 0.0
     xyz0 = triangulate(cam, sc, sr, tr.photo, tr.point, tr.px, tr.n_points)
     lx = np.full((tr.n_points, 3), np.nan)
     lsd = np.full(tr.n_points, np.nan)
@@ -163,7 +169,8 @@ def photo_strip(
             lsd = np.maximum(seeds.sd_m, float(opts["laser_sd_m"]))
     say("adjustment", 0.0)
     inp = BundleInput(cam, sc, sr, scov, tr.photo, tr.point, tr.px, tr.n_points, xyz0, lx, lsd,
-                      t[use][strip], float(opts["correlation_time_s"]))
+                      t[use][strip], float(opts["correlation_time_s"]),
+                      float(opts["correlated_fraction"]))
     b = adjust_strip(inp, sigma_px=float(opts["sigma_px"]), reject_sigma=float(opts["reject_sigma"]))
     res.bundle = b
     adj = np.flatnonzero(b.adjusted)
@@ -186,6 +193,6 @@ def photo_strip(
     sq = np.linalg.cholesky(scov[adj] + 1e-18 * np.eye(6))
     res.fused = fuse_trajectory(
         traj, t[use][strip][adj], np.column_stack([dp, da]), b.cov_full[np.ix_(idx, idx)], sq,
-        float(opts["correlation_time_s"]),
+        float(opts["correlation_time_s"]), float(opts["correlated_fraction"]),
     )
     return res
