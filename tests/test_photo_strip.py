@@ -19,8 +19,15 @@ from mobilemap.photo.resection import camera_boresight, combine_stations, resect
 from mobilemap.records import CameraInterior
 
 CAM = CameraInterior(
-    focal_mm=28.0, x0_mm=0.02, y0_mm=-0.03, k1_per_mm2=-3e-5, k2_per_mm4=2e-8,
-    width_px=546, height_px=364, pixel_mm=35.8 / 546, sd=(0.01, 0.01, 0.01, 1.5e-6, 1e-9),
+    focal_mm=28.0,
+    x0_mm=0.02,
+    y0_mm=-0.03,
+    k1_per_mm2=-3e-5,
+    k2_per_mm4=2e-8,
+    width_px=546,
+    height_px=364,
+    pixel_mm=35.8 / 546,
+    sd=(0.01, 0.01, 0.01, 1.5e-6, 1e-9),
 )
 
 
@@ -39,15 +46,32 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
     t = np.arange(k) * 5.0
     centre = np.column_stack([2.5 * np.arange(k), 0.02 * rng.normal(size=k), np.full(k, -1.8)])
     r0 = _look_east()
-    r_true = np.stack([Rotation.from_rotvec(rng.normal(0, 0.01, 3)).as_matrix() @ r0 for _ in range(k)])
-    pts = np.column_stack([rng.uniform(-8, 2.5 * k + 8, n_pts), 14.0 + rng.normal(0, 0.3, n_pts),
-                           rng.uniform(-12.0, 1.5, n_pts)])
+    r_true = np.stack(
+        [Rotation.from_rotvec(rng.normal(0, 0.01, 3)).as_matrix() @ r0 for _ in range(k)]
+    )
+    pts = np.column_stack(
+        [
+            rng.uniform(-8, 2.5 * k + 8, n_pts),
+            14.0 + rng.normal(0, 0.3, n_pts),
+            rng.uniform(-12.0, 1.5, n_pts),
+        ]
+    )
     ph, pt, px = [], [], []
     for i in range(k):
-        xy, front = project(CAM.params, np.broadcast_to(centre[i], (n_pts, 3)),
-                            np.broadcast_to(r_true[i], (n_pts, 3, 3)), pts)
+        xy, front = project(
+            CAM.params,
+            np.broadcast_to(centre[i], (n_pts, 3)),
+            np.broadcast_to(r_true[i], (n_pts, 3, 3)),
+            pts,
+        )
         p = image2pixel(CAM, xy)
-        ok = front & (p[:, 0] > 0) & (p[:, 0] < CAM.width_px - 1) & (p[:, 1] > 0) & (p[:, 1] < CAM.height_px - 1)
+        ok = (
+            front
+            & (p[:, 0] > 0)
+            & (p[:, 0] < CAM.width_px - 1)
+            & (p[:, 1] > 0)
+            & (p[:, 1] < CAM.height_px - 1)
+        )
         ph += [i] * int(ok.sum())
         pt += list(np.flatnonzero(ok))
         px.append(p[ok] + rng.normal(0, noise_px, (int(ok.sum()), 2)))
@@ -64,12 +88,33 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
     r_prior = Rotation.from_rotvec(e[:, 3:]).as_matrix() @ r_true
     # the known interior orientation: the truth plus its sds
     e_io = rng.normal(0, 1, 5) * np.asarray(CAM.sd)
-    known = CameraInterior(**{**CAM.__dict__, "focal_mm": CAM.focal_mm + e_io[0], "x0_mm": CAM.x0_mm + e_io[1],
-                              "y0_mm": CAM.y0_mm + e_io[2], "k1_per_mm2": CAM.k1_per_mm2 + e_io[3],
-                              "k2_per_mm4": CAM.k2_per_mm4 + e_io[4]})
+    known = CameraInterior(
+        **{
+            **CAM.__dict__,
+            "focal_mm": CAM.focal_mm + e_io[0],
+            "x0_mm": CAM.x0_mm + e_io[1],
+            "y0_mm": CAM.y0_mm + e_io[2],
+            "k1_per_mm2": CAM.k1_per_mm2 + e_io[3],
+            "k2_per_mm4": CAM.k2_per_mm4 + e_io[4],
+        }
+    )
     x0 = triangulate(known, c_prior, r_prior, ph_a, pt_a, px_a, n_pts)
-    inp = BundleInput(known, c_prior, r_prior, cov6, ph_a, pt_a, px_a, n_pts, x0,
-                      np.full((n_pts, 3), np.nan), np.full(n_pts, np.nan), t, 10.0, 0.8)
+    inp = BundleInput(
+        known,
+        c_prior,
+        r_prior,
+        cov6,
+        ph_a,
+        pt_a,
+        px_a,
+        n_pts,
+        x0,
+        np.full((n_pts, 3), np.nan),
+        np.full(n_pts, np.nan),
+        t,
+        10.0,
+        0.8,
+    )
     return inp, centre, r_true, bad
 
 
@@ -84,7 +129,9 @@ def test_jacobian_matches_differences():
     rng = np.random.default_rng(5)
     c = rng.normal(0, 1, (6, 3))
     r = Rotation.random(6, random_state=5).as_matrix()
-    x = c + np.einsum("nij,nj->ni", r, np.column_stack([rng.normal(0, 3, (6, 2)), -np.full(6, 12.0)]))
+    x = c + np.einsum(
+        "nij,nj->ni", r, np.column_stack([rng.normal(0, 3, (6, 2)), -np.full(6, 12.0)])
+    )
     base, front = project(CAM.params, c, r, x)
     assert front.all()
     jc, ja, jx, _ = project_jacobian(CAM.params, c, r, x)
@@ -92,10 +139,16 @@ def test_jacobian_matches_differences():
     for k in range(3):
         d = np.zeros(3)
         d[k] = h
-        np.testing.assert_allclose((project(CAM.params, c + d, r, x)[0] - base) / h, jc[:, :, k], atol=1e-5)
-        np.testing.assert_allclose((project(CAM.params, c, r, x + d)[0] - base) / h, jx[:, :, k], atol=1e-5)
+        np.testing.assert_allclose(
+            (project(CAM.params, c + d, r, x)[0] - base) / h, jc[:, :, k], atol=1e-5
+        )
+        np.testing.assert_allclose(
+            (project(CAM.params, c, r, x + d)[0] - base) / h, jx[:, :, k], atol=1e-5
+        )
         ra = Rotation.from_rotvec(d).as_matrix() @ r
-        np.testing.assert_allclose((project(CAM.params, c, ra, x)[0] - base) / h, ja[:, :, k], rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(
+            (project(CAM.params, c, ra, x)[0] - base) / h, ja[:, :, k], rtol=1e-4, atol=1e-3
+        )
 
 
 def test_strip_adjustment_within_its_sigmas_and_better_than_priors():
@@ -106,7 +159,9 @@ def test_strip_adjustment_within_its_sigmas_and_better_than_priors():
         e, z = _errors(res, centre, r_true)
         z2 += list(z)
         adj_yaw += list(e[:, 5])
-        prior_yaw += list(Rotation.from_matrix(r_true @ np.transpose(inp.r_c_o, (0, 2, 1))).as_rotvec()[:, 2])
+        prior_yaw += list(
+            Rotation.from_matrix(r_true @ np.transpose(inp.r_c_o, (0, 2, 1))).as_rotvec()[:, 2]
+        )
         assert 0.8 < res.sigma0 < 1.2
         assert res.sigma_px == pytest.approx(0.3, rel=0.2)
     nees = np.mean(z2) / 6
@@ -120,7 +175,7 @@ def test_blunders_found_and_result_within_sigmas():
     found = ~res.kept
     assert bad.sum() > 50
     assert (found & bad).sum() >= 0.9 * bad.sum()
-    # good observations dropped: mostly the other view of a two-view point whose second view was a blunder
+    # good observations dropped: mostly the other view of a two-view point with a blunder
     assert (found & ~bad).sum() <= 0.05 * (~bad).sum()
     assert len(res.rejected) >= (found & bad).sum() * 0.9
     _, z = _errors(res, centre, r_true)
@@ -131,8 +186,19 @@ def test_no_overlap_is_an_error():
     inp, _, _, _ = _strip(3, k=2)
     # every point seen once: drop the second photo's observations
     keep = inp.obs_photo == 0
-    lone = BundleInput(inp.cam, inp.centre, inp.r_c_o, inp.cov6, inp.obs_photo[keep], inp.obs_point[keep],
-                       inp.obs_px[keep], inp.n_points, inp.xyz0, inp.laser_xyz, inp.laser_sd)
+    lone = BundleInput(
+        inp.cam,
+        inp.centre,
+        inp.r_c_o,
+        inp.cov6,
+        inp.obs_photo[keep],
+        inp.obs_point[keep],
+        inp.obs_px[keep],
+        inp.n_points,
+        inp.xyz0,
+        inp.laser_xyz,
+        inp.laser_sd,
+    )
     with pytest.raises(EstimationError, match="no overlap"):
         adjust_strip(lone)
 
@@ -150,15 +216,30 @@ def test_resection_boresight_within_sigma_over_ten_stations():
         c_true = pos + r_b @ arm_true
         r_true = r_b @ r_c_b
         look = -r_true[:, 2]
-        tgt = c_true + 12 * look + np.einsum("ij,nj->ni", r_true, np.column_stack(
-            [rng.uniform(-4, 4, 12), rng.uniform(-2.5, 2.5, 12), rng.uniform(-1, 1, 12)]))
-        xy, _ = project(CAM.params, np.broadcast_to(c_true, (12, 3)), np.broadcast_to(r_true, (12, 3, 3)), tgt)
+        tgt = (
+            c_true
+            + 12 * look
+            + np.einsum(
+                "ij,nj->ni",
+                r_true,
+                np.column_stack(
+                    [rng.uniform(-4, 4, 12), rng.uniform(-2.5, 2.5, 12), rng.uniform(-1, 1, 12)]
+                ),
+            )
+        )
+        xy, _ = project(
+            CAM.params, np.broadcast_to(c_true, (12, 3)), np.broadcast_to(r_true, (12, 3, 3)), tgt
+        )
         px = image2pixel(CAM, xy) + rng.normal(0, 0.3, (12, 2))
         # the platform's pose with its errors (GNSS 1 cm, averaged AHRS 0.05 deg)
         sd_p, sd_a = 0.01, np.radians(0.05)
         pos_m = pos + rng.normal(0, sd_p, 3)
         r_b_m = Rotation.from_rotvec(rng.normal(0, sd_a, 3)).as_matrix() @ r_b
-        start = Rotation.from_rotvec(rng.normal(0, 0.02, 3)).as_matrix() @ r_b_m @ frames.boresight2dcm(*np.radians([75, 0, 180]))
+        start = (
+            Rotation.from_rotvec(rng.normal(0, 0.02, 3)).as_matrix()
+            @ r_b_m
+            @ frames.boresight2dcm(*np.radians([75, 0, 180]))
+        )
         res = resect(CAM, tgt, px, pos_m + r_b_m @ np.array([0.3, 0.3, -0.8]), start, sigma_px=0.3)
         st = camera_boresight(res, pos_m, r_b_m, np.eye(3) * sd_p**2, np.eye(3) * sd_a**2)
         d = Rotation.from_matrix(r_c_b @ frames.boresight2dcm(*st.boresight_rad).T).as_rotvec()

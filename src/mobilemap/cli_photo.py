@@ -18,7 +18,9 @@ def photo(
     method: Annotated[
         str | None, typer.Option(help="Trajectory method (default: the project's, else ekf-rts).")
     ] = None,
-    plot: Annotated[bool, typer.Option("--plot", help="Write the figures products/photo-*.png.")] = False,
+    plot: Annotated[
+        bool, typer.Option("--plot", help="Write the figures products/photo-*.png.")
+    ] = False,
 ) -> None:
     """Orient the photos (direct, then a strip adjustment with the trajectory as priors), fuse
     them with the trajectory and re-georeference the cloud: products/photo-eo.csv,

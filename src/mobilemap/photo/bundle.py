@@ -164,12 +164,18 @@ def _solve(
         r2 = np.arange(2 * n_rows)
         # Jacobians as sparse matrices: reduced unknowns (photos, interior) and points
         cols_e = np.concatenate(
-            [6 * ph[:, None] + np.arange(6)[None, :], 6 * k_ph + np.arange(len(free))[None, :].repeat(n_rows, 0)],
+            [
+                6 * ph[:, None] + np.arange(6)[None, :],
+                6 * k_ph + np.arange(len(free))[None, :].repeat(n_rows, 0),
+            ],
             axis=1,
         )
         vals_e = np.concatenate([jc, ja, jio[:, :, free]], axis=2)  # (n, 2, 6 + nf)
         je = sparse.csr_matrix(
-            (vals_e.reshape(-1), (np.repeat(r2, cols_e.shape[1]), np.repeat(cols_e, 2, axis=0).reshape(-1))),
+            (
+                vals_e.reshape(-1),
+                (np.repeat(r2, cols_e.shape[1]), np.repeat(cols_e, 2, axis=0).reshape(-1)),
+            ),
             shape=(2 * n_rows, n_e),
         )
         cols_x = 3 * pt[:, None] + np.arange(3)[None, :]
@@ -181,7 +187,9 @@ def _solve(
         a = (je.T @ wje).toarray()
         g_e = wje.T @ v.reshape(-1)
         # priors of the orientations (a full information matrix: neighbours correlated)
-        e_all = np.column_stack([centre - inp.centre, _rotvec(r_c_o @ np.transpose(inp.r_c_o, (0, 2, 1)))])
+        e_all = np.column_stack(
+            [centre - inp.centre, _rotvec(r_c_o @ np.transpose(inp.r_c_o, (0, 2, 1)))]
+        )
         a[: 6 * k_ph, : 6 * k_ph] += w_prior
         g_e[: 6 * k_ph] -= w_prior @ e_all.reshape(-1)
         for c, f in enumerate(free):
@@ -220,7 +228,9 @@ def _solve(
     pred, _ = project(io, centre[ph], r_c_o[ph], xyz[pt])
     v = xy_obs[obs] - pred
     info["vwv_img"] = float(np.sum(v * v) / sigma_mm**2)
-    e_all = np.column_stack([centre - inp.centre, _rotvec(r_c_o @ np.transpose(inp.r_c_o, (0, 2, 1)))])
+    e_all = np.column_stack(
+        [centre - inp.centre, _rotvec(r_c_o @ np.transpose(inp.r_c_o, (0, 2, 1)))]
+    )
     info["vwv_eo"] = float(e_all.reshape(-1) @ w_eo @ e_all.reshape(-1))
     dl = np.where(laser[:, None], inp.laser_xyz - xyz, 0.0)
     w_l = np.where(laser, 1.0 / np.where(laser, inp.laser_sd, 1.0) ** 2, 0.0)
@@ -268,7 +278,15 @@ def adjust_strip(
         use_l = laser & (cnt >= 2)
         robust = huber_sigma if rnd < max_rounds else None
         centre, r_c_o, io, xyz, s_inv, info = _solve(
-            inp, inp.centre.copy() if rnd == 0 else centre, r_c_o, io, xyz, obs, use_l, sigma_mm, robust
+            inp,
+            inp.centre.copy() if rnd == 0 else centre,
+            r_c_o,
+            io,
+            xyz,
+            obs,
+            use_l,
+            sigma_mm,
+            robust,
         )
         iters += int(info["iterations"])
         pred, _ = project(io, centre[inp.obs_photo], r_c_o[inp.obs_photo], xyz[inp.obs_point])

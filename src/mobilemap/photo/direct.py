@@ -121,8 +121,9 @@ def direct_orientations(
     # angular rate (NED) from the attitude a few epochs apart
     dt = 0.05
     t0, t1 = np.clip(t - dt, tt[0], tt[-1]), np.clip(t + dt, tt[0], tt[-1])
-    ra, rb = frames.rpy2dcm(frames.slerp_rpy(t0, tt, traj.rpy_rad)), frames.rpy2dcm(
-        frames.slerp_rpy(t1, tt, traj.rpy_rad)
+    ra, rb = (
+        frames.rpy2dcm(frames.slerp_rpy(t0, tt, traj.rpy_rad)),
+        frames.rpy2dcm(frames.slerp_rpy(t1, tt, traj.rpy_rad)),
     )
     w_n = _rotvec(rb @ np.transpose(ra, (0, 2, 1))) / np.maximum(t1 - t0, 1e-9)[:, None]
     lever = np.asarray(cal.camera_lever_arm_m, float)
@@ -134,7 +135,9 @@ def direct_orientations(
     cl, cn, ch = (np.atleast_1d(np.asarray(a, float)) for a in (cl, cn, ch))
     # R_c^n at the centre: the NED frames at the two points differ by a tiny rotation
     turn = np.einsum(
-        "kij,kjl->kil", frames.dcm_ecef2ned(cl, cn), np.transpose(frames.dcm_ecef2ned(lat, lon), (0, 2, 1))
+        "kij,kjl->kil",
+        frames.dcm_ecef2ned(cl, cn),
+        np.transpose(frames.dcm_ecef2ned(lat, lon), (0, 2, 1)),
     )
     r_c_n = turn @ r_b_n @ r_c_b
     m = rpy_left_jacobian(rpy)

@@ -32,13 +32,18 @@ class StripFrame:
 
     def to_geodetic(self, xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = np.atleast_2d(xyz)
-        lat, lon, h = frames.ned2geodetic(p[:, 0], p[:, 1], p[:, 2], self.lat0_rad, self.lon0_rad, self.h0_m)
+        lat, lon, h = frames.ned2geodetic(
+            p[:, 0], p[:, 1], p[:, 2], self.lat0_rad, self.lon0_rad, self.h0_m
+        )
         return tuple(np.atleast_1d(np.asarray(a, float)) for a in (lat, lon, h))  # type: ignore[return-value]
 
     def turn(self, lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
         """(N, 3, 3) rotation from the local NED at (lat, lon) to the frame."""
         c0 = frames.dcm_ecef2ned(self.lat0_rad, self.lon0_rad)
-        return np.asarray(c0 @ np.transpose(frames.dcm_ecef2ned(np.atleast_1d(lat), np.atleast_1d(lon)), (0, 2, 1)))
+        return np.asarray(
+            c0
+            @ np.transpose(frames.dcm_ecef2ned(np.atleast_1d(lat), np.atleast_1d(lon)), (0, 2, 1))
+        )
 
     def _transformer(self, inverse: bool):  # noqa: ANN202
         import pyproj
@@ -65,5 +70,7 @@ class StripFrame:
             d = np.zeros((len(base), 3))
             d[:, c] = 1.0
             la, lo, hh = frames.ned2geodetic(d[:, 0], d[:, 1], d[:, 2], lat, lon, h)
-            j[:, :, c] = (self.geodetic2crs(np.atleast_1d(la), np.atleast_1d(lo), np.atleast_1d(hh)) - base)[:, :2]
+            j[:, :, c] = (
+                self.geodetic2crs(np.atleast_1d(la), np.atleast_1d(lo), np.atleast_1d(hh)) - base
+            )[:, :2]
         return j

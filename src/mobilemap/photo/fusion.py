@@ -85,7 +85,9 @@ def fuse_trajectory(
     r_b_n = frames.rpy2dcm(traj.rpy_rad)
     r_new = Rotation.from_rotvec(d[:, 3:]).as_matrix() @ r_b_n
     rpy = frames.dcm2rpy(r_new)
-    lat, lon, h = frames.ned2geodetic(d[:, 0], d[:, 1], d[:, 2], traj.lat_rad, traj.lon_rad, traj.h_m)
+    lat, lon, h = frames.ned2geodetic(
+        d[:, 0], d[:, 1], d[:, 2], traj.lat_rad, traj.lon_rad, traj.h_m
+    )
     m_inv = np.linalg.inv(rpy_left_jacobian(rpy))
     cov_rpy = m_inv @ cov[:, 3:, 3:] @ np.transpose(m_inv, (0, 2, 1))
     return replace(

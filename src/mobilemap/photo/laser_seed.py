@@ -70,7 +70,9 @@ def seed_points(
         idx = np.flatnonzero(near)
         n = len(idx)
         xy, front = project(
-            params, np.broadcast_to(centre[k], (n, 3)), np.broadcast_to(r_c_o[k], (n, 3, 3)),
+            params,
+            np.broadcast_to(centre[k], (n, 3)),
+            np.broadcast_to(r_c_o[k], (n, 3, 3)),
             cloud_xyz[idx],
         )
         px = image2pixel(cam, xy)
@@ -89,7 +91,9 @@ def seed_points(
             p = cloud_xyz[h]
             j = obs_point[o]
             out[j] = p.mean(axis=0)
-            spread = float(np.sqrt(np.mean(np.sum((p - out[j]) ** 2, axis=1)))) if len(h) > 1 else 0.0
+            spread = (
+                float(np.sqrt(np.mean(np.sum((p - out[j]) ** 2, axis=1)))) if len(h) > 1 else 0.0
+            )
             foot = footprint_px * cam.pixel_mm / cam.focal_mm * float(d.min())
             sd[j] = float(np.sqrt(np.mean(cloud_sigma_m[h] ** 2) + spread**2 + (foot / 2) ** 2))
             cnt[j] = len(h)

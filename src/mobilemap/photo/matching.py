@@ -70,13 +70,21 @@ def _match_pair(
         return np.zeros((0, 2), int), 0
     knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2)
     good = np.array(
-        [(m[0].queryIdx, m[0].trainIdx) for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance],
+        [
+            (m[0].queryIdx, m[0].trainIdx)
+            for m in knn
+            if len(m) == 2 and m[0].distance < ratio * m[1].distance
+        ],
         int,
     ).reshape(-1, 2)
     if len(good) < 15:
         return np.zeros((0, 2), int), len(good)
     _, mask = cv2.findFundamentalMat(
-        pa[good[:, 0]].astype(np.float32), pb[good[:, 1]].astype(np.float32), cv2.FM_RANSAC, ransac_px, 0.999
+        pa[good[:, 0]].astype(np.float32),
+        pb[good[:, 1]].astype(np.float32),
+        cv2.FM_RANSAC,
+        ransac_px,
+        0.999,
     )
     if mask is None:
         return np.zeros((0, 2), int), len(good)
@@ -137,14 +145,14 @@ def match_strip(
     bad = np.zeros(len(uniq), bool)
     bad[s_inv[1:][same]] = True
     ok_track = (size >= 2) & ~bad
-    keep = ok_track[inv]
+    keep_obs = ok_track[inv]
     new_id = -np.ones(len(uniq), int)
     new_id[ok_track] = np.arange(int(ok_track.sum()))
     pts = np.concatenate([p for p, _ in keypoints]) if offs[-1] else np.zeros((0, 2))
     return Tracks(
-        point=new_id[inv[keep]],
-        photo=photo[keep],
-        px=pts[keep],
+        point=new_id[inv[keep_obs]],
+        photo=photo[keep_obs],
+        px=pts[keep_obs],
         n_points=int(ok_track.sum()),
         pairs=stats,
     )
@@ -161,4 +169,6 @@ def select_tracks(tracks: Tracks, max_points: int, seed: int = 0) -> Tracks:
     keep[np.lexsort((tie, -length))[:max_points]] = True
     new_id = np.cumsum(keep) - 1
     sel = keep[tracks.point]
-    return Tracks(new_id[tracks.point[sel]], tracks.photo[sel], tracks.px[sel], int(max_points), tracks.pairs)
+    return Tracks(
+        new_id[tracks.point[sel]], tracks.photo[sel], tracks.px[sel], int(max_points), tracks.pairs
+    )

@@ -32,7 +32,13 @@ def photo_figures(res: StripResult, traj: Trajectory) -> dict[str, Any]:
     # the optical axis 15 m out
     look = np.einsum("kij,j->ki", res.direct.r_c_n, [0.0, 0.0, -15.0])
     for k in range(len(c)):
-        ax.plot([c[k, 1], c[k, 1] + look[k, 1]], [c[k, 0], c[k, 0] + look[k, 0]], "-", color="C3", lw=0.6)
+        ax.plot(
+            [c[k, 1], c[k, 1] + look[k, 1]],
+            [c[k, 0], c[k, 0] + look[k, 0]],
+            "-",
+            color="C3",
+            lw=0.6,
+        )
     if res.bundle is not None:
         xyz = res.bundle.xyz
         ok = np.isfinite(xyz[:, 0])
@@ -49,8 +55,16 @@ def photo_figures(res: StripResult, traj: Trajectory) -> dict[str, Any]:
         ok = b.kept
         r = b.residual_px[ok]
         scale = 50.0
-        ax.quiver(tr.px[ok, 0], tr.px[ok, 1], scale * r[:, 0], -scale * r[:, 1], angles="xy",
-                  scale_units="xy", scale=1, width=0.002)
+        ax.quiver(
+            tr.px[ok, 0],
+            tr.px[ok, 1],
+            scale * r[:, 0],
+            -scale * r[:, 1],
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            width=0.002,
+        )
         ax.invert_yaxis()
         ax.set_title(f"image residuals x{scale:.0f} (all photos), sd {b.sigma_px:.2f} px")
         ax.set_xlabel("column (px)")

@@ -31,7 +31,8 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
         out += [
             "## Tie points",
             "",
-            f"{tr.n_points} tie points, {len(tr)} image observations, {len(pairs)} overlapping pairs"
+            f"{tr.n_points} tie points, {len(tr)} image observations,"
+            f" {len(pairs)} overlapping pairs"
             f" (SIFT, ratio test, RANSAC); laser coordinates found for {res.n_laser_found}.",
             "",
             "| photos | matches | RANSAC inliers |",
@@ -39,7 +40,10 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
         ]
         names = res.names
         idx = res.strip_index
-        out += [f"| {names[idx[p.i]]} - {names[idx[p.j]]} | {p.matches} | {p.inliers} |" for p in tr.pairs]
+        out += [
+            f"| {names[idx[p.i]]} - {names[idx[p.j]]} | {p.matches} | {p.inliers} |"
+            for p in tr.pairs
+        ]
         out.append("")
     if b is not None:
         out += [
@@ -51,8 +55,11 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
             f" (p = {b.chi2_p:.3f}), image sd {b.sigma_px:.3f} px, {b.iterations} iterations",
             f"- blunders rejected: {len(b.rejected)} image observations, {b.laser_rejected} laser"
             " coordinates",
-            f"- interior orientation (f, x0, y0 mm; k1, k2): {', '.join(f'{v:.6g}' for v in b.io_params)}"
-            f" (sd {', '.join(f'{v:.2g}' for v in b.io_sd)})",
+            "- interior orientation (f, x0, y0 mm; k1, k2): "
+            + ", ".join(f"{v:.6g}" for v in b.io_params)
+            + " (sd "
+            + ", ".join(f"{v:.2g}" for v in b.io_sd)
+            + ")",
             "",
         ]
         if b.rejected:
@@ -62,7 +69,9 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
             out.append("")
         eo = res.eo
         adj = [i for i, s in enumerate(eo.source) if s == "adjusted"]
-        dirs = {n: i for i, (n, s) in enumerate(zip(eo.names, eo.source, strict=True)) if s == "direct"}
+        dirs = {
+            n: i for i, (n, s) in enumerate(zip(eo.names, eo.source, strict=True)) if s == "direct"
+        }
         out += [
             "## Adjusted minus direct (table 11.1) and posterior sd (table 11.2)",
             "",
@@ -84,7 +93,8 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
         out += [
             "## Photo/INS fusion (eq. 11.29)",
             "",
-            f"Fused trajectory `{method}-photo`: yaw sd {_deg(sd.min()):.4f}-{_deg(sd.max()):.4f} deg.",
+            f"Fused trajectory `{method}-photo`: yaw sd {_deg(sd.min()):.4f}"
+            f"-{_deg(sd.max()):.4f} deg.",
             "",
         ]
     for f in figures or []:

@@ -74,7 +74,9 @@ def resect(
     s = sigma_px * cam.pixel_mm
     for _ in range(max_iter):
         pred, front = project(p, np.broadcast_to(c, (n, 3)), np.broadcast_to(r, (n, 3, 3)), xyz)
-        jc, ja, _, _ = project_jacobian(p, np.broadcast_to(c, (n, 3)), np.broadcast_to(r, (n, 3, 3)), xyz)
+        jc, ja, _, _ = project_jacobian(
+            p, np.broadcast_to(c, (n, 3)), np.broadcast_to(r, (n, 3, 3)), xyz
+        )
         j = np.concatenate([jc, ja], axis=2).reshape(2 * n, 6)
         v = (obs - pred).reshape(-1)
         try:

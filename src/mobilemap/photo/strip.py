@@ -21,7 +21,14 @@ from mobilemap.photo.frame import StripFrame
 from mobilemap.photo.fusion import fuse_trajectory
 from mobilemap.photo.laser_seed import seed_points, triangulate
 from mobilemap.photo.matching import Tracks, detect, match_strip, select_tracks
-from mobilemap.records import Calibration, CameraInterior, Cloud, PhotoOrientations, PhotoTimes, Trajectory
+from mobilemap.records import (
+    Calibration,
+    CameraInterior,
+    Cloud,
+    PhotoOrientations,
+    PhotoTimes,
+    Trajectory,
+)
 
 __all__ = ["StripResult", "photo_strip"]
 
@@ -45,8 +52,13 @@ class StripResult:
 
 
 def _eo_rows(
-    frame: StripFrame, names: list[str], t: np.ndarray, centre: np.ndarray, r_c_o: np.ndarray,
-    cov6: np.ndarray, source: str,
+    frame: StripFrame,
+    names: list[str],
+    t: np.ndarray,
+    centre: np.ndarray,
+    r_c_o: np.ndarray,
+    cov6: np.ndarray,
+    source: str,
 ) -> PhotoOrientations:
     lat, lon, h = frame.to_geodetic(centre)
     turn_t = np.transpose(frame.turn(lat, lon), (0, 2, 1))  # frame -> local NED at the centre
@@ -59,7 +71,11 @@ def _eo_rows(
         [np.sqrt(cxy[:, 0, 0]), np.sqrt(cxy[:, 1, 1]), np.sqrt(cp[:, 2, 2]), opk_sd(r_c_n, ca)]
     )
     return PhotoOrientations(
-        tuple(names), np.asarray(t, float), frame.geodetic2crs(lat, lon, h), r_c_n, sd,
+        tuple(names),
+        np.asarray(t, float),
+        frame.geodetic2crs(lat, lon, h),
+        r_c_n,
+        sd,
         (source,) * len(names),
     )
 
@@ -76,7 +92,9 @@ def _concat(parts: list[PhotoOrientations]) -> PhotoOrientations:
 
 
 def _empty() -> PhotoOrientations:
-    return PhotoOrientations((), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 6)), ())
+    return PhotoOrientations(
+        (), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 6)), ()
+    )
 
 
 def photo_strip(
@@ -109,10 +127,17 @@ def photo_strip(
             skipped.append((n, "time outside the trajectory"))
     use = np.flatnonzero(inside)
     if use.size == 0:
-        return StripResult(_empty(), None, (), None, skipped=skipped, warnings=["no photo to orient"])
+        return StripResult(
+            _empty(), None, (), None, skipped=skipped, warnings=["no photo to orient"]
+        )
     names = [times.names[i] for i in use]
-    d = direct_orientations(traj, t[use], np.nan_to_num(times.sd_t_s[use]), cal,
-                            attitude_correlation=bool(opts["attitude_correlation"]))
+    d = direct_orientations(
+        traj,
+        t[use],
+        np.nan_to_num(times.sd_t_s[use]),
+        cal,
+        attitude_correlation=bool(opts["attitude_correlation"]),
+    )
     frame = StripFrame(float(d.lat_rad[0]), float(d.lon_rad[0]), float(d.h_m[0]), crs)
     centre = frame.from_geodetic(d.lat_rad, d.lon_rad, d.h_m)
     turn = frame.turn(d.lat_rad, d.lon_rad)
@@ -124,25 +149,42 @@ def photo_strip(
     res = StripResult(direct_rows, d, tuple(names), frame, skipped=skipped)
     errs = image_errors or {}
     strip = [k for k, n in enumerate(names) if images.get(n) is not None]
-    for k, n in enumerate(names):
+    for n in names:
         if images.get(n) is None:
-            skipped.append((n, f"image missing or unreadable ({errs.get(n, 'not given')}): direct orientation only"))
+            skipped.append(
+                (
+                    n,
+                    f"image missing or unreadable ({errs.get(n, 'not given')}):"
+                    " direct orientation only",
+                )
+            )
     if len(strip) < 2:
-        res.warnings.append(f"{len(strip)} readable photos: nothing to adjust, direct orientations only")
+        res.warnings.append(
+            f"{len(strip)} readable photos: nothing to adjust, direct orientations only"
+        )
         return res
     kps = []
     for i, k in enumerate(strip):
         kps.append(detect(images[names[k]], int(opts["n_features"])))  # type: ignore[arg-type]
         say("features", (i + 1) / len(strip))
     tr = match_strip(
-        kps, max_gap=int(opts["max_gap"]), ratio=float(opts["ratio"]),
-        ransac_px=float(opts["ransac_px"]), min_inliers=int(opts["min_inliers"]),
+        kps,
+        max_gap=int(opts["max_gap"]),
+        ratio=float(opts["ratio"]),
+        ransac_px=float(opts["ransac_px"]),
+        min_inliers=int(opts["min_inliers"]),
     )
-    lonely = [names[strip[p.i]] + "/" + names[strip[p.j]] for p in tr.pairs if p.j == p.i + 1 and p.inliers == 0]
+    lonely = [
+        names[strip[p.i]] + "/" + names[strip[p.j]]
+        for p in tr.pairs
+        if p.j == p.i + 1 and p.inliers == 0
+    ]
     if lonely:
         res.warnings.append(f"{len(lonely)} consecutive pairs without overlap (first: {lonely[0]})")
     if tr.n_points == 0:
-        res.warnings.append("no overlap between the photos (no pair matched): direct orientations only")
+        res.warnings.append(
+            "no overlap between the photos (no pair matched): direct orientations only"
+        )
         return res
     tr = select_tracks(tr, int(opts["max_points"]))
     res.tracks, res.strip_index = tr, np.asarray(strip, int)
@@ -158,26 +200,60 @@ def photo_strip(
     if cloud is not None and len(cloud):
         pts = frame.crs2frame(cloud.xyz_m)
         sig = np.nan_to_num(np.asarray(cloud.sigma_3d_m, float), nan=0.05)
-        seeds = seed_points(cam, sc, sr, tr.photo, tr.point, tr.px, tr.n_points, pts, sig,
-                            footprint_px=float(opts["footprint_px"]))
+        seeds = seed_points(
+            cam,
+            sc,
+            sr,
+            tr.photo,
+            tr.point,
+            tr.px,
+            tr.n_points,
+            pts,
+            sig,
+            footprint_px=float(opts["footprint_px"]),
+        )
         res.n_laser_found = int(seeds.found.sum())
         # a triangulated start far from its laser point, or none: the laser coordinates
-        bad0 = ~np.isfinite(xyz0[:, 0]) | (np.linalg.norm(xyz0 - np.where(seeds.found[:, None], seeds.xyz, xyz0), axis=1) > 2.0)
+        bad0 = ~np.isfinite(xyz0[:, 0]) | (
+            np.linalg.norm(xyz0 - np.where(seeds.found[:, None], seeds.xyz, xyz0), axis=1) > 2.0
+        )
         xyz0 = np.where((bad0 & seeds.found)[:, None], seeds.xyz, xyz0)
         if opts["laser_observations"]:
             lx = seeds.xyz
             lsd = np.maximum(seeds.sd_m, float(opts["laser_sd_m"]))
     say("adjustment", 0.0)
-    inp = BundleInput(cam, sc, sr, scov, tr.photo, tr.point, tr.px, tr.n_points, xyz0, lx, lsd,
-                      t[use][strip], float(opts["correlation_time_s"]),
-                      float(opts["correlated_fraction"]))
-    b = adjust_strip(inp, sigma_px=float(opts["sigma_px"]), reject_sigma=float(opts["reject_sigma"]))
+    inp = BundleInput(
+        cam,
+        sc,
+        sr,
+        scov,
+        tr.photo,
+        tr.point,
+        tr.px,
+        tr.n_points,
+        xyz0,
+        lx,
+        lsd,
+        t[use][strip],
+        float(opts["correlation_time_s"]),
+        float(opts["correlated_fraction"]),
+    )
+    b = adjust_strip(
+        inp, sigma_px=float(opts["sigma_px"]), reject_sigma=float(opts["reject_sigma"])
+    )
     res.bundle = b
     adj = np.flatnonzero(b.adjusted)
-    for k in np.flatnonzero(~b.adjusted):
-        skipped.append((names[strip[k]], "no tie point kept: direct orientation only"))
-    rows = _eo_rows(frame, [names[strip[k]] for k in adj], t[use][strip][adj], b.centre[adj],
-                    b.r_c_o[adj], b.cov6[adj], "adjusted")
+    for kk in np.flatnonzero(~b.adjusted):
+        skipped.append((names[strip[kk]], "no tie point kept: direct orientation only"))
+    rows = _eo_rows(
+        frame,
+        [names[strip[k]] for k in adj],
+        t[use][strip][adj],
+        b.centre[adj],
+        b.r_c_o[adj],
+        b.cov6[adj],
+        "adjusted",
+    )
     res.eo = _concat([direct_rows, rows])
     # corrections of the navigation centre at the adjusted epochs
     lever = np.asarray(cal.camera_lever_arm_m, float)
@@ -192,7 +268,12 @@ def photo_strip(
     idx = (6 * adj[:, None] + np.arange(6)[None, :]).ravel()
     sq = np.linalg.cholesky(scov[adj] + 1e-18 * np.eye(6))
     res.fused = fuse_trajectory(
-        traj, t[use][strip][adj], np.column_stack([dp, da]), b.cov_full[np.ix_(idx, idx)], sq,
-        float(opts["correlation_time_s"]), float(opts["correlated_fraction"]),
+        traj,
+        t[use][strip][adj],
+        np.column_stack([dp, da]),
+        b.cov_full[np.ix_(idx, idx)],
+        sq,
+        float(opts["correlation_time_s"]),
+        float(opts["correlated_fraction"]),
     )
     return res

@@ -16,10 +16,10 @@ from mobilemap.errors import MissingInputError, ParseError
 from mobilemap.io.camera_toml import read_camera_toml
 from mobilemap.io.images import read_grey
 from mobilemap.io.photo_eo_csv import write_photo_eo_csv
-from mobilemap.pipeline import products
-from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.photo.report import report_markdown
 from mobilemap.photo.strip import StripResult, photo_strip
+from mobilemap.pipeline import products
+from mobilemap.pipeline.inputs import ProjectInputs
 
 __all__ = ["PHOTO_CLOUD", "PHOTO_EO", "PHOTO_REPORT", "PhotoRun", "run_photo"]
 
@@ -74,13 +74,17 @@ def run_photo(
     opts = inputs.cfg.stage_options("photo")
     chosen = method or inputs.cfg.stage_options("trajectory").get("method", "ekf-rts")
     if not inputs.has("camera"):
-        raise MissingInputError(f"{root / 'project.toml'}: [raw] names no camera file (camera.toml)")
+        raise MissingInputError(
+            f"{root / 'project.toml'}: [raw] names no camera file (camera.toml)"
+        )
     cam = read_camera_toml(inputs.path("camera"))
     out = root / "products"
     traj_npz = out / products.trajectory_names(chosen)[0]
     for p in (out / products.PHOTOS, traj_npz, out / products.CALIBRATION):
         if not p.exists():
-            raise MissingInputError(f"{p}: not found; run `mobilemap run {root}` first", source=str(p))
+            raise MissingInputError(
+                f"{p}: not found; run `mobilemap run {root}` first", source=str(p)
+            )
     times = products.read_photos(out / products.PHOTOS)
     traj = products.read_trajectory(traj_npz)
     cal = products.read_calibration(out / products.CALIBRATION)
@@ -98,8 +102,18 @@ def run_photo(
     cloud_path = out / products.CLOUD
     cloud = products.read_cloud(cloud_path) if cloud_path.exists() else None
     crs = inputs.setting("crs")
-    res = photo_strip(traj, times, cal, cam, images, cloud, crs.output, opts,
-                      image_errors=errors, progress=progress)
+    res = photo_strip(
+        traj,
+        times,
+        cal,
+        cam,
+        images,
+        cloud,
+        crs.output,
+        opts,
+        image_errors=errors,
+        progress=progress,
+    )
     if cloud is None:
         res.warnings.append(f"{cloud_path} not found: tie points without laser coordinates")
     run = PhotoRun(res, chosen)
@@ -115,7 +129,11 @@ def run_photo(
 
             shots = products.read_shots(out / products.SHOTS)
             pc, _ = georeference_cloud(
-                shots, res.fused, cal, crs=crs.output, height=crs.height,
+                shots,
+                res.fused,
+                cal,
+                crs=crs.output,
+                height=crs.height,
                 scanner_errors=_scanner_errors(inputs.options("georeference")),
             )
             run.written.append(products.write_cloud(out / PHOTO_CLOUD, pc))

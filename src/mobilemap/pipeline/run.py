@@ -189,6 +189,15 @@ def run_project(
 
     outs = [cloud_out, *([shares_out] if shares else [])]
     stage("georeference", outs, build_geo)
+    if inputs.cfg.stage_options("run")["photo"]:  # [options.run] photo = true (thesis 11)
+        from mobilemap.pipeline.photo_adjust_step import run_photo
+
+        t0 = time.perf_counter()
+        ph = run_photo(root, method=str(chosen))
+        run = StageRun("photo", False, time.perf_counter() - t0, ph.summary_lines()[0], ph.written)
+        run.warnings = [f"{n}: skipped, {why}" for n, why in ph.result.skipped] + ph.result.warnings
+        result.stages.append(run)
+        append_log(out, run)
     result.reports = {k: r.to_dict() for k, r in inputs.reports.items()}
     return result
 
