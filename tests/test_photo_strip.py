@@ -82,7 +82,7 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
     sd = np.r_[np.full(3, 0.01), np.radians([0.3, 0.3, 0.3])]
     cov6 = np.broadcast_to(np.diag(sd**2), (k, 6, 6)).copy()
     rho = error_correlation(t[:, None] - t[None, :], 10.0, 0.8)
-    big = np.kron(rho, np.diag(sd**2))
+    big = np.einsum("ab,ijb,cb->iajc", np.diag(sd), rho, np.diag(sd)).reshape(6 * k, 6 * k)
     e = rng.multivariate_normal(np.zeros(6 * k), big).reshape(k, 6)
     c_prior = centre + e[:, :3]
     r_prior = Rotation.from_rotvec(e[:, 3:]).as_matrix() @ r_true

@@ -529,8 +529,10 @@ class PhotoOptions(_Model):
     #: laser coordinates as weighted observations of the adjustment (else start values only)
     laser_observations: bool = False
     #: the trajectory's errors between photos (priors and fusion): a part constant over the
-    #: strip (this fraction of the variance) plus a Gauss-Markov part of this correlation time
+    #: strip (this fraction of the variance; attitude, position) plus a Gauss-Markov part of
+    #: this correlation time (a GNSS outage's drift is not the error at its ends)
     correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.8
+    position_correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0
     correlation_time_s: _Positive = 10.0
     #: keep the trajectory's correlations between roll, pitch and yaw in the priors
     attitude_correlation: bool = False

@@ -59,7 +59,7 @@ class BundleInput:
     laser_sd: np.ndarray
     t_s: np.ndarray | None = None
     corr_time_s: float = 0.0
-    corr_fraction: float = 0.0
+    corr_fraction: float | tuple[float, ...] = 0.0
 
     @property
     def prior_cov(self) -> np.ndarray:
@@ -70,9 +70,9 @@ class BundleInput:
         t = np.zeros(k) if self.t_s is None else np.asarray(self.t_s, float)
         rho = error_correlation(t[:, None] - t[None, :], self.corr_time_s, self.corr_fraction)
         if self.t_s is None:
-            rho = np.eye(k)
+            rho = np.broadcast_to(np.eye(k)[:, :, None], (k, k, 6))
         sq = np.linalg.cholesky(self.cov6 + 1e-18 * np.eye(6))
-        return np.einsum("iab,ij,jcb->iajc", sq, rho, sq).reshape(6 * k, 6 * k)
+        return np.einsum("iab,ijb,jcb->iajc", sq, rho, sq).reshape(6 * k, 6 * k)
 
 
 @dataclass(eq=False)
@@ -102,13 +102,17 @@ class BundleResult:
     laser_rejected: int = 0
 
 
-def error_correlation(dt_s: np.ndarray, tau_s: float, fraction: float) -> np.ndarray:
-    """Correlation of the trajectory's errors ``dt_s`` apart: a part constant over the strip
-    (``fraction``) and a first-order Gauss-Markov part of correlation time ``tau_s``,
-    ``rho = fraction + (1 - fraction) exp(-|dt| / tau)`` (``tau_s <= 0``: white)."""
+def error_correlation(
+    dt_s: np.ndarray, tau_s: float, fraction: float | tuple[float, ...]
+) -> np.ndarray:
+    """Correlation of the trajectory's errors ``dt_s`` apart, shape ``dt_s.shape + (6,)``: per
+    component (the whitened position, then attitude), a part constant over the strip
+    (``fraction``, a scalar or 6 values) and a first-order Gauss-Markov part of correlation time
+    ``tau_s``, ``rho = fraction + (1 - fraction) exp(-|dt| / tau)`` (``tau_s <= 0``: white)."""
     dt = np.abs(np.asarray(dt_s, float))
     gm = np.exp(-dt / tau_s) if tau_s > 0 else (dt == 0).astype(float)
-    return np.asarray(fraction + (1.0 - fraction) * gm)
+    f = np.broadcast_to(np.asarray(fraction, float), (6,))
+    return np.asarray(f + (1.0 - f) * gm[..., None])
 
 
 def _rotvec(r: np.ndarray) -> np.ndarray:

@@ -46,7 +46,7 @@ def fuse_trajectory(
     cov_corr: np.ndarray,
     sq_photo: np.ndarray,
     tau_s: float,
-    fraction: float = 0.0,
+    fraction: float | tuple[float, ...] = 0.0,
     *,
     chunk: int = 4096,
 ) -> Trajectory:
@@ -65,7 +65,7 @@ def fuse_trajectory(
     k = len(t_photo_s)
     sq = trajectory_sqrt_cov(traj)
     rho_kk = error_correlation(t_photo_s[:, None] - t_photo_s[None, :], tau_s, fraction)
-    c_kk = np.einsum("iab,ij,jcb->iajc", sq_photo, rho_kk, sq_photo).reshape(6 * k, 6 * k)
+    c_kk = np.einsum("iab,ijb,jcb->iajc", sq_photo, rho_kk, sq_photo).reshape(6 * k, 6 * k)
     c_kk_inv = np.linalg.inv(c_kk + 1e-18 * np.eye(6 * k))
     alpha = c_kk_inv @ corr_ned.reshape(-1)
     mid = c_kk_inv @ cov_corr @ c_kk_inv - c_kk_inv
@@ -75,7 +75,7 @@ def fuse_trajectory(
     for s in range(0, n, chunk):
         sl = slice(s, min(s + chunk, n))
         rho = error_correlation(traj.t_gps_s[sl, None] - t_photo_s[None, :], tau_s, fraction)
-        c_tk = np.einsum("tab,tj,jcb->tajc", sq[sl], rho, sq_photo).reshape(-1, 6, 6 * k)
+        c_tk = np.einsum("tab,tjb,jcb->tajc", sq[sl], rho, sq_photo).reshape(-1, 6, 6 * k)
         d[sl] = c_tk @ alpha
         c_tt = sq[sl] @ np.transpose(sq[sl], (0, 2, 1))
         cov[sl] = c_tt + c_tk @ mid @ np.transpose(c_tk, (0, 2, 1))

@@ -91,6 +91,12 @@ def _concat(parts: list[PhotoOrientations]) -> PhotoOrientations:
     )
 
 
+def _fractions(opts: dict[str, Any]) -> tuple[float, ...]:
+    """The constant parts of the prior correlation: position (3), then attitude (3)."""
+    fp, fa = float(opts["position_correlated_fraction"]), float(opts["correlated_fraction"])
+    return (fp, fp, fp, fa, fa, fa)
+
+
 def _empty() -> PhotoOrientations:
     return PhotoOrientations(
         (), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 6)), ()
@@ -236,7 +242,7 @@ def photo_strip(
         lsd,
         t[use][strip],
         float(opts["correlation_time_s"]),
-        float(opts["correlated_fraction"]),
+        _fractions(opts),
     )
     b = adjust_strip(
         inp, sigma_px=float(opts["sigma_px"]), reject_sigma=float(opts["reject_sigma"])
@@ -274,6 +280,6 @@ def photo_strip(
         b.cov_full[np.ix_(idx, idx)],
         sq,
         float(opts["correlation_time_s"]),
-        float(opts["correlated_fraction"]),
+        _fractions(opts),
     )
     return res
