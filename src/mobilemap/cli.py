@@ -861,6 +861,5 @@ def _print_warning(message: str) -> None:
 
 from mobilemap import cli_photo as _cli_photo  # noqa: E402,F401
 
-
 if __name__ == "__main__":
     main()
