@@ -871,6 +871,7 @@ def _print_warning(message: str) -> None:
 
 
 from mobilemap import cli_model as _cli_model  # noqa: E402,F401
+from mobilemap import cli_photo as _cli_photo  # noqa: E402,F401
 
 if __name__ == "__main__":
     main()

@@ -209,6 +209,11 @@ def run_project(
     outs = [cloud_out, *([shares_out] if shares else [])]
     stage("georeference", outs, build_geo)
     result.stages[-1].parts_s = geo_parts
+    if inputs.cfg.stage_options("run")["photo"]:  # [options.run] photo = true (thesis 11)
+        from mobilemap.pipeline.photo_adjust_step import photo_stage
+
+        result.stages.append(photo_stage(root, str(chosen)))
+        append_log(out, result.stages[-1])
     result.reports = {k: r.to_dict() for k, r in inputs.reports.items()}
     return result
 
