@@ -169,7 +169,7 @@ def test_cli_view_listens_on_loopback_and_stops_on_sigint(tmp_path) -> None:
         ]
         assert addrs == ["0100007F"]
         os.killpg(p.pid, signal.SIGINT)
-        out, err = p.communicate(timeout=10)
+        out, err = p.communicate(timeout=30)  # generous: CI runs it beside the other tests
         assert p.returncode == 0 and b"Traceback" not in err, err
         with pytest.raises(OSError):
             socket.create_connection((LOOPBACK, port), timeout=1).close()
