@@ -36,7 +36,7 @@ def survey(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
         sd_t_s=np.full(z["shot_id"].size, 0.001),
     )
     with gzip.open(Path(out) / "truth" / "shots.csv.gz", "rt") as f:
-        truth = np.loadtxt(f, delimiter=",", skiprows=1)
+        truth = np.loadtxt(f, delimiter=",", skiprows=1, usecols=range(6))
     cal = read_calibration_toml(out / "truth" / "calibration.toml")
     return {"traj": traj, "shots": shots, "truth": truth, "cal": cal, "motion": m}
 

@@ -150,6 +150,9 @@ def test_cli_view_listens_on_loopback_and_stops_on_sigint(tmp_path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         start_new_session=True,
+        # started with SIGINT ignored, as a background job of a script (or a pytest-xdist
+        # worker) starts it: Ctrl-C must stop it all the same
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )
     try:
         for _ in range(300):

@@ -133,8 +133,8 @@ def test_truth_files_georeference_consistently(sim):
     root = sim.out_dir
     with gzip.open(root / "truth" / "shots.csv.gz", "rt") as f:
         head = f.readline().strip()
-        tab = np.loadtxt(f, delimiter=",")
-    assert head == "shot_id,t_gps_s,x,y,z,is_zero"
+        tab = np.loadtxt(f, delimiter=",", usecols=range(7))
+    assert head == "shot_id,t_gps_s,x,y,z,is_zero,surface_id,surface_class"
     assert tab.shape[0] == sim.counts["shots"]
     np.testing.assert_array_equal(tab[:, 0], np.arange(tab.shape[0]))
     zero = tab[:, 5] == 1

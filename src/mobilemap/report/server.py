@@ -21,7 +21,9 @@ from __future__ import annotations
 import http.server
 import mimetypes
 import os
+import signal
 import socketserver
+import threading
 import urllib.parse
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -144,6 +146,19 @@ class ViewerServer(socketserver.ThreadingMixIn, http.server.HTTPServer):
     allow_reuse_address = True
 
 
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _stop_on_signals() -> None:
+    """Ctrl-C (SIGINT) and SIGTERM stop the server, even where SIGINT was ignored at start-up
+    (a child of a process that ignores it, such as a background job of a script: Python then
+    leaves SIGINT ignored)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
 def serve(
     site: Path,
     products: Path,
@@ -176,6 +191,7 @@ def serve(
             "log": staticmethod(log) if log is not None else None,
         },
     )
+    _stop_on_signals()
     with ViewerServer((LOOPBACK, port), handler) as httpd:
         if ready is not None:
             ready(f"http://{LOOPBACK}:{httpd.server_address[1]}/")
