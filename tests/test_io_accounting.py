@@ -303,10 +303,11 @@ def _small_las(tmp_path, suffix: str, n: int = 25):
     return p, bytearray(p.read_bytes())
 
 
-@pytest.mark.parametrize("chunk", [0, 15_114_613, 520_143_696])
+@pytest.mark.parametrize("chunk", [0, 6_779_503, 15_114_613, 520_143_696])
 def test_laz_with_a_damaged_chunk_size_is_refused_fast(tmp_path, chunk):
-    """Found by benchmarks/fuzz.py: a chunk size of 15 M points in the laszip VLR made lazrs
-    allocate 1 GB for 25 points; 520 M aborted the process (a 35 GB allocation); 0 divides."""
+    """Found by benchmarks/fuzz.py: a chunk size of 6.8 M / 15 M points in the laszip VLR made
+    lazrs allocate 0.45 / 1 GB for 25 points (1-2.4 s); 520 M aborted the process (a 35 GB
+    allocation); 0 divides."""
     import struct
     import time
 

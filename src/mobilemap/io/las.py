@@ -346,7 +346,7 @@ def _check_laz_chunk_table(path: Path, header: Any) -> None:
 
 
 #: Bytes a chunk of decoded points may take beyond the file's own points (lazrs allocates a chunk).
-_MAX_LAZ_CHUNK_BYTES = 512 * 2**20
+_MAX_LAZ_CHUNK_BYTES = 64 * 2**20
 _VARIABLE_CHUNKS = 0xFFFFFFFF
 
 
