@@ -16,24 +16,18 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from mobilemap import __version__
-from mobilemap.errors import MissingInputError, MobilemapError
-
-app = typer.Typer(
-    name="mobilemap",
-    help="Post-processing for mobile laser mapping with low-cost sensors.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
+from mobilemap import __version__, cli_model, cli_photo, cli_report  # noqa: F401 (their commands register)
+from mobilemap.cli_base import (
+    EXIT_ERROR,
+    EXIT_USAGE,
+    _fail,
+    _print_error,
+    _print_json,
+    _print_warning,
+    _project_dir,
+    app,
 )
-
-EXIT_USAGE = 2
-EXIT_ERROR = 1
-
-
-def _fail(message: str, code: int) -> None:
-    _print_error(message)
-    raise typer.Exit(code)
+from mobilemap.errors import MissingInputError, MobilemapError
 
 
 def _unreadable(path: Path) -> str | None:
@@ -219,16 +213,6 @@ def simulate(
     typer.echo("  " + ", ".join(f"{k} {v}" for k, v in c.items()))
     for role, path in summary.files.items():
         typer.echo(f"  {role:<18} {path}")
-
-
-def _project_dir(project: Path) -> Path:
-    if not project.exists():
-        _fail(f"{project}: no such project folder", EXIT_USAGE)
-    if not project.is_dir():
-        _fail(f"{project}: is not a folder, expected a project folder", EXIT_USAGE)
-    if not (project / "project.toml").exists():
-        _fail(f"{project}: no project.toml in this folder", EXIT_USAGE)
-    return project
 
 
 _ON_ERROR_HELP = "raise (stop at the first bad record), warn, or skip (count and go on)."
@@ -857,22 +841,5 @@ def main() -> None:
         sys.exit(EXIT_ERROR)
 
 
-def _print_json(doc: Any) -> None:
-    """The one JSON document of a ``--json`` command, on standard output (DESIGN.md 7)."""
-    sys.stdout.write(json.dumps(doc, indent=2, default=float) + "\n")
-
-
-def _print_error(message: str) -> None:
-    sys.stderr.write(f"mobilemap: error: {' '.join(message.split())}\n")
-
-
-def _print_warning(message: str) -> None:
-    sys.stderr.write(f"mobilemap: warning: {' '.join(message.split())}\n")
-
-
-from mobilemap import cli_model as _cli_model  # noqa: E402,F401
-from mobilemap import cli_photo as _cli_photo  # noqa: E402,F401
-
 if __name__ == "__main__":
     main()
-from mobilemap import cli_report as _cli_report  # noqa: E402,F401

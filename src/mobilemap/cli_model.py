@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from mobilemap.cli import _print_json, _print_warning, _project_dir, app
+from mobilemap.cli_base import _print_json, _print_warning, _project_dir, app
 
 
 @app.command()

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from mobilemap.cli import _project_dir, app
+from mobilemap.cli_base import _project_dir, app
 
 __all__ = ["photo"]
 

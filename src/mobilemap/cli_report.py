@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from mobilemap.cli import EXIT_USAGE, _fail, _print_warning, _project_dir, app
+from mobilemap.cli_base import EXIT_USAGE, _fail, _print_warning, _project_dir, app
 
 
 @app.command()
