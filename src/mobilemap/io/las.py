@@ -355,6 +355,15 @@ def _laszip_vlr(header: Any) -> bytes:
     return bytes(getattr(vlr, "record_data", b"") or b"")
 
 
+def _laszip_items(data: bytes) -> list[tuple[int, int, int]]:
+    """(type, size, version) of each item the laszip VLR holds whole (count u2 at byte 32)."""
+    if len(data) < 34:
+        return []
+    n_items = struct.unpack_from("<H", data, 32)[0]
+    return [struct.unpack_from("<HHH", data, 34 + 6 * k) for k in range(n_items)
+            if 34 + 6 * k + 6 <= len(data)]  # fmt: skip
+
+
 def _check_laz_chunk_size(path: Path, header: Any) -> None:
     """The laszip VLR's chunk size (u4 at byte 12) must be one a writer uses: lazrs allocates a
     whole chunk of decoded points (a flipped bit: gigabytes, or an abort), and divides by it;
@@ -364,12 +373,10 @@ def _check_laz_chunk_size(path: Path, header: Any) -> None:
         return
     raw = max(int(header.point_format.size), 1)
     if len(data) >= 34:  # the items' sizes add up to a point record (lazrs allocates by them)
-        n_items = struct.unpack_from("<H", data, 32)[0]
-        sizes = [struct.unpack_from("<H", data, 36 + 6 * k)[0] for k in range(n_items)
-                 if 34 + 6 * k + 6 <= len(data)]  # fmt: skip
-        if sum(sizes) != raw:  # no item at all: lazrs divides by zero (a Rust panic)
+        described = sum(size for _, size, _ in _laszip_items(data))
+        if described != raw:  # no item at all: lazrs divides by zero (a Rust panic)
             raise ParseError(
-                f"damaged LAZ header: its laszip items describe {sum(sizes)}-byte points, the"
+                f"damaged LAZ header: its laszip items describe {described}-byte points, the"
                 f" header {raw}-byte points",
                 source=path,
             )
@@ -394,12 +401,7 @@ _LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
 def _check_laz_layers(path: Path, header: Any, first: int, table: int, n_chunks: int) -> None:
     """Each layered chunk's layer sizes must fit before the chunk table (lazrs allocates and
     reads what they say: a flipped bit there costs seconds and gigabytes)."""
-    data = _laszip_vlr(header)
-    if len(data) < 34:
-        return
-    n_items = struct.unpack_from("<H", data, 32)[0]
-    items = [struct.unpack_from("<HHH", data, 34 + 6 * k) for k in range(n_items)
-             if 34 + 6 * k + 6 <= len(data)]  # fmt: skip
+    items = _laszip_items(_laszip_vlr(header))
     if not items or any(ver < 3 for _, _, ver in items):
         return  # not layered: lazrs streams it
     n_layers = sum(size if typ == 14 else _LAYERS.get(typ, 0) for typ, size, _ in items)
