@@ -366,6 +366,7 @@ def _fuzz_part(job: _Part, conn: Any) -> None:
     name, seeds, start, n, args, tmp = job
     tmp.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGALRM, _on_alarm)
+    _warm_up(name, seeds, tmp)
     kw = {"seed": args.seed, "tmp": tmp, "timeout_s": args.timeout_s, "save": args.save}
     conn.send(fuzz_reader(name, seeds, n, start=start, **kw))
     conn.close()
@@ -427,6 +428,23 @@ def _fuzz_parallel(
             todo.insert(0, (i + 1, b))
     out.wall_s = time.perf_counter() - t0
     return out
+
+
+def _warm_up(name: str, seeds: list[tuple[str, bytes]], tmp: Path) -> None:
+    """The reader once on each seed before the timed inputs of a worker.
+
+    Without it the worker's first input pays numba's compilation (or cache load), over a second
+    of CPU, and is counted ``slow`` although the reader is not. Done in each worker, not once
+    before the fork: the readers start threads (numba, lazrs) and a process forked from a
+    threaded one can deadlock on a lock a vanished thread held.
+    """
+    direct, call = _readers()[name]
+    for suffix, data in seeds:
+        for pol in ("raise", "skip"):
+            try:
+                _one(call, direct, data, suffix, tmp, pol)
+            except MobilemapError:
+                pass
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -99,10 +99,15 @@ _NUM = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)\Z")
 
 def nmea_checksum(body: str) -> int:
     """XOR of the characters of a sentence between ``$`` and ``*``."""
-    c = 0
-    for b in body.encode("ascii"):
-        c ^= b
-    return c
+    # XOR-fold the bytes as one integer, halving its width: a few big-int operations, not a
+    # Python loop over the characters
+    raw = body.encode("ascii")
+    x, width = int.from_bytes(raw, "little"), len(raw)
+    while width > 1:
+        half = (width + 1) // 2
+        x = (x >> (8 * half)) ^ (x & ((1 << (8 * half)) - 1))
+        width = half
+    return x
 
 
 def iter_nmea_sentences(
@@ -205,15 +210,31 @@ class _Epoch:
     lines: dict[str, int] = field(default_factory=dict)
 
 
-def _get(msg: pynmea2.NMEASentence, name: str) -> str:
-    """Raw text of a named field (pynmea2's attribute access swallows conversion errors)."""
-    i = type(msg).name_to_idx[name]
-    return msg.data[i].strip() if i < len(msg.data) else ""
+#: pynmea2's field positions of the sentence types read (pynmea2 stays the definition).
+_FIELD_INDEX = {k: pynmea2.TalkerSentence.sentence_types[k].name_to_idx for k in USED_TYPES}
 
 
-def _decode(kind: str, msg: pynmea2.NMEASentence) -> tuple[float | None, dict[str, Any]]:
-    """(time of day or None, fields) of one sentence; raises _Bad."""
-    g = lambda n: _get(msg, n)  # noqa: E731
+def _sentence_data(text: str, star: int) -> list[str]:
+    """Data fields of a checksum-verified talker sentence ``$ttsss,...*hh``, split as pynmea2.
+
+    Raises
+    ------
+    _Bad
+        What pynmea2's sentence pattern refuses: no comma after the address, a ``*`` inside.
+    """
+    if text[6:7] != "," or "*" in text[7:star]:
+        raise _Bad("not a talker sentence '$ttsss,...*hh'")
+    return text[7:star].split(",")
+
+
+def _decode(kind: str, data: list[str]) -> tuple[float | None, dict[str, Any]]:
+    """(time of day or None, fields) of one sentence's data fields; raises _Bad."""
+    index = _FIELD_INDEX[kind]
+
+    def g(name: str) -> str:
+        i = index[name]
+        return data[i].strip() if i < len(data) else ""
+
     if kind == "GGA":
         q = _int(g("gps_qual"), "fix quality")
         if q is not None and q > 8:
@@ -387,9 +408,8 @@ def read_nmea_data(
             ignored[kind] += 1
             continue
         try:
-            msg = pynmea2.parse(text, check=False)
-            tod, vals = _decode(kind, msg)
-        except (_Bad, pynmea2.ParseError, ValueError, KeyError, IndexError) as exc:
+            tod, vals = _decode(kind, _sentence_data(text, star))
+        except (_Bad, ValueError, KeyError, IndexError) as exc:
             reject("malformed", ParseError(f"{kind} {text[:60]!r}: {exc}", **where), len(fr.raw))
             continue
         if tod is None and kind in _TIMED:
@@ -860,8 +880,8 @@ def read_zda(
                     raise _Bad(f"address {address!r} is not a talker and type")
                 tod = _tod(fields[1].strip()) if kind in _TIMED and len(fields) > 1 else None
                 if kind == "ZDA":
-                    tod, vals = _decode(kind, pynmea2.parse(text, check=False))
-            except (_Bad, pynmea2.ParseError, ValueError, KeyError, IndexError) as exc:
+                    tod, vals = _decode(kind, _sentence_data(text, star))
+            except (_Bad, ValueError, KeyError, IndexError) as exc:
                 err = ("malformed", ParseError(f"{text[:60]!r}: {exc}", **where))
         if err is not None:
             skipped += len(fr.raw)

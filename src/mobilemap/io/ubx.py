@@ -53,6 +53,7 @@ import re
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from itertools import accumulate
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -77,6 +78,7 @@ from mobilemap.io.report import (
     in_time_order,
     source_name,
 )
+from mobilemap.io.ubx_nav import fixed_layout
 from mobilemap.records import FixQuality, GnssFixes
 
 __all__ = [
@@ -159,10 +161,8 @@ def ubx_checksum(body: bytes) -> bytes:
     ``CK_A = sum(b_i)``, ``CK_B = sum((n - i) b_i)`` (the closed form of the running sums),
     both modulo 256.
     """
-    x = np.frombuffer(body, dtype=np.uint8).astype(np.int64)
-    ck_a = int(x.sum()) & 0xFF
-    ck_b = int(np.arange(x.size, 0, -1, dtype=np.int64) @ x) & 0xFF
-    return bytes((ck_a, ck_b))
+    # CK_B is the sum of the running sums: C-level iterators, no per-frame numpy call
+    return bytes((sum(body) & 0xFF, sum(accumulate(body)) & 0xFF))
 
 
 def _try_ubx(data: bytes, i: int, n: int) -> tuple[str, int] | None:
@@ -294,6 +294,8 @@ _NAV_LENGTHS: dict[str, tuple[int, ...]] = {
     "NAV-TIMEGPS": (16,),
     "NAV-SOL": (52,),
 }
+#: Decoders of those whose pyubx2 definition has a fixed layout (the same values, ~30x faster).
+_FIXED = {name: fixed_layout(name) for name in _NAV_LENGTHS}
 _U4_UNKNOWN = 0xFFFFFFFF
 _WEEK_S = timebase.SECONDS_PER_WEEK
 _WEEK_MS = _WEEK_S * 1000
@@ -384,7 +386,11 @@ def _walk_ubx(
                 )
                 continue
             try:
-                msg = _parse_ubx(fr.raw)
+                layout = _FIXED.get(ident)
+                if layout is not None and plen == layout.size:
+                    msg = layout.decode(fr.raw[6:-2])
+                else:
+                    msg = _parse_ubx(fr.raw)
             except Exception as exc:  # noqa: BLE001 - pyubx2 raises many types on bad payloads
                 skipped += len(fr.raw)
                 report.reject(
