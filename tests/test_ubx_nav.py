@@ -9,7 +9,7 @@ import pytest
 from pyubx2 import GET, UBX_MSGIDS, UBXReader
 
 from mobilemap.io.ubx import _NAV_LENGTHS, scan_frames, ubx_checksum, ubx_name
-from mobilemap.io.ubx_nav import fixed_layout
+from mobilemap.io.ubx_nav import fixed_layout, frame
 from realdata import REAL
 
 LAYOUTS = {name: fixed_layout(name) for name in _NAV_LENGTHS}
@@ -74,3 +74,19 @@ def test_checksum_closed_form_matches_running_sums() -> None:
             a = (a + x) & 0xFF
             b = (b + a) & 0xFF
         assert ubx_checksum(body) == bytes((a, b))
+
+
+@pytest.mark.parametrize("name", sorted(LAYOUTS))
+def test_encode_builds_pyubx2s_bytes(name: str) -> None:
+    from pyubx2 import UBXMessage
+
+    rng = random.Random(f"ubx-enc-{name}")
+    lay = LAYOUTS[name]
+    for _ in range(200):
+        # random raw payloads decoded give every attribute a valid value, scaled ones included
+        vals = vars(lay.decode(rng.randbytes(lay.size)))
+        if rng.random() < 0.3:  # some attributes left out: 0 in both
+            # (the first always kept: pyubx2 builds no payload at all from no keyword)
+            vals = {k: v for i, (k, v) in enumerate(vals.items()) if i == 0 or rng.random() < 0.5}
+        want = bytes(UBXMessage("NAV", name, GET, **vals).serialize())
+        assert frame(lay, lay.encode(**vals)) == want

@@ -646,7 +646,7 @@ def write_nmea(
     talker: str = "GP",
     decimals: Mapping[str, int] | None = None,
 ) -> int:
-    """Write GNSS fixes as NMEA 0183 sentences (built by pynmea2, with checksums), CR LF ended.
+    """Write GNSS fixes as NMEA 0183 sentences (rendered as pynmea2 does), CR LF ended.
 
     Parameters
     ----------
@@ -708,8 +708,9 @@ def write_nmea(
         for s in sentences:
             fields = _sentence_fields(s, fixes, i, hms, date, nd)
             if fields is not None:
-                msg = pynmea2.TalkerSentence.sentence_types[s](talker, s, fields)
-                out.write(msg.render(checksum=True, dollar=True, newline=False) + "\r\n")
+                # pynmea2's TalkerSentence.render, without building the sentence object
+                body = f"{talker}{s}," + ",".join(fields)
+                out.write(f"${body}*{nmea_checksum(body):02X}\r\n")
     blob = out.getvalue().encode("ascii")
     if isinstance(dest, str | Path):
         atomic_write_bytes(dest, blob)

@@ -58,7 +58,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
-from pyubx2 import GET, POLL, SET, UBX_MSGIDS, UBXMessage, UBXReader
+from pyubx2 import GET, POLL, SET, UBX_MSGIDS, UBXReader
 
 from mobilemap import timebase
 from mobilemap.errors import (
@@ -78,7 +78,7 @@ from mobilemap.io.report import (
     in_time_order,
     source_name,
 )
-from mobilemap.io.ubx_nav import fixed_layout
+from mobilemap.io.ubx_nav import fixed_layout, frame
 from mobilemap.records import FixQuality, GnssFixes
 
 __all__ = [
@@ -784,7 +784,7 @@ def write_ubx(
     *,
     messages: Sequence[str] = ("NAV-POSLLH", "NAV-VELNED", "NAV-STATUS"),
 ) -> int:
-    """Write GNSS fixes as UBX frames (built by pyubx2), one burst of messages per row.
+    """Write GNSS fixes as UBX frames (pyubx2's layouts), one burst of messages per row.
 
     Parameters
     ----------
@@ -915,4 +915,5 @@ def _build(name: str, f: GnssFixes, i: int) -> bytes | None:
             pDOP=_scaled(9999, 1e-2),  # PDOP unknown: u-blox's 99.99
             invalidLlh=0 if pos_ok else 1,
         )
-    return bytes(UBXMessage("NAV", name, GET, **kw).serialize())
+    layout = _FIXED[name]
+    return frame(layout, layout.encode(**kw))

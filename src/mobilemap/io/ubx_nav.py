@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from itertools import accumulate
 from typing import Any
 
 from pyubx2 import GET, UBX_MSGIDS
@@ -22,7 +23,7 @@ from pyubx2.ubxtypes_core import SCALROUND
 from pyubx2.ubxtypes_get import UBX_PAYLOADS_GET
 from pyubx2.ubxvariants import VARIANTS
 
-__all__ = ["FixedLayout", "NavMessage", "fixed_layout"]
+__all__ = ["FixedLayout", "NavMessage", "fixed_layout", "frame"]
 
 _INT_CODES = {("U", 1): "B", ("U", 2): "H", ("U", 4): "I", ("U", 8): "Q"}
 _INT_CODES.update({("I", 1): "b", ("I", 2): "h", ("I", 4): "i", ("I", 8): "q"})
@@ -56,11 +57,14 @@ class FixedLayout:
     ----------
     identity : str
         pyubx2's name, e.g. ``"NAV-PVT"``.
+    msg_id : bytes
+        Class and id bytes.
     size : int
         Payload length (bytes) that the definition describes.
     """
 
     identity: str
+    msg_id: bytes
     size: int
     _struct: struct.Struct
     _fields: tuple[tuple[str | None, float, tuple[_Bits, ...] | None], ...]
@@ -86,6 +90,29 @@ class FixedLayout:
             elif name is not None:
                 vals[name] = raw if scale == 1 else round(raw * scale, SCALROUND)
         return NavMessage(self.identity, vals)
+
+    def encode(self, **values: float) -> bytes:
+        """The payload of named values, as ``pyubx2.UBXMessage(..., **values)`` builds it.
+
+        Missing attributes and bits are 0; a scaled value is stored as ``int(value / scale)``.
+
+        Raises
+        ------
+        struct.error
+            A value out of its field's range.
+        """
+        raws: list[int] = []
+        for name, scale, bits in self._fields:
+            if bits is not None:
+                raw = 0
+                for b in bits:
+                    v = values.get(b.name, 0)
+                    raw |= (int(v / b.scale) if b.scale != 1 else int(v)) << b.shift
+                raws.append(raw)
+            else:
+                v = values.get(name, 0) if name is not None else 0
+                raws.append(int(v / scale) if scale != 1 else v)  # type: ignore[arg-type]
+        return self._struct.pack(*raws)
 
 
 def _code(att: str) -> tuple[str, int]:
@@ -143,4 +170,10 @@ def fixed_layout(identity: str) -> FixedLayout:
         size += n
     st = struct.Struct("".join(fmt))
     assert st.size == size
-    return FixedLayout(identity, size, st, tuple(fields))
+    return FixedLayout(identity, msg_id, size, st, tuple(fields))
+
+
+def frame(layout: FixedLayout, payload: bytes) -> bytes:
+    """The whole UBX frame (sync, class, id, length, payload, checksum) of a payload."""
+    body = layout.msg_id + len(payload).to_bytes(2, "little") + payload
+    return b"\xb5\x62" + body + bytes((sum(body) & 0xFF, sum(accumulate(body)) & 0xFF))
