@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,10 +27,10 @@ from numpy.typing import NDArray
 from mobilemap import frames
 from mobilemap.errors import ValidationError
 from mobilemap.georef import passes
-from mobilemap.georef.direct import georeference_rows, select_shots
+from mobilemap.georef.direct import georeference_rows
 from mobilemap.georef.frame_table import FrameTable, frame_table
 from mobilemap.georef.interpolate import PositionMethod, TrajTable, traj_table
-from mobilemap.georef.neighbours import horizontal_resolution, zero_neighbours
+from mobilemap.georef.neighbours import resolution_from_starts, zero_neighbours
 from mobilemap.georef.output import OutputFrame, ecef2output, resolve_output
 from mobilemap.georef.uncertainty import (
     ScannerErrorModel,
@@ -40,11 +40,22 @@ from mobilemap.georef.uncertainty import (
 )
 from mobilemap.records import Calibration, Cloud, ScanShots, Trajectory
 
-__all__ = ["CHUNK_POINTS", "ChunkResult", "GeorefChunk", "GeorefPlan", "plan_chunks", "run_chunk"]
+__all__ = [
+    "BLOCK_ROWS",
+    "CHUNK_POINTS",
+    "ChunkResult",
+    "GeorefChunk",
+    "GeorefPlan",
+    "ShotBlocks",
+    "plan_chunks",
+    "run_chunk",
+]
 
 Float = NDArray[np.float64]
 #: points per chunk: about 100 MB of temporaries (inputs, coordinates, covariances, LAS record)
 CHUNK_POINTS = 250_000
+#: shots read at a time from the source (about 25 MB of a block of ScanShots)
+BLOCK_ROWS = 1 << 18
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,38 +131,141 @@ def _segment(table: TrajTable, i0: int, i1: int) -> TrajTable:
     )  # fmt: skip
 
 
+class ShotBlocks(Protocol):
+    """Shots read by blocks of rows (a product file walked in bounded memory)."""
+
+    def __len__(self) -> int: ...
+
+    def block(self, a: int, b: int) -> ScanShots:
+        """Rows ``[a, b)``, clipped to the shots."""
+        ...
+
+
 @dataclass(frozen=True, eq=False)
-class GeorefPlan:
-    """What every chunk shares (see the module docstring); built by :func:`plan_chunks`."""
+class _Whole:
+    """A :class:`ScanShots` in memory as :class:`ShotBlocks`."""
 
     shots: ScanShots
+
+    def __len__(self) -> int:
+        return len(self.shots)
+
+    def block(self, a: int, b: int) -> ScanShots:
+        return self.shots.select(slice(max(a, 0), b))
+
+
+@dataclass
+class _Survey:
+    """What the first pass over the shots found (counts, spans, profiles, skipped shots)."""
+
+    counts: dict[str, int]
+    n_points: int
+    n_fallback: int
+    n_zero_neighbour: int
+    t_min: float
+    t_max: float
+    reach_m: float
+    columns: NDArray[np.int64]
+    starts: Float
+    t_max_all: float
+    skipped: NDArray[np.uint64]
+    sorted_ids: bool
+
+
+@dataclass(frozen=True, eq=False)
+class GeorefPlan:
+    """What every chunk shares (see the module docstring); built by :func:`plan_chunks`.
+
+    The shots are walked by blocks of ``block_rows`` rows, twice: once by :func:`plan_chunks`
+    (counts, the span of the points, their profiles), once by :meth:`chunks`; the memory is
+    that of the trajectory and a few blocks, whatever the number of shots.
+    """
+
+    source: ShotBlocks
     traj: Trajectory
     cal: Calibration
     frame: OutputFrame
     table: TrajTable
     ftab: FrameTable | None
-    index: NDArray[np.int64]
-    counts: dict[str, int]
-    sd_t_s: Float
-    n_fallback: int
-    zero_neighbour: NDArray[np.bool_]
+    survey: _Survey
+    zn_whole: NDArray[np.bool_] | None
     scan_err: Float
     shares: bool
     nan_as_zero: bool
     method: str
     chunk_points: int
+    block_rows: int
+    _rows: dict[int, tuple[np.ndarray, ...]] = dataclasses.field(default_factory=dict)
 
     @property
     def n_points(self) -> int:
-        return int(self.index.size)
+        return self.survey.n_points
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return self.survey.counts
+
+    @property
+    def n_fallback(self) -> int:
+        return self.survey.n_fallback
+
+    def _points(self) -> Iterator[tuple[np.ndarray, ...]]:
+        """The georeferenced shots' columns, block by block: t, xyz, range, h, v, sd_t,
+        shot_id, column_id, intensity, zero_neighbour."""
+        n, br, t_lo, t_hi = len(self.source), self.block_rows, self.traj.t_gps_s[0], self.traj.t_gps_s[-1]
+        sd_fill = self.cal.sd_scanner_latency_s
+        for r0 in range(0, n, br):
+            r1 = min(r0 + br, n)
+            h0 = 1 if r0 > 0 else 0
+            blk = self.source.block(r0 - h0, r1 + 1)
+            if self.zn_whole is not None:
+                zn = self.zn_whole[r0:r1]
+            else:  # stream order: a shot's neighbours are the rows beside it (one row of halo)
+                zn = zero_neighbours(blk.shot_id, blk.column_id, blk.is_zero)[h0 : h0 + r1 - r0]
+            blk = blk.select(slice(h0, h0 + r1 - r0))
+            t = blk.t_gps_s
+            keep = np.isfinite(t) & (t >= t_lo) & (t <= t_hi) & ~blk.is_zero
+            sel = np.flatnonzero(keep)
+            if sel.size == 0:
+                continue
+            sd = blk.sd_t_s[sel]
+            yield (
+                t[sel], blk.xyz_s_m[sel], blk.range_m[sel], blk.h_angle_rad[sel],
+                blk.v_angle_rad[sel], np.where(np.isfinite(sd), sd, sd_fill), blk.shot_id[sel],
+                blk.column_id[sel], blk.intensity[sel], zn[sel],
+            )  # fmt: skip
+
+    def _pieces(self) -> Iterator[tuple[int, int, tuple[np.ndarray, ...]]]:
+        """Chunks of exactly ``chunk_points`` points (the last one shorter), in shot order."""
+        pending: list[tuple[np.ndarray, ...]] = []
+        have, a = 0, 0
+        cp = self.chunk_points
+        src = self._points()
+        done = False
+        while not done:
+            while have < cp:
+                nxt = next(src, None)
+                if nxt is None:
+                    done = True
+                    break
+                pending.append(nxt)
+                have += nxt[0].size
+            while have >= cp or (done and have > 0):
+                take = min(cp, have)
+                cols = [np.concatenate([p[j] for p in pending]) if len(pending) > 1
+                        else pending[0][j] for j in range(10)]  # fmt: skip
+                piece = tuple(c[:take] for c in cols)
+                rest = tuple(c[take:] for c in cols)
+                pending = [rest] if rest[0].size else []
+                have -= take
+                yield a, a + take, piece
+                a += take
 
     def chunks(self) -> Iterator[GeorefChunk]:
         """The chunks in shot order, each gathered when asked for (bounded memory)."""
         tt, n_ep = self.table.t, self.table.t.size
-        for a in range(0, self.n_points, self.chunk_points):
-            b = min(a + self.chunk_points, self.n_points)
-            sel = self.index[a:b]
-            t = self.shots.t_gps_s[sel]
+        for a, b, p in self._pieces():
+            t = p[0]
             # the intervals of the first and last time, and the next one (a time on an epoch)
             lo = int(np.clip(np.searchsorted(tt, t.min(), "right") - 1, 0, n_ep - 2))
             hi = int(np.clip(np.searchsorted(tt, t.max(), "right") - 1, 0, n_ep - 2))
@@ -159,25 +273,28 @@ class GeorefPlan:
             ftab = None
             if self.ftab is not None:
                 ftab = dataclasses.replace(self.ftab, seg=self.ftab.seg[lo:i1])
+            self._rows[a] = (p[0], p[6], p[7], p[8], p[9])  # for cloud(), until it is called
             yield GeorefChunk(
-                a, b, _segment(self.table, lo, i1), ftab, self.frame, t,
-                self.shots.xyz_s_m[sel], self.shots.range_m[sel], self.shots.h_angle_rad[sel],
-                self.shots.v_angle_rad[sel], self.sd_t_s[a:b], self.cal, self.scan_err,
-                self.shares, self.nan_as_zero,
+                a, b, _segment(self.table, lo, i1), ftab, self.frame, t, p[1], p[2], p[3],
+                p[4], p[5], self.cal, self.scan_err, self.shares, self.nan_as_zero,
             )  # fmt: skip
 
     def cloud(self, r: ChunkResult) -> Cloud:
         """The cloud rows of a chunk's result (as :func:`georeference_cloud` builds them)."""
-        sel = self.index[r.a : r.b]
+        rows = self._rows.pop(r.a, None)
+        if rows is None:  # a chunk of another walk: found again
+            p = next(p for a, _, p in self._pieces() if a == r.a)
+            rows = (p[0], p[6], p[7], p[8], p[9])
+        t, sid, col, inten, zn = rows
         return Cloud(
             xyz_m=r.xyz,
-            t_gps_s=self.shots.t_gps_s[sel],
-            shot_id=self.shots.shot_id[sel],
-            column_id=self.shots.column_id[sel],
-            intensity=self.shots.intensity[sel].astype(np.uint16),
+            t_gps_s=t,
+            shot_id=sid,
+            column_id=col,
+            intensity=inten.astype(np.uint16),
             cov6_m2=r.cov6,
             sigma_3d_m=sigma_3d(r.cov6),
-            zero_neighbour=self.zero_neighbour[sel].astype(np.uint8),
+            zero_neighbour=zn.astype(np.uint8),
             crs_wkt=self.frame.wkt(),
         )
 
@@ -187,11 +304,11 @@ class GeorefPlan:
         before the first chunk is written)."""
         if self.n_points == 0:
             return np.zeros(3), np.zeros(3)
-        t = self.shots.t_gps_s[self.index]
-        k = (self.traj.t_gps_s >= t.min() - 1.0) & (self.traj.t_gps_s <= t.max() + 1.0)
+        sv = self.survey
+        k = (self.traj.t_gps_s >= sv.t_min - 1.0) & (self.traj.t_gps_s <= sv.t_max + 1.0)
         tr = self.traj.select(k) if k.sum() >= 1 else self.traj
         xe = np.stack(frames.geodetic2ecef(tr.lat_rad, tr.lon_rad, tr.h_m), axis=-1)
-        reach = float(np.nanmax(np.abs(self.shots.range_m[self.index]))) + 10.0
+        reach = sv.reach_m + 10.0
         lo, hi = xe.min(axis=0) - reach, xe.max(axis=0) + reach
         corners = np.array([[(lo, hi)[(j >> q) & 1][q] for q in range(3)] for j in range(8)])
         box, _ = ecef2output(np.vstack([corners, xe]), None, self.frame)
@@ -200,20 +317,82 @@ class GeorefPlan:
     def report_parts(self) -> dict[str, object]:
         """The fields of :class:`~mobilemap.georef.GeorefReport` but ``elapsed_s`` and
         ``shares``."""
-        skipped = np.setdiff1d(np.flatnonzero(~self.shots.is_zero), self.index, assume_unique=True)
+        sv = self.survey
         return dict(
-            n_shots=self.counts["n_shots"], n_zero=self.counts["n_zero"], n_points=self.n_points,
-            n_untimed=self.counts["n_untimed"], n_outside=self.counts["n_outside"],
-            n_zero_neighbour=int(self.zero_neighbour[self.index].sum()),
-            n_sd_t_fallback=self.n_fallback,
-            n_columns=int(np.unique(self.shots.column_id[self.index]).size),
-            resolution=horizontal_resolution(self.shots, self.traj), method=self.method,
-            frame=self.frame, skipped_shot_id=self.shots.shot_id[skipped],
+            n_shots=sv.counts["n_shots"], n_zero=sv.counts["n_zero"], n_points=sv.n_points,
+            n_untimed=sv.counts["n_untimed"], n_outside=sv.counts["n_outside"],
+            n_zero_neighbour=sv.n_zero_neighbour, n_sd_t_fallback=sv.n_fallback,
+            n_columns=int(sv.columns.size),
+            resolution=resolution_from_starts(sv.starts, sv.t_max_all, self.traj),
+            method=self.method, frame=self.frame, skipped_shot_id=sv.skipped,
         )  # fmt: skip
 
 
+def _survey(
+    source: ShotBlocks, traj: Trajectory, block_rows: int, zn_whole: NDArray[np.bool_] | None
+) -> _Survey:
+    """The first pass: what :func:`~.direct.select_shots`, :func:`~.neighbours.profile_starts`
+    and the report compute on the whole, accumulated block by block (the same numbers)."""
+    counts = {"n_shots": 0, "n_zero": 0, "n_untimed": 0, "n_outside": 0}
+    n_pts = n_fb = n_zn = 0
+    t_min, t_max, t_all, reach = np.inf, -np.inf, -np.inf, -np.inf
+    cols: list[np.ndarray] = [np.zeros(0, np.int64)]
+    st_col, st_t = np.zeros(0, np.int64), np.zeros(0)
+    skipped: list[np.ndarray] = []
+    t_lo, t_hi = traj.t_gps_s[0], traj.t_gps_s[-1]
+    last_id, ordered = -1, True
+    n = len(source)
+    for r0 in range(0, n, block_rows):
+        r1 = min(r0 + block_rows, n)
+        h0 = 1 if r0 > 0 else 0
+        blk = source.block(r0 - h0, r1 + 1)
+        sid = blk.shot_id.astype(np.int64)
+        if sid.size > 1 and np.any(np.diff(sid) <= 0) or (h0 == 0 and sid.size and sid[0] <= last_id):
+            ordered = False
+        if zn_whole is not None:
+            zn = zn_whole[r0:r1]
+        else:
+            zn = zero_neighbours(blk.shot_id, blk.column_id, blk.is_zero)[h0 : h0 + r1 - r0]
+        blk = blk.select(slice(h0, h0 + r1 - r0))
+        last_id = int(sid[-1]) if sid.size else last_id
+        t, zero = blk.t_gps_s, blk.is_zero
+        timed = np.isfinite(t)
+        inside = timed & (t >= t_lo) & (t <= t_hi)
+        keep = inside & ~zero
+        counts["n_shots"] += len(blk)
+        counts["n_zero"] += int(zero.sum())
+        counts["n_untimed"] += int((~timed & ~zero).sum())
+        counts["n_outside"] += int((timed & ~inside & ~zero).sum())
+        skipped.append(blk.shot_id[~zero & ~keep])
+        if timed.any():
+            t_all = max(t_all, float(np.max(t[timed])))
+            uc, inv = np.unique(blk.column_id[timed].astype(np.int64), return_inverse=True)
+            m = np.full(uc.size, np.inf)
+            np.minimum.at(m, inv, t[timed])
+            st_col, st_t = np.concatenate([st_col, uc]), np.concatenate([st_t, m])
+            uc, inv = np.unique(st_col, return_inverse=True)
+            m = np.full(uc.size, np.inf)
+            np.minimum.at(m, inv, st_t)
+            st_col, st_t = uc, m
+        if not keep.any():
+            continue
+        n_pts += int(keep.sum())
+        n_fb += int((~np.isfinite(blk.sd_t_s[keep])).sum())
+        n_zn += int(zn[keep].sum())
+        tk = t[keep]
+        t_min, t_max = min(t_min, float(tk.min())), max(t_max, float(tk.max()))
+        reach = max(reach, float(np.nanmax(np.abs(blk.range_m[keep]))))
+        cols = [np.unique(np.concatenate([cols[0], blk.column_id[keep].astype(np.int64)]))]
+    return _Survey(
+        counts=counts, n_points=n_pts, n_fallback=n_fb, n_zero_neighbour=n_zn, t_min=t_min,
+        t_max=t_max, reach_m=reach, columns=cols[0], starts=np.sort(st_t), t_max_all=t_all,
+        skipped=np.concatenate(skipped).astype(np.uint64) if skipped else np.zeros(0, np.uint64),
+        sorted_ids=ordered,
+    )  # fmt: skip
+
+
 def plan_chunks(
-    shots: ScanShots,
+    shots: ScanShots | ShotBlocks,
     traj: Trajectory,
     cal: Calibration,
     *,
@@ -224,29 +403,39 @@ def plan_chunks(
     method: PositionMethod = "hermite",
     missing_cov: Literal["nan", "zero"] = "nan",
     chunk_points: int = CHUNK_POINTS,
+    block_rows: int = BLOCK_ROWS,
 ) -> GeorefPlan:
     """The chunked form of :func:`~mobilemap.georef.georeference_cloud` (same parameters).
+
+    ``shots`` is a :class:`ScanShots` or shots read by blocks (:class:`ShotBlocks`, e.g.
+    :class:`mobilemap.pipeline.products.ShotsFile`), walked ``block_rows`` rows at a time.
 
     Raises
     ------
     ConfigError
         Output frame problems.
     ValidationError
-        ``chunk_points`` below 1.
+        ``chunk_points`` or ``block_rows`` below 1.
     """
-    if chunk_points < 1:
-        raise ValidationError(f"chunk_points: expected a positive integer, got {chunk_points}")
+    if chunk_points < 1 or block_rows < 1:
+        raise ValidationError(
+            f"chunk_points, block_rows: expected positive integers, got {chunk_points},"
+            f" {block_rows}"
+        )
     frame = resolve_output(crs, height)
-    index, counts = select_shots(shots, traj)
+    source: ShotBlocks = _Whole(shots) if isinstance(shots, ScanShots) else shots
+    zn_whole = None
+    survey = _survey(source, traj, block_rows, None)
+    if not survey.sorted_ids:  # shots not in stream order: neighbours by id over the whole
+        whole = source.block(0, len(source))
+        zn_whole = zero_neighbours(whole.shot_id, whole.column_id, whole.is_zero)
+        survey = _survey(source, traj, block_rows, zn_whole)
     table = traj_table(traj, method)
-    sd_t = shots.sd_t_s[index]
-    fallback = ~np.isfinite(sd_t)
     se = scanner_errors if scanner_errors is not None else ScannerErrorModel()
     return GeorefPlan(
-        shots=shots, traj=traj, cal=cal, frame=frame, table=table,
-        ftab=frame_table(table, frame), index=index, counts=counts,
-        sd_t_s=np.where(fallback, cal.sd_scanner_latency_s, sd_t), n_fallback=int(fallback.sum()),
-        zero_neighbour=zero_neighbours(shots.shot_id, shots.column_id, shots.is_zero),
+        source=source, traj=traj, cal=cal, frame=frame, table=table,
+        ftab=frame_table(table, frame), survey=survey, zn_whole=zn_whole,
         scan_err=np.asarray(scan_errors(se), dtype=np.float64), shares=shares,
         nan_as_zero=missing_cov == "zero", method=method, chunk_points=chunk_points,
+        block_rows=block_rows,
     )  # fmt: skip

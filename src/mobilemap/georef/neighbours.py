@@ -24,7 +24,13 @@ from numpy.typing import NDArray
 from mobilemap.errors import ValidationError
 from mobilemap.records import ScanShots, Trajectory
 
-__all__ = ["Resolution", "horizontal_resolution", "profile_starts", "zero_neighbours"]
+__all__ = [
+    "Resolution",
+    "horizontal_resolution",
+    "profile_starts",
+    "resolution_from_starts",
+    "zero_neighbours",
+]
 
 
 def zero_neighbours(
@@ -100,13 +106,21 @@ def horizontal_resolution(shots: ScanShots, traj: Trajectory) -> Resolution:
     The speed is the mean of ``|v|`` over the trajectory epochs inside the scanning span
     (epochs without velocity are skipped; NaN when none has one).
     """
-    starts = profile_starts(shots)
+    t_max = float(np.nanmax(shots.t_gps_s)) if np.isfinite(shots.t_gps_s).any() else np.nan
+    return resolution_from_starts(profile_starts(shots), t_max, traj)
+
+
+def resolution_from_starts(
+    starts: NDArray[np.float64], t_max_s: float, traj: Trajectory
+) -> Resolution:
+    """Eq. 8.18 from the sorted profile starts (:func:`profile_starts`, s) and the last shot
+    time ``t_max_s`` (what :func:`horizontal_resolution` computes from the shots)."""
     if starts.size < 2:
         return Resolution(float("nan"), float("nan"), float("nan"), int(starts.size))
     d = np.diff(starts)
     d = d[d > 0]
     nbp = 1.0 / float(np.median(d)) if d.size else float("nan")
-    t0, t1 = starts[0], float(np.nanmax(shots.t_gps_s))
+    t0, t1 = starts[0], float(t_max_s)
     sel = (traj.t_gps_s >= t0) & (traj.t_gps_s <= t1)
     speed = np.linalg.norm(traj.vel_ned_mps[sel], axis=-1)
     speed = speed[np.isfinite(speed)]

@@ -1,8 +1,9 @@
 """The georeferencing step: shots + trajectory + calibration -> ``products/cloud.laz``, by chunks.
 
-The shots are georeferenced in time chunks (:mod:`mobilemap.georef.chunks`) and each chunk's
-points are appended to the LAZ file as soon as it is done, so the cloud is never held whole:
-the memory is that of the shots and the trajectory plus a few chunks. The chunks run in this
+The shots are read from ``products/shots.npz`` by blocks and georeferenced in time chunks
+(:mod:`mobilemap.georef.chunks`), and each chunk's points are appended to the LAZ file as soon
+as it is done, so neither the shots nor the cloud are held whole: the memory is that of the
+trajectory plus a few blocks and chunks, whatever the survey's length. The chunks run in this
 process or on a dask.distributed cluster (:mod:`mobilemap.pipeline.cluster`); the file is the
 same either way (same chunks, same order, same numbers). The LAS scales and offsets come from
 the box that holds every point (the trajectory widened by the longest range), fixed before the
@@ -19,7 +20,7 @@ import numpy as np
 
 from mobilemap.errors import ConfigError
 from mobilemap.georef import GeorefReport
-from mobilemap.georef.chunks import CHUNK_POINTS, plan_chunks, run_chunk
+from mobilemap.georef.chunks import CHUNK_POINTS, ShotBlocks, plan_chunks, run_chunk
 from mobilemap.io.las import LasChunkWriter, scales_offsets_for
 from mobilemap.pipeline import products
 from mobilemap.pipeline.cluster import chunk_runner
@@ -45,7 +46,7 @@ def scanner_errors(opts: dict[str, Any]) -> Any:
 
 
 def write_georeferenced(
-    shots: ScanShots,
+    shots: ScanShots | ShotBlocks,
     traj: Trajectory,
     cal: Calibration,
     cloud_path: Path,
@@ -63,7 +64,8 @@ def write_georeferenced(
 
     Parameters
     ----------
-    shots, traj, cal : the sync, trajectory and calibration products.
+    shots, traj, cal : the sync, trajectory and calibration products (the shots in memory, or
+        read by blocks: :func:`mobilemap.pipeline.products.open_shots`).
     cloud_path : path of ``cloud.laz`` (written under a temporary name, renamed when complete).
     crs, height, scanner_errors : as :func:`mobilemap.georef.georeference_cloud`.
     shares_path : path, optional
@@ -89,6 +91,7 @@ def write_georeferenced(
     scales, offsets = scales_offsets_for(lo, hi)
     el = {"plan": time.perf_counter() - t_all, "georeference": 0.0, "write": 0.0}
     share_parts: list[np.ndarray] = []
+    share_ids: list[np.ndarray] = []
     with (
         chunk_runner(workers, scheduler) as run_map,
         LasChunkWriter(
@@ -97,9 +100,11 @@ def write_georeferenced(
     ):
         for res in run_map(run_chunk, plan.chunks()):
             t1 = time.perf_counter()
-            writer.write(plan.cloud(res))
+            cloud = plan.cloud(res)
+            writer.write(cloud)
             if res.shares is not None:
                 share_parts.append(res.shares)
+                share_ids.append(cloud.shot_id)
             el["write"] += time.perf_counter() - t1
             if progress is not None:
                 progress("georeference", res.b / max(plan.n_points, 1))
@@ -112,5 +117,6 @@ def write_georeferenced(
 
         arr = np.concatenate(share_parts) if share_parts else np.zeros((0, len(SHARE_NAMES)))
         shares = {name: arr[:, k] for k, name in enumerate(SHARE_NAMES)}
-        products.write_arrays(shares_path, {"shot_id": plan.shots.shot_id[plan.index], **shares})
+        ids = np.concatenate(share_ids) if share_ids else np.zeros(0, np.uint32)
+        products.write_arrays(shares_path, {"shot_id": ids, **shares})
     return GeorefReport(**parts, elapsed_s=el, shares=shares)  # type: ignore[arg-type]

@@ -18,13 +18,16 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
-from mobilemap.errors import DamagedProductError, MissingInputError, MobilemapError
+import numpy as np
+
+from mobilemap.errors import DamagedProductError, MissingInputError, MobilemapError, ValidationError
 from mobilemap.io.calibration_toml import read_calibration_toml, write_calibration_toml
 from mobilemap.io.las import read_las, write_las
+from mobilemap.io.npz_rows import NpzPartsWriter, NpzRows
 from mobilemap.io.photos_csv import read_photos_csv, write_photos_csv
 from mobilemap.io.trajectory_csv import write_trajectory_csv
 from mobilemap.records import Calibration, Cloud, PhotoTimes, ScanShots, Trajectory
@@ -36,6 +39,8 @@ __all__ = [
     "SHOTS",
     "SYNC",
     "atomic",
+    "ShotsFile",
+    "open_shots",
     "read_calibration",
     "read_cloud",
     "read_photos",
@@ -47,6 +52,7 @@ __all__ = [
     "write_json",
     "write_photos",
     "write_shots",
+    "write_shots_parts",
     "write_text",
     "write_trajectory",
 ]
@@ -118,6 +124,61 @@ def read_shots(path: Path) -> ScanShots:
 def write_photos(path: Path, photos: PhotoTimes) -> Path:
     with atomic(path) as tmp:
         write_photos_csv(tmp, photos)
+    return path
+
+
+class ShotsFile:
+    """``products/shots.npz`` read by blocks of rows (bounded memory), as the georeferencing
+    chunks need them; :meth:`block` gives rows ``[a, b)`` as a :class:`ScanShots`."""
+
+    def __init__(self, path: Path) -> None:
+        self._rows = NpzRows(path)
+        try:
+            header = json.loads(str(self._rows.read("__header__")[()]))
+            if not isinstance(header, dict) or header.get("container") != "ScanShots":
+                raise ValidationError(f"{path}: not a saved ScanShots")
+            self._attrs = header.get("attrs", {})
+            self._fields = [f.name for f in ScanShots._array_fields() if f.name in self._rows.names]
+            self._n = int(self._rows.shape("shot_id")[0])
+        except BaseException:
+            self._rows.close()
+            raise
+
+    def __len__(self) -> int:
+        return self._n
+
+    def block(self, a: int, b: int) -> ScanShots:
+        """Rows ``[a, b)`` (clipped to the file)."""
+        return ScanShots(**{f: self._rows.read(f, a, b) for f in self._fields}, **self._attrs)
+
+    def column(self, name: str) -> Any:
+        """One field, every row."""
+        return self._rows.read(name)
+
+    def close(self) -> None:
+        self._rows.close()
+
+
+def open_shots(path: Path) -> ShotsFile:
+    """``products/shots.npz`` for reading by blocks (:class:`ShotsFile`; close it)."""
+    return _read(path, "sync", ShotsFile)
+
+
+def write_shots_parts(path: Path, parts: Iterable[ScanShots], source: str = "") -> Path:
+    """``products/shots.npz`` from the shots in parts (the same file :func:`read_shots` reads),
+    written without holding them all."""
+    with atomic(path) as tmp:
+        w = NpzPartsWriter(tmp)
+        try:
+            w.set("__header__", np.array(json.dumps(
+                {"container": "ScanShots", "attrs": {"source": source}})))  # fmt: skip
+            for part in parts:
+                for f in ScanShots._array_fields():
+                    w.add(f.name, getattr(part, f.name))
+        except BaseException:
+            w.discard()
+            raise
+        w.close()
     return path
 
 

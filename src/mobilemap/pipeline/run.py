@@ -176,26 +176,22 @@ def run_project(
     def build_geo() -> Built:
         from mobilemap.pipeline.georef_step import scanner_errors, write_georeferenced
 
-        shots = products.read_shots(inputs.product(products.SHOTS))
         # the method is a dependency: the trajectory of another method is another file
         traj_name = products.trajectory_names(inputs.arg("method"))[0]
         traj = products.read_trajectory(inputs.product(traj_name))
         cal = products.read_calibration(inputs.product(products.CALIBRATION))
         crs = inputs.setting("crs")
-        # chunk by chunk to the LAZ file, here or on a dask cluster (the same file)
-        report = write_georeferenced(
-            shots,
-            traj,
-            cal,
-            cloud_out,
-            crs=crs.output,
-            height=crs.height,
-            scanner_errors=scanner_errors(inputs.options("georeference")),
-            shares_path=shares_out if inputs.arg("shares", False) else None,
-            workers=workers,
-            scheduler=scheduler,
-            progress=lambda s, f: step("georeference", 0.9 * f),
-        )
+        shots = products.open_shots(inputs.product(products.SHOTS))  # read by blocks
+        try:  # chunk by chunk to the LAZ file, here or on a dask cluster (the same file)
+            report = write_georeferenced(
+                shots, traj, cal, cloud_out, crs=crs.output, height=crs.height,
+                scanner_errors=scanner_errors(inputs.options("georeference")),
+                shares_path=shares_out if inputs.arg("shares", False) else None,
+                workers=workers, scheduler=scheduler,
+                progress=lambda s, f: step("georeference", 0.9 * f),
+            )  # fmt: skip
+        finally:
+            shots.close()
         geo_parts.update(report.elapsed_s)
         acc = {
             "shots": report.n_shots,
