@@ -212,7 +212,8 @@ class GeorefPlan:
     def _points(self) -> Iterator[tuple[np.ndarray, ...]]:
         """The georeferenced shots' columns, block by block: t, xyz, range, h, v, sd_t,
         shot_id, column_id, intensity, zero_neighbour."""
-        n, br, t_lo, t_hi = len(self.source), self.block_rows, self.traj.t_gps_s[0], self.traj.t_gps_s[-1]
+        n, br = len(self.source), self.block_rows
+        t_lo, t_hi = self.traj.t_gps_s[0], self.traj.t_gps_s[-1]
         sd_fill = self.cal.sd_scanner_latency_s
         for r0 in range(0, n, br):
             r1 = min(r0 + br, n)
@@ -340,21 +341,20 @@ def _survey(
     st_col, st_t = np.zeros(0, np.int64), np.zeros(0)
     skipped: list[np.ndarray] = []
     t_lo, t_hi = traj.t_gps_s[0], traj.t_gps_s[-1]
-    last_id, ordered = -1, True
+    ordered = True
     n = len(source)
     for r0 in range(0, n, block_rows):
         r1 = min(r0 + block_rows, n)
         h0 = 1 if r0 > 0 else 0
         blk = source.block(r0 - h0, r1 + 1)
         sid = blk.shot_id.astype(np.int64)
-        if sid.size > 1 and np.any(np.diff(sid) <= 0) or (h0 == 0 and sid.size and sid[0] <= last_id):
+        if sid.size > 1 and np.any(np.diff(sid) <= 0):  # the halo joins it to the last block
             ordered = False
         if zn_whole is not None:
             zn = zn_whole[r0:r1]
         else:
             zn = zero_neighbours(blk.shot_id, blk.column_id, blk.is_zero)[h0 : h0 + r1 - r0]
         blk = blk.select(slice(h0, h0 + r1 - r0))
-        last_id = int(sid[-1]) if sid.size else last_id
         t, zero = blk.t_gps_s, blk.is_zero
         timed = np.isfinite(t)
         inside = timed & (t >= t_lo) & (t <= t_hi)

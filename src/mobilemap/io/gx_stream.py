@@ -11,6 +11,7 @@ time and last shot and column for the timing of :mod:`mobilemap.sync.shots`.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,7 +54,12 @@ class GxStream:
     warnings: list[str] = field(default_factory=list)
 
 
-def decode_capture_files(cap: Any, on_error: OnError, scan_name: str) -> GxStream:
+def decode_capture_files(
+    cap: Any,
+    on_error: OnError,
+    scan_name: str,
+    sink: Callable[[ScanShots], None] | None = None,
+) -> GxStream:
     """Decode the ``.bin`` files of a scanner capture in scan order; shot ids run across files.
 
     Parameters
@@ -65,6 +71,9 @@ def decode_capture_files(cap: Any, on_error: OnError, scan_name: str) -> GxStrea
         between two files are warnings (their shot ids reserved) instead of errors.
     scan_name : str
         The capture's name, for the messages.
+    sink : callable(ScanShots), optional
+        Receives each file's shots as it is decoded, in stream order, instead of
+        :attr:`GxStream.shots` (then empty): a capture decoded in bounded memory.
 
     Returns
     -------
@@ -92,6 +101,7 @@ def decode_capture_files(cap: Any, on_error: OnError, scan_name: str) -> GxStrea
     items.sort(key=lambda x: x[0])
     gx_report = ReadReport(source=scan_name, format="gx", on_error=on_error)
     parts: list[ScanShots] = []
+    n_parts = 0
     t_ann: list[float] = []
     last_sid: list[int] = []
     last_col: list[int] = []
@@ -143,7 +153,11 @@ def decode_capture_files(cap: Any, on_error: OnError, scan_name: str) -> GxStrea
                 gx = res.data
             col_len += [c.n_records for c in gx.columns]
             prev_col = gx.columns[-1].index
-            parts.append(gx.shots)
+            n_parts += 1
+            if sink is None:
+                parts.append(gx.shots)
+            else:
+                sink(gx.shots)
             last_sid.append(gx.next_shot_id - 1)
             last_col.append(gx.columns[-1].index)
             next_id = gx.next_shot_id
@@ -159,10 +173,10 @@ def decode_capture_files(cap: Any, on_error: OnError, scan_name: str) -> GxStrea
             last_col.append(prev_col if prev_col is not None else 0)
         t_ann.append(ta)
         names.append(name)
-    if not parts:
+    if not n_parts:
         raise EstimationError(f"{scan_name}: no shot decoded from the {len(items)} .bin files")
     return GxStream(
-        shots=ScanShots.concatenate(parts),
+        shots=ScanShots.concatenate(parts) if sink is None else ScanShots.empty(),
         t_ann_pc_s=np.asarray(t_ann),
         file_last_shot_id=np.asarray(last_sid, np.int64),
         file_last_column_id=np.asarray(last_col, np.int64),

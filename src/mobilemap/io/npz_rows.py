@@ -17,7 +17,7 @@ import shutil
 import struct
 import zipfile
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +49,7 @@ class NpzRows:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._fh: BinaryIO = open(self.path, "rb")  # noqa: SIM115 - closed by close()
+        self._fh: Any = open(self.path, "rb")  # noqa: SIM115 - closed by close()
         self._meta: dict[str, tuple[int, np.dtype, tuple[int, ...]]] = {}
         self._whole: dict[str, np.ndarray] = {}
         try:
@@ -109,7 +109,7 @@ class NpzRows:
         if not shape:  # a scalar member
             out0 = np.empty((), dtype=dtype)
             self._fh.seek(off)
-            self._fh.readinto(memoryview(out0.reshape(-1).view(np.uint8)))
+            self._fh.readinto(out0.reshape(-1).view(np.uint8).data)
             return out0
         n = shape[0]
         b = n if b is None else min(b, n)
@@ -117,7 +117,7 @@ class NpzRows:
         row = dtype.itemsize * int(np.prod(shape[1:], dtype=np.int64))
         out = np.empty((b - a, *shape[1:]), dtype=dtype)
         self._fh.seek(off + a * row)
-        got = self._fh.readinto(memoryview(out.reshape(-1).view(np.uint8)))
+        got = self._fh.readinto(out.reshape(-1).view(np.uint8).data)
         if got != (b - a) * row:
             raise ValidationError(
                 f"{self.path}: member {name} cut short (rows {a}-{b}: {got} of"
@@ -155,8 +155,23 @@ class NpzPartsWriter:
             raise ValidationError(
                 f"{name}: part of {part.dtype}{part.shape[1:]}, expected {m[1]}{m[2]}"
             )
-        m[0].write(memoryview(part.reshape(-1).view(np.uint8)))
+        m[0].write(part.reshape(-1).view(np.uint8).data)
         m[3] += part.shape[0]
+
+    def rows(self, name: str, a: int, b: int) -> np.ndarray:
+        """Rows ``[a, b)`` of a member given so far by parts (read back from its spill file)."""
+        fh, dtype, trail, n = self._members[name]
+        fh.flush()
+        a, b = min(max(a, 0), n), min(b, n)
+        row = dtype.itemsize * int(np.prod(trail, dtype=np.int64))
+        out = np.fromfile(fh.name, dtype=dtype, count=(b - a) * row // dtype.itemsize,
+                          offset=a * row)  # fmt: skip
+        return out.reshape((b - a, *trail))
+
+    def n_rows(self, name: str) -> int:
+        """Rows given so far by parts of member ``name`` (0 when none)."""
+        m = self._members.get(name)
+        return 0 if m is None or isinstance(m, np.ndarray) else int(m[3])
 
     def close(self) -> Path:
         """Write ``path`` from the parts and remove the spill files."""

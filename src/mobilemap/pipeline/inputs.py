@@ -244,6 +244,12 @@ class ProjectInputs:
                 )
         return self._memo[memo]
 
+    def forget(self, key: str) -> None:
+        """Drop what :meth:`read` kept of the input ``key`` (its report stays): a large input
+        no later step reads again (the scanner capture, once decoded)."""
+        for memo in [m for m in self._memo if m[0] == key]:
+            del self._memo[memo]
+
     def keep(self, key: str, report: ReadReport) -> None:
         """Keep the report of a read made by a step (a folder of photos)."""
         self.reports[key] = report

@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -40,6 +40,7 @@ __all__ = [
     "SYNC",
     "atomic",
     "ShotsFile",
+    "ShotsWriter",
     "open_shots",
     "read_calibration",
     "read_cloud",
@@ -52,7 +53,6 @@ __all__ = [
     "write_json",
     "write_photos",
     "write_shots",
-    "write_shots_parts",
     "write_text",
     "write_trajectory",
 ]
@@ -149,7 +149,8 @@ class ShotsFile:
 
     def block(self, a: int, b: int) -> ScanShots:
         """Rows ``[a, b)`` (clipped to the file)."""
-        return ScanShots(**{f: self._rows.read(f, a, b) for f in self._fields}, **self._attrs)
+        arrays: dict[str, Any] = {f: self._rows.read(f, a, b) for f in self._fields}
+        return ScanShots(**arrays, **self._attrs)
 
     def column(self, name: str) -> Any:
         """One field, every row."""
@@ -164,22 +165,58 @@ def open_shots(path: Path) -> ShotsFile:
     return _read(path, "sync", ShotsFile)
 
 
-def write_shots_parts(path: Path, parts: Iterable[ScanShots], source: str = "") -> Path:
-    """``products/shots.npz`` from the shots in parts (the same file :func:`read_shots` reads),
-    written without holding them all."""
-    with atomic(path) as tmp:
-        w = NpzPartsWriter(tmp)
+class ShotsWriter:
+    """``products/shots.npz`` written in two passes without holding the shots: :meth:`add` the
+    decoded shots part by part (their times unknown yet), then :meth:`add_times` their times
+    block by block in the same order (read back what they need with :meth:`rows`); the file
+    replaces the product when the ``with`` block ends without error."""
+
+    _LATER = ("t_gps_s", "sd_t_s")
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self._tmp = self.path.with_name(f".{self.path.stem}.partial-{os.getpid()}.npz")
+        self._w: NpzPartsWriter | None = None
+        self._fields = [f.name for f in ScanShots._array_fields() if f.name not in self._LATER]
+
+    def __enter__(self) -> ShotsWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        return self
+
+    def __exit__(self, kind: object, *exc: object) -> None:
         try:
-            w.set("__header__", np.array(json.dumps(
-                {"container": "ScanShots", "attrs": {"source": source}})))  # fmt: skip
-            for part in parts:
-                for f in ScanShots._array_fields():
-                    w.add(f.name, getattr(part, f.name))
-        except BaseException:
-            w.discard()
-            raise
-        w.close()
-    return path
+            if kind is None:
+                if self._w is None:
+                    raise ValidationError(f"{self.path}: no shot added")
+                self._w.close()
+                os.replace(self._tmp, self.path)
+        finally:
+            if self._w is not None:
+                self._w.discard()
+            self._tmp.unlink(missing_ok=True)
+
+    def __len__(self) -> int:
+        return 0 if self._w is None else self._w.n_rows("shot_id")
+
+    def add(self, part: ScanShots) -> None:
+        """The next decoded shots (the first part's ``source`` names the file's)."""
+        if self._w is None:
+            self._w = NpzPartsWriter(self._tmp)
+            header = {"container": "ScanShots", "attrs": {"source": part.source}}
+            self._w.set("__header__", np.array(json.dumps(header)))
+        for f in self._fields:
+            self._w.add(f, getattr(part, f))
+
+    def rows(self, name: str, a: int, b: int) -> Any:
+        """Rows ``[a, b)`` of a field added so far."""
+        assert self._w is not None
+        return self._w.rows(name, a, b)
+
+    def add_times(self, t_gps_s: Any, sd_t_s: Any) -> None:
+        """The next block's ``t_gps_s`` and ``sd_t_s`` (s), in the order of the shots."""
+        assert self._w is not None
+        self._w.add("t_gps_s", np.asarray(t_gps_s, np.float64))
+        self._w.add("sd_t_s", np.asarray(sd_t_s, np.float64))
 
 
 def read_photos(path: Path) -> PhotoTimes:

@@ -146,7 +146,7 @@ def run_project(
     def build_sync() -> Built:
         from mobilemap.pipeline.sync_step import run_sync
 
-        res = run_sync(root, inputs=inputs)
+        res = run_sync(root, inputs=inputs, keep_shots=False)  # by parts: bounded memory
         acc = {**res.accounting(), **report_accounting(inputs.reports, inputs.rel)}
         return res.summary_lines()[0], res.warnings, res.failed_checks, acc
 

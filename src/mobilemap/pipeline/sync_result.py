@@ -15,7 +15,34 @@ from mobilemap.sync.clock import ClockCrossCheck, ClockFit
 from mobilemap.sync.columns import ColumnCheck
 from mobilemap.sync.shots import ShotTiming
 
-__all__ = ["SyncResult", "timing_warnings"]
+__all__ = ["ShotStats", "SyncResult", "timing_warnings"]
+
+
+@dataclass(frozen=True)
+class ShotStats:
+    """Shots, timed shots, zero shots, and the median and largest finite time sd (s, NaN when
+    none) of a stream: what the sync stage reports of its shots."""
+
+    n: int
+    n_timed: int
+    n_zero: int
+    n_sd: int
+    sd_median_s: float
+    sd_max_s: float
+
+    @classmethod
+    def of(cls, shots: ScanShots) -> ShotStats:
+        return cls.from_arrays(len(shots), shots.t_gps_s, shots.sd_t_s, int(shots.is_zero.sum()))
+
+    @classmethod
+    def from_arrays(cls, n: int, t_gps_s: np.ndarray, sd_t_s: np.ndarray, n_zero: int) -> ShotStats:
+        """From every shot's time and sd (s) and the count of zero shots."""
+        sd = sd_t_s[np.isfinite(sd_t_s)]
+        return cls(
+            n=n, n_timed=int(np.isfinite(t_gps_s).sum()), n_zero=n_zero, n_sd=int(sd.size),
+            sd_median_s=float(np.median(sd)) if sd.size else float("nan"),
+            sd_max_s=float(np.max(sd)) if sd.size else float("nan"),
+        )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,6 +95,12 @@ class SyncResult:
     clock_source: str = "ahrs"
     clock_cross_check: ClockCrossCheck | None = None
     photo_times: PhotoTimesResult | None = None
+    stats: ShotStats | None = None
+
+    @property
+    def shot_stats(self) -> ShotStats:
+        """The counts and time sd of the shots (``stats``, else from ``shots``)."""
+        return self.stats if self.stats is not None else ShotStats.of(self.shots)
 
     @property
     def failed_checks(self) -> list[str]:
@@ -77,13 +110,12 @@ class SyncResult:
 
     def accounting(self) -> dict[str, int]:
         """Shots timed, untimed (no time), zero (no return)."""
-        s = self.shots
-        timed = np.isfinite(s.t_gps_s)
+        s = self.shot_stats
         return {
-            "shots": len(s),
-            "shots_timed": int(timed.sum()),
-            "shots_untimed": int((~timed).sum()),
-            "shots_zero": int(s.is_zero.sum()),
+            "shots": s.n,
+            "shots_timed": s.n_timed,
+            "shots_untimed": s.n - s.n_timed,
+            "shots_zero": s.n_zero,
         }
 
     def timing_doc(self) -> dict[str, Any]:
@@ -108,19 +140,18 @@ class SyncResult:
     def summary_lines(self) -> list[str]:
         """Lines for the CLI."""
         t = self.timing
-        s = self.shots
-        fin = np.isfinite(s.sd_t_s)
+        s = self.shot_stats
         lines = [
-            f"scanner: {len(s)} shots ({int(s.is_zero.sum())} zero) in {len(self.file_names)}"
+            f"scanner: {s.n} shots ({s.n_zero} zero) in {len(self.file_names)}"
             f" .bin files, {t.n_runs} uninterrupted runs, {t.pauses_gps_s.shape[0]} pauses",
             f"{self.clock_fit.summary()} [{self.clock_source}]",
             *([self.clock_cross_check.summary()] if self.clock_cross_check is not None else []),
             f"shot period {t.shot_period_s * 1e6:.4f} us, latency {t.latency_s * 1e3:.2f} ms"
             f" (sd {t.sd_latency_s * 1e3:.2f} ms, {self.latency_source}), announcement scatter"
             f" {t.fit_rms_s * 1e3:.3f} ms",
-            f"shot time sd: median {np.median(s.sd_t_s[fin]) * 1e3:.2f} ms, max"
-            f" {np.max(s.sd_t_s[fin]) * 1e3:.2f} ms"
-            if fin.any()
+            f"shot time sd: median {s.sd_median_s * 1e3:.2f} ms, max"
+            f" {s.sd_max_s * 1e3:.2f} ms"
+            if s.n_sd
             else "shot time sd: none",
         ]
         for a, b in t.pauses_gps_s.tolist():
@@ -138,8 +169,8 @@ class SyncResult:
         t, m = self.timing, self.clock_fit.model
         return {
             "project_dir": str(self.project_dir),
-            "n_shots": len(self.shots),
-            "n_zero_shots": int(self.shots.is_zero.sum()),
+            "n_shots": self.shot_stats.n,
+            "n_zero_shots": self.shot_stats.n_zero,
             "n_files": len(self.file_names),
             "n_runs": t.n_runs,
             "pauses_gps_s": t.pauses_gps_s.tolist(),
@@ -155,7 +186,7 @@ class SyncResult:
             "clock_cross_check": None
             if self.clock_cross_check is None
             else self.clock_cross_check.to_dict(),
-            "median_sd_t_s": float(np.nanmedian(self.shots.sd_t_s)),
+            "median_sd_t_s": self.shot_stats.sd_median_s,
             "n_missing_shot_ids": t.n_missing_shot_ids,
             "columns_agree": None if self.column_check is None else self.column_check.agrees,
             "photos": None if self.photo_times is None else self.photo_times.to_dict(),

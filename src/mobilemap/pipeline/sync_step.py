@@ -34,22 +34,24 @@ from __future__ import annotations
 
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mobilemap.errors import ConfigError, EstimationError
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.io.gx_stream import decode_capture_files
+from mobilemap.io.gx_stream import GxStream, decode_capture_files
 from mobilemap.io.pcap import read_scanner_capture
 from mobilemap.io.report import OnError, check_on_error
 from mobilemap.pipeline import products
 from mobilemap.pipeline.clock_step import laptop_clock
 from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.photo_step import photo_times
-from mobilemap.pipeline.sync_result import SyncResult, timing_warnings
+from mobilemap.pipeline.sync_result import ShotStats, SyncResult, timing_warnings
 from mobilemap.project import resolve_scanner_latency
-from mobilemap.sync.columns import ColumnCheck, check_columns, split_columns
-from mobilemap.sync.shots import estimate_shot_times
+from mobilemap.records import ScanShots
+from mobilemap.sync.columns import ColumnCheck, ColumnCheckByBlocks, check_columns, split_columns
+from mobilemap.sync.shots import ShotTiming, StreamSlots, estimate_shot_times, fit_shot_clock
 
 __all__ = ["SyncResult", "run_sync"]
 
@@ -94,6 +96,7 @@ def run_sync(
     clock_source: str | None = None,
     inputs: ProjectInputs | None = None,
     allow_outside_paths: bool = False,
+    keep_shots: bool = True,
 ) -> SyncResult:
     """Time-stamp every laser shot of a project and write ``products/shots.npz``.
 
@@ -123,6 +126,11 @@ def run_sync(
         ``on_error``).
     allow_outside_paths : bool
         Accept ``project.toml`` paths outside the project folder (when ``inputs`` is not given).
+    keep_shots : bool
+        Return the shots in ``SyncResult.shots``. False (with ``write`` and not ``plot``):
+        decode, time-stamp and write them by parts through ``products/shots.npz`` (the same
+        file) in memory bounded but for the shot times (``SyncResult.shots`` then empty, the
+        counts in ``SyncResult.stats``).
 
     Returns
     -------
@@ -164,10 +172,33 @@ def run_sync(
     )
     clock_fit, ld_src = clk.fit, clk.logger_delay_source
     warnings.extend(clk.warnings)
-    stream = decode_capture_files(cap, policy, scan_name)
+    written: dict[str, Path] = {}
+    lat, sd_lat, lat_src = _latency(inputs, latency_s, sd_latency_s)
+    opt = inputs.options("sync")
+    tau = float(turn_periods if turn_periods is not None else opt.get("turn_periods", 1.0))
+    sc = inputs.setting("sensors.scanner")
+    period = 1.0 / sc.shot_rate_hz if sc is not None else None
+    timing_kw = dict(
+        clock=clock_fit.model, latency_s=lat, sd_latency_s=sd_lat, turn_periods=tau,
+        shot_period_s=period,
+    )  # fmt: skip
+    res_rad = abs(np.deg2rad(sc.h_step_deg)) if sc is not None and sc.h_step_deg else None
+    stats = None
+    col_check: ColumnCheckByBlocks | None = None
+    if write and not keep_shots and not plot:  # bounded memory: by parts through the file
+        # the angle split can put a change one or two shots off where the noise is large
+        col_check = ColumnCheckByBlocks(resolution_rad=res_rad, tolerance=2)
+        with products.ShotsWriter(root / "products" / products.SHOTS) as sw:
+            stream, timing, stats = _stream_shots(inputs, cap, scan_name, sw, timing_kw, col_check)
+        written["shots"] = sw.path
+    else:
+        stream = decode_capture_files(cap, policy, scan_name)
+        timing = estimate_shot_times(
+            stream.shots, stream.t_ann_pc_s, file_last_shot_id=stream.file_last_shot_id,
+            file_last_column_id=stream.file_last_column_id, **timing_kw,  # type: ignore[arg-type]
+        )  # fmt: skip
     warnings.extend(stream.warnings)
-    shots, t_ann, names = stream.shots, stream.t_ann_pc_s, stream.names
-    last_sid, last_col = stream.file_last_shot_id, stream.file_last_column_id
+    names = stream.names
     inputs.keep("scanner.gx", stream.report)
     gx_report = stream.report
     if sum(gx_report.rejected_by_reason.values()):
@@ -176,38 +207,23 @@ def run_sync(
         )
     # the file markers' columns are primary; the horizontal-angle jumps (7.5.2) check them
     column_check: ColumnCheck | None = None
-    sc = inputs.setting("sensors.scanner")
-    res_rad = abs(np.deg2rad(sc.h_step_deg)) if sc is not None and sc.h_step_deg else None
     try:
-        split = split_columns(shots.h_angle_rad, is_zero=shots.is_zero, resolution_rad=res_rad)
-        # the angle split can put a change one or two shots off where the noise is large
-        column_check = check_columns(shots.column_id, split, tolerance=2)
+        if col_check is not None:
+            column_check = col_check.result()
+        else:
+            sh = stream.shots
+            split = split_columns(sh.h_angle_rad, is_zero=sh.is_zero, resolution_rad=res_rad)
+            column_check = check_columns(sh.column_id, split, tolerance=2)
         if not column_check.agrees:
             warnings.append(column_check.summary())
     except EstimationError as exc:
         warnings.append(f"column check by horizontal angle not possible: {exc}")
-    lat, sd_lat, lat_src = _latency(inputs, latency_s, sd_latency_s)
-    opt = inputs.options("sync")
-    tau = float(turn_periods if turn_periods is not None else opt.get("turn_periods", 1.0))
-    period = 1.0 / sc.shot_rate_hz if sc is not None else None
-    timing = estimate_shot_times(
-        shots,
-        t_ann,
-        clock=clock_fit.model,
-        latency_s=lat,
-        sd_latency_s=sd_lat,
-        turn_periods=tau,
-        shot_period_s=period,
-        file_last_shot_id=last_sid,
-        file_last_column_id=last_col,
-    )
     warnings.extend(timing_warnings(timing, names, period))
     # photos on the same GPS scale (11.2), from their file times or EXIF
     photos = None
     if inputs.has("photo_times") or inputs.has("photos"):
         photos = photo_times(inputs, clock_fit.model)
         warnings.extend(photos.warnings)
-    written: dict[str, Path] = {}
     result = SyncResult(
         project_dir=root,
         shots=timing.shots,
@@ -223,10 +239,12 @@ def run_sync(
         clock_source=clk.source,
         clock_cross_check=clk.cross_check,
         photo_times=photos,
+        stats=stats,
     )
     if write:
         out = root / "products"
-        written["shots"] = products.write_shots(out / products.SHOTS, timing.shots)
+        if "shots" not in written:
+            written["shots"] = products.write_shots(out / products.SHOTS, timing.shots)
         written["timing"] = products.write_json(out / products.SYNC, result.timing_doc())
         if photos is not None:
             written["photos"] = products.write_photos(out / products.PHOTOS, photos.times)
@@ -238,3 +256,54 @@ def run_sync(
         plot_sync(timing, png, clock_fit=clock_fit)
         written["plot"] = png
     return result
+
+
+#: shots time-stamped at a time when they go through the file by parts
+_BLOCK_ROWS = 1 << 18
+
+
+def _stream_shots(
+    inputs: ProjectInputs,
+    cap: Any,
+    scan_name: str,
+    sw: products.ShotsWriter,
+    timing_kw: dict[str, Any],
+    col_check: ColumnCheckByBlocks,
+) -> tuple[GxStream, ShotTiming, ShotStats]:
+    """Decode the capture's files into ``sw`` (their per-file slots kept), fit the shot clock,
+    then time-stamp the shots block by block from what ``sw`` holds (the same numbers as
+    :func:`~mobilemap.sync.shots.estimate_shot_times` on the whole).
+
+    Each file's angles, zero flags and columns go to ``col_check``. Returns the stream (its
+    shots empty), the timing and the shots' counts.
+    """
+    slots = StreamSlots()
+    n_zero = 0
+
+    def sink(part: ScanShots) -> None:
+        nonlocal n_zero
+        slots.add(part)
+        sw.add(part)
+        zero = part.is_zero
+        n_zero += int(zero.sum())
+        col_check.add(part.h_angle_rad, zero, part.column_id)
+
+    stream = decode_capture_files(cap, inputs.on_error, scan_name, sink=sink)
+    inputs.forget("scanner")  # the capture's bytes: every file is decoded
+    del cap
+    timing, sclock = fit_shot_clock(
+        slots.summary(), stream.t_ann_pc_s, file_last_shot_id=stream.file_last_shot_id,
+        file_last_column_id=stream.file_last_column_id, **timing_kw,
+    )  # fmt: skip
+    ords = sclock.ordinals()
+    ts, sds = [], []
+    for a in range(0, len(sw), _BLOCK_ROWS):
+        b = a + _BLOCK_ROWS
+        t, sd = sclock.times(
+            sw.rows("shot_id", a, b), sw.rows("column_id", a, b), sw.rows("file_index", a, b), ords
+        )
+        sw.add_times(t, sd)
+        ts.append(t)
+        sds.append(sd)
+    stats = ShotStats.from_arrays(len(sw), np.concatenate(ts), np.concatenate(sds), n_zero)
+    return stream, timing, stats

@@ -32,7 +32,14 @@ import numpy as np
 
 from mobilemap.errors import EstimationError, ValidationError
 
-__all__ = ["ColumnCheck", "ColumnSplit", "check_columns", "column_starts_from_ids", "split_columns"]
+__all__ = [
+    "ColumnCheck",
+    "ColumnCheckByBlocks",
+    "ColumnSplit",
+    "check_columns",
+    "column_starts_from_ids",
+    "split_columns",
+]
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -349,3 +356,79 @@ def check_columns(
         marker_only=m[~ok_m],
         angle_only=a[~ok_a],
     )
+
+
+class ColumnCheckByBlocks:
+    """:func:`check_columns` of :func:`split_columns` over a stream fed in parts, in memory
+    bounded by ``block_rows`` whatever the stream's length.
+
+    Parts (:meth:`add`) must end at the end of a marker column (a ``.bin`` file holds whole
+    columns). They are gathered into blocks of at least ``block_rows`` shots; each block is
+    split with the last marker column of the previous block before it, so that the column
+    start at the block's first shot is found by the angle jump like any other, and only the
+    starts of the block's own shots are counted. With ``resolution_rad`` given, every start the
+    whole-stream check finds is found (the statistic looks ``window`` shots each side, far less
+    than a column); without it each block estimates its own.
+
+    :meth:`result` gives the :class:`ColumnCheck` of the whole stream (shot indices in the
+    stream); it raises the first block's :class:`EstimationError` (no resolution to be had).
+    """
+
+    def __init__(
+        self, *, resolution_rad: float | None = None, tolerance: int = 0, block_rows: int = 1 << 18
+    ) -> None:
+        self.resolution_rad = resolution_rad
+        self.tolerance = tolerance
+        self.block_rows = block_rows
+        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._n_parts_rows = 0
+        self._ctx: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._row0 = 0  # stream row of the first shot not yet checked
+        self._found: list[tuple[int, int, int, np.ndarray, np.ndarray]] = []
+        self._error: EstimationError | None = None
+
+    def add(self, h_angle_rad: np.ndarray, is_zero: np.ndarray, column_id: np.ndarray) -> None:
+        """The next shots of the stream (ending at a column's end): angle, zero flag, column."""
+        if self._error is not None:
+            return
+        self._parts.append((np.array(h_angle_rad, np.float64), np.array(is_zero, bool),
+                            np.array(column_id)))  # fmt: skip
+        self._n_parts_rows += len(h_angle_rad)
+        if self._n_parts_rows >= self.block_rows:
+            try:
+                self._check()
+            except EstimationError as exc:  # raised by result(); nothing more to check
+                self._error = exc
+                self._parts = []
+
+    def _check(self) -> None:
+        if not self._parts:
+            return
+        own = [np.concatenate([p[k] for p in self._parts]) for k in range(3)]
+        self._parts, self._n_parts_rows = [], 0
+        ctx = self._ctx
+        n_ctx = 0 if ctx is None else ctx[0].size
+        h, z, c = (own if ctx is None else [np.concatenate([ctx[k], own[k]]) for k in range(3)])
+        split = split_columns(h, is_zero=z, resolution_rad=self.resolution_rad)
+        chk = check_columns(c, split, tolerance=self.tolerance)
+        m = column_starts_from_ids(c)
+        m_own, a_own = m[m >= n_ctx], split.starts[split.starts >= n_ctx]
+        mo, ao = chk.marker_only[chk.marker_only >= n_ctx], chk.angle_only[chk.angle_only >= n_ctx]
+        off = self._row0 - n_ctx
+        self._found.append((m_own.size, a_own.size, m_own.size - mo.size, mo + off, ao + off))
+        self._row0 += own[0].size
+        last = int(m[-1]) if m.size else 0  # the block's last marker column, before the next
+        self._ctx = (h[last:], z[last:], c[last:])
+
+    def result(self) -> ColumnCheck:
+        """The check of everything added."""
+        if self._error is not None:
+            raise self._error
+        self._check()
+        f = self._found
+        return ColumnCheck(
+            n_marker=sum(x[0] for x in f), n_angle=sum(x[1] for x in f),
+            n_agree=sum(x[2] for x in f),
+            marker_only=np.concatenate([x[3] for x in f]) if f else np.zeros(0, np.int64),
+            angle_only=np.concatenate([x[4] for x in f]) if f else np.zeros(0, np.int64),
+        )  # fmt: skip

@@ -35,6 +35,7 @@ missing from the stream (columns a reader had to reject) are counted in
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +44,16 @@ from mobilemap.errors import EstimationError, ValidationError
 from mobilemap.records import DEFAULT_SCANNER_LATENCY_S, DEFAULT_SD_SCANNER_LATENCY_S, ScanShots
 from mobilemap.timebase import ClockModel
 
-__all__ = ["ShotTiming", "estimate_shot_times", "shot_slots", "timestamp_shots"]
+__all__ = [
+    "ShotClock",
+    "ShotTiming",
+    "StreamSlots",
+    "StreamSummary",
+    "estimate_shot_times",
+    "fit_shot_clock",
+    "shot_slots",
+    "timestamp_shots",
+]
 
 #: Default announcement latency after the pair's last shot and its sd, s (7.5.2: 0.01-0.02 s,
 #: taken as uniform over that range): the one default of :mod:`mobilemap.records`.
@@ -59,7 +69,8 @@ class ShotTiming:
     ----------
     shots : ScanShots
         The input shots, same order and ids, ``t_gps_s`` and ``sd_t_s`` filled (NaN for the shots
-        of :attr:`untimed_files`).
+        of :attr:`untimed_files`); empty when the shots were timed by blocks
+        (:func:`fit_shot_clock`, :meth:`ShotClock.times`).
     shot_period_s, sd_shot_period_s : float
         Estimated shot period and its sd, s (GPS seconds).
     turn_periods : float
@@ -99,6 +110,8 @@ class ShotTiming:
         Scatter of the announcements about the fitted runs, s.
     pause_threshold_s : float
         Threshold used to detect pauses, s.
+    n_shots : int
+        Shots of the stream.
     """
 
     shots: ScanShots
@@ -122,6 +135,7 @@ class ShotTiming:
     n_missing_shot_ids: int
     fit_rms_s: float
     pause_threshold_s: float
+    n_shots: int = -1
 
     @property
     def n_runs(self) -> int:
@@ -130,7 +144,7 @@ class ShotTiming:
 
     def summary(self) -> str:
         return (
-            f"{len(self.shots)} shots in {self.file_index.size} files, {self.n_runs} runs,"
+            f"{self.n_shots} shots in {self.file_index.size} files, {self.n_runs} runs,"
             f" {self.pauses_gps_s.shape[0]} pauses; shot period {self.shot_period_s * 1e6:.4f} us"
             f" (sd {self.sd_shot_period_s * 1e9:.3f} ns), latency {self.latency_s * 1e3:.2f} ms"
             f" (sd {self.sd_latency_s * 1e3:.2f} ms), announcement scatter"
@@ -157,25 +171,6 @@ def shot_slots(shots: ScanShots, turn_periods: float = 1.0) -> np.ndarray:
     if sid.size == 0:
         return np.zeros(0)
     return (sid - sid[0]).astype(np.float64) + turn_periods * _column_ordinal(shots)
-
-
-def _check_stream(shots: ScanShots) -> None:
-    sid = shots.shot_id.astype(np.int64)
-    d = np.diff(sid)
-    if np.any(d <= 0):
-        i = int(np.flatnonzero(d <= 0)[0]) + 1
-        raise ValidationError(
-            f"shot_id must increase along the stream: row {i} has shot_id {sid[i]} after"
-            f" {sid[i - 1]}"
-        )
-    fi = shots.file_index.astype(np.int64)
-    df = np.diff(fi)
-    if np.any(df < 0):
-        i = int(np.flatnonzero(df < 0)[0]) + 1
-        raise ValidationError(
-            f"file_index must not decrease along the stream: row {i} (shot_id {sid[i]}) is in"
-            f" file {fi[i]} after file {fi[i - 1]}"
-        )
 
 
 def estimate_shot_times(
@@ -231,39 +226,239 @@ def estimate_shot_times(
         No usable announcement, or no interval to estimate the shot period from and no
         ``shot_period_s``.
     """
-    _check_stream(shots)
+    slots = StreamSlots()
+    slots.add(shots)
+    timing, sclock = fit_shot_clock(
+        slots.summary(), announcements_t_pc_s, clock=clock, latency_s=latency_s,
+        sd_latency_s=sd_latency_s, turn_periods=turn_periods, shot_period_s=shot_period_s,
+        file_last_shot_id=file_last_shot_id, file_last_column_id=file_last_column_id,
+        pause_threshold_s=pause_threshold_s, reject_sigma=reject_sigma,
+    )  # fmt: skip
+    t, sd = sclock.times(shots.shot_id, shots.column_id, shots.file_index, sclock.ordinals())
+    return dataclasses.replace(timing, shots=shots.replace(t_gps_s=t, sd_t_s=sd))
+
+
+class _ColumnOrdinals:
+    """:func:`_column_ordinal` of a stream fed block by block: both of its forms (column ids
+    relative to the first; the count of (file, column) changes), carried across blocks."""
+
+    def __init__(self) -> None:
+        self.c_first: int | None = None
+        self.prev: tuple[int, int] = (0, 0)
+        self.count = 0
+
+    def feed(self, c: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if c.size == 0:
+            return c.copy(), c.copy()
+        change = np.empty(c.size, bool)
+        if self.c_first is None:
+            self.c_first = int(c[0])
+            change[0] = False
+        else:
+            change[0] = (c[0] != self.prev[0]) | (f[0] != self.prev[1])
+        change[1:] = (c[1:] != c[:-1]) | (f[1:] != f[:-1])
+        by_change = self.count + np.cumsum(change)
+        self.count, self.prev = int(by_change[-1]), (int(c[-1]), int(f[-1]))
+        return c - self.c_first, by_change
+
+
+@dataclass(frozen=True, eq=False)
+class StreamSummary:
+    """What the timing reads of a stream's shots, per file (:class:`StreamSlots`).
+
+    ``files`` (F,) the files in stream order; ``first_sid``, ``last_sid`` (F,) int64 their
+    first and last shot ids; ``first_ord``, ``last_ord`` (F,) int64 the column ordinals
+    (:func:`_column_ordinal`) of those shots; ``last_col`` (F,) the column id of each file's
+    last shot; ``n``, ``sid0``, ``c_first``: shots, first shot id and first column id;
+    ``monotone``: column ids never decrease along the stream.
+    """
+
+    n: int
+    sid0: int
+    sid_last: int
+    c_first: int
+    monotone: bool
+    files: np.ndarray
+    first_sid: np.ndarray
+    first_ord: np.ndarray
+    last_sid: np.ndarray
+    last_ord: np.ndarray
+    last_col: np.ndarray
+
+
+class StreamSlots:
+    """Accumulates, block by block in stream order, what :func:`fit_shot_clock` needs of the
+    shots (per file: first and last shot id and column ordinal), checking the stream's order
+    as :func:`estimate_shot_times` does."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._ord = _ColumnOrdinals()
+        self._last: tuple[int, int, int] | None = None  # shot id, file, column of the last row
+        self._monotone = True
+        names = ("files", "first_sid", "first_a", "first_b", "last_sid", "last_a", "last_b")
+        self._cols: dict[str, list[np.ndarray]] = {k: [] for k in (*names, "last_col")}
+
+    def add(self, shots: ScanShots) -> None:
+        """The next block of the stream."""
+        sid = shots.shot_id.astype(np.int64)
+        fi = shots.file_index.astype(np.int64)
+        c = shots.column_id.astype(np.int64)
+        if sid.size == 0:
+            return
+        p = self._last
+        sid_p = sid if p is None else np.concatenate([[p[0]], sid])
+        fi_p = fi if p is None else np.concatenate([[p[1]], fi])
+        off = self.n - (0 if p is None else 1)  # row of sid_p[0] in the stream
+        d = np.diff(sid_p)
+        if np.any(d <= 0):
+            i = int(np.flatnonzero(d <= 0)[0]) + 1
+            raise ValidationError(
+                f"shot_id must increase along the stream: row {off + i} has shot_id"
+                f" {sid_p[i]} after {sid_p[i - 1]}"
+            )
+        df = np.diff(fi_p)
+        if np.any(df < 0):
+            i = int(np.flatnonzero(df < 0)[0]) + 1
+            raise ValidationError(
+                f"file_index must not decrease along the stream: row {off + i} (shot_id"
+                f" {sid_p[i]}) is in file {fi_p[i]} after file {fi_p[i - 1]}"
+            )
+        c_p = c if p is None else np.concatenate([[p[2]], c])
+        self._monotone &= bool(np.all(np.diff(c_p) >= 0))
+        ord_a, ord_b = self._ord.feed(c, fi)
+        starts = np.flatnonzero(np.diff(fi) != 0) + 1
+        if p is None or fi[0] != p[1]:
+            starts = np.concatenate([[0], starts])
+        ends = np.concatenate([starts[1:], [sid.size]]) - 1
+        s0 = int(starts[0]) if starts.size else sid.size
+        last = {"last_sid": sid, "last_a": ord_a, "last_b": ord_b, "last_col": c}
+        if s0 > 0:  # the open file goes on: its last row moves
+            for k, v in last.items():
+                self._cols[k][-1][-1] = v[s0 - 1]
+        if starts.size:
+            first = {"files": fi, "first_sid": sid, "first_a": ord_a, "first_b": ord_b}
+            for k, v in first.items():
+                self._cols[k].append(v[starts])
+            for k, v in last.items():
+                self._cols[k].append(v[ends])
+        self.n += sid.size
+        self._last = (int(sid[-1]), int(fi[-1]), int(c[-1]))
+
+    def summary(self) -> StreamSummary:
+        """The per-file summary of what was added."""
+        v = {k: np.concatenate(x) if x else np.zeros(0, np.int64) for k, x in self._cols.items()}
+        mono = self._monotone
+        return StreamSummary(
+            n=self.n, sid0=int(v["first_sid"][0]) if self.n else 0,
+            sid_last=self._last[0] if self._last else 0,
+            c_first=self._ord.c_first or 0, monotone=mono, files=v["files"],
+            first_sid=v["first_sid"], first_ord=v["first_a"] if mono else v["first_b"],
+            last_sid=v["last_sid"], last_ord=v["last_a"] if mono else v["last_b"],
+            last_col=v["last_col"],
+        )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class ShotClock:
+    """The fitted shot clock of :func:`fit_shot_clock`: every shot's time and sd by blocks.
+
+    :meth:`times` gives, for a block of the stream (fed in stream order, with the
+    :meth:`ordinals` of one walk), what :func:`estimate_shot_times` gives those rows.
+    """
+
+    t0: float
+    dt: float
+    e_r: np.ndarray
+    cov: np.ndarray
+    run_of_file: np.ndarray
+    files: np.ndarray
+    var_clk: np.ndarray
+    sd_latency_s: float
+    turn_periods: float
+    sid0: int
+    monotone: bool
+
+    def ordinals(self) -> _ColumnOrdinals:
+        """The column-ordinal state of one walk over the stream (from its first shot)."""
+        return _ColumnOrdinals()
+
+    def times(
+        self,
+        shot_id: np.ndarray,
+        column_id: np.ndarray,
+        file_index: np.ndarray,
+        ords: _ColumnOrdinals,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``t_gps_s``, ``sd_t_s`` (M,) s of the next block of the stream (NaN: untimed), from
+        its shots' ids, column ids and file indices (M,)."""
+        sid = np.asarray(shot_id).astype(np.int64)
+        fi = np.asarray(file_index).astype(np.int64)
+        ord_a, ord_b = ords.feed(np.asarray(column_id).astype(np.int64), fi)
+        slot = (sid - self.sid0).astype(np.float64) + self.turn_periods * (
+            ord_a if self.monotone else ord_b
+        )
+        row_file = np.searchsorted(self.files, fi)
+        r_shot = self.run_of_file[row_file]
+        ok = r_shot >= 0
+        t = np.full(sid.size, np.nan)
+        sd = np.full(sid.size, np.nan)
+        rs = np.where(ok, r_shot, 0)
+        t[ok] = self.t0 + self.e_r[rs[ok]] + self.dt * slot[ok]
+        # fit variance: J C J^T with J = [slot, 1 at the run]
+        cov = self.cov
+        var_fit = cov[0, 0] * slot**2 + 2.0 * cov[0, 1 + rs] * slot + cov[1 + rs, 1 + rs]
+        var = var_fit + float(self.sd_latency_s) ** 2 + self.var_clk[row_file]
+        sd[ok] = np.sqrt(np.maximum(var[ok], 0.0))
+        return t, sd
+
+
+def fit_shot_clock(
+    summary: StreamSummary,
+    announcements_t_pc_s: np.ndarray,
+    *,
+    clock: ClockModel,
+    latency_s: float = DEFAULT_LATENCY_S,
+    sd_latency_s: float = DEFAULT_SD_LATENCY_S,
+    turn_periods: float = 1.0,
+    shot_period_s: float | None = None,
+    file_last_shot_id: np.ndarray | None = None,
+    file_last_column_id: np.ndarray | None = None,
+    pause_threshold_s: float | None = None,
+    reject_sigma: float = 5.0,
+) -> tuple[ShotTiming, ShotClock]:
+    """:func:`estimate_shot_times` from the per-file summary of a stream (:class:`StreamSlots`):
+    the timing (its ``shots`` empty) and the clock that times the shots block by block.
+
+    Parameters and errors as :func:`estimate_shot_times`.
+    """
     ann = np.asarray(announcements_t_pc_s, dtype=np.float64).ravel()
-    n = len(shots)
+    n = summary.n
     if n == 0:
         raise EstimationError("estimate_shot_times: the stream holds no shot")
-    fi = shots.file_index.astype(np.int64)
-    files = np.unique(fi)
+    files = summary.files
     if files[-1] >= ann.size:
         raise ValidationError(
             f"shots of file {files[-1]} but only {ann.size} announcement times given"
         )
     tau = float(turn_periods)
-    slot = shot_slots(shots, tau)
-    sid = shots.shot_id.astype(np.int64)
-    col = _column_ordinal(shots)
+    sid0 = summary.sid0
     # per file: last shot's slot (from the reader's counts when given), first shot's slot
-    last_row = np.searchsorted(fi, files, side="right") - 1
-    first_row = np.searchsorted(fi, files, side="left")
-    end_slot = slot[last_row].copy()
+    end_slot = (summary.last_sid - sid0).astype(np.float64) + tau * summary.last_ord
     if file_last_shot_id is not None:
         ls = np.asarray(file_last_shot_id, dtype=np.int64)[files]
         lc = (
             np.asarray(file_last_column_id, dtype=np.int64)[files]
             if file_last_column_id is not None
-            else shots.column_id.astype(np.int64)[last_row]
+            else summary.last_col
         )
         # same offsets as shot_slots: shot ids and column ids relative to the first shot's
-        c0 = int(shots.column_id[0]) - int(col[0])
-        if np.all(np.diff(shots.column_id.astype(np.int64)) >= 0):
-            end_slot = (ls - sid[0]) + tau * (lc - c0)
+        c0 = summary.c_first
+        if summary.monotone:
+            end_slot = (ls - sid0) + tau * (lc - c0)
         else:
-            end_slot = (ls - sid[0]) + tau * col[last_row]
-    first_slot = slot[first_row]
+            end_slot = (ls - sid0) + tau * summary.last_ord
+    first_slot = (summary.first_sid - sid0).astype(np.float64) + tau * summary.first_ord
     a_pc = ann[files]
     has = np.isfinite(a_pc)
     if not has.any():
@@ -336,21 +531,6 @@ def estimate_shot_times(
             run_f[k] = q
         else:
             untimed.append(k)
-    # --- shot times and their sd
-    row_file = np.searchsorted(files, fi)
-    r_shot = run_f[row_file]
-    ok = r_shot >= 0
-    t = np.full(n, np.nan)
-    sd = np.full(n, np.nan)
-    rs = np.where(ok, r_shot, 0)
-    t[ok] = t0 + e_r[rs[ok]] + dt * slot[ok]
-    # fit variance: J C J^T with J = [slot, 1 at the run]
-    var_fit = cov[0, 0] * slot**2 + 2.0 * cov[0, 1 + rs] * slot + cov[1 + rs, 1 + rs]
-    # clock model at the announcement of the file (or of the run's nearest one)
-    a_ref = np.where(has, a_pc, np.interp(np.arange(files.size), ai, a_pc[ai]))
-    var_clk = np.asarray(clock.sd_at(a_ref, include_scatter=False)) ** 2
-    var = var_fit + float(sd_latency_s) ** 2 + var_clk[row_file]
-    sd[ok] = np.sqrt(np.maximum(var[ok], 0.0))
     # --- per-file and pause summaries
     pe = np.full(files.size, np.nan)
     fr = run_f >= 0
@@ -363,10 +543,12 @@ def estimate_shot_times(
     pauses_mask = cut[cut_k]
     used = np.zeros(files.size, bool)
     used[ai] = use
-    missing = int(sid[-1] - sid[0] + 1 - n)
-    out_shots = shots.replace(t_gps_s=t, sd_t_s=sd)
-    return ShotTiming(
-        shots=out_shots,
+    missing = int(summary.sid_last - sid0 + 1 - n)
+    # clock model at the announcement of the file (or of the run's nearest one)
+    a_ref = np.where(has, a_pc, np.interp(np.arange(files.size), ai, a_pc[ai]))
+    var_clk = np.asarray(clock.sd_at(a_ref, include_scatter=False)) ** 2
+    timing = ShotTiming(
+        shots=ScanShots.empty(),
         shot_period_s=dt,
         sd_shot_period_s=float(np.sqrt(cov[0, 0])),
         turn_periods=tau,
@@ -387,7 +569,15 @@ def estimate_shot_times(
         n_missing_shot_ids=missing,
         fit_rms_s=rms,
         pause_threshold_s=thr,
+        n_shots=n,
     )
+    sclock = ShotClock(
+        t0=t0, dt=dt, e_r=e_r, cov=cov, run_of_file=run_f, files=files, var_clk=var_clk,
+        sd_latency_s=float(sd_latency_s), turn_periods=tau, sid0=sid0, monotone=summary.monotone,
+    )  # fmt: skip
+    return timing, sclock
+
+
 
 
 def _fit_runs(
