@@ -16,6 +16,7 @@ once through ``run_project``. Against it:
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 from pathlib import Path
 
@@ -139,6 +140,52 @@ def test_background_trajectory_is_the_serial_one(project: Path, tmp_path: Path, 
         runs[serial] = copy / "products"
     assert Trajectory.load(runs["0"] / name) == Trajectory.load(runs["1"] / name)
     assert np.array_equal(_points(runs["0"] / "cloud.laz"), _points(runs["1"] / "cloud.laz"))
+
+
+def test_shots_read_by_blocks_give_the_same_plan(project: Path) -> None:
+    """products/shots.npz walked by blocks of rows (the run's path) plans the chunks of the
+    shots in memory: the same points, zero neighbours across block edges, report."""
+    shots, traj, cal, crs = _inputs(project)
+    mem = plan_chunks(shots, traj, cal, crs=crs, chunk_points=9_000)
+    f = products.open_shots(project / "products" / products.SHOTS)
+    try:
+        assert len(f) == len(shots) and f.block(100, 200) == shots.select(slice(100, 200))
+        # block edges between a shot and a zero shot of its column, each way round
+        z, col = shots.is_zero, shots.column_id
+        edge = (col[1:] == col[:-1]) & (z[1:] != z[:-1]) & (np.arange(1, len(z)) > 1000)
+        k = int(np.flatnonzero(edge & z[1:])[0]) + 1
+        j = int(np.flatnonzero(edge & z[:-1])[0]) + 1
+        by = plan_chunks(f, traj, cal, crs=crs, chunk_points=9_000, block_rows=k)
+        by_j = plan_chunks(f, traj, cal, crs=crs, chunk_points=9_000, block_rows=j)
+        assert by_j.report_parts()["n_zero_neighbour"] == mem.report_parts()["n_zero_neighbour"]
+        pm, pb = list(mem.chunks()), list(by.chunks())
+        zj = np.concatenate([by_j.cloud(run_chunk(c)).zero_neighbour for c in by_j.chunks()])
+        assert [(c.a, c.b) for c in pm] == [(c.a, c.b) for c in pb] and len(pm) > 2
+        for cm, cb in zip(pm, pb, strict=True):
+            assert np.array_equal(cm.t_gps_s, cb.t_gps_s) and np.array_equal(cm.xyz_s_m, cb.xyz_s_m)
+            assert np.array_equal(cm.sd_t_s, cb.sd_t_s)
+            zm, zb = mem.cloud(run_chunk(cm)), by.cloud(run_chunk(cb))
+            assert zm == zb
+        zm = np.concatenate([mem.cloud(run_chunk(c)).zero_neighbour for c in mem.chunks()])
+        assert np.array_equal(zj, zm)
+        rm, rb = mem.report_parts(), by.report_parts()
+        assert np.array_equal(rm.pop("skipped_shot_id"), rb.pop("skipped_shot_id"))  # type: ignore[arg-type]
+        assert rm == rb
+        assert np.array_equal(mem.extent(), by.extent())
+    finally:
+        f.close()
+
+
+def test_sync_by_parts_equals_the_whole(project: Path) -> None:
+    """The run's sync (files decoded, timed and written by parts) writes the shots that
+    run_sync keeping them in memory computes, with the same timing and column check."""
+    from mobilemap.pipeline.sync_step import run_sync
+
+    whole = run_sync(project, write=False)
+    parts = products.read_shots(project / "products" / products.SHOTS)
+    assert parts == whole.shots and len(parts) > 50_000
+    doc = json.loads((project / "products" / products.SYNC).read_text())  # written by the run
+    assert doc == json.loads(json.dumps(whole.timing_doc()))
 
 
 def test_runner_arguments(project: Path) -> None:

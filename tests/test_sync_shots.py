@@ -11,8 +11,8 @@ from mobilemap.errors import EstimationError, ValidationError
 from mobilemap.records import ScanShots
 from mobilemap.sync.camera import camera_times, exif2pc_s
 from mobilemap.sync.clock import fit_laptop_clock, serial_wire_time_s
-from mobilemap.sync.columns import check_columns, split_columns
-from mobilemap.sync.shots import estimate_shot_times, timestamp_shots
+from mobilemap.sync.columns import ColumnCheckByBlocks, check_columns, split_columns
+from mobilemap.sync.shots import StreamSlots, estimate_shot_times, fit_shot_clock, timestamp_shots
 from mobilemap.timebase import ClockModel
 
 GPS2UNIX = 315964800.0 - 15.0  # Unix - GPS in 2010 (15 leap seconds)
@@ -220,6 +220,94 @@ def test_columns_from_angle_jumps_match_markers() -> None:
     assert chk.angle_only.tolist() == [600]
     with pytest.raises(EstimationError, match="resolution"):
         split_columns(np.full(100, 0.3))
+
+
+def _blocks(n: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """Random cuts of rows [0, n): blocks of 1 to 2000 rows, across file boundaries."""
+    cuts = np.unique(np.r_[0, np.cumsum(rng.integers(1, 2000, n // 100 + 10)), n].clip(0, n))
+    return list(zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True))
+
+
+@pytest.mark.parametrize(("seed", "per_file", "counts"), [(3, False, False), (4, True, True)])
+def test_timing_by_blocks_equals_the_whole(seed: int, per_file: bool, counts: bool) -> None:
+    """The slots summed block by block, the clock fitted on them and the shots timed block by
+    block (the run's bounded-memory path) give estimate_shot_times' numbers to the last bit,
+    with scan-wide or per-file column numbers and with the reader's last shot and column."""
+    s = make_stream(seed, n_pause=2)
+    sh = s["shots"]
+    ann = s["ann_pc"].copy()
+    ann[7] = np.nan  # a file timed from its run
+    sh = sh.select(sh.column_id != 21)  # a column rejected: ids reserved
+    if per_file:  # column ids restart in every file: the ordinal counts the changes
+        sh = sh.replace(column_id=sh.column_id % 2)
+    kw: dict = dict(clock=_clock(s), latency_s=s["latency_s"], sd_latency_s=1e-3)
+    if counts:
+        last = np.searchsorted(sh.file_index, np.arange(sh.file_index.max() + 1), "right") - 1
+        kw.update(file_last_shot_id=sh.shot_id[last] + 3, file_last_column_id=sh.column_id[last])
+    whole = estimate_shot_times(sh, ann, **kw)
+    rng = np.random.default_rng(seed)
+    slots = StreamSlots()
+    parts = _blocks(len(sh), rng)
+    for a, b in parts:
+        slots.add(sh.select(slice(a, b)))
+    timing, clk = fit_shot_clock(slots.summary(), ann, **kw)
+    ords = clk.ordinals()
+    got = [
+        clk.times(sh.shot_id[a:b], sh.column_id[a:b], sh.file_index[a:b], ords)
+        for a, b in _blocks(len(sh), rng)
+    ]
+    t, sd = np.concatenate([g[0] for g in got]), np.concatenate([g[1] for g in got])
+    assert np.array_equal(t, whole.shots.t_gps_s, equal_nan=True)
+    assert np.array_equal(sd, whole.shots.sd_t_s, equal_nan=True)
+    assert np.isfinite(t).mean() > 0.9 and len(parts) > 10
+    ok = np.isfinite(t)  # and right: against the simulated times
+    assert np.sqrt(np.mean((t[ok] - s["t_true"][sh.shot_id[ok].astype(int)]) ** 2)) < 2e-3
+    for f in ("end_slot", "pair_end_gps_s", "run_of_file", "pauses_gps_s", "late_files"):
+        assert np.array_equal(getattr(timing, f), getattr(whole, f), equal_nan=True), f
+    assert (timing.shot_period_s, timing.n_missing_shot_ids, timing.n_shots) == (
+        whole.shot_period_s,
+        whole.n_missing_shot_ids,
+        len(sh),
+    )
+    # the stream's order is checked across blocks, with the row in the stream
+    slots = StreamSlots()
+    slots.add(sh.select(slice(0, 500)))
+    with pytest.raises(ValidationError, match="row 500 has shot_id"):
+        slots.add(sh.select(slice(400, 900)))
+
+
+def test_column_check_by_blocks_equals_the_whole() -> None:
+    """Blocks of files, each split with the previous block's last column before it, find what
+    the split of the whole stream finds: the agreement and every disagreement."""
+    s = make_stream(5, n_pairs=80)
+    sh = s["shots"]
+    rng = np.random.default_rng(8)
+    cid, h = sh.column_id.copy(), sh.h_angle_rad.copy()
+    starts = np.flatnonzero(np.r_[True, cid[1:] != cid[:-1]])
+    for k in rng.choice(np.arange(1, starts.size - 1), 12, replace=False).tolist():
+        if k % 2:  # a marker start lost
+            cid[starts[k] : starts[k + 1]] = cid[starts[k] - 1]
+        else:  # an angle jump lost
+            h[starts[k] : starts[k + 1]] = h[starts[k] - 1]
+    h[1800:2100] = h[1799]  # the jump at the start of the second block lost (3 files a block)
+    res = np.deg2rad(0.005)
+    for angles, marks in ((sh.h_angle_rad, sh.column_id), (h, cid)):
+        whole = check_columns(marks, split_columns(angles, is_zero=sh.is_zero, resolution_rad=res))
+        by = ColumnCheckByBlocks(resolution_rad=res, block_rows=1500)  # 5 columns a block
+        cut = np.r_[0, np.flatnonzero(np.diff(sh.file_index)) + 1, len(sh)]
+        for a, b in zip(cut[:-1], cut[1:], strict=True):
+            by.add(angles[a:b], sh.is_zero[a:b], marks[a:b])
+        got = by.result()
+        assert (got.n_marker, got.n_angle, got.n_agree) == (
+            whole.n_marker, whole.n_angle, whole.n_agree
+        )  # fmt: skip
+        assert np.array_equal(got.marker_only, whole.marker_only)
+        assert np.array_equal(got.angle_only, whole.angle_only)
+    assert 1800 in whole.marker_only and whole.angle_only.size >= 5
+    by = ColumnCheckByBlocks(block_rows=1000)  # no resolution and no jump: the split's error
+    by.add(np.full(1200, 0.3), np.zeros(1200, bool), np.zeros(1200))
+    with pytest.raises(EstimationError, match="resolution"):
+        by.result()
 
 
 def test_camera_times() -> None:

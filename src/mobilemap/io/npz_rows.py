@@ -105,7 +105,8 @@ class NpzRows:
         """Rows ``[a, b)`` of member ``name`` (all rows by default), a new array."""
         off, dtype, shape = self._meta[name]
         if off < 0:
-            return np.array(self._load(name)[a:b])
+            whole = self._load(name)
+            return np.array(whole if whole.ndim == 0 else whole[a:b])
         if not shape:  # a scalar member
             out0 = np.empty((), dtype=dtype)
             self._fh.seek(off)

@@ -149,8 +149,7 @@ class SyncResult:
             f"shot period {t.shot_period_s * 1e6:.4f} us, latency {t.latency_s * 1e3:.2f} ms"
             f" (sd {t.sd_latency_s * 1e3:.2f} ms, {self.latency_source}), announcement scatter"
             f" {t.fit_rms_s * 1e3:.3f} ms",
-            f"shot time sd: median {s.sd_median_s * 1e3:.2f} ms, max"
-            f" {s.sd_max_s * 1e3:.2f} ms"
+            f"shot time sd: median {s.sd_median_s * 1e3:.2f} ms, max {s.sd_max_s * 1e3:.2f} ms"
             if s.n_sd
             else "shot time sd: none",
         ]

@@ -408,7 +408,7 @@ class ColumnCheckByBlocks:
         self._parts, self._n_parts_rows = [], 0
         ctx = self._ctx
         n_ctx = 0 if ctx is None else ctx[0].size
-        h, z, c = (own if ctx is None else [np.concatenate([ctx[k], own[k]]) for k in range(3)])
+        h, z, c = own if ctx is None else [np.concatenate([ctx[k], own[k]]) for k in range(3)]
         split = split_columns(h, is_zero=z, resolution_rad=self.resolution_rad)
         chk = check_columns(c, split, tolerance=self.tolerance)
         m = column_starts_from_ids(c)

@@ -578,8 +578,6 @@ def fit_shot_clock(
     return timing, sclock
 
 
-
-
 def _fit_runs(
     y: np.ndarray,
     s: np.ndarray,
