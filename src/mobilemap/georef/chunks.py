@@ -52,10 +52,10 @@ __all__ = [
 ]
 
 Float = NDArray[np.float64]
-#: points per chunk: about 100 MB of temporaries (inputs, coordinates, covariances, LAS record)
-CHUNK_POINTS = 250_000
-#: shots read at a time from the source (about 25 MB of a block of ScanShots)
-BLOCK_ROWS = 1 << 18
+#: points per chunk: about 40 MB of temporaries (inputs, coordinates, covariances, LAS record)
+CHUNK_POINTS = 100_000
+#: shots read at a time from the source (about 6 MB of a block of ScanShots)
+BLOCK_ROWS = 1 << 16
 
 
 @dataclass(frozen=True, eq=False)

@@ -375,7 +375,7 @@ class ColumnCheckByBlocks:
     """
 
     def __init__(
-        self, *, resolution_rad: float | None = None, tolerance: int = 0, block_rows: int = 1 << 18
+        self, *, resolution_rad: float | None = None, tolerance: int = 0, block_rows: int = 1 << 16
     ) -> None:
         self.resolution_rad = resolution_rad
         self.tolerance = tolerance
