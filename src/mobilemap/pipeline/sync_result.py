@@ -32,14 +32,15 @@ class ShotStats:
 
     @classmethod
     def of(cls, shots: ScanShots) -> ShotStats:
-        return cls.from_arrays(len(shots), shots.t_gps_s, shots.sd_t_s, int(shots.is_zero.sum()))
+        timed = int(np.isfinite(shots.t_gps_s).sum())
+        return cls.from_sd(len(shots), timed, shots.sd_t_s, int(shots.is_zero.sum()))
 
     @classmethod
-    def from_arrays(cls, n: int, t_gps_s: np.ndarray, sd_t_s: np.ndarray, n_zero: int) -> ShotStats:
-        """From every shot's time and sd (s) and the count of zero shots."""
+    def from_sd(cls, n: int, n_timed: int, sd_t_s: np.ndarray, n_zero: int) -> ShotStats:
+        """From the counts and every shot's time sd (s, NaN: untimed)."""
         sd = sd_t_s[np.isfinite(sd_t_s)]
         return cls(
-            n=n, n_timed=int(np.isfinite(t_gps_s).sum()), n_zero=n_zero, n_sd=int(sd.size),
+            n=n, n_timed=n_timed, n_zero=n_zero, n_sd=int(sd.size),
             sd_median_s=float(np.median(sd)) if sd.size else float("nan"),
             sd_max_s=float(np.max(sd)) if sd.size else float("nan"),
         )  # fmt: skip

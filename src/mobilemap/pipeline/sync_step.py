@@ -296,14 +296,14 @@ def _stream_shots(
         file_last_column_id=stream.file_last_column_id, **timing_kw,
     )  # fmt: skip
     ords = sclock.ordinals()
-    ts, sds = [], []
+    n_timed, sds = 0, []
     for a in range(0, len(sw), _BLOCK_ROWS):
         b = a + _BLOCK_ROWS
         t, sd = sclock.times(
             sw.rows("shot_id", a, b), sw.rows("column_id", a, b), sw.rows("file_index", a, b), ords
         )
         sw.add_times(t, sd)
-        ts.append(t)
-        sds.append(sd)
-    stats = ShotStats.from_arrays(len(sw), np.concatenate(ts), np.concatenate(sds), n_zero)
+        n_timed += int(np.isfinite(t).sum())
+        sds.append(sd)  # for their median: the one array of every shot kept
+    stats = ShotStats.from_sd(len(sw), n_timed, np.concatenate(sds), n_zero)
     return stream, timing, stats
