@@ -94,6 +94,28 @@ def _coords(
     )  # fmt: skip
 
 
+@njit(cache=True, inline="always", fastmath=_FM, error_model="numpy")
+def _rank1(
+    s00: float,
+    s01: float,
+    s02: float,
+    s11: float,
+    s12: float,
+    s22: float,
+    var: float,
+    c0: float,
+    c1: float,
+    c2: float,
+) -> tuple[float, float, float, float, float, float, float]:
+    """``S + var c c^T`` (the six unique terms of a symmetric 3x3) and its trace's share
+    ``var |c|^2``: one error source's rank-1 term of the covariance (written out, inlined)."""
+    return (
+        s00 + var * c0 * c0, s01 + var * c0 * c1, s02 + var * c0 * c2,
+        s11 + var * c1 * c1, s12 + var * c1 * c2, s22 + var * c2 * c2,
+        var * (c0 * c0 + c1 * c1 + c2 * c2),
+    )  # fmt: skip
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _run_xyz(
     t: Float, t_lo: float, dti: float, x0: Float, x1: Float, x2: Float,
@@ -251,76 +273,43 @@ def _run_cov(
         c0 = n00 * e0 + n01 * e1 + n02 * e2
         c1 = n10 * e0 + n11 * e1 + n12 * e2
         c2 = n20 * e0 + n21 * e1 + n22 * e2
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_rng = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr_rng = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
         # horizontal angle
         var = ca[22] * ca[22]
         e0, e1 = -rho * cg * sh, rho * cg * ch
         c0 = n00 * e0 + n01 * e1
         c1 = n10 * e0 + n11 * e1
         c2 = n20 * e0 + n21 * e1
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_ang = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr_ang = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
         # vertical angle
         var = ca[23] * ca[23]
         e0, e1, e2 = -rho * sg * ch, -rho * sg * sh, rho * cg
         c0 = n00 * e0 + n01 * e1 + n02 * e2
         c1 = n10 * e0 + n11 * e1 + n12 * e2
         c2 = n20 * e0 + n21 * e1 + n22 * e2
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_ang += var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
+        tr_ang += tr
         # boresight omega: R (e1 x b)
         var = ca[12] * ca[12]
         c0 = -r01 * b2 + r02 * b1
         c1 = -r11 * b2 + r12 * b1
         c2 = -r21 * b2 + r22 * b1
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_cal = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr_cal = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
         # boresight phi: R ((0, cos omega, sin omega) x b)
         var = ca[13] * ca[13]
         e0, e1, e2 = ca[15] * b2 - ca[16] * b1, ca[16] * b0, -ca[15] * b0
         c0 = r00 * e0 + r01 * e1 + r02 * e2
         c1 = r10 * e0 + r11 * e1 + r12 * e2
         c2 = r20 * e0 + r21 * e1 + r22 * e2
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_cal += var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
+        tr_cal += tr
         # boresight kappa: R R_s^b (e3 x x)
         var = ca[14] * ca[14]
         c0 = -n00 * x1 + n01 * x0
         c1 = -n10 * x1 + n11 * x0
         c2 = -n20 * x1 + n21 * x0
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_cal += var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
+        tr_cal += tr
         # lever arm: R diag(var) R^T
         v0, v1, v2 = ca[17], ca[18], ca[19]
         d00 = r00 * v0 * r00 + r01 * v1 * r01 + r02 * v2 * r02
@@ -340,13 +329,7 @@ def _run_cov(
         c1 = w1 * kc[31] + wm * kc[34] + (r10 * e0 + r11 * e1 + r12 * e2)
         c2 = w1 * kc[32] + wm * kc[35] + (r20 * e0 + r21 * e1 + r22 * e2)
         var = sd_t[q] * sd_t[q]
-        s00 += var * c0 * c0
-        s01 += var * c0 * c1
-        s02 += var * c0 * c2
-        s11 += var * c1 * c1
-        s12 += var * c1 * c2
-        s22 += var * c2 * c2
-        tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        s00, s01, s02, s11, s12, s22, tr_t = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
         sc[22, q] = s00
         sc[23, q] = s01
         sc[24, q] = s02

@@ -140,6 +140,19 @@ def monomials(s: Float) -> Float:
 
 
 @njit(cache=True, inline="always")
+def _add_rank1(s: Float, var: float, c0: float, c1: float, c2: float) -> float:
+    """``s += var c c^T`` on the upper triangle of the 3x3 ``s``; returns the trace's share
+    ``var |c|^2``: one error source's rank-1 term of the covariance (written out, inlined)."""
+    s[0, 0] += var * c0 * c0
+    s[0, 1] += var * c0 * c1
+    s[0, 2] += var * c0 * c2
+    s[1, 1] += var * c1 * c1
+    s[1, 2] += var * c1 * c2
+    s[2, 2] += var * c2 * c2
+    return var * (c0 * c0 + c1 * c1 + c2 * c2)
+
+
+@njit(cache=True, inline="always")
 def _cov_ned(
     i: int,
     wm: float,
@@ -255,13 +268,7 @@ def _cov_ned(
             c0 = r[0, 0] * q0 + r[0, 1] * q1 + r[0, 2] * q2
             c1 = r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
             c2 = r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
-        s[0, 0] += var * c0 * c0
-        s[0, 1] += var * c0 * c1
-        s[0, 2] += var * c0 * c2
-        s[1, 1] += var * c1 * c1
-        s[1, 2] += var * c1 * c2
-        s[2, 2] += var * c2 * c2
-        tr = var * (c0 * c0 + c1 * c1 + c2 * c2)
+        tr = _add_rank1(s, var, c0, c1, c2)
         if src == 0:
             tr_rng += tr
         elif src < 3:
@@ -284,13 +291,7 @@ def _cov_ned(
     c1 = v1 + r[1, 0] * q0 + r[1, 1] * q1 + r[1, 2] * q2
     c2 = v2 + r[2, 0] * q0 + r[2, 1] * q1 + r[2, 2] * q2
     var = var_t
-    s[0, 0] += var * c0 * c0
-    s[0, 1] += var * c0 * c1
-    s[0, 2] += var * c0 * c2
-    s[1, 1] += var * c1 * c1
-    s[1, 2] += var * c1 * c2
-    s[2, 2] += var * c2 * c2
-    tr_t = var * (c0 * c0 + c1 * c1 + c2 * c2)
+    tr_t = _add_rank1(s, var, c0, c1, c2)
     s[1, 0], s[2, 0], s[2, 1] = s[0, 1], s[0, 2], s[1, 2]
     trc[0], trc[1], trc[2], trc[3] = tr_pos, tr_att0, tr_att1, tr_att2
     trc[4], trc[5], trc[6], trc[7] = tr_rng, tr_ang, tr_cal, tr_t
