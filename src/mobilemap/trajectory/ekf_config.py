@@ -230,6 +230,9 @@ class EkfConfig:
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
     ahrs_imu: bool | None = None
     ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
+    ahrs_imu_accel_bias_frame: str = "nav"
+    ahrs_imu_gyro_z_sd_dps: float = 0.04
+    ahrs_imu_gyro_z_tau_s: float | None = None
     ahrs_imu_reaid_mgps: float = 0.3
     ahrs_imu_reaid_s: float = 10.0
     ahrs_imu_gap_s: float = 1.0
@@ -262,6 +265,11 @@ class EkfConfig:
         ):
             if not getattr(self, name) > 0:
                 raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected > 0")
+        if self.ahrs_imu_accel_bias_frame not in ("nav", "body"):
+            raise ValidationError(
+                "ahrs_imu_accel_bias_frame: found"
+                f" {self.ahrs_imu_accel_bias_frame!r}, expected 'nav' or 'body'"
+            )
         if not (self.ahrs_imu_reaid_mgps >= 0 and self.ahrs_imu_reaid_s > 0):
             raise ValidationError(
                 f"ahrs_imu_reaid_mgps, ahrs_imu_reaid_s: found {self.ahrs_imu_reaid_mgps!r},"

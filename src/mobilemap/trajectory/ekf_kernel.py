@@ -130,6 +130,9 @@ CFG_NAMES = (
     "mi_ref_norm",  # reference field norm (iron-corrected), gauss
     "mi_ref_dip",  # reference dip, rad
     "nhc_sd_v",  # sd of the vertical row of the non-holonomic constraint, m/s
+    "ba_nav",  # 1: the accelerometer bias state is fixed in the navigation frame (AHRS output)
+    "tau_gz",  # correlation time of the z gyro bias, s
+    "bgz_q",  # driving noise of the z gyro bias, (rad/s)^2 / s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -192,6 +195,9 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _MIREFN,
     _MIREFD,
     _NHCSDV,
+    _BANAV,
+    _TAUGZ,
+    _BGZQ,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -296,12 +302,16 @@ def transition(
     tau_g: float,
     tau_ge: float,
     hold: bool = False,
+    ba_nav: bool = False,
+    tau_gz: float = 0.0,
 ) -> np.ndarray:
     """Transition matrix ``I + F dt + (F dt)^2 / 2`` of the error state over ``dt``.
 
     ``F`` is :func:`mobilemap.trajectory.mechanization.error_dynamics` plus the Gauss-Markov
     GNSS error block. ``hold``: the heading is held at rest (:func:`mechanize`), the down
-    component of the attitude error does not change.
+    component of the attitude error does not change. ``ba_nav``: the accelerometer bias is a
+    navigation-frame vector (``dv' = -delta b^n`` instead of ``-R delta b^b``). ``tau_gz``: the
+    correlation time of the z gyro bias when it differs from ``tau_g`` (0: ``tau_g``).
     """
     # F dt written straight into phi (no separate F, F dt and identity), then the second-order
     # term of the INS block and the identity added in place
@@ -315,12 +325,15 @@ def transition(
         for j in range(3):
             phi[V0 + i, V0 + j] = -s1[i, j] * dt
             phi[V0 + i, A0 + j] = -s2[i, j] * dt
-            phi[V0 + i, BA0 + j] = -r[i, j] * dt
+            if ba_nav:
+                phi[V0 + i, BA0 + j] = -dt if i == j else 0.0
+            else:
+                phi[V0 + i, BA0 + j] = -r[i, j] * dt
             if not hold or i < 2:
                 phi[A0 + i, A0 + j] = -s3[i, j] * dt
                 phi[A0 + i, BG0 + j] = -r[i, j] * dt
         phi[BA0 + i, BA0 + i] = -dt / tau_a
-        phi[BG0 + i, BG0 + i] = -dt / tau_g
+        phi[BG0 + i, BG0 + i] = -dt / (tau_gz if i == 2 and tau_gz > 0.0 else tau_g)
         phi[GE0 + i, GE0 + i] = -dt / tau_ge
     phi[5, 2] = 2.0 * g / 6378137.0 * dt
     # the second-order term block by block: the GNSS error and magnetic states do not couple;
@@ -395,7 +408,7 @@ def process_noise(
         if not hold or i < 2:
             q[A0 + i] = cf[_ARW] ** 2 + (omega_b[i] ** 2) * cf[_SCALEQ]
         q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
-        q[BG0 + i] = cf[_BGQ]
+        q[BG0 + i] = cf[_BGZQ] if i == 2 and cf[_TAUGZ] > 0.0 else cf[_BGQ]
         q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
     q[BA0] += reaid
     q[BA0 + 1] += reaid
@@ -558,6 +571,12 @@ def _orthonormalise(r: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
+def _bias_body(r: np.ndarray, ba: np.ndarray, ba_nav: bool) -> np.ndarray:
+    """Accelerometer bias in the body axes: ``R^T b^n`` for a navigation-frame bias."""
+    return mtv3(r, ba) if ba_nav else ba.copy()
+
+
+@njit(cache=True, error_model="numpy")
 def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     cf: np.ndarray,
     t_imu: np.ndarray,
@@ -671,6 +690,8 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     terms_t = tc
     t_prev_ep = tc
     ahrs_imu = cf[_AHRSIMU] > 0.5
+    ba_nav = cf[_BANAV] > 0.5
+    ba_b = np.zeros(3)
     for e in range(k_ev):
         te = ev_t[e]
         # at rest over the whole interval (and no GNSS speed says otherwise): the attitude is
@@ -684,6 +705,12 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             t_next = t_imu[i + 1] if i + 1 < n_imu else te
             t_step = min(te, t_next)
             dt = t_step - tc
+            if ba_nav:  # the navigation-frame bias seen by the body axes at this attitude
+                for k in range(3):
+                    ba_b[k] = r[0, k] * ba[0] + r[1, k] * ba[1] + r[2, k] * ba[2]
+            else:
+                for k in range(3):
+                    ba_b[k] = ba[k]
             if i + 1 < n_imu:
                 # point samples: interpolated at mid-step; interval means (AHRS output): the
                 # sample at t[i+1] is the mean over (t[i], t[i+1]]
@@ -693,11 +720,11 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                     a_w = (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
                 for k in range(3):
                     w_b[k] = (1.0 - a_w) * gyro[i, k] + a_w * gyro[i + 1, k] - bg[k]
-                    f_b[k] = (1.0 - a_w) * acc[i, k] + a_w * acc[i + 1, k] - ba[k]
+                    f_b[k] = (1.0 - a_w) * acc[i, k] + a_w * acc[i + 1, k] - ba_b[k]
             else:
                 for k in range(3):
                     w_b[k] = gyro[i, k] - bg[k]
-                    f_b[k] = acc[i, k] - ba[k]
+                    f_b[k] = acc[i, k] - ba_b[k]
             if tc - terms_t > 0.1:
                 w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
                 terms_t = tc
@@ -716,9 +743,22 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 for k in range(3):
                     f_model[k] = -g * r[2, k]
             else:
-                f_model = ev_vec[e, 0:3] - ba
+                f_model = ev_vec[e, 0:3] - _bias_body(r, ba, ba_nav)
             omega_b = ev_vec[e, 3:6] - bg
-            phi = transition(r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge, hold)
+            phi = transition(
+                r,
+                f_model,
+                dt_ep,
+                w_ie,
+                w_en,
+                g,
+                cf[_TAUA],
+                cf[_TAUG],
+                tau_ge,
+                hold,
+                ba_nav,
+                cf[_TAUGZ],
+            )
             q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold)
             p = propagate(p, phi)
             for k in range(ns):
@@ -903,7 +943,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 counts[_N_REJ] += 1
         # --- Mag/IMU attitude (9.4.1.2) under the thesis' three conditions
         if cf[_MION] > 0.5 and te - last_mi_t >= cf[_MIDT] - 1e-6:
-            f_now = ev_vec[e, 22:25] - ba
+            f_now = ev_vec[e, 22:25] - _bias_body(r, ba, ba_nav)
             m_now = ev_vec[e, 25:28].copy()
             # eq. 9.6: a_dyn (neglected, gated by |f| - g) + omega_ib^b x v_b from this filter
             a_kin = np.cross(ev_vec[e, 16:19] - bg, mtv3(r, v))
