@@ -426,7 +426,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         ahrs_imu=bool(prep["ahrs_imu"]),
         nhc_sd_v=nhc_vertical_sd(cfg, bool(prep["ahrs_imu"])),
         ba_nav=bool(prep["ahrs_imu"]) and cfg.ahrs_imu_accel_bias_frame == "nav",
-        **_ahrs_gyro_z(cfg, bool(prep["ahrs_imu"])),
+        yaw_q=(cfg.ahrs_imu_yaw_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
         heading_from_course=not prep["heading_done"],
         yaw_known=bool(prep["yaw_from_mag"] or prep["yaw_from_course"]),
         use_mag=use_mag,
@@ -524,15 +524,6 @@ def nhc_vertical_sd(cfg: EkfConfig, ahrs_imu: bool) -> float:
     return NHC_VERTICAL_OFF_SD_MPS if ahrs_imu else float(cfg.nhc_sd_mps)
 
 
-def _ahrs_gyro_z(cfg: EkfConfig, ahrs_imu: bool) -> dict[str, float]:
-    """The z gyro bias model of the AHRS's own output (``tau_gz``, ``bgz_q``; none on raw
-    data)."""
-    if not ahrs_imu or cfg.ahrs_imu_gyro_z_tau_s is None:
-        return {}
-    tau = float(cfg.ahrs_imu_gyro_z_tau_s)
-    return {"tau_gz": tau, "bgz_q": 2.0 * (cfg.ahrs_imu_gyro_z_sd_dps * _DEG) ** 2 / tau}
-
-
 def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
     """The settings of the compiled loop (:data:`~mobilemap.trajectory.ekf_kernel.CFG_NAMES`).
 
@@ -599,8 +590,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "mi_ref_norm": 1.0,
         "mi_ref_dip": 0.0,
         "ba_nav": 0.0,
-        "tau_gz": 0.0,
-        "bgz_q": 0.0,
+        "yaw_q": 0.0,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])

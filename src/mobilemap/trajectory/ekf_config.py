@@ -107,7 +107,11 @@ class EkfConfig:
         receiver (thesis 8.1.2) as a measurement whenever the RTK position is older than
         ``hs_after_s``: one fix every ``hs_vel_interval_s`` (its error is correlated over some
         seconds, so denser fixes would be averaged as if independent), weighted by its sAcc times
-        ``hs_vel_sd_scale``. It bounds the velocity error, hence the free-inertial drift, in
+        ``hs_vel_sd_scale`` (1.25: the velocity error of such receivers is correlated over
+        seconds, white 0.05 m/s plus 0.03 m/s with 5 s correlation in the simulator's
+        ``HsConfig``, so the mean of N 1 Hz velocities has 1.5 times the variance of N white
+        samples of the reported sAcc; the 1.25 factor restores it). It bounds the velocity
+        error, hence the free-inertial drift, in
         RTK outages; the position of that receiver (metre-level bias) is not used.
     use_ahrs_attitude, ahrs_sd_rpy_deg : AHRS solution as attitude observation and its sigma.
     ahrs_imu, ahrs_imu_accel_bias_rw_mgsqrts : whether the inertial data are the AHRS's own
@@ -120,6 +124,24 @@ class EkfConfig:
         velocity filter, which takes up its own tilt error and wanders by 5-10 mg over 60-100 s
         on the simulated A1 streams (hence 0.65). Once the speed makes pitch observable
         (non-holonomic constraint), a constant-bias model turns that wander into optimistic tilts.
+    ahrs_imu_accel_bias_frame : "nav" (default) or "body": the frame in which the accelerometer
+        bias state of AHRS output is fixed. The AHRS440 A1 accelerations are already corrected
+        by the AHRS's own nav-frame bias ``b^n`` (levelled by its filter), so what remains is,
+        to first order, ``-(delta theta_ahrs x f^n)``: the AHRS's tilt error seen in the
+        navigation frame, which does not turn with the platform. A body-frame state turns it
+        with every curve, and the filter then reads the change as a tilt. Raw inertial data
+        keep the body-frame bias. On the straight demo boulevard (seed 0) the difference is
+        small (roll RMSE outside the outage 0.299 -> 0.271 deg); the initial tilt-bias
+        correlation of the levelling follows the chosen frame.
+    ahrs_imu_yaw_rw_dpsqrts : extra random walk of the heading of AHRS output, deg/sqrt(s).
+        The A1 rates are corrected by the AHRS's running gyro bias estimate, which its heading
+        updates (compass at 20 Hz with 4 deg noise, course) move about: on the simulated A1
+        streams (demo seed 0, boulevard and trailer seeds 51 and 54) the integrated z-rate error
+        over 10 s has an sd of 0.35-0.52 deg, over 30 s 0.76-1.15 deg, where the angle random
+        walk alone gives 0.24 and 0.41 (0.075 deg/sqrt(s)); the excess, 0.017-0.020 deg^2/s, is
+        this random walk (0.13). Without it the smoother's heading inside RTK outages was 2-3
+        times too confident (yaw NEES per axis inside the outages 7.0 on boulevard seed 51, 4.9
+        on trailer seed 51; with it 3.4 and 1.1). Not applied at rest (heading held).
     ahrs_imu_reaid_mgps, ahrs_imu_reaid_s, ahrs_imu_gap_s : re-aiding of the AHRS after a gap
         of its own GNSS aiding (the high-sensitivity receiver when there is one, else the RTK).
         While coasting, the AHRS's tilt drifts with its gyros and its velocity filter's bias
@@ -224,15 +246,14 @@ class EkfConfig:
     mag_smooth_s: float = 5.0
     hs_vel: bool = True
     hs_vel_interval_s: float = 1.0
-    hs_vel_sd_scale: float = 1.0
+    hs_vel_sd_scale: float = 1.25
     hs_after_s: float = 0.5
     use_ahrs_attitude: bool = False
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
     ahrs_imu: bool | None = None
     ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
     ahrs_imu_accel_bias_frame: str = "nav"
-    ahrs_imu_gyro_z_sd_dps: float = 0.04
-    ahrs_imu_gyro_z_tau_s: float | None = None
+    ahrs_imu_yaw_rw_dpsqrts: float = 0.13
     ahrs_imu_reaid_mgps: float = 0.3
     ahrs_imu_reaid_s: float = 10.0
     ahrs_imu_gap_s: float = 1.0
@@ -274,6 +295,10 @@ class EkfConfig:
             raise ValidationError(
                 f"ahrs_imu_reaid_mgps, ahrs_imu_reaid_s: found {self.ahrs_imu_reaid_mgps!r},"
                 f" {self.ahrs_imu_reaid_s!r}, expected >= 0 and > 0"
+            )
+        if not self.ahrs_imu_yaw_rw_dpsqrts >= 0:
+            raise ValidationError(
+                f"ahrs_imu_yaw_rw_dpsqrts: found {self.ahrs_imu_yaw_rw_dpsqrts!r}, expected >= 0"
             )
         if not self.ahrs_imu_accel_bias_rw_mgsqrts >= 0:
             raise ValidationError(

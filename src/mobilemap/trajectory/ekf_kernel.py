@@ -131,8 +131,7 @@ CFG_NAMES = (
     "mi_ref_dip",  # reference dip, rad
     "nhc_sd_v",  # sd of the vertical row of the non-holonomic constraint, m/s
     "ba_nav",  # 1: the accelerometer bias state is fixed in the navigation frame (AHRS output)
-    "tau_gz",  # correlation time of the z gyro bias, s
-    "bgz_q",  # driving noise of the z gyro bias, (rad/s)^2 / s
+    "yaw_q",  # extra heading noise (the AHRS output's gyro correction), rad^2 / s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -196,8 +195,7 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _MIREFD,
     _NHCSDV,
     _BANAV,
-    _TAUGZ,
-    _BGZQ,
+    _YAWQ,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -303,15 +301,13 @@ def transition(
     tau_ge: float,
     hold: bool = False,
     ba_nav: bool = False,
-    tau_gz: float = 0.0,
 ) -> np.ndarray:
     """Transition matrix ``I + F dt + (F dt)^2 / 2`` of the error state over ``dt``.
 
     ``F`` is :func:`mobilemap.trajectory.mechanization.error_dynamics` plus the Gauss-Markov
     GNSS error block. ``hold``: the heading is held at rest (:func:`mechanize`), the down
     component of the attitude error does not change. ``ba_nav``: the accelerometer bias is a
-    navigation-frame vector (``dv' = -delta b^n`` instead of ``-R delta b^b``). ``tau_gz``: the
-    correlation time of the z gyro bias when it differs from ``tau_g`` (0: ``tau_g``).
+    navigation-frame vector (``dv' = -delta b^n`` instead of ``-R delta b^b``).
     """
     # F dt written straight into phi (no separate F, F dt and identity), then the second-order
     # term of the INS block and the identity added in place
@@ -333,7 +329,7 @@ def transition(
                 phi[A0 + i, A0 + j] = -s3[i, j] * dt
                 phi[A0 + i, BG0 + j] = -r[i, j] * dt
         phi[BA0 + i, BA0 + i] = -dt / tau_a
-        phi[BG0 + i, BG0 + i] = -dt / (tau_gz if i == 2 and tau_gz > 0.0 else tau_g)
+        phi[BG0 + i, BG0 + i] = -dt / tau_g
         phi[GE0 + i, GE0 + i] = -dt / tau_ge
     phi[5, 2] = 2.0 * g / 6378137.0 * dt
     # the second-order term block by block: the GNSS error and magnetic states do not couple;
@@ -408,8 +404,10 @@ def process_noise(
         if not hold or i < 2:
             q[A0 + i] = cf[_ARW] ** 2 + (omega_b[i] ** 2) * cf[_SCALEQ]
         q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
-        q[BG0 + i] = cf[_BGZQ] if i == 2 and cf[_TAUGZ] > 0.0 else cf[_BGQ]
+        q[BG0 + i] = cf[_BGQ]
         q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
+    if not hold:
+        q[A0 + 2] += cf[_YAWQ]
     q[BA0] += reaid
     q[BA0 + 1] += reaid
     q[MB] = cf[_MBRW] + cf[_MBTURN] * abs(omega_b[2])
@@ -757,7 +755,6 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 tau_ge,
                 hold,
                 ba_nav,
-                cf[_TAUGZ],
             )
             q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold)
             p = propagate(p, phi)
