@@ -29,6 +29,22 @@ seeds). On tuning seeds after it (150 s; 200 s for 51) roll and pitch are conser
 NEES 0.04-0.55, boulevard 16 roll 1.5); the yaw is what stays optimistic: trailer 51 yaw NEES 4.9
 (0.36 deg rms, sd 0.16), and a looser lateral row (``nhc_sd_mps = 0.05``) does not help (trailer
 51 yaw 5.2, boulevard 51 yaw 12). The test stays a strict expected failure.
+
+Issue 11 (traj helper, second pass), tuned on seeds 51, 54-61 of both scenarios and the demo
+(boulevard 0, 240 s): the accelerometer bias of A1 data is a navigation-frame state
+(``ahrs_imu_accel_bias_frame``), the heading of A1 data gets the random walk of the AHRS's gyro
+bias correction (``ahrs_imu_yaw_rw_dpsqrts``, measured on the simulated A1 z-rate errors) and
+the HS velocity sigma is scaled by 1.25 (its error is correlated over seconds). Tuning pool
+(16 surveys) before / after: pooled 1.35 / 1.50 -> 1.03 / 1.31 per dof (boulevard 51 yaw 7.0 ->
+3.4, trailer 51 yaw 4.9 -> 1.1). Test seeds after: boulevard 52 0.96 / 10.80 (yaw 30.7: yaw
+RMSE 0.75 deg even outside the outages), boulevard 53 0.76 / 1.21, trailer 52 3.05 / 2.46,
+trailer 53 1.07 / 0.72; pooled 1.47 / 3.66. Tuning seed boulevard 59 shows the same failure
+(yaw NEES 15.9 inside): a 30 s outage without any HS fix, a free-inertial along-track drift of
+55 m (sd 17 m) in the forward pass; the first single-point fixes after it collapse the yaw sd
+from 0.75 to 0.19 deg through the position-yaw covariance of that drifted state (a
+linearisation far outside its range), and the 40 s stop that follows freezes the 1.2 deg yaw
+error. Not solved: the forward free-inertial drift of A1 data (2.6 m/s mean velocity error over
+the outage) is the next thing to look at.
 """
 
 from __future__ import annotations
@@ -65,7 +81,7 @@ def _inside_nees(scenario: str, seed: int, root: Path) -> tuple[np.ndarray, np.n
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="smoothed attitude optimistic inside outages (boulevard 52: 15 per dof)",
+    reason="smoothed yaw optimistic inside outages (boulevard 52: attitude 10.8 per dof)",
 )
 def test_smoothed_nees_inside_outages(tmp_path_factory: pytest.TempPathFactory) -> None:
     pos, att, per_run = [], [], {}

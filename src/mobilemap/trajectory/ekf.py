@@ -427,6 +427,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         nhc_sd_v=nhc_vertical_sd(cfg, bool(prep["ahrs_imu"])),
         ba_nav=bool(prep["ahrs_imu"]) and cfg.ahrs_imu_accel_bias_frame == "nav",
         yaw_q=(cfg.ahrs_imu_yaw_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
+        tilt_q=(cfg.ahrs_imu_tilt_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
         heading_from_course=not prep["heading_done"],
         yaw_known=bool(prep["yaw_from_mag"] or prep["yaw_from_course"]),
         use_mag=use_mag,
@@ -591,6 +592,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "mi_ref_dip": 0.0,
         "ba_nav": 0.0,
         "yaw_q": 0.0,
+        "tilt_q": 0.0,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])

@@ -142,6 +142,11 @@ class EkfConfig:
         this random walk (0.13). Without it the smoother's heading inside RTK outages was 2-3
         times too confident (yaw NEES per axis inside the outages 7.0 on boulevard seed 51, 4.9
         on trailer seed 51; with it 3.4 and 1.1). Not applied at rest (heading held).
+    ahrs_imu_tilt_rw_dpsqrts : the same for roll and pitch, deg/sqrt(s) (the x and y rate
+        errors over 10 s: 0.25-0.47 deg on the same streams, 0.03-0.13 deg/sqrt(s) in excess of
+        the angle random walk, 0.08 on average). On boulevard seed 59, with no HS fix in a 30 s
+        outage, a 0.44 deg pitch step of the A1 rates in 4 s leaks gravity into the forward
+        velocity (4 m/s off after 30 s, forward sd 1.5 m/s without it).
     ahrs_imu_reaid_mgps, ahrs_imu_reaid_s, ahrs_imu_gap_s : re-aiding of the AHRS after a gap
         of its own GNSS aiding (the high-sensitivity receiver when there is one, else the RTK).
         While coasting, the AHRS's tilt drifts with its gyros and its velocity filter's bias
@@ -254,6 +259,7 @@ class EkfConfig:
     ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
     ahrs_imu_accel_bias_frame: str = "nav"
     ahrs_imu_yaw_rw_dpsqrts: float = 0.13
+    ahrs_imu_tilt_rw_dpsqrts: float = 0.08
     ahrs_imu_reaid_mgps: float = 0.3
     ahrs_imu_reaid_s: float = 10.0
     ahrs_imu_gap_s: float = 1.0
@@ -296,10 +302,9 @@ class EkfConfig:
                 f"ahrs_imu_reaid_mgps, ahrs_imu_reaid_s: found {self.ahrs_imu_reaid_mgps!r},"
                 f" {self.ahrs_imu_reaid_s!r}, expected >= 0 and > 0"
             )
-        if not self.ahrs_imu_yaw_rw_dpsqrts >= 0:
-            raise ValidationError(
-                f"ahrs_imu_yaw_rw_dpsqrts: found {self.ahrs_imu_yaw_rw_dpsqrts!r}, expected >= 0"
-            )
+        for name in ("ahrs_imu_yaw_rw_dpsqrts", "ahrs_imu_tilt_rw_dpsqrts"):
+            if not getattr(self, name) >= 0:
+                raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected >= 0")
         if not self.ahrs_imu_accel_bias_rw_mgsqrts >= 0:
             raise ValidationError(
                 "ahrs_imu_accel_bias_rw_mgsqrts: found"

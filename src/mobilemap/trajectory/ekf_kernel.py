@@ -132,6 +132,7 @@ CFG_NAMES = (
     "nhc_sd_v",  # sd of the vertical row of the non-holonomic constraint, m/s
     "ba_nav",  # 1: the accelerometer bias state is fixed in the navigation frame (AHRS output)
     "yaw_q",  # extra heading noise (the AHRS output's gyro correction), rad^2 / s
+    "tilt_q",  # extra roll/pitch noise (the same), rad^2 / s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -196,6 +197,7 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _NHCSDV,
     _BANAV,
     _YAWQ,
+    _TILTQ,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -406,6 +408,8 @@ def process_noise(
         q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
         q[BG0 + i] = cf[_BGQ]
         q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
+    q[A0] += cf[_TILTQ]
+    q[A0 + 1] += cf[_TILTQ]
     if not hold:
         q[A0 + 2] += cf[_YAWQ]
     q[BA0] += reaid
