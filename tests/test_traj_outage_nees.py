@@ -32,19 +32,20 @@ NEES 0.04-0.55, boulevard 16 roll 1.5); the yaw is what stays optimistic: traile
 
 Issue 11 (traj helper, second pass), tuned on seeds 51, 54-61 of both scenarios and the demo
 (boulevard 0, 240 s): the accelerometer bias of A1 data is a navigation-frame state
-(``ahrs_imu_accel_bias_frame``), the heading of A1 data gets the random walk of the AHRS's gyro
-bias correction (``ahrs_imu_yaw_rw_dpsqrts``, measured on the simulated A1 z-rate errors) and
-the HS velocity sigma is scaled by 1.25 (its error is correlated over seconds). Tuning pool
-(16 surveys) before / after: pooled 1.35 / 1.50 -> 1.03 / 1.31 per dof (boulevard 51 yaw 7.0 ->
-3.4, trailer 51 yaw 4.9 -> 1.1). Test seeds after: boulevard 52 0.96 / 10.80 (yaw 30.7: yaw
-RMSE 0.75 deg even outside the outages), boulevard 53 0.76 / 1.21, trailer 52 3.05 / 2.46,
-trailer 53 1.07 / 0.72; pooled 1.47 / 3.66. Tuning seed boulevard 59 shows the same failure
-(yaw NEES 15.9 inside): a 30 s outage without any HS fix, a free-inertial along-track drift of
-55 m (sd 17 m) in the forward pass; the first single-point fixes after it collapse the yaw sd
-from 0.75 to 0.19 deg through the position-yaw covariance of that drifted state (a
-linearisation far outside its range), and the 40 s stop that follows freezes the 1.2 deg yaw
-error. Not solved: the forward free-inertial drift of A1 data (2.6 m/s mean velocity error over
-the outage) is the next thing to look at.
+(``ahrs_imu_accel_bias_frame``); the heading and the tilt of A1 data get the random walks of the
+AHRS's gyro bias correction (``ahrs_imu_yaw_rw_dpsqrts``, ``ahrs_imu_tilt_rw_dpsqrts``, measured
+on the simulated A1 rate errors); the HS velocity sigma is scaled by 1.25 (its error is
+correlated over seconds). Tuning pool (17 surveys) before / after: pooled 1.35 / 1.50 -> 0.74 /
+1.04 per dof (boulevard 51 yaw 7.0 -> 2.2, trailer 51 yaw 4.9 -> 0.8). Test seeds after:
+boulevard 52 0.75 / 7.77 (yaw 22.0; yaw RMSE 0.69 deg even outside the outages), boulevard 53
+0.76 / 1.07, trailer 52 2.99 / 2.70, trailer 53 0.92 / 0.58; pooled 1.36 / 2.94 (was 1.80 /
+4.78): the position passes, the attitude does not. Tuning seed boulevard 59 shows the same
+failure (yaw NEES 15.9 -> 9.2 inside): a 30 s outage without any HS fix, a free-inertial drift
+of 55 m in the forward pass (a 0.44 deg pitch step of the A1 rates leaking gravity); the first
+single-point fixes after it collapse the yaw sd from 0.75 to 0.19 deg through the position-yaw
+covariance of that drifted state (a linearisation far outside its range), and the 40 s stop
+that follows freezes the 1.2 deg yaw error. Next: re-linearise (or inflate the heading) when a
+fix corrects a drift many times larger than the lever arm and the speed can explain.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def _inside_nees(scenario: str, seed: int, root: Path) -> tuple[np.ndarray, np.n
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="smoothed yaw optimistic inside outages (boulevard 52: attitude 10.8 per dof)",
+    reason="smoothed yaw optimistic inside outages (boulevard 52: attitude 7.8 per dof)",
 )
 def test_smoothed_nees_inside_outages(tmp_path_factory: pytest.TempPathFactory) -> None:
     pos, att, per_run = [], [], {}
