@@ -593,6 +593,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "ba_nav": 0.0,
         "yaw_q": 0.0,
         "tilt_q": 0.0,
+        "rw_gap": cfg.ahrs_imu_rw_after_s,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])

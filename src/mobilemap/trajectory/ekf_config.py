@@ -147,6 +147,10 @@ class EkfConfig:
         the angle random walk, 0.08 on average). On boulevard seed 59, with no HS fix in a 30 s
         outage, a 0.44 deg pitch step of the A1 rates in 4 s leaks gravity into the forward
         velocity (4 m/s off after 30 s, forward sd 1.5 m/s without it).
+    ahrs_imu_rw_after_s : both walks apply only while the last RTK fix is older than this, s.
+        Between 10 Hz fixes the attitude is held by them and the NHC, and the walks there made
+        the cloud pessimistic (16 boulevard surveys, the calibration test: mean squared
+        Mahalanobis 2.18 for 3, against 2.83 without them).
     ahrs_imu_reaid_mgps, ahrs_imu_reaid_s, ahrs_imu_gap_s : re-aiding of the AHRS after a gap
         of its own GNSS aiding (the high-sensitivity receiver when there is one, else the RTK).
         While coasting, the AHRS's tilt drifts with its gyros and its velocity filter's bias
@@ -260,6 +264,7 @@ class EkfConfig:
     ahrs_imu_accel_bias_frame: str = "nav"
     ahrs_imu_yaw_rw_dpsqrts: float = 0.13
     ahrs_imu_tilt_rw_dpsqrts: float = 0.08
+    ahrs_imu_rw_after_s: float = 1.0
     ahrs_imu_reaid_mgps: float = 0.3
     ahrs_imu_reaid_s: float = 10.0
     ahrs_imu_gap_s: float = 1.0

@@ -133,6 +133,7 @@ CFG_NAMES = (
     "ba_nav",  # 1: the accelerometer bias state is fixed in the navigation frame (AHRS output)
     "yaw_q",  # extra heading noise (the AHRS output's gyro correction), rad^2 / s
     "tilt_q",  # extra roll/pitch noise (the same), rad^2 / s
+    "rw_gap",  # RTK age above which yaw_q and tilt_q apply, s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -198,6 +199,7 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _BANAV,
     _YAWQ,
     _TILTQ,
+    _RWGAP,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -397,9 +399,10 @@ def process_noise(
     omega_b: np.ndarray,
     reaid: float,
     hold: bool = False,
+    gap: bool = False,
 ) -> np.ndarray:
     """Diagonal of the process noise spectral density (N_STATES,), per second (no heading
-    noise while it is held at rest)."""
+    noise while it is held at rest; the attitude walk of AHRS output only in an RTK gap)."""
     q = np.zeros(N_STATES)
     for i in range(3):
         q[V0 + i] = cf[_VRW] ** 2
@@ -408,10 +411,11 @@ def process_noise(
         q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
         q[BG0 + i] = cf[_BGQ]
         q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
-    q[A0] += cf[_TILTQ]
-    q[A0 + 1] += cf[_TILTQ]
-    if not hold:
-        q[A0 + 2] += cf[_YAWQ]
+    if gap:
+        q[A0] += cf[_TILTQ]
+        q[A0 + 1] += cf[_TILTQ]
+        if not hold:
+            q[A0 + 2] += cf[_YAWQ]
     q[BA0] += reaid
     q[BA0 + 1] += reaid
     q[MB] = cf[_MBRW] + cf[_MBTURN] * abs(omega_b[2])
@@ -760,7 +764,11 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 hold,
                 ba_nav,
             )
-            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold)
+            # the attitude walk of AHRS output counts in RTK gaps only: the 10 Hz fixes and the
+            # NHC hold the attitude between them (with it there too the cloud of 16 boulevard
+            # surveys came out pessimistic, mean squared Mahalanobis 2.18 for 3)
+            gap = te - last_fix_t > cf[_RWGAP] if have_fix else False
+            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold, gap)
             p = propagate(p, phi)
             for k in range(ns):
                 p[k, k] += q[k] * dt_ep
