@@ -32,20 +32,21 @@ NEES 0.04-0.55, boulevard 16 roll 1.5); the yaw is what stays optimistic: traile
 
 Issue 11 (traj helper, second pass), tuned on seeds 51, 54-61 of both scenarios and the demo
 (boulevard 0, 240 s): the accelerometer bias of A1 data is a navigation-frame state
-(``ahrs_imu_accel_bias_frame``); the heading and the tilt of A1 data get the random walks of the
-AHRS's gyro bias correction (``ahrs_imu_yaw_rw_dpsqrts``, ``ahrs_imu_tilt_rw_dpsqrts``, measured
-on the simulated A1 rate errors); the HS velocity sigma is scaled by 1.25 (its error is
-correlated over seconds). Tuning pool (17 surveys) before / after: pooled 1.35 / 1.50 -> 0.74 /
-1.04 per dof (boulevard 51 yaw 7.0 -> 2.2, trailer 51 yaw 4.9 -> 0.8). Test seeds after:
-boulevard 52 0.75 / 7.77 (yaw 22.0; yaw RMSE 0.69 deg even outside the outages), boulevard 53
-0.76 / 1.07, trailer 52 2.99 / 2.70, trailer 53 0.92 / 0.58; pooled 1.36 / 2.94 (was 1.80 /
-4.78): the position passes, the attitude does not. Tuning seed boulevard 59 shows the same
-failure (yaw NEES 15.9 -> 9.2 inside): a 30 s outage without any HS fix, a free-inertial drift
-of 55 m in the forward pass (a 0.44 deg pitch step of the A1 rates leaking gravity); the first
-single-point fixes after it collapse the yaw sd from 0.75 to 0.19 deg through the position-yaw
-covariance of that drifted state (a linearisation far outside its range), and the 40 s stop
-that follows freezes the 1.2 deg yaw error. Next: re-linearise (or inflate the heading) when a
-fix corrects a drift many times larger than the lever arm and the speed can explain.
+(``ahrs_imu_accel_bias_frame``); inside RTK gaps the heading and the tilt of A1 data get the
+random walks of the AHRS's gyro bias correction (``ahrs_imu_yaw_rw_dpsqrts``,
+``ahrs_imu_tilt_rw_dpsqrts``, measured on the simulated A1 rate errors); the HS velocity sigma
+is scaled by 1.25 (its error is correlated over seconds). Tuning pool (17 surveys) before /
+after: pooled 1.35 / 1.50 -> 0.81 / 1.14 per dof (boulevard 51 yaw 7.0 -> 3.4, trailer 51 yaw
+4.9 -> 1.2). Test seeds after: boulevard 52 1.08 / 8.65 (yaw 24.5; yaw RMSE 0.89 deg even
+outside the outages), boulevard 53 0.81 / 1.19, trailer 52 0.39 / 0.55, trailer 53 2.18 / 0.86;
+pooled 1.10 / 2.70 (was 1.80 / 4.78): the position passes, the attitude does not. Tuning seed
+boulevard 59 shows the same failure (yaw NEES 15.9 -> 8.7 inside): a 30 s outage without any HS
+fix, a free-inertial drift of 55 m in the forward pass (a 0.44 deg pitch step of the A1 rates
+leaking gravity); the first single-point fixes after it collapse the yaw sd from 0.75 to 0.19
+deg through the position-yaw covariance of that drifted state (a linearisation far outside its
+range), and the 40 s stop that follows freezes the 1.2 deg yaw error. Next: re-linearise (or
+inflate the heading) when a fix corrects a drift many times larger than the lever arm and the
+speed can explain.
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def _inside_nees(scenario: str, seed: int, root: Path) -> tuple[np.ndarray, np.n
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="smoothed yaw optimistic inside outages (boulevard 52: attitude 7.8 per dof)",
+    reason="smoothed yaw optimistic inside outages (boulevard 52: attitude 8.7 per dof)",
 )
 def test_smoothed_nees_inside_outages(tmp_path_factory: pytest.TempPathFactory) -> None:
     pos, att, per_run = [], [], {}

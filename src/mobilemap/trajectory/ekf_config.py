@@ -141,7 +141,7 @@ class EkfConfig:
         walk alone gives 0.24 and 0.41 (0.075 deg/sqrt(s)); the excess, 0.017-0.020 deg^2/s, is
         this random walk (0.13). Without it the smoother's heading inside RTK outages was 2-3
         times too confident (yaw NEES per axis inside the outages 7.0 on boulevard seed 51, 4.9
-        on trailer seed 51; with it and the tilt walk below 2.2 and 0.8). Not applied at rest.
+        on trailer seed 51; with it and the tilt walk below 3.4 and 1.2). Not applied at rest.
     ahrs_imu_tilt_rw_dpsqrts : the same for roll and pitch, deg/sqrt(s) (the x and y rate
         errors over 10 s: 0.25-0.47 deg on the same streams, 0.03-0.13 deg/sqrt(s) in excess of
         the angle random walk, 0.08 on average). On boulevard seed 59, with no HS fix in a 30 s
