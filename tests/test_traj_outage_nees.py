@@ -29,6 +29,24 @@ seeds). On tuning seeds after it (150 s; 200 s for 51) roll and pitch are conser
 NEES 0.04-0.55, boulevard 16 roll 1.5); the yaw is what stays optimistic: trailer 51 yaw NEES 4.9
 (0.36 deg rms, sd 0.16), and a looser lateral row (``nhc_sd_mps = 0.05``) does not help (trailer
 51 yaw 5.2, boulevard 51 yaw 12). The test stays a strict expected failure.
+
+Issue 11 (traj helper, second pass), tuned on seeds 51, 54-61 of both scenarios and the demo
+(boulevard 0, 240 s): the accelerometer bias of A1 data is a navigation-frame state
+(``ahrs_imu_accel_bias_frame``); inside RTK gaps the heading and the tilt of A1 data get the
+random walks of the AHRS's gyro bias correction (``ahrs_imu_yaw_rw_dpsqrts``,
+``ahrs_imu_tilt_rw_dpsqrts``, measured on the simulated A1 rate errors); the HS velocity sigma
+is scaled by 1.25 (its error is correlated over seconds). Tuning pool (17 surveys) before /
+after: pooled 1.35 / 1.50 -> 0.81 / 1.14 per dof (boulevard 51 yaw 7.0 -> 3.4, trailer 51 yaw
+4.9 -> 1.2). Test seeds after: boulevard 52 1.08 / 8.65 (yaw 24.5; yaw RMSE 0.89 deg even
+outside the outages), boulevard 53 0.81 / 1.19, trailer 52 0.39 / 0.55, trailer 53 2.18 / 0.86;
+pooled 1.10 / 2.70 (was 1.80 / 4.78): the position passes, the attitude does not. Tuning seed
+boulevard 59 shows the same failure (yaw NEES 15.9 -> 8.7 inside): a 30 s outage without any HS
+fix, a free-inertial drift of 55 m in the forward pass (a 0.44 deg pitch step of the A1 rates
+leaking gravity); the first single-point fixes after it collapse the yaw sd from 0.75 to 0.19
+deg through the position-yaw covariance of that drifted state (a linearisation far outside its
+range), and the 40 s stop that follows freezes the 1.2 deg yaw error. Next: re-linearise (or
+inflate the heading) when a fix corrects a drift many times larger than the lever arm and the
+speed can explain.
 """
 
 from __future__ import annotations
@@ -65,7 +83,7 @@ def _inside_nees(scenario: str, seed: int, root: Path) -> tuple[np.ndarray, np.n
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="smoothed attitude optimistic inside outages (boulevard 52: 15 per dof)",
+    reason="smoothed yaw optimistic inside outages (boulevard 52: attitude 8.7 per dof)",
 )
 def test_smoothed_nees_inside_outages(tmp_path_factory: pytest.TempPathFactory) -> None:
     pos, att, per_run = [], [], {}

@@ -107,7 +107,11 @@ class EkfConfig:
         receiver (thesis 8.1.2) as a measurement whenever the RTK position is older than
         ``hs_after_s``: one fix every ``hs_vel_interval_s`` (its error is correlated over some
         seconds, so denser fixes would be averaged as if independent), weighted by its sAcc times
-        ``hs_vel_sd_scale``. It bounds the velocity error, hence the free-inertial drift, in
+        ``hs_vel_sd_scale`` (1.25: the velocity error of such receivers is correlated over
+        seconds, white 0.05 m/s plus 0.03 m/s with 5 s correlation in the simulator's
+        ``HsConfig``, so the mean of N 1 Hz velocities has 1.5 times the variance of N white
+        samples of the reported sAcc; the 1.25 factor restores it). It bounds the velocity
+        error, hence the free-inertial drift, in
         RTK outages; the position of that receiver (metre-level bias) is not used.
     use_ahrs_attitude, ahrs_sd_rpy_deg : AHRS solution as attitude observation and its sigma.
     ahrs_imu, ahrs_imu_accel_bias_rw_mgsqrts : whether the inertial data are the AHRS's own
@@ -120,6 +124,33 @@ class EkfConfig:
         velocity filter, which takes up its own tilt error and wanders by 5-10 mg over 60-100 s
         on the simulated A1 streams (hence 0.65). Once the speed makes pitch observable
         (non-holonomic constraint), a constant-bias model turns that wander into optimistic tilts.
+    ahrs_imu_accel_bias_frame : "nav" (default) or "body": the frame in which the accelerometer
+        bias state of AHRS output is fixed. The AHRS440 A1 accelerations are already corrected
+        by the AHRS's own nav-frame bias ``b^n`` (levelled by its filter), so what remains is,
+        to first order, ``-(delta theta_ahrs x f^n)``: the AHRS's tilt error seen in the
+        navigation frame, which does not turn with the platform. A body-frame state turns it
+        with every curve, and the filter then reads the change as a tilt. Raw inertial data
+        keep the body-frame bias. On the straight demo boulevard (seed 0) the difference is
+        small (roll RMSE outside the outage 0.299 -> 0.271 deg); the initial tilt-bias
+        correlation of the levelling follows the chosen frame.
+    ahrs_imu_yaw_rw_dpsqrts : extra random walk of the heading of AHRS output, deg/sqrt(s).
+        The A1 rates are corrected by the AHRS's running gyro bias estimate, which its heading
+        updates (compass at 20 Hz with 4 deg noise, course) move about: on the simulated A1
+        streams (demo seed 0, boulevard and trailer seeds 51 and 54) the integrated z-rate error
+        over 10 s has an sd of 0.35-0.52 deg, over 30 s 0.76-1.15 deg, where the angle random
+        walk alone gives 0.24 and 0.41 (0.075 deg/sqrt(s)); the excess, 0.017-0.020 deg^2/s, is
+        this random walk (0.13). Without it the smoother's heading inside RTK outages was 2-3
+        times too confident (yaw NEES per axis inside the outages 7.0 on boulevard seed 51, 4.9
+        on trailer seed 51; with it and the tilt walk below 3.4 and 1.2). Not applied at rest.
+    ahrs_imu_tilt_rw_dpsqrts : the same for roll and pitch, deg/sqrt(s) (the x and y rate
+        errors over 10 s: 0.25-0.47 deg on the same streams, 0.03-0.13 deg/sqrt(s) in excess of
+        the angle random walk, 0.08 on average). On boulevard seed 59, with no HS fix in a 30 s
+        outage, a 0.44 deg pitch step of the A1 rates in 4 s leaks gravity into the forward
+        velocity (4 m/s off after 30 s, forward sd 1.5 m/s without it).
+    ahrs_imu_rw_after_s : both walks apply only while the last RTK fix is older than this, s.
+        Between 10 Hz fixes the attitude is held by them and the NHC, and the walks there made
+        the cloud pessimistic (16 boulevard surveys, the calibration test: mean squared
+        Mahalanobis 2.18 for 3, against 2.83 without them).
     ahrs_imu_reaid_mgps, ahrs_imu_reaid_s, ahrs_imu_gap_s : re-aiding of the AHRS after a gap
         of its own GNSS aiding (the high-sensitivity receiver when there is one, else the RTK).
         While coasting, the AHRS's tilt drifts with its gyros and its velocity filter's bias
@@ -224,12 +255,16 @@ class EkfConfig:
     mag_smooth_s: float = 5.0
     hs_vel: bool = True
     hs_vel_interval_s: float = 1.0
-    hs_vel_sd_scale: float = 1.0
+    hs_vel_sd_scale: float = 1.25
     hs_after_s: float = 0.5
     use_ahrs_attitude: bool = False
     ahrs_sd_rpy_deg: tuple[float, float, float] = (0.5, 0.5, 1.0)
     ahrs_imu: bool | None = None
     ahrs_imu_accel_bias_rw_mgsqrts: float = 0.65
+    ahrs_imu_accel_bias_frame: str = "nav"
+    ahrs_imu_yaw_rw_dpsqrts: float = 0.13
+    ahrs_imu_tilt_rw_dpsqrts: float = 0.08
+    ahrs_imu_rw_after_s: float = 1.0
     ahrs_imu_reaid_mgps: float = 0.3
     ahrs_imu_reaid_s: float = 10.0
     ahrs_imu_gap_s: float = 1.0
@@ -262,11 +297,19 @@ class EkfConfig:
         ):
             if not getattr(self, name) > 0:
                 raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected > 0")
+        if self.ahrs_imu_accel_bias_frame not in ("nav", "body"):
+            raise ValidationError(
+                "ahrs_imu_accel_bias_frame: found"
+                f" {self.ahrs_imu_accel_bias_frame!r}, expected 'nav' or 'body'"
+            )
         if not (self.ahrs_imu_reaid_mgps >= 0 and self.ahrs_imu_reaid_s > 0):
             raise ValidationError(
                 f"ahrs_imu_reaid_mgps, ahrs_imu_reaid_s: found {self.ahrs_imu_reaid_mgps!r},"
                 f" {self.ahrs_imu_reaid_s!r}, expected >= 0 and > 0"
             )
+        for name in ("ahrs_imu_yaw_rw_dpsqrts", "ahrs_imu_tilt_rw_dpsqrts"):
+            if not getattr(self, name) >= 0:
+                raise ValidationError(f"{name}: found {getattr(self, name)!r}, expected >= 0")
         if not self.ahrs_imu_accel_bias_rw_mgsqrts >= 0:
             raise ValidationError(
                 "ahrs_imu_accel_bias_rw_mgsqrts: found"

@@ -130,6 +130,10 @@ CFG_NAMES = (
     "mi_ref_norm",  # reference field norm (iron-corrected), gauss
     "mi_ref_dip",  # reference dip, rad
     "nhc_sd_v",  # sd of the vertical row of the non-holonomic constraint, m/s
+    "ba_nav",  # 1: the accelerometer bias state is fixed in the navigation frame (AHRS output)
+    "yaw_q",  # extra heading noise (the AHRS output's gyro correction), rad^2 / s
+    "tilt_q",  # extra roll/pitch noise (the same), rad^2 / s
+    "rw_gap",  # RTK age above which yaw_q and tilt_q apply, s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -192,6 +196,10 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _MIREFN,
     _MIREFD,
     _NHCSDV,
+    _BANAV,
+    _YAWQ,
+    _TILTQ,
+    _RWGAP,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -296,12 +304,14 @@ def transition(
     tau_g: float,
     tau_ge: float,
     hold: bool = False,
+    ba_nav: bool = False,
 ) -> np.ndarray:
     """Transition matrix ``I + F dt + (F dt)^2 / 2`` of the error state over ``dt``.
 
     ``F`` is :func:`mobilemap.trajectory.mechanization.error_dynamics` plus the Gauss-Markov
     GNSS error block. ``hold``: the heading is held at rest (:func:`mechanize`), the down
-    component of the attitude error does not change.
+    component of the attitude error does not change. ``ba_nav``: the accelerometer bias is a
+    navigation-frame vector (``dv' = -delta b^n`` instead of ``-R delta b^b``).
     """
     # F dt written straight into phi (no separate F, F dt and identity), then the second-order
     # term of the INS block and the identity added in place
@@ -315,7 +325,10 @@ def transition(
         for j in range(3):
             phi[V0 + i, V0 + j] = -s1[i, j] * dt
             phi[V0 + i, A0 + j] = -s2[i, j] * dt
-            phi[V0 + i, BA0 + j] = -r[i, j] * dt
+            if ba_nav:
+                phi[V0 + i, BA0 + j] = -dt if i == j else 0.0
+            else:
+                phi[V0 + i, BA0 + j] = -r[i, j] * dt
             if not hold or i < 2:
                 phi[A0 + i, A0 + j] = -s3[i, j] * dt
                 phi[A0 + i, BG0 + j] = -r[i, j] * dt
@@ -386,9 +399,10 @@ def process_noise(
     omega_b: np.ndarray,
     reaid: float,
     hold: bool = False,
+    gap: bool = False,
 ) -> np.ndarray:
     """Diagonal of the process noise spectral density (N_STATES,), per second (no heading
-    noise while it is held at rest)."""
+    noise while it is held at rest; the attitude walk of AHRS output only in an RTK gap)."""
     q = np.zeros(N_STATES)
     for i in range(3):
         q[V0 + i] = cf[_VRW] ** 2
@@ -397,6 +411,11 @@ def process_noise(
         q[BA0 + i] = cf[_BAQ] + cf[_BAEXTRA]
         q[BG0 + i] = cf[_BGQ]
         q[GE0 + i] = 2.0 * sd_ge[i] ** 2 / tau_ge
+    if gap:
+        q[A0] += cf[_TILTQ]
+        q[A0 + 1] += cf[_TILTQ]
+        if not hold:
+            q[A0 + 2] += cf[_YAWQ]
     q[BA0] += reaid
     q[BA0 + 1] += reaid
     q[MB] = cf[_MBRW] + cf[_MBTURN] * abs(omega_b[2])
@@ -558,6 +577,12 @@ def _orthonormalise(r: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
+def _bias_body(r: np.ndarray, ba: np.ndarray, ba_nav: bool) -> np.ndarray:
+    """Accelerometer bias in the body axes: ``R^T b^n`` for a navigation-frame bias."""
+    return mtv3(r, ba) if ba_nav else ba.copy()
+
+
+@njit(cache=True, error_model="numpy")
 def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     cf: np.ndarray,
     t_imu: np.ndarray,
@@ -671,6 +696,8 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     terms_t = tc
     t_prev_ep = tc
     ahrs_imu = cf[_AHRSIMU] > 0.5
+    ba_nav = cf[_BANAV] > 0.5
+    ba_b = np.zeros(3)
     for e in range(k_ev):
         te = ev_t[e]
         # at rest over the whole interval (and no GNSS speed says otherwise): the attitude is
@@ -684,6 +711,12 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             t_next = t_imu[i + 1] if i + 1 < n_imu else te
             t_step = min(te, t_next)
             dt = t_step - tc
+            if ba_nav:  # the navigation-frame bias seen by the body axes at this attitude
+                for k in range(3):
+                    ba_b[k] = r[0, k] * ba[0] + r[1, k] * ba[1] + r[2, k] * ba[2]
+            else:
+                for k in range(3):
+                    ba_b[k] = ba[k]
             if i + 1 < n_imu:
                 # point samples: interpolated at mid-step; interval means (AHRS output): the
                 # sample at t[i+1] is the mean over (t[i], t[i+1]]
@@ -693,11 +726,11 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                     a_w = (0.5 * (tc + t_step) - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
                 for k in range(3):
                     w_b[k] = (1.0 - a_w) * gyro[i, k] + a_w * gyro[i + 1, k] - bg[k]
-                    f_b[k] = (1.0 - a_w) * acc[i, k] + a_w * acc[i + 1, k] - ba[k]
+                    f_b[k] = (1.0 - a_w) * acc[i, k] + a_w * acc[i + 1, k] - ba_b[k]
             else:
                 for k in range(3):
                     w_b[k] = gyro[i, k] - bg[k]
-                    f_b[k] = acc[i, k] - ba[k]
+                    f_b[k] = acc[i, k] - ba_b[k]
             if tc - terms_t > 0.1:
                 w_ie, w_en, g, m_r, n_r = earth_terms(pos[0], pos[2], v)
                 terms_t = tc
@@ -716,10 +749,26 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 for k in range(3):
                     f_model[k] = -g * r[2, k]
             else:
-                f_model = ev_vec[e, 0:3] - ba
+                f_model = ev_vec[e, 0:3] - _bias_body(r, ba, ba_nav)
             omega_b = ev_vec[e, 3:6] - bg
-            phi = transition(r, f_model, dt_ep, w_ie, w_en, g, cf[_TAUA], cf[_TAUG], tau_ge, hold)
-            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold)
+            phi = transition(
+                r,
+                f_model,
+                dt_ep,
+                w_ie,
+                w_en,
+                g,
+                cf[_TAUA],
+                cf[_TAUG],
+                tau_ge,
+                hold,
+                ba_nav,
+            )
+            # the attitude walk of AHRS output counts in RTK gaps only: the 10 Hz fixes and the
+            # NHC hold the attitude between them (with it there too the cloud of 16 boulevard
+            # surveys came out pessimistic, mean squared Mahalanobis 2.18 for 3)
+            gap = te - last_fix_t > cf[_RWGAP] if have_fix else False
+            q = process_noise(cf, sd_ge, tau_ge, omega_b, ev_reaid[e], hold, gap)
             p = propagate(p, phi)
             for k in range(ns):
                 p[k, k] += q[k] * dt_ep
@@ -903,7 +952,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 counts[_N_REJ] += 1
         # --- Mag/IMU attitude (9.4.1.2) under the thesis' three conditions
         if cf[_MION] > 0.5 and te - last_mi_t >= cf[_MIDT] - 1e-6:
-            f_now = ev_vec[e, 22:25] - ba
+            f_now = ev_vec[e, 22:25] - _bias_body(r, ba, ba_nav)
             m_now = ev_vec[e, 25:28].copy()
             # eq. 9.6: a_dyn (neglected, gated by |f| - g) + omega_ib^b x v_b from this filter
             a_kin = np.cross(ev_vec[e, 16:19] - bg, mtv3(r, v))
