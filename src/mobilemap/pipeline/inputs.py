@@ -230,23 +230,17 @@ class ProjectInputs:
             self.reports[key] = res.report
             self._memo[memo] = res.data
             if need is not None and res.report.records == 0:
-                rep = res.report
-                size = p.stat().st_size if p.is_file() else 0
-                rej = (
-                    f", {rep.rejected} rejected {dict(rep.rejected_by_reason)}"
-                    if rep.rejected
-                    else ""
-                )
+                rep, size = res.report, (p.stat().st_size if p.is_file() else 0)
+                rej = f", {rep.rejected} rejected {dict(rep.rejected_by_reason)}"
                 raise ParseError(
-                    f"no {need} read from {size} bytes{rej} (named by {key_label(key)}); expected"
-                    f" at least one",
+                    f"no {need} read from {size} bytes{rej if rep.rejected else ''} (named by"
+                    f" {key_label(key)}); expected at least one",
                     source=self.rel(p),
                 )
         return self._memo[memo]
 
     def forget(self, key: str) -> None:
-        """Drop what :meth:`read` kept of the input ``key`` (its report stays): a large input
-        no later step reads again (the scanner capture, once decoded)."""
+        """Drop the data :meth:`read` kept of ``key`` (not its report): the decoded capture."""
         for memo in [m for m in self._memo if m[0] == key]:
             del self._memo[memo]
 

@@ -34,24 +34,21 @@ from __future__ import annotations
 
 from functools import partial
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from mobilemap.errors import ConfigError, EstimationError
 from mobilemap.io.calibration_toml import read_calibration_toml
-from mobilemap.io.gx_stream import GxStream, decode_capture_files
 from mobilemap.io.pcap import read_scanner_capture
 from mobilemap.io.report import OnError, check_on_error
 from mobilemap.pipeline import products
 from mobilemap.pipeline.clock_step import laptop_clock
 from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.photo_step import photo_times
-from mobilemap.pipeline.sync_result import ShotStats, SyncResult, timing_warnings
+from mobilemap.pipeline.sync_parts import decode_and_time
+from mobilemap.pipeline.sync_result import SyncResult, timing_warnings
 from mobilemap.project import resolve_scanner_latency
-from mobilemap.records import ScanShots
-from mobilemap.sync.columns import ColumnCheck, ColumnCheckByBlocks, check_columns, split_columns
-from mobilemap.sync.shots import ShotTiming, StreamSlots, estimate_shot_times, fit_shot_clock
+from mobilemap.sync.columns import ColumnCheck, check_columns, split_columns
 
 __all__ = ["SyncResult", "run_sync"]
 
@@ -152,7 +149,6 @@ def run_sync(
         inputs = ProjectInputs.load(
             project_dir, check_on_error(on_error), allow_outside_paths=allow_outside_paths
         )
-    policy = inputs.on_error
     root = inputs.root
     if not inputs.has("scanner"):
         raise ConfigError(f"{root / 'project.toml'}: [raw] has no scanner capture")
@@ -183,20 +179,14 @@ def run_sync(
         shot_period_s=period,
     )  # fmt: skip
     res_rad = abs(np.deg2rad(sc.h_step_deg)) if sc is not None and sc.h_step_deg else None
-    stats = None
-    col_check: ColumnCheckByBlocks | None = None
-    if write and not keep_shots and not plot:  # bounded memory: by parts through the file
-        # the angle split can put a change one or two shots off where the noise is large
-        col_check = ColumnCheckByBlocks(resolution_rad=res_rad, tolerance=2)
-        with products.ShotsWriter(root / "products" / products.SHOTS) as sw:
-            stream, timing, stats = _stream_shots(inputs, cap, scan_name, sw, timing_kw, col_check)
-        written["shots"] = sw.path
-    else:
-        stream = decode_capture_files(cap, policy, scan_name)
-        timing = estimate_shot_times(
-            stream.shots, stream.t_ann_pc_s, file_last_shot_id=stream.file_last_shot_id,
-            file_last_column_id=stream.file_last_column_id, **timing_kw,  # type: ignore[arg-type]
-        )  # fmt: skip
+    by_parts = write and not keep_shots and not plot  # bounded memory: through the file
+    shots_path = root / "products" / products.SHOTS
+    stream, timing, stats, col_check = decode_and_time(
+        inputs, cap, scan_name, timing_kw, res_rad, shots_path if by_parts else None
+    )
+    del cap
+    if by_parts:
+        written["shots"] = shots_path
     warnings.extend(stream.warnings)
     names = stream.names
     inputs.keep("scanner.gx", stream.report)
@@ -256,54 +246,3 @@ def run_sync(
         plot_sync(timing, png, clock_fit=clock_fit)
         written["plot"] = png
     return result
-
-
-#: shots time-stamped at a time when they go through the file by parts
-_BLOCK_ROWS = 1 << 18
-
-
-def _stream_shots(
-    inputs: ProjectInputs,
-    cap: Any,
-    scan_name: str,
-    sw: products.ShotsWriter,
-    timing_kw: dict[str, Any],
-    col_check: ColumnCheckByBlocks,
-) -> tuple[GxStream, ShotTiming, ShotStats]:
-    """Decode the capture's files into ``sw`` (their per-file slots kept), fit the shot clock,
-    then time-stamp the shots block by block from what ``sw`` holds (the same numbers as
-    :func:`~mobilemap.sync.shots.estimate_shot_times` on the whole).
-
-    Each file's angles, zero flags and columns go to ``col_check``. Returns the stream (its
-    shots empty), the timing and the shots' counts.
-    """
-    slots = StreamSlots()
-    n_zero = 0
-
-    def sink(part: ScanShots) -> None:
-        nonlocal n_zero
-        slots.add(part)
-        sw.add(part)
-        zero = part.is_zero
-        n_zero += int(zero.sum())
-        col_check.add(part.h_angle_rad, zero, part.column_id)
-
-    stream = decode_capture_files(cap, inputs.on_error, scan_name, sink=sink)
-    inputs.forget("scanner")  # the capture's bytes: every file is decoded
-    del cap
-    timing, sclock = fit_shot_clock(
-        slots.summary(), stream.t_ann_pc_s, file_last_shot_id=stream.file_last_shot_id,
-        file_last_column_id=stream.file_last_column_id, **timing_kw,
-    )  # fmt: skip
-    ords = sclock.ordinals()
-    n_timed, sds = 0, []
-    for a in range(0, len(sw), _BLOCK_ROWS):
-        b = a + _BLOCK_ROWS
-        t, sd = sclock.times(
-            sw.rows("shot_id", a, b), sw.rows("column_id", a, b), sw.rows("file_index", a, b), ords
-        )
-        sw.add_times(t, sd)
-        n_timed += int(np.isfinite(t).sum())
-        sds.append(sd)  # for their median: the one array of every shot kept
-    stats = ShotStats.from_sd(len(sw), n_timed, np.concatenate(sds), n_zero)
-    return stream, timing, stats
