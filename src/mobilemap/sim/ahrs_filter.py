@@ -28,11 +28,13 @@ filter, not from noise added to the truth:
 Output at ``rate_hz`` (20 Hz: A1/N1 as set in the thesis) with the rates, accelerations and
 magnetic field corrected by the filter's own estimates (bias, calibration), as the A1 packet
 carries them. No residual misalignment term is added.
+
+The per-epoch loop is compiled (:func:`mobilemap.sim.ahrs_kernel.run_filter`); every random draw
+(the AHRS's calibration errors) is made here, before it.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +51,7 @@ from mobilemap.frames import (
     wrap_angle,
 )
 from mobilemap.records import AhrsSolution, ImuSamples, Motion
+from mobilemap.sim.ahrs_kernel import CFG_NAMES, run_filter
 from mobilemap.sim.gnss import GnssSim
 from mobilemap.sim.imu import ImuSim, epoch_grid
 
@@ -156,59 +159,6 @@ class AhrsSim:
     gyro_bias_est_radps: np.ndarray
     sd_rpy_rad: np.ndarray
     packet: str
-
-
-def _exp_so3(v: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``v`` (Rodrigues)."""
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    th2 = x * x + y * y + z * z
-    if th2 < 1e-18:
-        a, c = 1.0, 0.5
-    else:
-        th = math.sqrt(th2)
-        a, c = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    # I + a K + c K^2, with K the skew matrix of v
-    return np.array(
-        [
-            [1.0 - c * (y * y + z * z), -a * z + c * x * y, a * y + c * x * z],
-            [a * z + c * x * y, 1.0 - c * (x * x + z * z), -a * x + c * y * z],
-            [-a * y + c * x * z, a * x + c * y * z, 1.0 - c * (x * x + y * y)],
-        ]
-    )
-
-
-def _wrap(a: float) -> float:
-    """Wrap a scalar angle to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _yaw_update(
-    r: np.ndarray, b: np.ndarray, p: np.ndarray, z: float, var: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Scalar Kalman update of the heading error (state 2, the navigation-frame z rotation).
-
-    ``z`` observes ``yaw_true - yaw_est``; ``p`` is updated in place.
-    """
-    k = p[:, 2] / (p[2, 2] + var)
-    dx = k * z
-    p -= np.outer(k, p[2, :])
-    return _exp_so3(dx[0:3]) @ r, b + dx[3:6]
-
-
-def _kf_scalar(x: np.ndarray, p: np.ndarray, i: int, z: float, var: float) -> None:
-    """Scalar Kalman update of state ``i`` of ``x`` (in place)."""
-    k = p[:, i] / (p[i, i] + var)
-    x += k * (z - x[i])
-    p -= np.outer(k, p[i, :])
-
-
-def _orthonormalise(r: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(r)
-    return np.asarray(u @ vt)
 
 
 def _gnss_inputs(
@@ -331,7 +281,6 @@ def simulate_ahrs(
     else:
         lat0, lon0, h0 = cfg.site_lat_deg * _DEG, 0.0, cfg.site_h_m
     g = float(gravity_ned(lat0, h0))
-    g_n = np.array([0.0, 0.0, g])
     w_ie = np.asarray(earth_rate_ned(lat0), dtype=np.float64)
     gi = _gnss_inputs(hs, lat0, lon0, h0, cfg.accel_window_s)
     # the fix processed at output epoch j: fixes with t in (t_{j-1}, t_j]
@@ -348,7 +297,6 @@ def simulate_ahrs(
     mh = r_lvl @ m0
     yaw0 = float(wrap_angle(decl_est - np.arctan2(mh[1], mh[0])))
     r = rpy2dcm(np.array([roll0, pitch0, yaw0]))
-    b = np.zeros(3)
     p_att = np.diag(
         np.r_[
             np.full(2, (cfg.init_tilt_sd_deg * _DEG) ** 2),
@@ -359,22 +307,15 @@ def simulate_ahrs(
     q_arw = (cfg.filter_arw_dpsh * _DEG / 60.0) ** 2 * dt
     phi_b = float(np.exp(-dt / cfg.filter_bias_tau_s))
     q_b = (cfg.filter_bias_drift_dpssqrt * _DEG) ** 2 * dt
-    q_att = np.diag(np.r_[np.full(3, q_arw), np.full(3, q_b)])
-    r_lev_gnss = cfg.level_sd_mps2**2
-    r_lev_coast = cfg.coast_level_sd_mps2**2
-    r_mag = (cfg.mag_heading_sd_deg * _DEG) ** 2
-    dip_gate = cfg.mag_dip_gate_deg * _DEG
 
-    # velocity/position filter: per axis state (p, v, b), shared dynamics
+    # velocity/position filter: per axis state (p, v, b), shared dynamics and initial covariance
     f_v = np.array([[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
     qa = cfg.vel_accel_sd_mps2sqrt**2 * dt
     qb = cfg.vel_bias_drift_mps2sqrt**2 * dt
     q_v = np.array(
         [[qa * dt * dt / 3.0, qa * dt / 2.0, 0.0], [qa * dt / 2.0, qa, 0.0], [0.0, 0.0, qb]]
     )
-    xv = np.zeros((3, 3))  # rows: axes n, e, d; columns: p, v, b
-    pv = np.tile(np.diag([100.0, 0.25, 0.05**2]), (3, 1, 1))
-    have_pos = False
+    pv0 = np.diag([100.0, 0.25, 0.05**2])
 
     out_r = np.empty((n_out, 3, 3))
     out_b = np.empty((n_out, 3))
@@ -383,89 +324,54 @@ def simulate_ahrs(
     out_sd = np.empty((n_out, 3))
     out_bn = np.empty((n_out, 3))
     valid = np.zeros(n_out, dtype=bool)
-    last_fix = -1
-    t_last_fix = -np.inf
-    a_gnss = np.zeros(3)
-    eye6 = np.eye(6)
-    eye3 = np.eye(3)
-
-    for j in range(n_out):
-        tj = t_out[j]
-        if j > 0:
-            # --- prediction: attitude with the compensated increment, then covariance --------
-            inc = dtheta[j] - (b + r.T @ w_ie) * dt
-            r = r @ _exp_so3(inc)
-            phi = eye6.copy()
-            phi[0:3, 3:6] = -r * dt
-            phi[3:6, 3:6] *= phi_b
-            p_att = phi @ p_att @ phi.T + q_att
-            # velocity filter
-            a_n = r @ f_avg[j] + g_n
-            xv[:, 0] += xv[:, 1] * dt + 0.5 * (a_n - xv[:, 2]) * dt * dt
-            xv[:, 1] += (a_n - xv[:, 2]) * dt
-            pv = f_v @ pv @ f_v.T + q_v
-        # --- GNSS fix arrival -----------------------------------------------------------------
-        k = int(fix_at[j])
-        new_fix = k >= 0 and k != last_fix and gi["t"][k] > tj - dt - 1e-7
-        if new_fix:
-            last_fix = k
-            t_last_fix = float(gi["t"][k])
-            if np.all(np.isfinite(gi["acc"][k])):
-                a_gnss = gi["acc"][k]
-        gnss_ok = (tj - t_last_fix) <= cfg.gnss_timeout_s
-
-        # --- levelling ----------------------------------------------------------------------------
-        v_n = (a_gnss if gnss_ok else np.zeros(3)) - g_n
-        fm = f_avg[j]
-        dyn = abs(float(np.sqrt(fm @ fm)) - g)
-        rl = (r_lev_gnss if gnss_ok else r_lev_coast) + (cfg.level_dyn_gain * dyn) ** 2
-        hl = np.zeros((3, 6))
-        hl[:, 0:3] = r.T @ _skew(v_n)
-        y = fm - r.T @ v_n
-        hp = hl @ p_att
-        s_m = hp @ hl.T + rl * eye3
-        kg = np.linalg.solve(s_m, hp).T
-        dx = kg @ y
-        p_att = p_att - kg @ hp
-        r = _exp_so3(dx[0:3]) @ r
-        b = b + dx[3:6]
-
-        # --- magnetic heading (tilt-compensated with the filter's attitude) -----------------
-        mn = r @ m_cal[j]
-        mh_norm = float(np.hypot(mn[0], mn[1]))
-        dip = float(np.arctan2(mn[2], mh_norm))
-        mnorm = float(np.sqrt(mn @ mn))
-        if abs(mnorm / f_ref - 1.0) < cfg.mag_norm_gate and abs(dip - dip_ref) < dip_gate:
-            z = _wrap(decl_est - math.atan2(mn[1], mn[0]))
-            r, b = _yaw_update(r, b, p_att, z, r_mag)
-
-        if new_fix:
-            # --- GNSS course over ground ------------------------------------------------------
-            v_fix = gi["vel"][k]
-            speed = float(np.hypot(v_fix[0], v_fix[1]))
-            if speed > cfg.course_min_speed_mps:
-                yaw = math.atan2(r[1, 0], r[0, 0])
-                z = _wrap(math.atan2(v_fix[1], v_fix[0]) - yaw)
-                rc = (gi["sd_vel"][k] / speed) ** 2 + (cfg.course_extra_sd_deg * _DEG) ** 2
-                r, b = _yaw_update(r, b, p_att, z, rc)
-            # --- velocity filter: position and horizontal velocity ------------------------------
-            p_meas = gi["pos"][k] - r @ lever
-            if not have_pos:
-                xv[:, 0] = p_meas
-                have_pos = True
-            for ax in range(3):
-                _kf_scalar(xv[ax], pv[ax], 0, p_meas[ax], gi["sd_pos"][k, ax] ** 2)
-            for ax in range(2):
-                _kf_scalar(xv[ax], pv[ax], 1, v_fix[ax], gi["sd_vel"][k] ** 2)
-        if j % 200 == 0:
-            r = _orthonormalise(r)
-        out_r[j] = r
-        out_b[j] = b
-        out_vel[j] = xv[:, 1]
-        out_pos[j] = xv[:, 0]
-        out_bn[j] = xv[:, 2]
-        out_sd[j] = np.sqrt(np.diag(p_att)[0:3])
-        valid[j] = gnss_ok and have_pos
+    settings = {
+        "dt": dt,
+        "g": g,
+        "phi_b": phi_b,
+        "q_arw": q_arw,
+        "q_b": q_b,
+        "r_lev_gnss": cfg.level_sd_mps2**2,
+        "r_lev_coast": cfg.coast_level_sd_mps2**2,
+        "level_dyn_gain": cfg.level_dyn_gain,
+        "r_mag": (cfg.mag_heading_sd_deg * _DEG) ** 2,
+        "mag_norm_gate": cfg.mag_norm_gate,
+        "dip_gate": cfg.mag_dip_gate_deg * _DEG,
+        "f_ref": f_ref,
+        "dip_ref": dip_ref,
+        "decl_est": float(decl_est),
+        "course_min_speed": cfg.course_min_speed_mps,
+        "course_extra_var": (cfg.course_extra_sd_deg * _DEG) ** 2,
+        "gnss_timeout": cfg.gnss_timeout_s,
+    }
+    c64 = np.ascontiguousarray
+    run_filter(
+        c64(t_out, dtype=np.float64),
+        c64(dtheta),
+        c64(f_avg),
+        c64(m_cal),
+        c64(fix_at, dtype=np.int64),
+        c64(gi["t"], dtype=np.float64),
+        c64(gi["pos"], dtype=np.float64),
+        c64(gi["vel"], dtype=np.float64),
+        c64(gi["acc"], dtype=np.float64),
+        c64(gi["sd_pos"], dtype=np.float64),
+        c64(gi["sd_vel"], dtype=np.float64),
+        c64(r, dtype=np.float64),
+        c64(p_att),
+        c64(w_ie),
+        c64(lever),
+        f_v,
+        q_v,
+        pv0,
+        np.array([settings[name] for name in CFG_NAMES], dtype=np.float64),
+        out_r,
+        out_b,
+        out_vel,
+        out_pos,
+        out_bn,
+        out_sd,
+        valid,
+    )
 
     rpy = dcm2rpy(out_r)
     lat, lon, h = ned2geodetic(out_pos[:, 0], out_pos[:, 1], out_pos[:, 2], lat0, lon0, h0)
