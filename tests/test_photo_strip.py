@@ -12,9 +12,10 @@ from scipy.spatial.transform import Rotation
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError, EstimationError, ParseError
-from mobilemap.photo.bundle import BundleInput, adjust_strip, error_correlation
+from mobilemap.photo.bundle import BundleInput, adjust_strip
 from mobilemap.photo.collinearity import image2pixel, project, project_jacobian
 from mobilemap.photo.laser_seed import triangulate
+from mobilemap.photo.priors import error_correlation
 from mobilemap.photo.resection import camera_boresight, combine_stations, resect
 from mobilemap.records import CameraInterior
 
@@ -80,7 +81,6 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
     px_a[bad] = rng.uniform([0, 0], [CAM.width_px, CAM.height_px], (int(bad.sum()), 2))
     # priors: errors drawn with the covariance model the adjustment is given
     sd = np.r_[np.full(3, 0.01), np.radians([0.3, 0.3, 0.3])]
-    cov6 = np.broadcast_to(np.diag(sd**2), (k, 6, 6)).copy()
     rho = error_correlation(t[:, None] - t[None, :], 10.0, 0.8)
     big = np.einsum("ab,ijb,cb->iajc", np.diag(sd), rho, np.diag(sd)).reshape(6 * k, 6 * k)
     e = rng.multivariate_normal(np.zeros(6 * k), big).reshape(k, 6)
@@ -103,7 +103,7 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
         known,
         c_prior,
         r_prior,
-        cov6,
+        big,
         ph_a,
         pt_a,
         px_a,
@@ -111,9 +111,6 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
         x0,
         np.full((n_pts, 3), np.nan),
         np.full(n_pts, np.nan),
-        t,
-        10.0,
-        0.8,
     )
     return inp, centre, r_true, bad
 
@@ -190,7 +187,7 @@ def test_no_overlap_is_an_error():
         inp.cam,
         inp.centre,
         inp.r_c_o,
-        inp.cov6,
+        inp.prior_cov,
         inp.obs_photo[keep],
         inp.obs_point[keep],
         inp.obs_px[keep],

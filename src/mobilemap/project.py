@@ -559,16 +559,17 @@ class PhotoOptions(_Model):
     laser_sd_m: _NonNeg = 0.15
     #: laser coordinates as weighted observations of the adjustment (else start values only)
     laser_observations: bool = False
-    #: the trajectory's errors between photos (priors and fusion): a part constant over the
-    #: strip (this fraction of the variance; attitude, position) plus a Gauss-Markov part of
-    #: this correlation time (a GNSS outage's drift is not the error at its ends)
+    #: the trajectory's errors between photos (priors and fusion, mobilemap.photo.priors): a
+    #: part that stays (this fraction of the smaller variance; attitude, position) plus a
+    #: Gauss-Markov part of this correlation time (a GNSS outage's drift is not its ends' error)
     correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.8
     position_correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0
     correlation_time_s: _Positive = 10.0
-    #: keep the trajectory's correlations between roll, pitch and yaw in the priors
-    attitude_correlation: bool = False
-    #: keep the centre-attitude correlation of the priors that the camera lever arm makes
+    #: keep the centre's error that an attitude error makes through the camera lever arm
     prior_cross_covariance: bool = True
+    #: a manual tie list (point, file, col_px, row_px; relative to the project) used instead of
+    #: the detected tie points
+    ties: str | None = None
     #: products/cloud-photo.laz re-georeferenced from the photo-fused trajectory
     cloud: bool = True
 

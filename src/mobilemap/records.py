@@ -603,3 +603,26 @@ class PhotoOrientations:
 
     def __len__(self) -> int:
         return len(self.names)
+
+
+@dataclass(frozen=True, eq=False)
+class TieObservations:
+    """A manual tie list (``[options.photo] ties``): N image observations of tie points.
+
+    Attributes
+    ----------
+    points : tuple of str
+        The tie point of each observation (a label: the same label in several photos is one
+        object point).
+    files : tuple of str
+        The photo (file name, no folder) of each observation.
+    px : ndarray of shape (N, 2)
+        Pixel (col, row) of each observation, from the upper left pixel's centre.
+    """
+
+    points: tuple[str, ...]
+    files: tuple[str, ...]
+    px: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.files)

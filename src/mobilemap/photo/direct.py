@@ -17,6 +17,7 @@ import numpy as np
 
 from mobilemap import frames
 from mobilemap.errors import ConfigError, ValidationError
+from mobilemap.photo.priors import ErrorModel, PhotoPriors
 from mobilemap.records import Calibration, Trajectory
 
 __all__ = ["DirectEO", "direct_orientations", "opk_sd", "rpy_left_jacobian"]
@@ -34,6 +35,8 @@ class DirectEO:
     r_b_n : (K, 3, 3) body to the same frame (the trajectory's attitude at ``t``).
     cov6 : (K, 6, 6) covariance of (centre N, E, D in m; attitude error e in rad).
     cov_traj6 : (K, 6, 6) the trajectory's own part of ``cov6`` (position, body attitude).
+    priors : PhotoPriors
+        The errors' sources (trajectory, calibration) for their correlation between photos.
     """
 
     t_gps_s: np.ndarray
@@ -44,6 +47,7 @@ class DirectEO:
     r_b_n: np.ndarray
     cov6: np.ndarray
     cov_traj6: np.ndarray
+    priors: PhotoPriors
 
 
 def rpy_left_jacobian(rpy: np.ndarray) -> np.ndarray:
@@ -78,14 +82,18 @@ def direct_orientations(
     t_gps_s: np.ndarray,
     sd_t_s: np.ndarray,
     cal: Calibration,
+    model: ErrorModel,
     *,
-    attitude_correlation: bool = True,
+    lever_arm_attitude: bool = True,
 ) -> DirectEO:
     """Each photo's exterior orientation from the trajectory (see the module docstring).
 
-    ``attitude_correlation=False`` keeps only the variances of roll, pitch and yaw (a filter's
-    correlations between them can be far from its errors' and would let a photo's yaw correction
-    steer the roll).
+    Only the variances of roll, pitch and yaw are kept (a filter's correlations between them can
+    be far from its errors' and would let a photo's yaw correction steer the roll); ``model``
+    correlates the trajectory's errors between photos (:mod:`.priors`).
+    ``lever_arm_attitude=False`` leaves out the centre's error that an attitude error makes
+    through the camera lever arm (its correlation with the attitude lets a centre correction
+    steer the attitude).
 
     Raises
     ------
@@ -113,8 +121,7 @@ def direct_orientations(
     rpy = frames.dcm2rpy(r_b_n)
     cov_p = _interp(t, tt, traj.cov_pos_ned_m2)
     cov_a = _interp(t, tt, traj.cov_rpy_rad2)
-    if not attitude_correlation:
-        cov_a = cov_a * np.eye(3)
+    cov_a = cov_a * np.eye(3)
     if not (np.isfinite(cov_p).all() and np.isfinite(cov_a).all()):
         raise ValidationError("the trajectory has no position or attitude covariance at a photo")
     vel = _interp(t, tt, np.nan_to_num(traj.vel_ned_mps))
@@ -147,12 +154,13 @@ def direct_orientations(
     k = len(t)
     cov6 = np.zeros((k, 6, 6))
     cov_tr = np.zeros((k, 6, 6))
+    jac = np.zeros((k, 6, 13))
     ax = frames.skew(arm_n)
     for i in range(k):
         # sources: position (3), body attitude rpy (3), lever (3), boresight (3), time (1)
         j = np.zeros((6, 13))
         j[:3, :3] = np.eye(3)
-        j[:3, 3:6] = -ax[i] @ m[i]
+        j[:3, 3:6] = -ax[i] @ m[i] if lever_arm_attitude else 0.0
         j[3:, 3:6] = m[i]
         j[:3, 6:9] = r_b_n[i]
         j[3:, 9:12] = b_n[i]
@@ -163,10 +171,18 @@ def direct_orientations(
         s[6:9, 6:9], s[9:12, 9:12] = np.diag(sd_l**2), np.diag(sd_b**2)
         s[12, 12] = float(np.asarray(sd_t_s, float)[i]) ** 2
         cov6[i] = j @ s @ j.T
+        jac[i] = j
         jt = np.zeros((6, 6))
         jt[:3, :3], jt[3:, 3:] = np.eye(3), m[i]
         cov_tr[i] = jt @ s[:6, :6] @ jt.T
-    return DirectEO(t, cl, cn, ch, r_c_n, r_b_n, cov6, cov_tr)
+    # the calibration's errors and the camera clock's are one draw for the survey
+    sd_t = np.asarray(sd_t_s, float).reshape(-1, 1, 1)
+    jc = np.concatenate(
+        [jac[:, :, 6:9] * sd_l, jac[:, :, 9:12] * sd_b, jac[:, :, 12:13] * sd_t], axis=2
+    )
+    var_rpy = np.diagonal(cov_a, axis1=1, axis2=2)
+    priors = PhotoPriors(t, jac[:, :, :6], jc, cov_p, var_rpy, model)
+    return DirectEO(t, cl, cn, ch, r_c_n, r_b_n, cov6, cov_tr, priors)
 
 
 def _rotvec(r: np.ndarray) -> np.ndarray:

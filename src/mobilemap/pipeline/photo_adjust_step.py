@@ -17,6 +17,7 @@ from mobilemap.errors import MissingInputError, ParseError
 from mobilemap.io.camera_toml import read_camera_toml
 from mobilemap.io.images import read_grey
 from mobilemap.io.photo_eo_csv import write_photo_eo_csv
+from mobilemap.io.photo_ties_csv import read_ties_csv
 from mobilemap.photo.report import report_markdown
 from mobilemap.photo.strip import StripResult, photo_strip
 from mobilemap.pipeline import products
@@ -104,6 +105,7 @@ def run_photo(
     cloud_path = out / products.CLOUD
     cloud = products.read_cloud(cloud_path) if cloud_path.exists() else None
     crs = inputs.setting("crs")
+    ties = read_ties_csv(root / opts["ties"]) if opts.get("ties") else None
     res = photo_strip(
         traj,
         times,
@@ -113,6 +115,7 @@ def run_photo(
         cloud,
         crs.output,
         opts,
+        ties=ties,
         image_errors=errors,
         progress=progress,
     )
