@@ -93,6 +93,7 @@ class BundleResult:
     kept: np.ndarray  # (N,) bool
     rejected: list[str] = field(default_factory=list)
     laser_rejected: int = 0
+    warnings: list[str] = field(default_factory=list)
 
 
 def adjust_strip(
@@ -101,7 +102,7 @@ def adjust_strip(
     sigma_px: float = 0.5,
     reject_sigma: float = 4.0,
     huber_sigma: float = 2.0,
-    max_rounds: int = 4,
+    max_rounds: int = 6,
 ) -> BundleResult:
     """Adjust the strip (see the module docstring).
 
@@ -117,6 +118,7 @@ def adjust_strip(
     obs = good_pt[inp.obs_point].copy()
     laser = np.isfinite(inp.laser_xyz[:, 0]) & np.isfinite(inp.laser_sd) & (inp.laser_sd > 0)
     rejected: list[str] = []
+    notes: list[str] = []
     laser_rej = 0
     sigma_mm = sigma_px * pix
     xy_obs = pixel2image(cam, inp.obs_px[:, 0], inp.obs_px[:, 1])
@@ -125,40 +127,44 @@ def adjust_strip(
     info: dict[str, float] = {}
     s_inv = np.zeros((0, 0))
     iters = 0
-    for rnd in range(max_rounds + 2):
+    # rejection limits coming down to reject_sigma: a blunder of hundreds of pixels drags the
+    # orientations, and the good observations' residuals with them, until it is gone
+    limits = [max(reject_sigma, 64.0 / 2.0**r) for r in range(max_rounds)]
+    limits += [reject_sigma] * max_rounds  # until nothing is left to reject
+    rnd = 0
+    while True:
         # points seen at least twice
         cnt = np.bincount(inp.obs_point[obs], minlength=inp.n_points)
         obs &= cnt[inp.obs_point] >= 2
         if not obs.any():
             raise EstimationError("strip adjustment: no tie point seen in two photos (no overlap)")
         use_l = laser & (cnt >= 2)
-        robust = huber_sigma if rnd < max_rounds else None
+        final = rnd >= len(limits)
+        # the robust rounds need not converge fully: the next one starts where they stop
         centre, r_c_o, io, xyz, s_inv, info = gauss_newton(
-            inp,
-            inp.centre.copy() if rnd == 0 else centre,
-            r_c_o,
-            io,
-            xyz,
-            obs,
-            use_l,
-            sigma_mm,
-            robust,
-        )
+            inp, centre, r_c_o, io, xyz, obs, use_l, sigma_mm, None if final else huber_sigma,
+            max_iter=15 if final else 6,
+        )  # fmt: skip
         iters += int(info["iterations"])
+        if final:
+            break
         pred, _ = project(io, centre[inp.obs_photo], r_c_o[inp.obs_photo], xyz[inp.obs_point])
         res = xy_obs - pred
+        n_pts = int((cnt >= 2).sum())
+        red = max(2 * int(obs.sum()) - 3 * n_pts, 1)
+        # the image sd: robust (median) while blunders remain, then from the kept residuals
+        # (redundancy: two per observation, three per point)
+        med = 1.4826 * float(np.median(np.abs(res[obs])))
+        sigma_mm = med * np.sqrt(2 * int(obs.sum()) / red)
         nr = np.linalg.norm(res, axis=1) / sigma_mm
-        # the image sd from the image residuals (redundancy: two per observation, three per point)
-        n_pts = int((np.bincount(inp.obs_point[obs], minlength=inp.n_points) >= 2).sum())
-        inl = obs & (nr < reject_sigma)
-        red = max(2 * int(inl.sum()) - 3 * n_pts, 1)
-        s_new = float(np.sqrt(np.sum(res[inl] ** 2) / red))
-        bad = obs & (nr > reject_sigma)
+        bad = obs & (nr > limits[rnd])
+        # the worst observation of each point only: a blunder drags its point, and with it the
+        # point's good observations
+        worst = np.zeros(inp.n_points)
+        np.maximum.at(worst, inp.obs_point[bad], nr[bad])
+        bad &= nr >= worst[inp.obs_point]
         lres = np.linalg.norm(np.where(use_l[:, None], inp.laser_xyz - xyz, 0.0), axis=1)
-        lbad = use_l & (lres / np.where(use_l, inp.laser_sd, 1.0) > reject_sigma)
-        sigma_mm = s_new if rnd < max_rounds else sigma_mm
-        if rnd >= max_rounds:
-            break
+        lbad = use_l & (lres / np.where(use_l, inp.laser_sd, 1.0) > limits[rnd])
         for i in np.flatnonzero(bad):
             rejected.append(
                 f"tie point {int(inp.obs_point[i])} in photo {int(inp.obs_photo[i])}:"
@@ -167,17 +173,15 @@ def adjust_strip(
         obs &= ~bad
         laser &= ~lbad
         laser_rej += int(lbad.sum())
-        if rnd >= 1 and not bad.any() and not lbad.any():
-            # converged robustly: the final, unweighted solution next
-            rnd_final = True
+        if limits[rnd] <= reject_sigma and not bad.any() and not lbad.any():
+            rnd = len(limits)  # nothing left to reject: the final, unweighted solution
         else:
-            rnd_final = False
-        if rnd_final:
-            centre, r_c_o, io, xyz, s_inv, info = gauss_newton(
-                inp, centre, r_c_o, io, xyz, obs, laser & (cnt >= 2), sigma_mm, None
-            )
-            iters += int(info["iterations"])
-            break
+            rnd += 1
+        if rnd >= len(limits):
+            if bad.any() or lbad.any():
+                notes.append(f"blunders still found after {len(limits)} rounds")
+            keep = obs & (cnt[inp.obs_point] >= 2)
+            sigma_mm = float(np.sqrt(np.sum(res[keep] ** 2) / red))
     cnt = np.bincount(inp.obs_point[obs], minlength=inp.n_points)
     use_l = laser & (cnt >= 2)
     free = np.flatnonzero(np.asarray(cam.sd) > 0)
@@ -219,4 +223,5 @@ def adjust_strip(
         kept=obs,
         rejected=rejected,
         laser_rejected=laser_rej,
+        warnings=notes,
     )

@@ -139,9 +139,11 @@ def gauss_newton(
         io = io.copy()
         io[free] += de[6 * k_ph :]
         xyz = xyz + dx
-        step = float(np.max(np.abs(de[: 6 * k_ph].reshape(k_ph, 6)[:, 3:]))) if k_ph else 0.0
+        de6 = de[: 6 * k_ph].reshape(k_ph, 6)
         info["iterations"] = it + 1
-        if step < 1e-8 and float(np.max(np.abs(dx))) < 1e-5:
+        # converged when the orientations stop moving (1e-7 rad, 0.01 mm: far below their sds);
+        # the points follow them
+        if k_ph == 0 or (np.max(np.abs(de6[:, 3:])) < 1e-7 and np.max(np.abs(de6[:, :3])) < 1e-5):
             break
     # weighted sums at the solution
     pred, _ = project(io, centre[ph], r_c_o[ph], xyz[pt])

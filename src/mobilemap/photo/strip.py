@@ -127,14 +127,15 @@ def photo_strip(
     direct_rows = orientation_rows(frame, names, t, centre, r_c_o, cov6, "direct")
     res = StripResult(direct_rows, d, tuple(names), frame, skipped=skipped)
     errs = image_errors or {}
-    strip = [k for k, n in enumerate(names) if images.get(n) is not None]
+    # a manual tie list needs no image
+    strip = [k for k, n in enumerate(names) if ties is not None or images.get(n) is not None]
     for n in names:
-        if images.get(n) is None:
+        if ties is None and images.get(n) is None:
             why = errs.get(n, "not given")
             skipped.append((n, f"image missing or unreadable ({why}): direct orientation only"))
     if len(strip) < 2:
         res.warnings.append(
-            f"{len(strip)} readable photos: nothing to adjust, direct orientations only"
+            f"{len(strip)} photos with an image: nothing to adjust, direct orientations only"
         )
         return res
     strip_names = [names[k] for k in strip]
@@ -180,6 +181,7 @@ def photo_strip(
         inp, sigma_px=float(opts["sigma_px"]), reject_sigma=float(opts["reject_sigma"])
     )
     res.bundle = b
+    res.warnings += [f"strip adjustment: {w}" for w in b.warnings]
     adj = np.flatnonzero(b.adjusted)
     for kk in np.flatnonzero(~b.adjusted):
         skipped.append((strip_names[kk], "no tie point kept: direct orientation only"))
