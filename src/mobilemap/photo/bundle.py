@@ -27,6 +27,7 @@ from scipy import stats
 from mobilemap.errors import EstimationError
 from mobilemap.photo.bundle_solve import gauss_newton
 from mobilemap.photo.collinearity import pixel2image, project
+from mobilemap.photo.laser_seed import triangulate
 from mobilemap.records import CameraInterior
 
 __all__ = ["BundleInput", "BundleResult", "adjust_strip"]
@@ -143,12 +144,23 @@ def adjust_strip(
         # the robust rounds need not converge fully: the next one starts where they stop
         centre, r_c_o, io, xyz, s_inv, info = gauss_newton(
             inp, centre, r_c_o, io, xyz, obs, use_l, sigma_mm, None if final else huber_sigma,
-            max_iter=15 if final else 6,
+            max_iter=15 if final else 6, damping=1e-9 if final else 1e-6,
         )  # fmt: skip
         iters += int(info["iterations"])
         if final:
             break
-        pred, _ = project(io, centre[inp.obs_photo], r_c_o[inp.obs_photo], xyz[inp.obs_point])
+        pred, front = project(io, centre[inp.obs_photo], r_c_o[inp.obs_photo], xyz[inp.obs_point])
+        # a point a blunder threw behind a camera or far off: intersected again from its rays
+        lost = obs & (~front | ~np.isfinite(pred).all(axis=1) | (np.abs(pred).max(axis=1) > 1e3))
+        if lost.any():
+            again = np.isin(inp.obs_point, inp.obs_point[lost]) & obs
+            x2 = triangulate(
+                cam, centre, r_c_o, inp.obs_photo[again], inp.obs_point[again],
+                inp.obs_px[again], inp.n_points,
+            )  # fmt: skip
+            fix = np.isfinite(x2[:, 0])
+            xyz[fix] = x2[fix]
+            pred, _ = project(io, centre[inp.obs_photo], r_c_o[inp.obs_photo], xyz[inp.obs_point])
         res = xy_obs - pred
         n_pts = int((cnt >= 2).sum())
         red = max(2 * int(obs.sum()) - 3 * n_pts, 1)

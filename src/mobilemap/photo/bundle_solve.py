@@ -42,10 +42,12 @@ def gauss_newton(
     sigma_mm: float,
     huber: float | None,
     max_iter: int = 15,
+    damping: float = 1e-9,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
     """Gauss-Newton from the given state with image observations ``obs`` (bool mask, image sd
     ``sigma_mm``, Huber weights beyond ``huber`` sds when given) and laser observations
-    ``laser`` (bool mask of points).
+    ``laser`` (bool mask of points); at most ``max_iter`` iterations; ``damping`` (relative to
+    each point block's trace) keeps the blocks of badly intersected points invertible.
 
     Returns
     -------
@@ -124,7 +126,10 @@ def gauss_newton(
         dl = np.where(laser[:, None], inp.laser_xyz - xyz, 0.0)
         g_x += w_l[:, None] * dl
         b = (wje.T @ jxs).toarray().reshape(n_e, m, 3).transpose(1, 0, 2)  # (m, n_e, 3)
-        d_inv = np.linalg.inv(d + 1e-12 * np.eye(3))
+        # a point whose rays nearly agree (or a blunder's point thrown far off) has a nearly
+        # singular block: held by a relative damping, never a singular inverse
+        tr3 = np.trace(d, axis1=1, axis2=2)
+        d_inv = np.linalg.inv(d + (damping * tr3 + 1e-12)[:, None, None] * np.eye(3))
         bd = np.einsum("mei,mij->mej", b, d_inv)
         s = a - bd.transpose(1, 0, 2).reshape(n_e, -1) @ b.transpose(1, 0, 2).reshape(n_e, -1).T
         rhs = g_e - np.einsum("mej,mj->e", bd, g_x)

@@ -33,7 +33,8 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
             "",
             f"{tr.n_points} tie points, {len(tr)} image observations,"
             f" {len(pairs)} overlapping pairs"
-            f" (SIFT, ratio test, RANSAC); laser coordinates found for {res.n_laser_found}.",
+            + (" (manual tie list)" if res.manual_ties else " (SIFT, ratio test, RANSAC)")
+            + f"; laser coordinates found for {res.n_laser_found}.",
             "",
             "| photos | matches | RANSAC inliers |",
             "|---|---:|---:|",

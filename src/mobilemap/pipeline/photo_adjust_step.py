@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mobilemap.errors import MissingInputError, ParseError
+from mobilemap.errors import ConfigError, MissingInputError, ParseError
 from mobilemap.io.camera_toml import read_camera_toml
 from mobilemap.io.images import read_grey
 from mobilemap.io.photo_eo_csv import write_photo_eo_csv
@@ -105,7 +105,15 @@ def run_photo(
     cloud_path = out / products.CLOUD
     cloud = products.read_cloud(cloud_path) if cloud_path.exists() else None
     crs = inputs.setting("crs")
-    ties = read_ties_csv(root / opts["ties"]) if opts.get("ties") else None
+    ties = None
+    if opts.get("ties"):
+        tie_path = (root / opts["ties"]).resolve()
+        if not tie_path.is_relative_to(root.resolve()):
+            raise ConfigError(
+                f"{root / 'project.toml'}: [options.photo] ties = {opts['ties']!r} is outside"
+                " the project folder"
+            )
+        ties = read_ties_csv(tie_path)
     res = photo_strip(
         traj,
         times,
