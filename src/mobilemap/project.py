@@ -561,8 +561,10 @@ class PhotoOptions(_Model):
     laser_observations: bool = False
     #: the trajectory's errors between photos (priors and fusion, mobilemap.photo.priors): a
     #: part that stays (this fraction of the smaller variance; attitude, position) plus a
-    #: Gauss-Markov part of this correlation time (a GNSS outage's drift is not its ends' error)
-    correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.8
+    #: Gauss-Markov part of this correlation time (a GNSS outage's drift is not its ends' error);
+    #: 0.3 tuned on simulated boulevard surveys 41-43 (0.8: roll 0.19, yaw 0.11 deg, NEES 1.9;
+    #: 0.3: 0.16, 0.08 deg, 1.5)
+    correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.3
     position_correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0
     correlation_time_s: _Positive = 10.0
     #: keep the centre's error that an attitude error makes through the camera lever arm

@@ -139,6 +139,17 @@ def gauss_newton(
             raise EstimationError("strip adjustment: singular normal matrix") from None
         de = s_inv @ rhs
         dx = np.einsum("mij,mj->mi", d_inv, g_x - np.einsum("mej,e->mj", b, de))
+        if not (np.isfinite(de).all() and np.isfinite(dx).all()):
+            raise EstimationError("strip adjustment: the iterations diverged (non-finite step)")
+        # steps of the orientations limited to 1 deg and 0.5 m: a blunder's point far off must
+        # not throw the strip away before it is rejected
+        d6 = de[: 6 * k_ph].reshape(k_ph, 6)
+        big = max(
+            np.abs(d6[:, 3:]).max(initial=0.0) / 0.0175,
+            np.abs(d6[:, :3]).max(initial=0.0) / 0.5,
+            1.0,
+        )
+        de, dx = de / big, dx / big
         centre = centre + de[: 6 * k_ph].reshape(k_ph, 6)[:, :3]
         r_c_o = _expm(de[: 6 * k_ph].reshape(k_ph, 6)[:, 3:]) @ r_c_o
         io = io.copy()
