@@ -1,7 +1,8 @@
 """The photo stage's estimators on synthetic strips with known truth (collinearity, strip
 adjustment with correlated priors and blunders, resection and boresight).
 
-Seeds 1-4 test (none was used to tune the defaults, which were tuned on simulated survey 31).
+Seeds 1-4 test (none was used to tune the defaults, which were tuned on simulated boulevard
+surveys 41-43).
 """
 
 from __future__ import annotations
