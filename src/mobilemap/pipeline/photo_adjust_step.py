@@ -13,10 +13,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mobilemap.errors import MissingInputError, ParseError
+from mobilemap.errors import ConfigError, MissingInputError, ParseError
 from mobilemap.io.camera_toml import read_camera_toml
 from mobilemap.io.images import read_grey
 from mobilemap.io.photo_eo_csv import write_photo_eo_csv
+from mobilemap.io.photo_ties_csv import read_ties_csv
 from mobilemap.photo.report import report_markdown
 from mobilemap.photo.strip import StripResult, photo_strip
 from mobilemap.pipeline import products
@@ -104,6 +105,15 @@ def run_photo(
     cloud_path = out / products.CLOUD
     cloud = products.read_cloud(cloud_path) if cloud_path.exists() else None
     crs = inputs.setting("crs")
+    ties = None
+    if opts.get("ties"):
+        tie_path = (root / opts["ties"]).resolve()
+        if not tie_path.is_relative_to(root.resolve()):
+            raise ConfigError(
+                f"{root / 'project.toml'}: [options.photo] ties = {opts['ties']!r} is outside"
+                " the project folder"
+            )
+        ties = read_ties_csv(tie_path)
     res = photo_strip(
         traj,
         times,
@@ -113,6 +123,7 @@ def run_photo(
         cloud,
         crs.output,
         opts,
+        ties=ties,
         image_errors=errors,
         progress=progress,
     )
