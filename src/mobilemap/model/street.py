@@ -18,6 +18,7 @@ import numpy as np
 
 from mobilemap.errors import EstimationError, ValidationError
 from mobilemap.model.contour import Ring, outline_rings
+from mobilemap.model.gaps import GapSettings, merge_across_gaps
 from mobilemap.model.normals import local_shape
 from mobilemap.model.plane_fit import PlaneFit, fit_weighted_plane
 from mobilemap.model.ransac import RansacSettings, segment_planes
@@ -36,6 +37,7 @@ class ModelSettings:
 
     ransac: RansacSettings = field(default_factory=RansacSettings)
     vegetation: VegetationSettings = field(default_factory=VegetationSettings)
+    gaps: GapSettings = field(default_factory=GapSettings)
     normal_cell_m: float = 0.15
     normal_k: int = 16
     correlation_time_s: float = 10.0
@@ -124,6 +126,7 @@ def model_cloud(
     t_gps_s: np.ndarray | None = None,
     column_id: np.ndarray | None = None,
     zero_neighbour: np.ndarray | None = None,
+    viewpoint_m: np.ndarray | None = None,
     settings: ModelSettings | None = None,
 ) -> StreetModel:
     """Model a cloud (module docstring).
@@ -140,6 +143,9 @@ def model_cloud(
         Profile of each point (resolution).
     zero_neighbour : ndarray of shape (N,), optional
         Zero-point neighbour flags (vegetation).
+    viewpoint_m : ndarray of shape (N, 3), m, optional
+        The scanner's position at each shot, output CRS: the pieces of a plane split by an
+        occlusion are joined (:mod:`.gaps`); without it only touching pieces.
 
     Raises
     ------
@@ -152,7 +158,7 @@ def model_cloud(
     if n == 0:
         raise ValidationError("the cloud has no point: nothing to model")
     for name, a in (("cov6_m2", cov6_m2), ("t_gps_s", t_gps_s), ("column_id", column_id),
-                    ("zero_neighbour", zero_neighbour)):  # fmt: skip
+                    ("zero_neighbour", zero_neighbour), ("viewpoint_m", viewpoint_m)):  # fmt: skip
         if a is not None and len(a) != n:
             raise ValidationError(f"{name} has {len(a)} rows for {n} points")
     notes: list[str] = []
@@ -178,11 +184,20 @@ def model_cloud(
     r_h = res.horizontal_m if math.isfinite(res.horizontal_m) else 0.2
     shape = local_shape(p, cell_m=s.normal_cell_m, k=s.normal_k)
     seg = segment_planes(p, cov, shape, r_h, s.ransac, column_id)
+    view = None if viewpoint_m is None else np.asarray(viewpoint_m, float) - origin
+    if view is not None and not np.all(np.isfinite(view)):
+        notes.append("viewpoints not finite everywhere: occluded planes not joined across gaps")
+        view = None
+    seg_labels, joined = merge_across_gaps(p, seg.labels, view, s.gaps)
+    if joined:
+        notes.append(f"{joined} plane pieces split by an occlusion joined")
     planes: list[PlaneModel] = []
     labels = np.full(n, -1, np.int64)
     fits: list[tuple[int, PlaneFit, np.ndarray]] = []
-    for k in range(seg.normals.shape[0]):
-        idx = np.flatnonzero(seg.labels == k)
+    for k in range(int(seg_labels.max()) + 1 if n else 0):
+        idx = np.flatnonzero(seg_labels == k)
+        if idx.size == 0:
+            continue
         try:
             f = fit_weighted_plane(
                 p[idx],
@@ -201,8 +216,11 @@ def model_cloud(
     kept = []
     for k, f, idx in fits:
         zshare = 0.0 if zn_all is None else float(zn_all[idx].mean())
+        # scattered (a slice of a crown) only with zero-point neighbours: a balcony's slab and
+        # parapet scatter the local shape too (an L), but the beam never passes through them
         if zshare >= s.vegetation.porous_plane_share or (
             float(np.median(shape.scatter[idx])) >= s.max_plane_scatter
+            and zshare >= s.vegetation.min_zero_share
         ):
             porous_pts[idx] = True
         else:

@@ -74,6 +74,32 @@ def _track_stations(products: Path) -> tuple[np.ndarray | None, np.ndarray | Non
     return tr.t_gps_s, st, ""
 
 
+def _viewpoints(
+    products: Path, t_gps_s: np.ndarray | None, crs: str, height: str
+) -> tuple[np.ndarray | None, str]:
+    """(N, 3) scanner position (the newest trajectory's, lever arm left out) at each shot time in
+    the output CRS, or None and why."""
+    from mobilemap import frames
+    from mobilemap.georef.output import ecef2output, resolve_output
+    from mobilemap.records import Trajectory
+
+    if t_gps_s is None:
+        return None, "no shot times: occluded planes joined only where their pieces touch"
+    trajs = sorted(products.glob("trajectory-*.npz"), key=lambda p: p.stat().st_mtime)
+    if not trajs:
+        return None, "no products/trajectory-*.npz: occluded planes joined only where they touch"
+    tr = Trajectory.load(trajs[-1])
+    ok = np.isfinite(tr.lat_rad) & np.isfinite(tr.lon_rad) & np.isfinite(tr.h_m)
+    if ok.sum() < 2:
+        return None, f"{trajs[-1].name}: fewer than 2 positions: no viewpoints"
+    x, y, z = frames.geodetic2ecef(tr.lat_rad[ok], tr.lon_rad[ok], tr.h_m[ok])
+    frame = resolve_output(crs, height)  # type: ignore[arg-type]
+    xyz, _ = ecef2output(np.column_stack([x, y, z]), None, frame)
+    tt = tr.t_gps_s[ok]
+    view = np.column_stack([np.interp(t_gps_s, tt, xyz[:, k]) for k in range(3)])
+    return view, ""
+
+
 def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
     """Model ``products/cloud.laz`` of a project and write the products (module docstring).
 
@@ -120,6 +146,9 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             f"{cloud_path}: no covariance extra bytes (sigma_x, sigma_y, sigma_z): planes fitted"
             " unweighted, their sds from the residuals only"
         )
+    view, note = _viewpoints(products, t, cfg.crs.output, cfg.crs.height)
+    if note:
+        said.append(note)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # said above, once, naming the file
         model = model_cloud(
@@ -128,6 +157,7 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             t_gps_s=t,
             column_id=cloud.column_id if "column_id" in dims else None,
             zero_neighbour=cloud.zero_neighbour if "zero_neighbour" in dims else None,
+            viewpoint_m=view,
             settings=settings_from_options(opts),
         )
     notes = [n for n in model.notes if "covariance" not in n]

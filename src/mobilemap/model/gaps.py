@@ -1,0 +1,194 @@
+"""Planes split by an occlusion joined again (thesis 12.1.2.1: a plane is one surface).
+
+Sequential RANSAC with connectivity keeps a plane to one connected patch. A facade seen behind a
+tree, a car or a pole comes out in pieces: each piece's fit then follows the slowly varying
+georeferencing error of its own seconds, and tenths of a degree separate the pieces of one wall.
+Two pieces are joined when
+
+- their normals agree within ``angle_deg`` and their closest points are at most ``max_gap_m``
+  apart;
+- near that closest approach they are one plane: the joint fit of their points within
+  ``local_m`` is hardly worse than each piece alone (``rms_factor``): a balcony front 0.2 m
+  in front of its facade, or a sidewalk a curb above the road, is not;
+- the gap between them is an occlusion, not a hole: of the shots whose ray crosses the plane in
+  the corridor between the two pieces, those stopped in front of it (by the occluder) outnumber
+  those that went through (to a facade behind the gap between two balconies, or down a side
+  street between two buildings). This needs each point's viewpoint (the scanner's position at the
+  shot); without it only pieces closer than ``touch_m`` are joined.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["GapSettings", "merge_across_gaps"]
+
+
+@dataclass(frozen=True)
+class GapSettings:
+    """Settings of :func:`merge_across_gaps` (lengths in m).
+
+    Tuned on simulated boulevard seed 51 (300 s); the acceptance check's seeds 41, 43, 45 test.
+    """
+
+    max_gap_m: float = 4.0
+    angle_deg: float = 1.0
+    local_m: float = 2.0
+    rms_factor: float = 1.5
+    rms_add_m: float = 0.002
+    touch_m: float = 0.3
+    margin_m: float = 0.1
+    corridor_m: float = 0.5
+    min_rays: int = 5
+    max_through_share: float = 0.25
+    sample: int = 4000
+    seed: int = 0
+
+
+def _svd(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Centroid, unit normal and RMS distance of the plane of ``q`` (n >= 3)."""
+    c = q.mean(axis=0)
+    _, s, vt = np.linalg.svd(q - c, full_matrices=False)
+    return c, vt[2], float(s[2] / math.sqrt(q.shape[0]))
+
+
+def merge_across_gaps(
+    xyz_m: np.ndarray,
+    labels: np.ndarray,
+    viewpoint_m: np.ndarray | None,
+    settings: GapSettings | None = None,
+) -> tuple[np.ndarray, int]:
+    """Labels with the pieces of occluded planes joined (module docstring).
+
+    Parameters
+    ----------
+    xyz_m : ndarray of shape (N, 3), m
+        Coordinates about a local origin.
+    labels : ndarray of shape (N,), int64
+        Plane of each point, 0..K-1, or -1.
+    viewpoint_m : ndarray of shape (N, 3), m, optional
+        The scanner's position at each point's shot, same frame.
+    settings : GapSettings, optional
+
+    Returns
+    -------
+    labels : ndarray of shape (N,), int64
+        0..K'-1 (the lowest old label of each group first), -1 kept.
+    joined : int
+        Pieces joined to another.
+    """
+    s = settings or GapSettings()
+    p = np.asarray(xyz_m, float)
+    lab = np.asarray(labels, np.int64)
+    k_all = int(lab.max()) + 1 if lab.size else 0
+    if k_all < 2:
+        return lab.copy(), 0
+    rng = np.random.default_rng(s.seed)
+    order = np.argsort(lab, kind="stable")
+    start = np.searchsorted(lab[order], np.arange(k_all + 1))
+    members = [order[start[k] : start[k + 1]] for k in range(k_all)]
+    subs, trees, nrm, lo, hi = [], [], [], [], []
+    for idx in members:
+        sub = idx if idx.size <= s.sample else rng.choice(idx, s.sample, replace=False)
+        q = p[sub]
+        subs.append(sub)
+        trees.append(cKDTree(q) if q.shape[0] >= 3 else None)
+        nrm.append(_svd(q)[1] if q.shape[0] >= 3 else np.zeros(3))
+        lo.append(q.min(axis=0) if q.size else np.full(3, np.inf))
+        hi.append(q.max(axis=0) if q.size else np.full(3, -np.inf))
+    n_arr, lo_a, hi_a = np.array(nrm), np.array(lo), np.array(hi)
+    cos_a = math.cos(math.radians(s.angle_deg))
+    par = np.arange(k_all)
+
+    def find(i: int) -> int:
+        while par[i] != i:
+            par[i] = par[par[i]]
+            i = int(par[i])
+        return i
+
+    joined = 0
+    for i in range(k_all):
+        if trees[i] is None:
+            continue
+        box_gap = np.maximum(lo_a - hi_a[i], 0.0) + np.maximum(lo_a[i] - hi_a, 0.0)
+        near = np.flatnonzero(
+            (np.linalg.norm(box_gap, axis=1) <= s.max_gap_m) & (np.abs(n_arr @ n_arr[i]) >= cos_a)
+        )
+        for j in near[near > i]:
+            if trees[j] is None or find(i) == find(int(j)):
+                continue
+            qj = p[subs[j]]
+            d, nn = trees[i].query(qj, distance_upper_bound=s.max_gap_m)
+            if not np.isfinite(d).any():
+                continue
+            m = int(np.argmin(d))
+            gap = float(d[m])
+            pa, pb = p[subs[i][nn[m]]], qj[m]
+            la = members[i][np.linalg.norm(p[members[i]] - pa, axis=1) < s.local_m]
+            lb = members[j][np.linalg.norm(p[members[j]] - pb, axis=1) < s.local_m]
+            if la.size < 10 or lb.size < 10:
+                continue
+            ra, rb = _svd(p[la])[2], _svd(p[lb])[2]
+            c, n, rj = _svd(np.vstack([p[la], p[lb]]))
+            if rj > s.rms_factor * max(ra, rb) + s.rms_add_m:
+                continue
+            if gap > s.touch_m:
+                if viewpoint_m is None:
+                    continue
+                if not _occluded(p, viewpoint_m, np.r_[la, lb], c, n, pa, pb, s):
+                    continue
+            par[find(int(j))] = find(i)
+            joined += 1
+    roots = np.array([find(k) for k in range(k_all)])
+    _, new = np.unique(roots, return_inverse=True)
+    out = np.where(lab >= 0, new[np.clip(lab, 0, None)], -1).astype(np.int64)
+    return out, joined
+
+
+def _occluded(
+    p: np.ndarray,
+    viewpoint_m: np.ndarray,
+    local: np.ndarray,
+    c: np.ndarray,
+    n: np.ndarray,
+    pa: np.ndarray,
+    pb: np.ndarray,
+    s: GapSettings,
+) -> bool:
+    """Whether the rays crossing the plane ``(c, n)`` in the corridor from ``pa`` to ``pb`` were
+    mostly stopped in front of it (an occlusion) rather than passing through (a hole)."""
+    o = viewpoint_m
+    if float(np.mean((o[local] - c) @ n)) < 0:
+        n = -n  # the scanner's side positive
+    a = pa - (pa - c) @ n * n
+    b = pb - (pb - c) @ n * n
+    ab = b - a
+    length = float(np.linalg.norm(ab))
+    if length <= 0:
+        return True
+    e = ab / length
+    mid = 0.5 * (a + b)
+    # only points that can lie on a ray through the corridor: within the viewpoints' reach
+    reach = float(np.max(np.linalg.norm(o[local] - mid, axis=1))) * 3.0 + length
+    cand = np.flatnonzero(np.all(np.abs(p - mid) < reach, axis=1))
+    sq = (p[cand] - c) @ n
+    so = (o[cand] - c) @ n
+    front = sq > s.margin_m
+    behind = sq < -s.margin_m
+    use = (so > s.margin_m) & (front | behind)
+    cand, sq, so, front = cand[use], sq[use], so[use], front[use]
+    t = so / (so - sq)  # ray o -> q meets the plane at o + t (q - o); t > 1: beyond q
+    x = o[cand] + t[:, None] * (p[cand] - o[cand])
+    along = (x - a) @ e
+    lateral = np.linalg.norm((x - a) - np.outer(along, e), axis=1)
+    lo_t = min(s.touch_m, 0.25 * length)
+    inside = (along > lo_t) & (along < length - lo_t) & (lateral < s.corridor_m)
+    blocked = int((inside & front & (t > 1.0)).sum())
+    through = int((inside & ~front).sum())
+    if blocked + through < s.min_rays:
+        return False
+    return through <= s.max_through_share * (blocked + through)
