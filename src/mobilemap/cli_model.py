@@ -17,7 +17,7 @@ def model(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
 ) -> None:
     """Model the cloud: weighted RANSAC planes, their contours, vegetation, profiles."""
-    from mobilemap.pipeline.model_step import model_project
+    from mobilemap.pipeline.model_step import model_project, summary_line
 
     _project_dir(project)
     doc = model_project(project, plot=plot)
@@ -26,14 +26,7 @@ def model(
     if as_json:
         _print_json(doc)
         return
-    cls = doc["classes"]
-    veg = sum(cls.get(k, 0) for k in ("3", "4", "5"))
-    typer.echo(
-        f"{doc['n_planes']} planes ({doc['points_in_planes']} of {doc['n_points']} points,"
-        f" {'weighted' if doc['weighted'] else 'unweighted'}); ground {cls.get('2', 0)},"
-        f" building {cls.get('6', 0)}, vegetation {veg}, unclassified {cls.get('1', 0)} points;"
-        f" {doc['n_profiles']} profiles"
-    )
+    typer.echo(summary_line(doc))
     for n in doc["notes"]:
         typer.echo(f"note: {n}")
     for p in doc["products"] + doc.get("figures", []):

@@ -526,7 +526,7 @@ class ModelOptions(_Model):
     simplify_resolution: _Positive = 0.5
     #: vegetation: region growing step, least share of zero-point neighbours and scatter
     veg_grow_m: _Positive = 0.5
-    veg_min_zero_share: _NonNeg = 0.06
+    veg_min_zero_share: _NonNeg = 0.02
     veg_min_scatter: _NonNeg = 0.04
     #: profiles for sections every this many metres along the track (0: none)
     profile_interval_m: _NonNeg = 10.0
@@ -578,6 +578,8 @@ class RunOptions(_Model):
 
     #: run the photo step (``mobilemap photo``) after georeferencing
     photo: bool = False
+    #: model the cloud (``mobilemap model``: planes, contours, vegetation) after georeferencing
+    model: bool = False
 
 
 #: The model of each ``[options.<stage>]`` table; None: a table validated by its stage's own

@@ -13,8 +13,9 @@ Two pieces are joined when
 - the gap between them is an occlusion, not a hole: of the shots whose ray crosses the plane in
   the corridor between the two pieces, those stopped in front of it (by the occluder) outnumber
   those that went through (to a facade behind the gap between two balconies, or down a side
-  street between two buildings). This needs each point's viewpoint (the scanner's position at the
-  shot); without it only pieces closer than ``touch_m`` are joined.
+  street between two buildings); a gap no ray crossed (dropouts, shots without a return) only
+  when shorter than ``unseen_m``. This needs each point's viewpoint (the scanner's position at
+  the shot); without it only pieces closer than ``touch_m`` are joined.
 """
 
 from __future__ import annotations
@@ -36,11 +37,12 @@ class GapSettings:
     """
 
     max_gap_m: float = 4.0
-    angle_deg: float = 1.0
+    angle_deg: float = 1.5
     local_m: float = 2.0
     rms_factor: float = 1.5
     rms_add_m: float = 0.002
     touch_m: float = 0.3
+    unseen_m: float = 1.2
     margin_m: float = 0.1
     corridor_m: float = 0.5
     min_rays: int = 5
@@ -190,5 +192,5 @@ def _occluded(
     blocked = int((inside & front & (t > 1.0)).sum())
     through = int((inside & ~front).sum())
     if blocked + through < s.min_rays:
-        return False
+        return length <= s.unseen_m  # no ray there (dropouts): a short gap only
     return through <= s.max_through_share * (blocked + through)

@@ -28,7 +28,9 @@ class VegetationSettings:
 
     grow_m: float = 0.5
     min_points: int = 30
-    min_zero_share: float = 0.06
+    #: dense crowns in front of a facade: 3-4 % (tuned on simulated boulevard seed 51, 300 s; the
+    #: check's seeds 41, 43, 45 test); the scatter tells them from solid edges
+    min_zero_share: float = 0.02
     min_scatter: float = 0.04
     porous_plane_share: float = 0.15
     behind_m: float = 4.5

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ import numpy as np
 from mobilemap.errors import ConfigError, ValidationError
 from mobilemap.project import ModelOptions
 
-__all__ = ["model_project", "settings_from_options"]
+__all__ = ["model_project", "model_stage", "settings_from_options"]
 
 
 def settings_from_options(opts: ModelOptions) -> Any:
@@ -256,3 +257,33 @@ def _plot(folder: Path, xyz: np.ndarray, model: Any) -> str:
     fig.savefig(out, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return str(out)
+
+
+def summary_line(doc: dict[str, Any]) -> str:
+    """One line of a :func:`model_project` summary (the CLI's and the run log's)."""
+    cls = doc["classes"]
+    veg = sum(cls.get(k, 0) for k in ("3", "4", "5"))
+    return (
+        f"{doc['n_planes']} planes ({doc['points_in_planes']} of {doc['n_points']} points,"
+        f" {'weighted' if doc['weighted'] else 'unweighted'}); ground {cls.get('2', 0)},"
+        f" building {cls.get('6', 0)}, vegetation {veg}, unclassified {cls.get('1', 0)} points;"
+        f" {doc['n_profiles']} profiles"
+    )
+
+
+def model_stage(root: str | Path) -> Any:
+    """The model step as a stage of ``mobilemap run`` (``[options.run] model = true``)."""
+    from mobilemap.pipeline.runlog import StageRun
+
+    t0 = time.perf_counter()
+    doc = model_project(root)
+    run = StageRun(
+        "model",
+        False,
+        time.perf_counter() - t0,
+        summary_line(doc),
+        [Path(p) for p in doc["products"]],
+    )
+    run.warnings = list(doc["warnings"])
+    run.accounting = {"planes": doc["n_planes"], "points_in_planes": doc["points_in_planes"]}
+    return run

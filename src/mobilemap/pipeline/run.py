@@ -214,6 +214,11 @@ def run_project(
 
         result.stages.append(photo_stage(root, str(chosen)))
         append_log(out, result.stages[-1])
+    if inputs.cfg.stage_options("run")["model"]:  # [options.run] model = true (thesis 12)
+        from mobilemap.pipeline.model_step import model_stage
+
+        result.stages.append(model_stage(root))
+        append_log(out, result.stages[-1])
     result.reports = {k: r.to_dict() for k, r in inputs.reports.items()}
     return result
 
