@@ -103,6 +103,49 @@ def test_model_bad_input() -> None:
         model_cloud(np.zeros((10, 3)), t_gps_s=np.zeros(5))
 
 
+def test_model_collinear_points() -> None:
+    """Points on a line: no plane, every point unclassified, said in a note (no error)."""
+    x = np.linspace(0.0, 50.0, 5000)
+    p = np.c_[x, 2 * x, np.zeros_like(x)] + E0
+    m = model_cloud(p, cov6_m2=np.tile([1e-4, 1e-4, 1e-4, 0, 0, 0], (x.size, 1)))
+    assert not m.planes and np.all(m.segment_id == 0) and np.all(m.classification == 1)
+    assert any("collinear" in n for n in m.notes)
+
+
+def _wall(u0: float, u1: float, rng: np.random.Generator) -> np.ndarray:
+    """Points of the wall y = 10 between u0 and u1 (x), 0-6 m high, 5 cm apart, 3 mm noise."""
+    u, z = np.meshgrid(np.arange(u0, u1, 0.05), np.arange(0.0, 6.0, 0.05), indexing="ij")
+    return np.c_[u.ravel(), 10.0 + rng.normal(0.0, 0.003, u.size), z.ravel()]
+
+
+def test_gaps_joined_when_occluded_not_when_a_hole() -> None:
+    """A wall in two pieces 2 m apart, scanned from y = 0: joined when a post in front hides
+    the gap, apart when the rays through the gap hit a wall 0.3 m behind (two balconies)."""
+    from mobilemap.model.gaps import merge_across_gaps
+
+    rng = np.random.default_rng(3)  # test seed
+    a, b = _wall(0.0, 8.0, rng), _wall(10.0, 18.0, rng)
+    view_of = lambda q: np.c_[q[:, 0], np.zeros(len(q)), np.full(len(q), 2.0)]  # noqa: E731
+    for behind in (False, True):
+        # what the rays towards the gap (x 8-10) hit: a post at y = 5, or a wall at y = 10.3
+        u, z = np.meshgrid(np.arange(8.0, 10.0, 0.05), np.arange(0.0, 6.0, 0.05), indexing="ij")
+        uu, zz = u.ravel(), z.ravel()
+        if behind:
+            o = np.c_[uu, np.zeros(uu.size), np.full(uu.size, 2.0)]
+            q = o + (np.c_[uu, np.full(uu.size, 10.0), zz] - o) * (10.3 / 10.0)
+        else:
+            q = np.c_[uu, np.full(uu.size, 5.0), 2.0 + (zz - 2.0) * 0.5]
+        p = np.vstack([a, b, q])
+        lab = np.r_[np.zeros(len(a), np.int64), np.ones(len(b), np.int64), np.full(len(q), -1)]
+        out, joined = merge_across_gaps(p, lab, view_of(p))
+        assert joined == (0 if behind else 1)
+        assert (out[: len(a)] == out[len(a) : len(a) + len(b)][0]).all() != behind
+    # without viewpoints: only touching pieces
+    p = np.vstack([a, b])
+    lab = np.r_[np.zeros(len(a), np.int64), np.ones(len(b), np.int64)]
+    assert merge_across_gaps(p, lab, None)[1] == 0
+
+
 def test_profiles_every_interval() -> None:
     col = np.repeat(np.arange(100), 20)
     t = np.repeat(np.arange(100) * 0.3, 20)
@@ -211,11 +254,6 @@ def test_model_against_simulated_truth(survey: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="vegetation F1 on this 100 s truth cloud is 0.33 (precision and recall about 0.34),"
-    " while the pipeline's 600 s clouds of the check reach 0.87-0.91: not understood yet",
-)
 def test_vegetation_against_simulated_truth(survey: Path) -> None:
     c = _truth_cloud(survey, np.random.default_rng(12))  # test seed
     m = model_cloud(c["xyz"], cov6_m2=c["cov6"], t_gps_s=c["t"], column_id=c["col"],
@@ -227,7 +265,9 @@ def test_vegetation_against_simulated_truth(survey: Path) -> None:
     tp_, fp, fn = (veg & tv & use).sum(), (veg & ~tv & use).sum(), (~veg & tv & use).sum()
     assert tv.sum() > 500
     f1 = 2 * tp_ / (2 * tp_ + fp + fn)
-    assert f1 >= 0.8, (tp_, fp, fn)
+    # was 0.33 when balcony slabs (an L of slab and parapet scatters the local shape) were taken
+    # as foliage and the dense crowns (3-4 % zero-point neighbours) were missed
+    assert f1 >= 0.9, (tp_, fp, fn)
 
 
 @pytest.mark.slow

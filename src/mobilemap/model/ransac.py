@@ -21,7 +21,7 @@ The hot loops (scoring candidates, selecting inliers) are numba kernels.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -62,6 +62,11 @@ class RansacSettings:
     max_refits: int = 8
     patch_cell_resolution: float = 3.0
     min_patch_cell_m: float = 0.3
+    #: the second pass (0: none): threshold kappa * sigma within [min_threshold_m, relaxed_cap_m],
+    #: normals within relaxed_normal_deg (tuned on simulated boulevard seed 51; 41, 43, 45 test)
+    relaxed_cap_m: float = 0.3
+    relaxed_kappa: float = 1.0
+    relaxed_normal_deg: float = 40.0
     seed: int = 0
 
 
@@ -88,12 +93,14 @@ class Segmentation:
     rounds: int
 
 
-@numba.njit(cache=True, parallel=True)
+# serial kernels: numba's parallel pool cost 40 ms a call on the shared 2-core machine, 30 times
+# the work of selecting 250,000 points (benchmarks/bench_model.py)
+@numba.njit(cache=True)
 def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
     """Weighted support of each candidate over the points ``idx``."""
     nc = cn.shape[0]
     out = np.zeros(nc)
-    for c in numba.prange(nc):
+    for c in range(nc):
         n0, n1, n2, d = cn[c, 0], cn[c, 1], cn[c, 2], cd[c]
         s = 0.0
         for ii in range(idx.size):
@@ -119,12 +126,12 @@ def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # 
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _inliers(p, cov, nrm, idx, n, d, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
     """(len(idx),) bool: the points of ``idx`` within their threshold, normal agreeing."""
     out = np.zeros(idx.size, dtype=np.bool_)
     n0, n1, n2 = n[0], n[1], n[2]
-    for ii in numba.prange(idx.size):
+    for ii in range(idx.size):
         i = idx[ii]
         dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
         if dist > tmax:
@@ -241,7 +248,6 @@ def segment_planes(
     cosmin = math.cos(math.radians(s.normal_tolerance_deg))
     rng = np.random.default_rng(s.seed)
     free = np.ones(n_all, bool)
-    seedable = shape.planarity >= s.seed_planarity
     # the refits run on a fixed seeded sample of the cloud; the last pass on every free point
     in_sub = np.zeros(n_all, bool)
     in_sub[rng.choice(n_all, min(n_all, s.refit_sample), replace=False)] = True
@@ -252,42 +258,57 @@ def segment_planes(
     block, _ = voxel_keys(p, 1.0)
     border = np.argsort(block, kind="stable")
     bstart = np.searchsorted(block[border], np.arange(int(block.max()) + 2))
-    misses = rounds = 0
-    while len(planes) < s.max_planes and misses < s.max_misses:
-        rounds += 1
-        fidx = np.flatnonzero(free)
-        pool = fidx[seedable[fidx]]
-        if pool.size < s.min_points:
-            break
-        seeds = rng.choice(pool, min(s.candidates, pool.size), replace=False)
-        cn = np.ascontiguousarray(nrm[seeds])
-        cd = np.einsum("ij,ij->i", p[seeds], cn)
-        tmax = _tmax(s, res0)
-        samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
-        score = _score(p, cov, w, nrm, samp, cn, cd, s.kappa, tmin, tmax, cosmin, has_cov)
-        got = None
-        for best in np.argsort(-score)[: s.tries]:
-            if not seedable[seeds[best]]:
-                continue  # retired by a failure of this round
-            found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best],
-                          float(cd[best]), s, res0, cosmin, column_id)  # fmt: skip
-            if (
-                found is not None
-                and found.inliers.size >= s.min_points
-                and (found.area_m2 >= s.min_area_m2)
-            ):
-                got = found
-                break
-            b_ = block[seeds[best]]
-            seedable[border[bstart[b_] : bstart[b_ + 1]]] = False
-            if found is not None:
-                seedable[found.inliers] = False
-        if got is None:
-            misses += 1
-            continue
+    rounds = 0
+    # a second pass with the thresholds of noisy surfaces (a balcony's slab seen from below at
+    # 25 m: 10-16 cm RMS about its plane in the cloud, over the first pass' cap), once every
+    # surface the first pass allows is out: the road and the sidewalk no longer compete
+    passes = [(s, cosmin)]
+    if s.relaxed_cap_m > s.max_threshold_cap_m:
+        s2 = replace(
+            s,
+            max_threshold_cap_m=s.relaxed_cap_m,
+            max_threshold_floor_m=s.relaxed_cap_m,
+            kappa=s.relaxed_kappa,
+        )
+        passes.append((s2, math.cos(math.radians(s.relaxed_normal_deg))))
+    for sp, cos_p in passes:
+        seedable = (shape.planarity >= s.seed_planarity) & free
         misses = 0
-        free[got.inliers] = False
-        planes.append(got)
+        while len(planes) < s.max_planes and misses < s.max_misses:
+            rounds += 1
+            fidx = np.flatnonzero(free)
+            pool = fidx[seedable[fidx]]
+            if pool.size < s.min_points:
+                break
+            seeds = rng.choice(pool, min(s.candidates, pool.size), replace=False)
+            cn = np.ascontiguousarray(nrm[seeds])
+            cd = np.einsum("ij,ij->i", p[seeds], cn)
+            tmax = _tmax(sp, res0)
+            samp = fidx if fidx.size <= s.sample else rng.choice(fidx, s.sample, replace=False)
+            score = _score(p, cov, w, nrm, samp, cn, cd, sp.kappa, tmin, tmax, cos_p, has_cov)
+            got = None
+            for best in np.argsort(-score)[: s.tries]:
+                if not seedable[seeds[best]]:
+                    continue  # retired by a failure of this round
+                found = _grow(p, cov if has_cov else None, nrm, fidx, in_sub, cn[best],
+                              float(cd[best]), sp, res0, cos_p, column_id)  # fmt: skip
+                if (
+                    found is not None
+                    and found.inliers.size >= s.min_points
+                    and (found.area_m2 >= s.min_area_m2)
+                ):
+                    got = found
+                    break
+                b_ = block[seeds[best]]
+                seedable[border[bstart[b_] : bstart[b_ + 1]]] = False
+                if found is not None:
+                    seedable[found.inliers] = False
+            if got is None:
+                misses += 1
+                continue
+            misses = 0
+            free[got.inliers] = False
+            planes.append(got)
     planes = _merge(p, cov if has_cov else None, planes, s)
     return _assign(p, cov if has_cov else None, nrm, planes, s, tmin, cosmin, rounds)
 

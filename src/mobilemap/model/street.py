@@ -180,6 +180,10 @@ def model_cloud(
     p = xyz - origin
     if n < s.ransac.min_points:
         notes.append(f"{n} points: fewer than a plane's {s.ransac.min_points}, no plane")
+    lam = np.linalg.eigvalsh(np.cov(p[:: max(1, n // 100_000)].T)) if n >= 3 else np.zeros(3)
+    if lam[1] <= 1e-10 * max(float(lam[2]), 1e-30):
+        # degenerate: no plane can be fitted, every point stays unclassified (documented, no error)
+        notes.append(f"the {n} points lie on a line or a point (collinear): no plane")
     res = local_resolution(p, column_id)
     r_h = res.horizontal_m if math.isfinite(res.horizontal_m) else 0.2
     shape = local_shape(p, cell_m=s.normal_cell_m, k=s.normal_k)
