@@ -281,3 +281,24 @@ def test_model_without_covariance_warns(survey: Path) -> None:
     assert any("unweighted" in str(w.message) for w in rec)
     assert not m.weighted and m.planes
     assert all(p.fit.sd_offset_m == p.fit.sd_offset_independent_m for p in m.planes)
+
+
+@pytest.mark.slow
+def test_run_with_model_option(tmp_path: Path) -> None:
+    """``[options.run] model = true``: ``mobilemap run`` ends with the model step, whose planes
+    and classified cloud are written beside the cloud; without it, no model stage."""
+    from mobilemap.pipeline.run import run_project
+    from mobilemap.sim.project import simulate_project
+
+    out = tmp_path / "s7"
+    simulate_project(out, "boulevard", seed=7, duration_s=30.0, camera=False, reference=False)
+    toml = out / "project.toml"
+    toml.write_text(toml.read_text() + "\n[options.run]\nmodel = true\n")
+    res = run_project(out)
+    st = [s for s in res.stages if s.stage == "model"]
+    assert len(st) == 1 and not st[0].cached
+    assert st[0].accounting["planes"] >= 1
+    assert (out / "products" / "planes.csv").exists()
+    assert (out / "products" / "cloud-model.laz") in st[0].outputs
+    lines = (out / "products" / "planes.csv").read_text().splitlines()
+    assert len(lines) == st[0].accounting["planes"] + 1

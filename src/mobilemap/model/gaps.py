@@ -114,7 +114,8 @@ def merge_across_gaps(
 
     joined = 0
     for i in range(k_all):
-        if trees[i] is None:
+        tree_i = trees[i]
+        if tree_i is None:
             continue
         box_gap = np.maximum(lo_a - hi_a[i], 0.0) + np.maximum(lo_a[i] - hi_a, 0.0)
         near = np.flatnonzero(
@@ -124,7 +125,7 @@ def merge_across_gaps(
             if trees[j] is None or find(i) == find(int(j)):
                 continue
             qj = p[subs[j]]
-            d, nn = trees[i].query(qj, distance_upper_bound=s.max_gap_m)
+            d, nn = tree_i.query(qj, distance_upper_bound=s.max_gap_m)
             if not np.isfinite(d).any():
                 continue
             m = int(np.argmin(d))

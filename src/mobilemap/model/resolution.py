@@ -67,7 +67,7 @@ def local_resolution(
     if n < 2:
         return Resolution(float("nan"), float("nan"), 0)
     p = p - p.mean(axis=0)
-    tree = cKDTree(p)
+    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)  # built for few queries: faster
     rng = np.random.default_rng(seed)
     q = rng.choice(n, max_points, replace=False) if n > max_points else np.arange(n)
     kk = min(k + 1, n)
