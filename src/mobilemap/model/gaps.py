@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["GapSettings", "merge_across_gaps"]
+__all__ = ["GapSettings", "attach_free_patches", "merge_across_gaps"]
 
 
 @dataclass(frozen=True)
@@ -42,12 +42,17 @@ class GapSettings:
     rms_factor: float = 1.5
     rms_add_m: float = 0.002
     touch_m: float = 0.3
-    unseen_m: float = 1.2
+    unseen_m: float = 3.0
     margin_m: float = 0.1
     corridor_m: float = 0.5
     min_rays: int = 5
     max_through_share: float = 0.25
     sample: int = 4000
+    patch_rms: float = 3.0
+    patch_band_m: float = 0.02
+    patch_normal_deg: float = 20.0
+    patch_step_m: float = 0.5
+    patch_min_points: int = 20
     seed: int = 0
 
 
@@ -195,3 +200,88 @@ def _occluded(
     if blocked + through < s.min_rays:
         return length <= s.unseen_m  # no ray there (dropouts): a short gap only
     return through <= s.max_through_share * (blocked + through)
+
+
+def attach_free_patches(
+    xyz_m: np.ndarray,
+    labels: np.ndarray,
+    normal_m: np.ndarray,
+    viewpoint_m: np.ndarray | None,
+    settings: GapSettings | None = None,
+) -> tuple[np.ndarray, int]:
+    """Labels with the small patches of a plane beyond an occlusion given to that plane.
+
+    The end of a balcony seen past a tree is a patch of fewer points than a plane needs, on the
+    plane but apart from it: RANSAC leaves it out, and the outline stops short of the corner. The
+    free points within a plane's band (``patch_rms`` times its RMS, at least ``patch_band_m``)
+    whose local normal agrees are grouped (steps of ``patch_step_m``); a group of at least
+    ``patch_min_points`` joins the plane when :func:`merge_across_gaps` would join it.
+
+    Parameters
+    ----------
+    xyz_m : ndarray of shape (N, 3), m
+    labels : ndarray of shape (N,), int64
+        Plane of each point, 0..K-1, or -1.
+    normal_m : ndarray of shape (N, 3)
+        Local unit normal of each point.
+    viewpoint_m : ndarray of shape (N, 3), m, optional
+    settings : GapSettings, optional
+
+    Returns
+    -------
+    labels : ndarray of shape (N,), int64
+        The planes 0..K-1 kept, some free points given to them.
+    attached : int
+        Points given to a plane.
+    """
+    from mobilemap.model.vegetation import grow_regions
+
+    s = settings or GapSettings()
+    p = np.asarray(xyz_m, float)
+    lab = np.asarray(labels, np.int64).copy()
+    k_all = int(lab.max()) + 1 if lab.size else 0
+    if k_all == 0 or viewpoint_m is None:
+        return lab, 0
+    free = np.flatnonzero(lab < 0)
+    if free.size == 0:
+        return lab, 0
+    claim = np.full(free.size, -1, np.int64)
+    best = np.full(free.size, np.inf)
+    cos_n = math.cos(math.radians(s.patch_normal_deg))
+    for k in range(k_all):
+        idx = np.flatnonzero(lab == k)
+        if idx.size < 3:
+            continue
+        c, n, rms = _svd(p[idx])
+        lo, hi = p[idx].min(axis=0) - s.max_gap_m, p[idx].max(axis=0) + s.max_gap_m
+        inbox = np.all((p[free] >= lo) & (p[free] <= hi), axis=1)
+        d = np.full(free.size, np.inf)
+        d[inbox] = np.abs((p[free[inbox]] - c) @ n)
+        ok = (d < max(s.patch_rms * rms, s.patch_band_m)) & (d < best)
+        ok &= np.abs(normal_m[free] @ n) >= cos_n
+        claim[ok] = k
+        best[ok] = d[ok]
+    got = np.flatnonzero(claim >= 0)
+    if got.size == 0:
+        return lab, 0
+    ext = lab.copy()
+    nxt = k_all
+    temp: dict[int, int] = {}
+    for k in np.unique(claim[got]):
+        g = got[claim[got] == k]
+        reg = grow_regions(p[free[g]], s.patch_step_m)
+        cnt = np.bincount(reg)
+        for r in np.flatnonzero(cnt >= s.patch_min_points):
+            ext[free[g[reg == r]]] = nxt
+            temp[nxt] = int(k)
+            nxt += 1
+    if not temp:
+        return lab, 0
+    merged, _ = merge_across_gaps(p, ext, viewpoint_m, s)
+    attached = 0
+    for t, k in temp.items():
+        m = ext == t
+        if merged[m][0] == merged[lab == k][0]:
+            lab[m] = k
+            attached += int(m.sum())
+    return lab, attached

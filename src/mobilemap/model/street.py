@@ -18,7 +18,7 @@ import numpy as np
 
 from mobilemap.errors import EstimationError, ValidationError
 from mobilemap.model.contour import Ring, outline_rings
-from mobilemap.model.gaps import GapSettings, merge_across_gaps
+from mobilemap.model.gaps import GapSettings, attach_free_patches, merge_across_gaps
 from mobilemap.model.normals import local_shape
 from mobilemap.model.plane_fit import PlaneFit, fit_weighted_plane
 from mobilemap.model.ransac import RansacSettings, segment_planes
@@ -195,6 +195,9 @@ def model_cloud(
     seg_labels, joined = merge_across_gaps(p, seg.labels, view, s.gaps)
     if joined:
         notes.append(f"{joined} plane pieces split by an occlusion joined")
+    seg_labels, attached = attach_free_patches(p, seg_labels, shape.normal, view, s.gaps)
+    if attached:
+        notes.append(f"{attached} points of small patches beyond an occlusion given to their plane")
     planes: list[PlaneModel] = []
     labels = np.full(n, -1, np.int64)
     fits: list[tuple[int, PlaneFit, np.ndarray]] = []
