@@ -74,8 +74,10 @@ def _dp(pts: np.ndarray, tol: float) -> list[int]:
 def simplify_ring(ring_uv: np.ndarray, tol_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Closed ring (V, 2) -> simplified vertices and each segment's RMS residual, m.
 
-    The ring is split at its two mutually farthest points (corners for any tolerance), each half
-    simplified by Douglas-Peucker.
+    The ring is split at its two mutually farthest points (corners for any tolerance) and at its
+    points farthest out along the four diagonals of the frame (the corners of a rectangle in the
+    plane's own axes: Douglas-Peucker would cut a corner within the tolerance, moving the vertex
+    along the edge), each piece simplified by Douglas-Peucker.
     """
     r = np.asarray(ring_uv, float)
     nv = r.shape[0]
@@ -83,12 +85,16 @@ def simplify_ring(ring_uv: np.ndarray, tol_m: float) -> tuple[np.ndarray, np.nda
         return r.copy(), np.zeros(nv)
     i0 = int(np.argmax(np.hypot(*(r - r[0]).T)))
     i1 = int(np.argmax(np.hypot(*(r - r[i0]).T)))
+    c = r.mean(axis=0)
+    quad = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    diag = [int(np.argmax((r - c) @ np.array([su, sv]))) for su, sv in quad]
     r = np.roll(r, -i0, axis=0)
-    i1 = (i1 - i0) % nv
+    forced = sorted({0, (i1 - i0) % nv, *((d - i0) % nv for d in diag)})
     closed = np.vstack([r, r[:1]])
-    first = _dp(closed[: i1 + 1], tol_m)
-    second = [i1 + k for k in _dp(closed[i1:], tol_m)]
-    idx = sorted(set(first + second))
+    idx_set: set[int] = set()
+    for a, b in zip(forced, forced[1:] + [nv], strict=True):
+        idx_set.update(a + k for k in _dp(closed[a : b + 1], tol_m))
+    idx = sorted(idx_set)
     if idx[-1] == nv:
         idx = idx[:-1]
     verts = r[idx]

@@ -47,7 +47,8 @@ class PlaneFit:
     centre_m : ndarray of shape (3,), m
         Weighted barycentre (eq. 12.1).
     axes : ndarray of shape (2, 3)
-        In-plane unit axes (largest spread first).
+        In-plane unit axes (largest spread first; :mod:`.street` gives its planes the axes of
+        their outlines: horizontal first on walls and roofs).
     rms_m : float
         RMS of the point-plane distances.
     cov_normal : ndarray of shape (3, 3)

@@ -100,6 +100,17 @@ def _orient(n: np.ndarray) -> np.ndarray:
     return n
 
 
+def _outline_axes(n: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(2, 3) in-plane axes of the outline: horizontal and up the slope for a wall or a roof (the
+    edges of a building's surfaces, whose corners the simplification keeps), the axes of largest
+    spread for a near-horizontal plane."""
+    if abs(float(n[2])) > 0.95:
+        return axes
+    e1 = np.cross([0.0, 0.0, 1.0], n)
+    e1 /= np.linalg.norm(e1)
+    return np.vstack([e1, np.cross(n, e1)])
+
+
 def _ground_height(p: np.ndarray, mask: np.ndarray, cell: float) -> np.ndarray:
     """(N,) ground height under each point: lowest ``mask`` point of its plan cell, the nearest
     filled cell's where empty (the lowest point of all without any)."""
@@ -269,7 +280,8 @@ def model_cloud(
         r_p = local_resolution(p[idx], None if column_id is None else column_id[idx]).horizontal_m
         if not math.isfinite(r_p):
             r_p = r_h
-        uv = (p[idx] - f.centre_m) @ f.axes.T
+        ax = _outline_axes(f.normal, f.axes)
+        uv = (p[idx] - f.centre_m) @ ax.T
         alpha = max(s.alpha_resolution * r_p, s.min_alpha_m)
         tol = max(s.simplify_resolution * r_p, s.min_simplify_m)
         try:
@@ -282,7 +294,7 @@ def model_cloud(
         fo = PlaneFit(
             normal=nrm,
             centre_m=f.centre_m + origin,
-            axes=f.axes,
+            axes=ax,
             rms_m=f.rms_m,
             cov_normal=f.cov_normal,
             sd_offset_m=f.sd_offset_m,
