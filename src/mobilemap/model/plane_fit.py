@@ -123,6 +123,7 @@ def fit_weighted_plane(
     *,
     correlation_time_s: float = 10.0,
     origin_m: np.ndarray | None = None,
+    weights: np.ndarray | None = None,
 ) -> PlaneFit:
     """Weighted plane of the points (eq. 12.1-12.2) and its covariance (module docstring).
 
@@ -138,6 +139,11 @@ def fit_weighted_plane(
         ``T`` of the correlated share.
     origin_m : ndarray of shape (3,), optional
         Added back to the barycentre.
+    weights : ndarray of shape (N,), optional
+        ``w0`` of each point instead of ``1 / sigma_0``: the inverse sd of the point's
+        *independent* error. A share common to the plane's points (the trajectory's) moves the
+        plane as a whole and belongs to its covariance, not to the weights: with a common-mode
+        error the generalised least squares fit is the fit weighted by the independent errors.
 
     Raises
     ------
@@ -152,6 +158,10 @@ def fit_weighted_plane(
     if cov is not None and not np.all(np.isfinite(cov[:, :3])):
         cov = None
     _, w0 = _weights(cov, n)
+    if weights is not None:
+        w0 = np.asarray(weights, float)
+        if w0.shape != (n,) or not np.all(np.isfinite(w0) & (w0 > 0)):
+            raise EstimationError(f"weights: expected {n} positive finite values")
     # eq. 12.1 weighs each axis apart (1 / sigma_x, ...), which moves the barycentre off the plane
     # of eq. 12.2 when the axes' sigmas differ (centimetres on an oblique facade); one weight per
     # point, w0, keeps it on the plane

@@ -51,6 +51,11 @@ class ModelSettings:
     horizontal_deg: float = 15.0
     max_plane_scatter: float = 0.05
     screen_min_points: int = 2000
+    #: the scanner's independent error at range R (sd const + per_m * R along the beam, angle
+    #: sd * R across): the weights of the final fits when the viewpoints are known
+    range_sd_const_m: float = 0.002
+    range_sd_per_m: float = 1e-4
+    angle_sd_rad: float = 1.2e-5
 
 
 @dataclass(frozen=True)
@@ -209,6 +214,11 @@ def model_cloud(
     seg_labels, attached = attach_free_patches(p, seg_labels, shape.normal, view, s.gaps)
     if attached:
         notes.append(f"{attached} points of small patches beyond an occlusion given to their plane")
+    w_ind = None
+    if view is not None and cov is not None:
+        rng_m = np.linalg.norm(p - view, axis=1)
+        sd_ind = np.hypot(s.range_sd_const_m + s.range_sd_per_m * rng_m, s.angle_sd_rad * rng_m)
+        w_ind = 1.0 / np.maximum(sd_ind, 1e-4)
     planes: list[PlaneModel] = []
     labels = np.full(n, -1, np.int64)
     fits: list[tuple[int, PlaneFit, np.ndarray]] = []
@@ -222,6 +232,7 @@ def model_cloud(
                 None if cov is None else cov[idx],
                 None if t is None else t[idx],
                 correlation_time_s=s.correlation_time_s,
+                weights=None if w_ind is None else w_ind[idx],
             )
         except EstimationError as exc:
             notes.append(f"a segment of {idx.size} points dropped: {exc}")

@@ -24,8 +24,10 @@ from mobilemap.project import ModelOptions
 __all__ = ["model_project", "model_stage", "settings_from_options"]
 
 
-def settings_from_options(opts: ModelOptions) -> Any:
-    """The :class:`mobilemap.model.street.ModelSettings` of ``[options.model]``."""
+def settings_from_options(opts: ModelOptions, georef: dict[str, Any] | None = None) -> Any:
+    """The :class:`mobilemap.model.street.ModelSettings` of ``[options.model]`` (and the scanner's
+    independent errors of ``[options.georeference]``, the weights of the fits)."""
+    g = georef or {}
     from mobilemap.model.ransac import RansacSettings
     from mobilemap.model.street import ModelSettings
     from mobilemap.model.vegetation import VegetationSettings
@@ -50,7 +52,13 @@ def settings_from_options(opts: ModelOptions) -> Any:
         min_zero_share=opts.veg_min_zero_share,
         min_scatter=opts.veg_min_scatter,
     )
+    const = float(g.get("range_sd_const_m", 0.002))
+    per_m = float(g.get("range_sd_per_m", 1e-4))
+    ang = max(float(g.get("h_angle_sd_rad", 1.2e-5)), float(g.get("v_angle_sd_rad", 1.2e-5)))
     return ModelSettings(
+        range_sd_const_m=const,
+        range_sd_per_m=per_m,
+        angle_sd_rad=ang,
         ransac=r,
         vegetation=v,
         correlation_time_s=opts.correlation_time_s,
@@ -159,7 +167,7 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             column_id=cloud.column_id if "column_id" in dims else None,
             zero_neighbour=cloud.zero_neighbour if "zero_neighbour" in dims else None,
             viewpoint_m=view,
-            settings=settings_from_options(opts),
+            settings=settings_from_options(opts, cfg.stage_options("georeference")),
         )
     notes = [n for n in model.notes if "covariance" not in n]
     crs_name = cfg.crs.output
