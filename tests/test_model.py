@@ -76,6 +76,25 @@ def test_plane_fit_bad_input() -> None:
     assert abs(f.d_m - float(f.normal @ (E0 + [5.0, 5.0, 0.0]))) < 0.01
 
 
+def test_plane_fit_independent_weights() -> None:
+    """Weights given as the independent errors' inverse sds: a point's large correlated share
+    (in its covariance) no longer pulls the plane; bad weights are an error."""
+    rng = np.random.default_rng(4)  # test seed
+    n = 2000
+    p = np.c_[rng.uniform(0, 20, n), rng.uniform(0, 10, n), rng.normal(0, 0.003, n)]
+    p[:, 2] += np.where(p[:, 0] > 10, 0.02, 0.0)  # the far half moved 2 cm by the trajectory
+    cov6 = np.zeros((n, 6))
+    cov6[:, :3] = np.where(p[:, :1] > 10, 0.05, 0.01) ** 2  # ... and its sigmas say so
+    plain = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)[2][2]
+    by_sigma = fit_weighted_plane(p, cov6)
+    by_ind = fit_weighted_plane(p, cov6, weights=np.full(n, 1 / 0.003))
+    assert abs(abs(by_ind.normal @ plain) - 1.0) < 1e-12
+    assert abs(abs(by_sigma.normal @ plain) - 1.0) > 1e-8  # 1 / sigma_0 weights tilt it
+    assert by_ind.sd_offset_m > 0.005  # the correlated share still in the covariance
+    with pytest.raises(EstimationError, match="weights"):
+        fit_weighted_plane(p, cov6, weights=np.zeros(n))
+
+
 def test_outline_of_a_wall_with_a_window() -> None:
     """Profiles 0.15 m apart, points 4 cm apart along them, a 10 x 6 m wall with a 1.2 x 1.6 m
     window: the outer ring's corners within 5 cm of the wall's, one hole of the window's area."""
