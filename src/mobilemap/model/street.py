@@ -18,6 +18,7 @@ import numpy as np
 
 from mobilemap.errors import EstimationError, ValidationError
 from mobilemap.model.contour import Ring, outline_rings
+from mobilemap.model.gaps import GapSettings, attach_free_patches, merge_across_gaps
 from mobilemap.model.normals import local_shape
 from mobilemap.model.plane_fit import PlaneFit, fit_weighted_plane
 from mobilemap.model.ransac import RansacSettings, segment_planes
@@ -36,6 +37,7 @@ class ModelSettings:
 
     ransac: RansacSettings = field(default_factory=RansacSettings)
     vegetation: VegetationSettings = field(default_factory=VegetationSettings)
+    gaps: GapSettings = field(default_factory=GapSettings)
     normal_cell_m: float = 0.15
     normal_k: int = 16
     correlation_time_s: float = 10.0
@@ -49,6 +51,11 @@ class ModelSettings:
     horizontal_deg: float = 15.0
     max_plane_scatter: float = 0.05
     screen_min_points: int = 2000
+    #: the scanner's independent error at range R (sd const + per_m * R along the beam, angle
+    #: sd * R across): the weights of the final fits when the viewpoints are known
+    range_sd_const_m: float = 0.002
+    range_sd_per_m: float = 1e-4
+    angle_sd_rad: float = 1.2e-5
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,17 @@ def _orient(n: np.ndarray) -> np.ndarray:
     return n
 
 
+def _outline_axes(n: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(2, 3) in-plane axes of the outline: horizontal and up the slope for a wall or a roof (the
+    edges of a building's surfaces, whose corners the simplification keeps), the axes of largest
+    spread for a near-horizontal plane."""
+    if abs(float(n[2])) > 0.95:
+        return axes
+    e1 = np.cross([0.0, 0.0, 1.0], n)
+    e1 /= np.linalg.norm(e1)
+    return np.vstack([e1, np.cross(n, e1)])
+
+
 def _ground_height(p: np.ndarray, mask: np.ndarray, cell: float) -> np.ndarray:
     """(N,) ground height under each point: lowest ``mask`` point of its plan cell, the nearest
     filled cell's where empty (the lowest point of all without any)."""
@@ -124,6 +142,7 @@ def model_cloud(
     t_gps_s: np.ndarray | None = None,
     column_id: np.ndarray | None = None,
     zero_neighbour: np.ndarray | None = None,
+    viewpoint_m: np.ndarray | None = None,
     settings: ModelSettings | None = None,
 ) -> StreetModel:
     """Model a cloud (module docstring).
@@ -140,6 +159,9 @@ def model_cloud(
         Profile of each point (resolution).
     zero_neighbour : ndarray of shape (N,), optional
         Zero-point neighbour flags (vegetation).
+    viewpoint_m : ndarray of shape (N, 3), m, optional
+        The scanner's position at each shot, output CRS: the pieces of a plane split by an
+        occlusion are joined (:mod:`.gaps`); without it only touching pieces.
 
     Raises
     ------
@@ -152,7 +174,7 @@ def model_cloud(
     if n == 0:
         raise ValidationError("the cloud has no point: nothing to model")
     for name, a in (("cov6_m2", cov6_m2), ("t_gps_s", t_gps_s), ("column_id", column_id),
-                    ("zero_neighbour", zero_neighbour)):  # fmt: skip
+                    ("zero_neighbour", zero_neighbour), ("viewpoint_m", viewpoint_m)):  # fmt: skip
         if a is not None and len(a) != n:
             raise ValidationError(f"{name} has {len(a)} rows for {n} points")
     notes: list[str] = []
@@ -174,21 +196,43 @@ def model_cloud(
     p = xyz - origin
     if n < s.ransac.min_points:
         notes.append(f"{n} points: fewer than a plane's {s.ransac.min_points}, no plane")
+    lam = np.linalg.eigvalsh(np.cov(p[:: max(1, n // 100_000)].T)) if n >= 3 else np.zeros(3)
+    if lam[1] <= 1e-10 * max(float(lam[2]), 1e-30):
+        # degenerate: no plane can be fitted, every point stays unclassified (documented, no error)
+        notes.append(f"the {n} points lie on a line or a point (collinear): no plane")
     res = local_resolution(p, column_id)
     r_h = res.horizontal_m if math.isfinite(res.horizontal_m) else 0.2
     shape = local_shape(p, cell_m=s.normal_cell_m, k=s.normal_k)
     seg = segment_planes(p, cov, shape, r_h, s.ransac, column_id)
+    view = None if viewpoint_m is None else np.asarray(viewpoint_m, float) - origin
+    if view is not None and not np.all(np.isfinite(view)):
+        notes.append("viewpoints not finite everywhere: occluded planes not joined across gaps")
+        view = None
+    seg_labels, joined = merge_across_gaps(p, seg.labels, view, s.gaps)
+    if joined:
+        notes.append(f"{joined} plane pieces split by an occlusion joined")
+    seg_labels, attached = attach_free_patches(p, seg_labels, shape.normal, view, s.gaps)
+    if attached:
+        notes.append(f"{attached} points of small patches beyond an occlusion given to their plane")
+    w_ind = None
+    if view is not None and cov is not None:
+        rng_m = np.linalg.norm(p - view, axis=1)
+        sd_ind = np.hypot(s.range_sd_const_m + s.range_sd_per_m * rng_m, s.angle_sd_rad * rng_m)
+        w_ind = 1.0 / np.maximum(sd_ind, 1e-4)
     planes: list[PlaneModel] = []
     labels = np.full(n, -1, np.int64)
     fits: list[tuple[int, PlaneFit, np.ndarray]] = []
-    for k in range(seg.normals.shape[0]):
-        idx = np.flatnonzero(seg.labels == k)
+    for k in range(int(seg_labels.max()) + 1 if n else 0):
+        idx = np.flatnonzero(seg_labels == k)
+        if idx.size == 0:
+            continue
         try:
             f = fit_weighted_plane(
                 p[idx],
                 None if cov is None else cov[idx],
                 None if t is None else t[idx],
                 correlation_time_s=s.correlation_time_s,
+                weights=None if w_ind is None else w_ind[idx],
             )
         except EstimationError as exc:
             notes.append(f"a segment of {idx.size} points dropped: {exc}")
@@ -201,8 +245,11 @@ def model_cloud(
     kept = []
     for k, f, idx in fits:
         zshare = 0.0 if zn_all is None else float(zn_all[idx].mean())
+        # scattered (a slice of a crown) only with zero-point neighbours: a balcony's slab and
+        # parapet scatter the local shape too (an L), but the beam never passes through them
         if zshare >= s.vegetation.porous_plane_share or (
             float(np.median(shape.scatter[idx])) >= s.max_plane_scatter
+            and zshare >= s.vegetation.min_zero_share
         ):
             porous_pts[idx] = True
         else:
@@ -244,7 +291,8 @@ def model_cloud(
         r_p = local_resolution(p[idx], None if column_id is None else column_id[idx]).horizontal_m
         if not math.isfinite(r_p):
             r_p = r_h
-        uv = (p[idx] - f.centre_m) @ f.axes.T
+        ax = _outline_axes(f.normal, f.axes)
+        uv = (p[idx] - f.centre_m) @ ax.T
         alpha = max(s.alpha_resolution * r_p, s.min_alpha_m)
         tol = max(s.simplify_resolution * r_p, s.min_simplify_m)
         try:
@@ -257,7 +305,7 @@ def model_cloud(
         fo = PlaneFit(
             normal=nrm,
             centre_m=f.centre_m + origin,
-            axes=f.axes,
+            axes=ax,
             rms_m=f.rms_m,
             cov_normal=f.cov_normal,
             sd_offset_m=f.sd_offset_m,

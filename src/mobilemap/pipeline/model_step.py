@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -20,11 +21,13 @@ import numpy as np
 from mobilemap.errors import ConfigError, ValidationError
 from mobilemap.project import ModelOptions
 
-__all__ = ["model_project", "settings_from_options"]
+__all__ = ["model_project", "model_stage", "settings_from_options"]
 
 
-def settings_from_options(opts: ModelOptions) -> Any:
-    """The :class:`mobilemap.model.street.ModelSettings` of ``[options.model]``."""
+def settings_from_options(opts: ModelOptions, georef: dict[str, Any] | None = None) -> Any:
+    """The :class:`mobilemap.model.street.ModelSettings` of ``[options.model]`` (and the scanner's
+    independent errors of ``[options.georeference]``, the weights of the fits)."""
+    g = georef or {}
     from mobilemap.model.ransac import RansacSettings
     from mobilemap.model.street import ModelSettings
     from mobilemap.model.vegetation import VegetationSettings
@@ -49,7 +52,13 @@ def settings_from_options(opts: ModelOptions) -> Any:
         min_zero_share=opts.veg_min_zero_share,
         min_scatter=opts.veg_min_scatter,
     )
+    const = float(g.get("range_sd_const_m", 0.002))
+    per_m = float(g.get("range_sd_per_m", 1e-4))
+    ang = max(float(g.get("h_angle_sd_rad", 1.2e-5)), float(g.get("v_angle_sd_rad", 1.2e-5)))
     return ModelSettings(
+        range_sd_const_m=const,
+        range_sd_per_m=per_m,
+        angle_sd_rad=ang,
         ransac=r,
         vegetation=v,
         correlation_time_s=opts.correlation_time_s,
@@ -72,6 +81,32 @@ def _track_stations(products: Path) -> tuple[np.ndarray | None, np.ndarray | Non
     sp = np.nan_to_num(np.linalg.norm(tr.vel_ned_mps, axis=1))
     st = np.r_[0.0, np.cumsum(0.5 * (sp[1:] + sp[:-1]) * np.diff(tr.t_gps_s))]
     return tr.t_gps_s, st, ""
+
+
+def _viewpoints(
+    products: Path, t_gps_s: np.ndarray | None, crs: str, height: str
+) -> tuple[np.ndarray | None, str]:
+    """(N, 3) scanner position (the newest trajectory's, lever arm left out) at each shot time in
+    the output CRS, or None and why."""
+    from mobilemap import frames
+    from mobilemap.georef.output import ecef2output, resolve_output
+    from mobilemap.records import Trajectory
+
+    if t_gps_s is None:
+        return None, "no shot times: occluded planes joined only where their pieces touch"
+    trajs = sorted(products.glob("trajectory-*.npz"), key=lambda p: p.stat().st_mtime)
+    if not trajs:
+        return None, "no products/trajectory-*.npz: occluded planes joined only where they touch"
+    tr = Trajectory.load(trajs[-1])
+    ok = np.isfinite(tr.lat_rad) & np.isfinite(tr.lon_rad) & np.isfinite(tr.h_m)
+    if ok.sum() < 2:
+        return None, f"{trajs[-1].name}: fewer than 2 positions: no viewpoints"
+    x, y, z = frames.geodetic2ecef(tr.lat_rad[ok], tr.lon_rad[ok], tr.h_m[ok])
+    frame = resolve_output(crs, height)  # type: ignore[arg-type]
+    xyz, _ = ecef2output(np.column_stack([x, y, z]), None, frame)
+    tt = tr.t_gps_s[ok]
+    view = np.column_stack([np.interp(t_gps_s, tt, xyz[:, k]) for k in range(3)])
+    return view, ""
 
 
 def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
@@ -120,6 +155,9 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             f"{cloud_path}: no covariance extra bytes (sigma_x, sigma_y, sigma_z): planes fitted"
             " unweighted, their sds from the residuals only"
         )
+    view, note = _viewpoints(products, t, cfg.crs.output, cfg.crs.height)
+    if note:
+        said.append(note)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # said above, once, naming the file
         model = model_cloud(
@@ -128,7 +166,8 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
             t_gps_s=t,
             column_id=cloud.column_id if "column_id" in dims else None,
             zero_neighbour=cloud.zero_neighbour if "zero_neighbour" in dims else None,
-            settings=settings_from_options(opts),
+            viewpoint_m=view,
+            settings=settings_from_options(opts, cfg.stage_options("georeference")),
         )
     notes = [n for n in model.notes if "covariance" not in n]
     crs_name = cfg.crs.output
@@ -226,3 +265,33 @@ def _plot(folder: Path, xyz: np.ndarray, model: Any) -> str:
     fig.savefig(out, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return str(out)
+
+
+def summary_line(doc: dict[str, Any]) -> str:
+    """One line of a :func:`model_project` summary (the CLI's and the run log's)."""
+    cls = doc["classes"]
+    veg = sum(cls.get(k, 0) for k in ("3", "4", "5"))
+    return (
+        f"{doc['n_planes']} planes ({doc['points_in_planes']} of {doc['n_points']} points,"
+        f" {'weighted' if doc['weighted'] else 'unweighted'}); ground {cls.get('2', 0)},"
+        f" building {cls.get('6', 0)}, vegetation {veg}, unclassified {cls.get('1', 0)} points;"
+        f" {doc['n_profiles']} profiles"
+    )
+
+
+def model_stage(root: str | Path) -> Any:
+    """The model step as a stage of ``mobilemap run`` (``[options.run] model = true``)."""
+    from mobilemap.pipeline.runlog import StageRun
+
+    t0 = time.perf_counter()
+    doc = model_project(root)
+    run = StageRun(
+        "model",
+        False,
+        time.perf_counter() - t0,
+        summary_line(doc),
+        [Path(p) for p in doc["products"]],
+    )
+    run.warnings = list(doc["warnings"])
+    run.accounting = {"planes": doc["n_planes"], "points_in_planes": doc["points_in_planes"]}
+    return run
