@@ -19,53 +19,10 @@ from typing import Any
 import numpy as np
 
 from mobilemap.errors import ConfigError, ValidationError
+from mobilemap.pipeline.model_settings import settings_from_options
 from mobilemap.project import ModelOptions
 
-__all__ = ["model_project", "model_stage", "settings_from_options"]
-
-
-def settings_from_options(opts: ModelOptions, georef: dict[str, Any] | None = None) -> Any:
-    """The :class:`mobilemap.model.street.ModelSettings` of ``[options.model]`` (and the scanner's
-    independent errors of ``[options.georeference]``, the weights of the fits)."""
-    g = georef or {}
-    from mobilemap.model.ransac import RansacSettings
-    from mobilemap.model.street import ModelSettings
-    from mobilemap.model.vegetation import VegetationSettings
-
-    r = RansacSettings(
-        kappa=opts.kappa,
-        min_threshold_m=opts.min_threshold_m,
-        max_threshold_resolution=opts.max_threshold_resolution,
-        max_threshold_floor_m=opts.max_threshold_floor_m,
-        max_threshold_cap_m=opts.max_threshold_cap_m,
-        normal_tolerance_deg=opts.normal_tolerance_deg,
-        candidates=opts.candidates,
-        sample=opts.sample,
-        min_points=opts.min_points,
-        min_area_m2=opts.min_area_m2,
-        max_planes=opts.max_planes,
-        patch_cell_resolution=opts.patch_cell_resolution,
-        seed=opts.seed,
-    )
-    v = VegetationSettings(
-        grow_m=opts.veg_grow_m,
-        min_zero_share=opts.veg_min_zero_share,
-        min_scatter=opts.veg_min_scatter,
-    )
-    const = float(g.get("range_sd_const_m", 0.002))
-    per_m = float(g.get("range_sd_per_m", 1e-4))
-    ang = max(float(g.get("h_angle_sd_rad", 1.2e-5)), float(g.get("v_angle_sd_rad", 1.2e-5)))
-    return ModelSettings(
-        range_sd_const_m=const,
-        range_sd_per_m=per_m,
-        angle_sd_rad=ang,
-        ransac=r,
-        vegetation=v,
-        correlation_time_s=opts.correlation_time_s,
-        alpha_resolution=opts.alpha_resolution,
-        min_alpha_m=opts.min_alpha_m,
-        simplify_resolution=opts.simplify_resolution,
-    )
+__all__ = ["model_project", "model_stage", "settings_from_options", "summary_line"]
 
 
 def _track_stations(products: Path) -> tuple[np.ndarray | None, np.ndarray | None, str]:
@@ -232,39 +189,13 @@ def model_project(project: str | Path, *, plot: bool = False) -> dict[str, Any]:
         "options": opts.model_dump(),
     }
     if plot:
-        summary["figures"] = [_plot(products / "model", cloud.xyz_m, model)]
+        from mobilemap.model.plot import plot_planes
+
+        summary["figures"] = [plot_planes(products / "model", cloud.xyz_m, model)]
     tmp = products / "model.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2, default=float) + "\n", encoding="utf-8")
     tmp.replace(products / "model.json")
     return summary
-
-
-def _plot(folder: Path, xyz: np.ndarray, model: Any) -> str:
-    """Plan view of the planes (coloured by id) and the classes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder.mkdir(parents=True, exist_ok=True)
-    step = max(1, xyz.shape[0] // 300_000)
-    p = xyz[::step] - xyz.min(axis=0)
-    seg = model.segment_id[::step]
-    fig, ax = plt.subplots(1, 2, figsize=(14, 6), sharex=True, sharey=True)
-    ax[0].scatter(p[seg == 0, 0], p[seg == 0, 1], s=0.2, c="0.8")
-    ax[0].scatter(p[seg > 0, 0], p[seg > 0, 1], s=0.2, c=seg[seg > 0] % 20, cmap="tab20")
-    ax[0].set_title(f"{len(model.planes)} planes")
-    ax[1].scatter(p[:, 0], p[:, 1], s=0.2, c=model.classification[::step], cmap="tab10", vmin=0,
-                  vmax=9)  # fmt: skip
-    ax[1].set_title("classes: 1 unclassified, 2 ground, 3-5 vegetation, 6 building")
-    for a in ax:
-        a.set_aspect("equal")
-        a.set_xlabel("x - min, m")
-    ax[0].set_ylabel("y - min, m")
-    out = folder / "planes.png"
-    fig.savefig(out, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return str(out)
 
 
 def summary_line(doc: dict[str, Any]) -> str:
