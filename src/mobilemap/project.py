@@ -181,6 +181,9 @@ class RawFiles(_Model):
     photos: str | None = None
     photo_times: str | None = None
     camera: str | None = None
+    #: photo targets of the calibration station (11.3): photo, target_id, x_m, y_m, z_m
+    #: (output CRS), col_px, row_px (measured in the photo)
+    photo_targets: str | None = None
     #: IMU log used by the trajectory stage instead of the A1 rates (any IMU), read as
     #: ``[sensors.imu] format`` says: an RTKLIB ``str2str`` IMU CSV with its ``.tag``, a
     #: generic table with a column map, or an AHRS440 log
@@ -431,6 +434,8 @@ class CalibrationOptions(_Model):
     #: robust rejection of a static run's angle in the attitude average (false: table 7.1 as
     #: printed, every run kept)
     ahrs_reject_outliers: bool = True
+    #: sd of a photo target's image coordinate ([raw] photo_targets, 11.3), pixels
+    photo_target_sd_px: _Positive | None = None
 
 
 class GeoreferenceOptions(_Model):

@@ -65,7 +65,7 @@ from mobilemap.records import (
     TargetObservations,
 )
 
-__all__ = ["calibrate_station"]
+__all__ = ["calibrate_station", "crs2station_ned"]
 
 
 def calibrate_station(
@@ -375,6 +375,16 @@ def _measured_lever_arm(
     if np.any(sd_a <= 0):
         raise ConfigError(f"sd_scanner_lever_arm_m must be positive, found {sd_a.tolist()}")
     return a, sd_a, src
+
+
+def crs2station_ned(
+    crs_output: str, height: str, xyz: Float, gnss: StaticGnss, undulation_m: float | None
+) -> Float:
+    """(N, 3) station-NED coordinates (origin: the mean antenna position ``gnss``) of points
+    (N, 3) in the output CRS (the route of step 2 of the module docstring)."""
+    lat, lon, h = _crs2geodetic(crs_output, height, xyz, undulation_m)
+    n, e, d = frames.geodetic2ned(lat, lon, h, gnss.lat_rad, gnss.lon_rad, gnss.h_m)
+    return np.column_stack([n, e, d])
 
 
 def _crs2geodetic(

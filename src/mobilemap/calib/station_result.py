@@ -106,6 +106,8 @@ class CalibrationResult:
     lever_arm_check: LeverArmJoin | None = None
     static_scan: StaticScanCheck | None = None
     latency_bench: Any = None
+    #: the camera mounting (:class:`mobilemap.photo.resection.CameraStation`, 11.3), if any
+    camera: Any = None
 
     @property
     def failed_checks(self) -> list[str]:
@@ -221,6 +223,13 @@ class CalibrationResult:
         if self.static_scan is not None:
             parts += ["", "## Static scan: station against GNSS/AHRS (table 7.3)", ""]
             parts += self.static_scan.report_lines()
+        if self.camera is not None:
+            parts += ["", "## Camera (thesis 11.3)", ""] + [
+                f"- {line}" for line in self.camera.summary_lines()
+            ]
+            parts += ["- covariance (boresight rad; lever arm m):", "", "```"] + [
+                " ".join(f"{v: .3e}" for v in row) for row in self.camera.result.cov6
+            ] + ["```"]
         if self.warnings:
             parts += ["", "## Warnings", ""] + [f"- {w}" for w in self.warnings]
         return "\n".join(parts) + "\n"
@@ -252,6 +261,8 @@ class CalibrationResult:
             lines.append(self.static_scan.summary())
         if self.latency_bench is not None:
             lines.append("latency bench: " + self.latency_bench.summary_lines()[0])
+        if self.camera is not None:
+            lines += self.camera.summary_lines()
         lines += [f"warning: {w}" for w in self.warnings]
         lines += [f"wrote {p}" for p in self.products.values()]
         return lines

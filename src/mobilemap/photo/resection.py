@@ -20,7 +20,17 @@ from mobilemap.errors import EstimationError
 from mobilemap.photo.collinearity import pixel2image, project, project_jacobian
 from mobilemap.records import CameraInterior
 
-__all__ = ["Resection", "StationBoresight", "camera_boresight", "combine_stations", "resect"]
+__all__ = [
+    "CameraStation",
+    "Resection",
+    "StationBoresight",
+    "calibrate_camera_station",
+    "camera_boresight",
+    "combine_stations",
+    "resect",
+    "resect_photos",
+    "start_pose",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,3 +156,167 @@ def combine_stations(stations: list[StationBoresight]) -> StationBoresight:
     r = Rotation.from_rotvec(x[:3]).as_matrix() @ r0
     w_, p_, k_ = frames.dcm2boresight(r)
     return StationBoresight(np.array([float(w_), float(p_), float(k_)]), x[3:], cov)
+
+
+def start_pose(cam: CameraInterior, xyz: np.ndarray, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Approximate projection centre (3,) and ``R_c^o`` (3, 3) without a prior pose.
+
+    The centre is the null vector of the direct linear transform of N >= 6 targets (not all on
+    a plane), the attitude the rotation that best aligns the undistorted rays with the
+    directions to the targets (Wahba's problem); :func:`resect` refines both.
+
+    Raises
+    ------
+    EstimationError
+        Fewer than 6 targets or a degenerate (planar) configuration.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from mobilemap.photo.collinearity import ray_directions
+
+    n = len(xyz)
+    if n < 6:
+        raise EstimationError(f"resection start values: {n} targets, at least 6 needed (DLT)")
+    ray = ray_directions(cam.params, pixel2image(cam, px[:, 0], px[:, 1]))
+    # the DLT on centred, scaled coordinates (conditioning)
+    m = xyz.mean(axis=0)
+    sc = float(np.sqrt(np.mean(np.sum((xyz - m) ** 2, axis=1)))) or 1.0
+    xh = np.column_stack([(xyz - m) / sc, np.ones(n)])
+    u, v = ray[:, 0] / -ray[:, 2], ray[:, 1] / -ray[:, 2]  # normalised image coordinates
+    a = np.zeros((2 * n, 12))
+    a[0::2, 0:4] = xh
+    a[0::2, 8:12] = -u[:, None] * xh
+    a[1::2, 4:8] = xh
+    a[1::2, 8:12] = -v[:, None] * xh
+    _, sv, vt = np.linalg.svd(a)
+    if sv[-2] < 1e-9 * sv[0]:
+        raise EstimationError("resection start values: degenerate targets (all on a plane?)")
+    pm = vt[-1].reshape(3, 4)
+    _, _, vt2 = np.linalg.svd(pm)
+    ch = vt2[-1]
+    if abs(ch[3]) < 1e-12:
+        raise EstimationError("resection start values: projection centre at infinity")
+    centre = m + sc * ch[:3] / ch[3]
+    d = xyz - centre
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    rot, _ = Rotation.align_vectors(d, ray)
+    return centre, rot.as_matrix()
+
+
+def resect_photos(
+    cam: CameraInterior,
+    photos: list[tuple[np.ndarray, np.ndarray]],
+    *,
+    sigma_px: float = 0.5,
+) -> Resection:
+    """Resect each photo of one station (``(xyz (N, 3), px (N, 2))`` each) and combine them.
+
+    The platform stands still, so the photos share one exterior orientation: their resections
+    are averaged with their inverse covariances (small rotations about the first).
+    """
+    from scipy.spatial.transform import Rotation
+
+    if not photos:
+        raise EstimationError("camera resection: no photo of targets")
+    res = [resect(cam, x, p, *start_pose(cam, x, p), sigma_px=sigma_px) for x, p in photos]
+    if len(res) == 1:
+        return res[0]
+    r0 = res[0].r_c_o
+    info, acc = np.zeros((6, 6)), np.zeros(6)
+    for r in res:
+        w = np.linalg.inv(r.cov6)
+        info += w
+        acc += w @ np.r_[r.centre, Rotation.from_matrix(r.r_c_o @ r0.T).as_rotvec()]
+    cov = np.linalg.inv(info)
+    x = cov @ acc
+    dof = sum(r.dof for r in res)
+    s0 = float(np.sqrt(sum(r.sigma0**2 * r.dof for r in res) / max(dof, 1)))
+    return Resection(
+        x[:3],
+        Rotation.from_rotvec(x[3:]).as_matrix() @ r0,
+        cov,
+        s0,
+        dof,
+        np.concatenate([r.residual_px for r in res]),
+    )
+
+
+def _rpy2left_jacobian(rpy: np.ndarray) -> np.ndarray:
+    """(3, 3) d(left rotation error, object frame) / d(roll, pitch, yaw) at ``rpy``."""
+    from scipy.spatial.transform import Rotation
+
+    r0 = frames.rpy2dcm(rpy)
+    h = 1e-7
+    j = np.zeros((3, 3))
+    for i in range(3):
+        d = np.zeros(3)
+        d[i] = h
+        j[:, i] = Rotation.from_matrix(frames.rpy2dcm(rpy + d) @ r0.T).as_rotvec() / h
+    return j
+
+
+@dataclass(frozen=True, eq=False)
+class CameraStation:
+    """The camera mounting from a calibration station (11.3): ``result`` (boresight, lever arm
+    from the navigation centre, covariance), the combined ``resection``, targets and photos."""
+
+    result: StationBoresight
+    resection: Resection
+    n_targets: int
+    n_photos: int
+
+    def summary_lines(self) -> list[str]:
+        """Lines for the CLI and the report."""
+        b = np.rad2deg(self.result.boresight_rad)
+        sb = np.rad2deg(np.sqrt(np.diag(self.result.cov6)[:3]))
+        a = self.result.lever_arm_m * 1e3
+        sa = np.sqrt(np.diag(self.result.cov6)[3:]) * 1e3
+        rms = float(np.sqrt(np.mean(self.resection.residual_px**2)))
+        return [
+            f"camera (11.3): {self.n_photos} photo(s), {self.n_targets} targets, resection "
+            f"sigma0 {self.resection.sigma0:.2f}, residual RMS {rms:.2f} px",
+            f"camera boresight omega {b[0]:.4f} +/- {sb[0]:.4f}, phi {b[1]:.4f} +/- "
+            f"{sb[1]:.4f}, kappa {b[2]:.4f} +/- {sb[2]:.4f} deg",
+            "camera lever arm "
+            + ", ".join(f"{v:.1f} +/- {s_:.1f}" for v, s_ in zip(a, sa, strict=True))
+            + " mm (body x y z)",
+        ]
+
+
+def calibrate_camera_station(
+    cam: CameraInterior,
+    photos: list[tuple[np.ndarray, np.ndarray]],
+    rpy_nav_rad: np.ndarray,
+    cov_rpy_nav: np.ndarray,
+    cov_origin_m2: np.ndarray,
+    antenna_lever_arm_m: np.ndarray,
+    cov_antenna_lever_arm_m2: np.ndarray,
+    *,
+    sigma_px: float = 0.5,
+) -> CameraStation:
+    """Camera boresight and lever arm at a calibration station (thesis 11.3, eq. 11.2).
+
+    Parameters
+    ----------
+    cam : CameraInterior
+    photos : list of (xyz (N, 3) m, px (N, 2) pixels)
+        Targets of each photo in the station's NED frame (origin: the mean GNSS antenna
+        position, :func:`mobilemap.calib.station.calibrate_station`) and their image positions.
+    rpy_nav_rad, cov_rpy_nav : (3,) rad, (3, 3) rad^2
+        Body attitude at the station (averaged AHRS runs) and its covariance.
+    cov_origin_m2 : (3, 3) m^2
+        Covariance of the mean antenna position (the frame's origin).
+    antenna_lever_arm_m, cov_antenna_lever_arm_m2 : (3,) m, (3, 3) m^2
+        The antenna lever arm (body) and its covariance: the navigation centre is
+        ``-R_b^n a_ant``, so the camera lever arm is ``R_b^n^T C + a_ant``.
+    sigma_px : float
+        sd of a target's image coordinate, pixels.
+    """
+    res = resect_photos(cam, photos, sigma_px=sigma_px)
+    r_b_n = frames.rpy2dcm(rpy_nav_rad)
+    j = _rpy2left_jacobian(np.asarray(rpy_nav_rad, float))
+    st = camera_boresight(res, np.zeros(3), r_b_n, cov_origin_m2, j @ cov_rpy_nav @ j.T)
+    cov = st.cov6.copy()
+    cov[3:, 3:] += cov_antenna_lever_arm_m2
+    st = StationBoresight(st.boresight_rad, st.lever_arm_m + antenna_lever_arm_m, cov)
+    return CameraStation(st, res, sum(len(x) for x, _ in photos), len(photos))

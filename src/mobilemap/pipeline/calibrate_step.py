@@ -33,6 +33,7 @@ from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.gx import read_gx
 from mobilemap.io.report import OnError
 from mobilemap.pipeline import products
+from mobilemap.pipeline.calibrate_camera import calibrate_camera
 from mobilemap.pipeline.calibrate_inputs import gnss_reader, station_latency, targets_reader
 from mobilemap.pipeline.inputs import ProjectInputs
 from mobilemap.pipeline.latency_step import run_latency_bench
@@ -188,6 +189,7 @@ def run_calibration(
     result = dataclasses.replace(
         result, project_dir=root, latency_bench=bench, warnings=warnings + result.warnings
     )
+    result = calibrate_camera(inputs, result, fixes)
     if bench is not None:
         result.products.update({f"latency_{k}": v for k, v in bench.products.items()})
     cal, sources, gnss, res = result.calibration, result.sources, result.gnss, result.residuals

@@ -56,7 +56,11 @@ coordinates in the output CRS), ``raw/static_scan.bin`` (a GX window scan during
 run, for table 7.3: :mod:`mobilemap.sim.static_scan`), ``raw/latency/`` (the latency bench of
 7.5.4: :mod:`mobilemap.sim.latency_bench`), ``truth/calibration.toml`` (its scanner latency is
 the bench's), ``truth/trajectory.csv`` and ``.npz``, ``truth/clocks.toml``,
-``truth/latency_bench.toml``. The project carries what a surveyor would have measured: the
+``truth/latency_bench.toml``; with the camera (``Scenario.camera``), ``raw/camera.toml`` and
+``truth/camera.toml`` as above and ``raw/photo_targets.csv`` (photo, target_id, x_m, y_m, z_m:
+known coordinates of the photo targets in the output CRS; col_px, row_px: their image
+positions measured in the photo, :func:`mobilemap.sim.project_static._photo_targets`), the true
+camera mounting in ``truth/calibration.toml``. The project carries what a surveyor would have measured: the
 antenna and scanner lever arms by tacheometer (truth + 1 mm) and the declared logger delay.
 """
 
@@ -186,7 +190,7 @@ def simulate_project(
     motion = build_motion(sc, rng["motion"], track=track)
     scene = build_scene(sc, track, rng["scene"])
     cal = draw_calibration(sc, rng["calibration"])
-    if sc.kind != "static" and sc.camera is not None:
+    if sc.camera is not None:
         from mobilemap.sim.camera import draw_camera_calibration
 
         # the camera's stream: one child for its mounting, one for the photos

@@ -52,6 +52,70 @@ def _targets(
     return xyz_s, p
 
 
+#: Photo targets of the calibration station: count, range from the camera (m), pixel sd of
+#: their measurement in the photo (the thesis measured them by hand).
+N_PHOTO_TARGETS = 10
+PHOTO_TARGET_RANGE_M = (6.0, 25.0)
+PHOTO_TARGET_SD_PX = 0.5
+
+
+def _photo_targets(
+    out: Path, sc: Scenario, motion: Motion, cal: Calibration, rng: np.random.Generator
+) -> dict[str, Path]:
+    """The camera at the station (thesis 11.3): ``raw/camera.toml``, ``truth/camera.toml`` and
+    ``raw/photo_targets.csv``, one photo of targets spread over its field of view.
+
+    The photo is not rendered: the targets' true image positions (true interior orientation,
+    distortion included) plus Gaussian noise of :data:`PHOTO_TARGET_SD_PX` stand for their
+    measurement in it; their object coordinates are exact (a tacheometer's mm neglected).
+    """
+    from mobilemap.sim.camera import camera_poses, draw_interior, project_points, write_camera_toml
+
+    cfg = sc.camera
+    assert cfg is not None
+    r_io, r_tg = rng.spawn(2)
+    io_true, io_known = draw_interior(cfg, r_io)
+    t = np.array([0.5 * (float(motion.t_gps_s[0]) + float(motion.t_gps_s[-1]))])
+    pose = camera_poses(motion, t, cal)
+    n = N_PHOTO_TARGETS
+    col = r_tg.uniform(0.05, 0.95, n) * (io_true.width_px - 1)
+    row = r_tg.uniform(0.05, 0.95, n) * (io_true.height_px - 1)
+    dist = r_tg.uniform(*PHOTO_TARGET_RANGE_M, n)
+    ray_c = io_true.image2camera(*io_true.pixel2image(col, row))
+    p_ned = pose.origin_ned_m[0] + (ray_c * dist[:, None]) @ pose.r_c_n0[0].T
+    c, r, inside = project_points(p_ned, pose.origin_ned_m[0], pose.r_c_n0[0], io_true)
+    assert inside.all()
+    c = c + r_tg.normal(0.0, PHOTO_TARGET_SD_PX, n)
+    r = r + r_tg.normal(0.0, PHOTO_TARGET_SD_PX, n)
+    lat, lon, h = frames.ned2geodetic(
+        p_ned[:, 0], p_ned[:, 1], p_ned[:, 2], motion.lat0_rad, motion.lon0_rad, motion.h0_m
+    )
+    x, y, z = to_output_crs(sc.output_crs, lat, lon, h)
+    files = {
+        "camera": out / "raw" / "camera.toml",
+        "truth_camera": out / "truth" / "camera.toml",
+        "photo_targets": out / "raw" / "photo_targets.csv",
+    }
+    sd = {
+        "focal_mm": cfg.io_error_sd_mm,
+        "x0_mm": cfg.io_error_sd_mm,
+        "y0_mm": cfg.io_error_sd_mm,
+        "k1_per_mm2": abs(cfg.distortion_rel_error * io_known.k1_per_mm2),
+        "k2_per_mm4": abs(cfg.distortion_rel_error * io_known.k2_per_mm4),
+    }
+    write_camera_toml(
+        files["camera"], io_known, sd=sd, comment="laboratory interior orientation (simulated)"
+    )
+    write_camera_toml(files["truth_camera"], io_true, comment="true interior orientation")
+    lines = ["photo,target_id,x_m,y_m,z_m,col_px,row_px"]
+    for i in range(n):
+        lines.append(
+            f"IMG_CAL_01.png,P{i + 1:02d},{x[i]:.4f},{y[i]:.4f},{z[i]:.4f},{c[i]:.3f},{r[i]:.3f}"
+        )
+    files["photo_targets"].write_text("\n".join(lines) + "\n", encoding="ascii")
+    return files
+
+
 def _latency_bench(
     out: Path, sc: Scenario, clock: LaptopClock, rng: dict[str, np.random.Generator]
 ) -> dict[str, Any]:
@@ -140,6 +204,8 @@ def _simulate_static(
             f"{x[i]:.4f},{y[i]:.4f},{z[i]:.4f}"
         )
     files["targets"].write_text("\n".join(lines) + "\n", encoding="ascii")
+    if sc.camera is not None:
+        files.update(_photo_targets(out, sc, motion, cal, rng["camera"]))
     step("latency bench", 0.8)
     bench = _latency_bench(out, sc, clock, rng)
     files.update(bench["files"])
@@ -174,6 +240,11 @@ def _simulate_static(
         "ahrs": runs[0],
         "ahrs_runs": runs,
         "static_scan": "raw/static_scan.bin",
+        **(
+            {"camera": "raw/camera.toml", "photo_targets": "raw/photo_targets.csv"}
+            if sc.camera is not None
+            else {}
+        ),
         "latency_bench": {
             k: files[f"latency_{k}"].relative_to(out).as_posix()
             for k in ("scanner", "ahrs", "ahrs_arrival")
