@@ -47,6 +47,7 @@ from mobilemap.calib.static import (
     DEFAULT_ANTENNA_SD_M,
     DEFAULT_TARGET_SD_M,
     Float,
+    StaticGnss,
     attitude_covariance,
     run_mean_attitude,
     static_gnss_mean,

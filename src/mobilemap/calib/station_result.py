@@ -227,9 +227,11 @@ class CalibrationResult:
             parts += ["", "## Camera (thesis 11.3)", ""] + [
                 f"- {line}" for line in self.camera.summary_lines()
             ]
-            parts += ["- covariance (boresight rad; lever arm m):", "", "```"] + [
-                " ".join(f"{v: .3e}" for v in row) for row in self.camera.result.cov6
-            ] + ["```"]
+            parts += (
+                ["- covariance (boresight rad; lever arm m):", "", "```"]
+                + [" ".join(f"{v: .3e}" for v in row) for row in self.camera.result.cov6]
+                + ["```"]
+            )
         if self.warnings:
             parts += ["", "## Warnings", ""] + [f"- {w}" for w in self.warnings]
         return "\n".join(parts) + "\n"

@@ -158,7 +158,9 @@ def combine_stations(stations: list[StationBoresight]) -> StationBoresight:
     return StationBoresight(np.array([float(w_), float(p_), float(k_)]), x[3:], cov)
 
 
-def start_pose(cam: CameraInterior, xyz: np.ndarray, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def start_pose(
+    cam: CameraInterior, xyz: np.ndarray, px: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Approximate projection centre (3,) and ``R_c^o`` (3, 3) without a prior pose.
 
     The centre is the null vector of the direct linear transform of N >= 6 targets (not all on

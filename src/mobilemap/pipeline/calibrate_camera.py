@@ -5,8 +5,8 @@ The targets measured in the station's photos (:mod:`mobilemap.io.photo_targets_c
 station's NED frame like the scanner's targets, each photo is resected with the interior
 orientation of ``camera.toml`` and the body pose of the station (mean antenna position, averaged
 AHRS attitude, antenna lever arm) gives the mounting
-(:func:`mobilemap.photo.resection.calibrate_camera_station`). The image sd is ``[options.calibration]
-photo_target_sd_px`` (default 0.5 px).
+(:func:`mobilemap.photo.resection.calibrate_camera_station`). The image sd is
+``[options.calibration] photo_target_sd_px`` (default 0.5 px).
 """
 
 from __future__ import annotations
@@ -44,7 +44,9 @@ def calibrate_camera(
     photos = [(ned[pt.photo == name], pt.px[pt.photo == name]) for name in pt.photos()]
     cal = result.calibration
     sd_ant = np.asarray(cal.sd_antenna_lever_arm_m or (0.0, 0.0, 0.0))
-    sd_px = float(inputs.options("calibration").get("photo_target_sd_px", DEFAULT_PHOTO_TARGET_SD_PX))
+    sd_px = float(
+        inputs.options("calibration").get("photo_target_sd_px", DEFAULT_PHOTO_TARGET_SD_PX)
+    )
     cs = calibrate_camera_station(
         cam,
         photos,

@@ -7,7 +7,8 @@ log ``[raw] rtk`` (nmea or ubx), the static AHRS runs ``[raw] ahrs_runs`` (else 
 the optional static scan ``[raw] static_scan`` (table 7.3) and latency bench
 ``[raw.latency_bench]`` (7.5.4), calls :func:`mobilemap.calib.station.calibrate_station` (the
 method and the precedence of the options are documented there) and writes
-``products/calibration.toml``, ``calibration-report.md`` and the figures.
+``products/calibration.toml``, ``calibration-report.md`` and the figures; with ``[raw]
+photo_targets`` and ``[raw] camera``, the camera mounting (:mod:`.calibrate_camera`, 11.3).
 
 The antenna lever arm has to be measured (the station fixes only the scanner -> antenna vector):
 the ``antenna_lever_arm_m`` argument, ``[options.calibration] antenna_lever_arm_m``, or the

@@ -60,8 +60,9 @@ the bench's), ``truth/trajectory.csv`` and ``.npz``, ``truth/clocks.toml``,
 ``truth/camera.toml`` as above and ``raw/photo_targets.csv`` (photo, target_id, x_m, y_m, z_m:
 known coordinates of the photo targets in the output CRS; col_px, row_px: their image
 positions measured in the photo, :func:`mobilemap.sim.project_static._photo_targets`), the true
-camera mounting in ``truth/calibration.toml``. The project carries what a surveyor would have measured: the
-antenna and scanner lever arms by tacheometer (truth + 1 mm) and the declared logger delay.
+camera mounting in ``truth/calibration.toml``. The project carries what a surveyor would have
+measured: the antenna and scanner lever arms by tacheometer (truth + 1 mm) and the declared
+logger delay.
 """
 
 from __future__ import annotations
