@@ -17,7 +17,7 @@ import tomli_w
 from scipy.spatial.transform import Rotation
 
 from mobilemap import frames
-from mobilemap.errors import ParseError
+from mobilemap.errors import EstimationError, ParseError
 from mobilemap.io.calibration_toml import read_calibration_toml
 from mobilemap.io.photo_targets_csv import read_photo_targets
 from mobilemap.pipeline.calibrate_step import run_calibration
@@ -86,6 +86,31 @@ def test_ten_stations_camera_boresight_normalised_errors(tmp_path: Path) -> None
     assert 0.7 < rms(z_l0) < 1.4, msg
     # with the true attitude the photo fixes the camera to a few hundredths of a degree
     assert np.rad2deg(rms(e_b0)) < 0.1, msg
+
+
+def test_calibration_toml_has_the_camera(tmp_path: Path) -> None:
+    """products/calibration.toml carries the camera mounting, its sds those of (omega, phi,
+    kappa), within 4 sigma of truth."""
+    root = _station(tmp_path / "s", 112)
+    run_calibration(root)
+    truth = read_calibration_toml(root / "truth" / "calibration.toml")
+    cal = read_calibration_toml(root / "products" / "calibration.toml")
+    assert cal.camera_boresight_rad is not None and cal.sd_camera_boresight_rad is not None
+    assert cal.camera_lever_arm_m is not None and cal.sd_camera_lever_arm_m is not None
+    assert truth.camera_boresight_rad is not None and truth.camera_lever_arm_m is not None
+    db = frames.wrap_angle(np.subtract(cal.camera_boresight_rad, truth.camera_boresight_rad))
+    assert np.all(np.abs(db) < 4 * np.asarray(cal.sd_camera_boresight_rad))
+    dl = np.subtract(cal.camera_lever_arm_m, truth.camera_lever_arm_m)
+    assert np.all(np.abs(dl) < 4 * np.asarray(cal.sd_camera_lever_arm_m))
+    assert "## Camera (thesis 11.3)" in (root / "products" / "calibration-report.md").read_text()
+
+
+def test_too_few_photo_targets_named(tmp_path: Path) -> None:
+    root = _station(tmp_path / "s", 111)
+    p = root / "raw" / "photo_targets.csv"
+    p.write_text("\n".join(p.read_text(encoding="ascii").splitlines()[:5]) + "\n", "ascii")
+    with pytest.raises(EstimationError, match=r"photo_targets.csv: .*4 targets, at least 6"):
+        run_calibration(root, write=False)
 
 
 def test_photo_targets_file_errors(tmp_path: Path) -> None:

@@ -15,8 +15,10 @@ import dataclasses
 
 import numpy as np
 
+from mobilemap.calib.boresight import angles2rotvec_jacobian
 from mobilemap.calib.station import crs2station_ned
 from mobilemap.calib.station_result import CalibrationResult
+from mobilemap.errors import EstimationError
 from mobilemap.io.camera_toml import read_camera_toml
 from mobilemap.io.photo_targets_csv import read_photo_targets
 from mobilemap.photo.resection import calibrate_camera_station
@@ -32,7 +34,13 @@ def calibrate_camera(
     inputs: ProjectInputs, result: CalibrationResult, fixes: GnssFixes
 ) -> CalibrationResult:
     """``result`` with the camera mounting when the project names photo targets and a camera
-    file (else unchanged)."""
+    file (else unchanged).
+
+    Raises
+    ------
+    EstimationError
+        A photo with fewer than 6 targets, targets on a plane, no convergence (the file named).
+    """
     if not (inputs.has("photo_targets") and inputs.has("camera")):
         return result
     cam = read_camera_toml(inputs.path("camera"))
@@ -47,18 +55,26 @@ def calibrate_camera(
     sd_px = float(
         inputs.options("calibration").get("photo_target_sd_px", DEFAULT_PHOTO_TARGET_SD_PX)
     )
-    cs = calibrate_camera_station(
-        cam,
-        photos,
-        result.rpy_nav_rad,
-        result.cov_rpy_nav,
-        result.gnss.cov_ned_m2,
-        np.asarray(cal.antenna_lever_arm_m),
-        np.diag(sd_ant**2),
-        sigma_px=sd_px,
-    )
+    try:
+        cs = calibrate_camera_station(
+            cam,
+            photos,
+            result.rpy_nav_rad,
+            result.cov_rpy_nav,
+            result.gnss.cov_ned_m2,
+            np.asarray(cal.antenna_lever_arm_m),
+            np.diag(sd_ant**2),
+            sigma_px=sd_px,
+        )
+    except EstimationError as exc:
+        raise EstimationError(f"{inputs.rel(inputs.path('photo_targets'))}: {exc}") from None
     b, a = cs.result.boresight_rad, cs.result.lever_arm_m
-    sd = np.sqrt(np.diag(cs.result.cov6))
+    # calibration.toml's sds are of (omega, phi, kappa), as the scanner's; cov6 is of the
+    # boresight's left rotation vector in b
+    minv = np.linalg.inv(angles2rotvec_jacobian(float(b[0]), float(b[1])))
+    t = np.eye(6)
+    t[:3, :3] = minv
+    sd = np.sqrt(np.diag(t @ cs.result.cov6 @ t.T))
     cal = dataclasses.replace(
         cal,
         camera_boresight_rad=(float(b[0]), float(b[1]), float(b[2])),
