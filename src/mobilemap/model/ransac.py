@@ -95,6 +95,29 @@ class Segmentation:
 
 # serial kernels: numba's parallel pool cost 40 ms a call on the shared 2-core machine, 30 times
 # the work of selecting 250,000 points (benchmarks/bench_model.py)
+@numba.njit(cache=True, inline="always")
+def _fits(p, cov, nrm, i, n0, n1, n2, d, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
+    """Point ``i`` within its threshold of the plane ``n . x = d``, its normal agreeing.
+
+    The threshold is ``kappa`` times the point's sigma along the normal, clipped to
+    ``[tmin, tmax]`` (``tmax`` alone without covariance); ``cosmin`` 0 ignores the normals.
+    """
+    dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
+    if dist > tmax:
+        return False
+    if has_cov:
+        var = (
+            cov[i, 0] * n0 * n0
+            + cov[i, 1] * n1 * n1
+            + cov[i, 2] * n2 * n2
+            + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
+        )
+        tau = min(max(kappa * math.sqrt(max(var, 0.0)), tmin), tmax)
+        if dist > tau:
+            return False
+    return not (cosmin > 0.0 and abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin)
+
+
 @numba.njit(cache=True)
 def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # noqa: ANN001
     """Weighted support of each candidate over the points ``idx``."""
@@ -105,23 +128,8 @@ def _score(p, cov, w, nrm, idx, cn, cd, kappa, tmin, tmax, cosmin, has_cov):  # 
         s = 0.0
         for ii in range(idx.size):
             i = idx[ii]
-            dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
-            if dist > tmax:
-                continue
-            if has_cov:
-                var = (
-                    cov[i, 0] * n0 * n0
-                    + cov[i, 1] * n1 * n1
-                    + cov[i, 2] * n2 * n2
-                    + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
-                )
-                tau = kappa * math.sqrt(max(var, 0.0))
-                tau = min(max(tau, tmin), tmax)
-                if dist > tau:
-                    continue
-            if abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin:
-                continue
-            s += w[i]
+            if _fits(p, cov, nrm, i, n0, n1, n2, d, kappa, tmin, tmax, cosmin, has_cov):
+                s += w[i]
         out[c] = s
     return out
 
@@ -132,23 +140,7 @@ def _inliers(p, cov, nrm, idx, n, d, kappa, tmin, tmax, cosmin, has_cov):  # noq
     out = np.zeros(idx.size, dtype=np.bool_)
     n0, n1, n2 = n[0], n[1], n[2]
     for ii in range(idx.size):
-        i = idx[ii]
-        dist = abs(p[i, 0] * n0 + p[i, 1] * n1 + p[i, 2] * n2 - d)
-        if dist > tmax:
-            continue
-        if has_cov:
-            var = (
-                cov[i, 0] * n0 * n0
-                + cov[i, 1] * n1 * n1
-                + cov[i, 2] * n2 * n2
-                + 2.0 * (cov[i, 3] * n0 * n1 + cov[i, 4] * n0 * n2 + cov[i, 5] * n1 * n2)
-            )
-            tau = min(max(kappa * math.sqrt(max(var, 0.0)), tmin), tmax)
-            if dist > tau:
-                continue
-        if cosmin > 0.0 and abs(nrm[i, 0] * n0 + nrm[i, 1] * n1 + nrm[i, 2] * n2) < cosmin:
-            continue
-        out[ii] = True
+        out[ii] = _fits(p, cov, nrm, idx[ii], n0, n1, n2, d, kappa, tmin, tmax, cosmin, has_cov)
     return out
 
 
