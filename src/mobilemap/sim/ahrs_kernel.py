@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
+from mobilemap.trajectory.measurements.geometry import exp_so3_into
+
 __all__ = ["CFG_NAMES", "run_filter"]
 
 #: The scalar settings of :func:`run_filter`, in the order of its ``cfg`` vector.
@@ -38,27 +40,6 @@ CFG_NAMES = (
     "course_extra_var",
     "gnss_timeout",
 )
-
-
-@njit(cache=True)
-def _exp_so3_into(x: float, y: float, z: float, out: np.ndarray) -> None:
-    """Rotation matrix of the rotation vector (x, y, z) rad (Rodrigues), into ``out`` (3, 3)."""
-    th2 = x * x + y * y + z * z
-    if th2 < 1e-18:
-        a, c = 1.0, 0.5
-    else:
-        th = math.sqrt(th2)
-        a, c = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    # I + a K + c K^2, with K the skew matrix of (x, y, z)
-    out[0, 0] = 1.0 - c * (y * y + z * z)
-    out[0, 1] = -a * z + c * x * y
-    out[0, 2] = a * y + c * x * z
-    out[1, 0] = a * z + c * x * y
-    out[1, 1] = 1.0 - c * (x * x + z * z)
-    out[1, 2] = -a * x + c * y * z
-    out[2, 0] = -a * y + c * x * z
-    out[2, 1] = a * x + c * y * z
-    out[2, 2] = 1.0 - c * (x * x + y * y)
 
 
 @njit(cache=True)
@@ -102,7 +83,7 @@ def _yaw_update(
     for i in range(6):
         for j in range(6):
             p[i, j] -= k[i] * row[j]
-    _exp_so3_into(k[0] * z, k[1] * z, k[2] * z, wk[0])
+    exp_so3_into(k[0] * z, k[1] * z, k[2] * z, wk[0])
     _rotate_left(wk[0], r, wk[1])
     for i in range(3):
         b[i] = b[i] + k[3 + i] * z
@@ -222,7 +203,7 @@ def run_filter(
                 dtheta[j, 2]
                 - (b[2] + (r[0, 2] * w_ie[0] + r[1, 2] * w_ie[1] + r[2, 2] * w_ie[2])) * dt
             )
-            _exp_so3_into(inc0, inc1, inc2, wk[0])
+            exp_so3_into(inc0, inc1, inc2, wk[0])
             _matmul_into(r, wk[0], tmp3)
             r[:, :] = tmp3
             phi[:, :] = 0.0
@@ -293,7 +274,7 @@ def run_filter(
         for i in range(6):
             for c in range(6):
                 p_att[i, c] = p_att[i, c] - tmp6[i, c]
-        _exp_so3_into(dx[0], dx[1], dx[2], wk[0])
+        exp_so3_into(dx[0], dx[1], dx[2], wk[0])
         _rotate_left(wk[0], r, wk[1])
         for i in range(3):
             b[i] = b[i] + dx[3 + i]
