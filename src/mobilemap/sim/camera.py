@@ -58,7 +58,7 @@ import tomli_w
 from mobilemap import frames
 from mobilemap.errors import ConfigError
 from mobilemap.io.exif import build_exif, parse_offset_time
-from mobilemap.records import Calibration, Motion
+from mobilemap.records import Calibration, CameraInterior, Motion
 from mobilemap.sim.clocks import LaptopClock
 from mobilemap.sim.scanner import true_pose
 from mobilemap.sim.scenario import CameraConfig
@@ -85,28 +85,13 @@ __all__ = [
 
 
 @dataclass(frozen=True, kw_only=True)
-class InteriorOrientation:
-    """Interior orientation of a (reduced-resolution) digital camera.
+class InteriorOrientation(CameraInterior):
+    """Interior orientation of a (reduced-resolution) digital camera, as the simulator sees it.
 
-    Attributes
-    ----------
-    focal_mm : float, principal distance f, mm.
-    x0_mm, y0_mm : float, principal point from the image centre, mm (x right, y up).
-    k1_per_mm2, k2_per_mm4 : float, radial distortion coefficients (see the module docstring).
-    width_px, height_px : int, image size, pixels.
-    pixel_mm : float, pixel pitch, mm (square pixels).
-    model : str
+    The fields are :class:`mobilemap.records.CameraInterior`'s (``sd`` unused here); the
+    projection methods below are the simulator's own, written apart from
+    :mod:`mobilemap.photo.collinearity` so that the tests compare two implementations.
     """
-
-    focal_mm: float
-    x0_mm: float = 0.0
-    y0_mm: float = 0.0
-    k1_per_mm2: float = 0.0
-    k2_per_mm4: float = 0.0
-    width_px: int
-    height_px: int
-    pixel_mm: float
-    model: str = ""
 
     def pixel2image(self, col: np.ndarray, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel (col, row) to image coordinates (x, y), mm from the image centre."""
