@@ -14,7 +14,7 @@ import pytest
 from drive_fixture import DRIVE, LEVER_ARM_B_M, load_drive
 from mobilemap.trajectory import ekf
 from mobilemap.trajectory.ekf_kernel import run_forward
-from mobilemap.trajectory.measurements.geometry import A0, V0, exp_so3
+from mobilemap.trajectory.measurements.geometry import A0, N_STATES, V0, exp_so3
 from mobilemap.trajectory.measurements.gnss_course import gnss_course
 from mobilemap.trajectory.measurements.gnss_position import gnss_position
 from mobilemap.trajectory.measurements.gnss_velocity import (
@@ -74,7 +74,7 @@ def test_measurement_jacobians_match_finite_differences() -> None:
     models = [
         lambda v, r: gnss_velocity(meas_v, v, r, rate, lever, 0.1, 1.0, np.zeros(3)),
         lambda v, r: gnss_velocity_horizontal(meas_v[:2], v, r, rate, lever, 0.1, np.zeros(3)),
-        lambda v, r: nhc(v, r, np.zeros(3), 0.1, 0.1),
+        lambda v, r: nhc(v, r, np.zeros(3), 0.1, 0.1, np.zeros((N_STATES, N_STATES))),
         lambda v, r: gnss_course(meas_v[:2], r, 0.1, 0.0),
         lambda v, r: gnss_position(np.ones(3), r, lever, np.zeros(3), np.ones(3), 0.5),
     ]

@@ -594,6 +594,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "yaw_q": 0.0,
         "tilt_q": 0.0,
         "rw_gap": cfg.ahrs_imu_rw_after_s,
+        "nhc_v_aid": cfg.nhc_vertical_aid_s,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])

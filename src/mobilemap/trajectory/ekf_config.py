@@ -231,6 +231,7 @@ class EkfConfig:
     nhc: bool = True
     nhc_sd_mps: float = 0.02
     nhc_vertical_sd_mps: float | None = None
+    nhc_vertical_aid_s: float = 2.0
     nhc_min_speed_mps: float = 0.2
     nhc_interval_s: float = 0.1
     zupt: bool = True

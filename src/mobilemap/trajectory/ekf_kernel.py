@@ -134,6 +134,7 @@ CFG_NAMES = (
     "yaw_q",  # extra heading noise (the AHRS output's gyro correction), rad^2 / s
     "tilt_q",  # extra roll/pitch noise (the same), rad^2 / s
     "rw_gap",  # RTK age above which yaw_q and tilt_q apply, s
+    "nhc_v_aid",  # age of the last velocity aiding above which the vertical NHC row is off, s
 )
 _C = {name: k for k, name in enumerate(CFG_NAMES)}
 (
@@ -200,6 +201,7 @@ _C = {name: k for k, name in enumerate(CFG_NAMES)}
     _YAWQ,
     _TILTQ,
     _RWGAP,
+    _NHCVAID,
 ) = range(len(CFG_NAMES))
 
 #: update counters returned by :func:`run_forward`, in this order
@@ -677,6 +679,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
     w_b = np.zeros(3)
     f_b = np.zeros(3)
     last_fix_t = -np.inf
+    last_aid_t = -np.inf  # last RTK fix, GNSS or HS velocity taken
     if fix_q.size > 0:
         last_quality = fix_q[0]
     else:
@@ -834,6 +837,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                     counts[_N_RST] += 1
                     reject_run = 0
             last_fix_t = te
+            last_aid_t = te
             have_fix = True
             last_quality = q_fix
             if not math.isnan(fix_speed[fi]):
@@ -902,6 +906,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
                 dx_ep += dx
                 counts[_N_HS] += 1
+                last_aid_t = te
             else:
                 counts[_N_REJ] += 1
             last_speed = math.sqrt(hs_vel[hi, 0] ** 2 + hs_vel[hi, 1] ** 2 + hs_vel[hi, 2] ** 2)
@@ -930,7 +935,11 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
             and te - last_nhc_t >= cf[_NHCDT] - 1e-6
             and math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) > cf[_NHCMIN]
         ):
-            y, hm, rm = nhc(v, r, ev_vec[e, 9:12].copy(), cf[_NHCSD], cf[_NHCSDV])
+            # the vertical row only while the velocity is aided: in a free-inertial gap it would
+            # trade the drifting vertical velocity for pitch (boulevard seed 51, no GNSS at all
+            # for 40 s: pitch 1.5 deg off, NEES 84)
+            sd_nv = cf[_NHCSDV] if te - last_aid_t <= cf[_NHCVAID] else 1.0e3
+            y, hm, rm = nhc(v, r, ev_vec[e, 9:12].copy(), cf[_NHCSD], sd_nv, p)
             ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
             if ok:
                 pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
