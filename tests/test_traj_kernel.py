@@ -75,7 +75,7 @@ def test_measurement_jacobians_match_finite_differences() -> None:
         lambda v, r: gnss_velocity(meas_v, v, r, rate, lever, 0.1, 1.0, np.zeros(3)),
         lambda v, r: gnss_velocity_horizontal(meas_v[:2], v, r, rate, lever, 0.1, np.zeros(3)),
         lambda v, r: nhc(v, r, np.zeros(3), 0.1, 0.1, np.zeros((N_STATES, N_STATES))),
-        lambda v, r: gnss_course(meas_v[:2], r, 0.1, 0.0),
+        lambda v, r: gnss_course(meas_v[:2], r, 0.1, 0.0, np.zeros(3), lever, np.zeros(3)),
         lambda v, r: gnss_position(np.ones(3), r, lever, np.zeros(3), np.ones(3), 0.5),
     ]
     for model in models:

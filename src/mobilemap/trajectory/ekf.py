@@ -410,7 +410,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         ev_vec[:, 25:28] = prep["mi_m"][i_now]
     # per-fix arrays
     sd_fix = prep["sd_fix"]
-    s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, cfg.vel_sd_default_mps)
+    s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, _default_vel_sd(g, cfg))
     tau = np.array([cfg.gnss_tau_s.get(int(q), 30.0) for q in g.quality], dtype=float)
     hs_sel: Any = prep.get("hs_sel")
     if hs_sel is not None and len(hs_sel):
@@ -487,6 +487,27 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         n_updates={k: int(c) for k, c in zip(COUNT_NAMES, counts, strict=True)},
         bias_est=bias,
     )
+
+
+def _default_vel_sd(g: GnssFixes, cfg: EkfConfig) -> np.ndarray:
+    """sd (F,) of the fixes' velocities that carry none (NMEA VTG), m/s.
+
+    ``cfg.vel_sd_default_mps`` under the survey's usual sky, scaled by the fix's HDOP over the
+    median HDOP when the fixes carry one: a Doppler velocity degrades with the geometry as the
+    position does. Near a mask the simulated HDOP rises from 1.2 to 3.3 (boulevard seed 59) and
+    the velocity noise with it; a fixed sd there made the velocities and the course count three
+    times what they are worth, right where the heading enters an outage.
+    """
+    sd = np.full(len(g), cfg.vel_sd_default_mps)
+    hdop = g.hdop
+    if hdop is None:
+        return sd
+    h = np.asarray(hdop, dtype=float)
+    ok = np.isfinite(h) & (h > 0)
+    if ok.sum() < 10:
+        return sd
+    ratio = np.where(ok, h / np.median(h[ok]), 1.0)
+    return sd * np.maximum(ratio, 1.0)
 
 
 def _magimu_settings(mcfg: MagImuConfig, prep: dict[str, Any]) -> dict[str, float]:
