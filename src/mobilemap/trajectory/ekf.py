@@ -500,7 +500,7 @@ def _default_vel_sd(g: GnssFixes, cfg: EkfConfig) -> np.ndarray:
     """
     sd = np.full(len(g), cfg.vel_sd_default_mps)
     hdop = g.hdop
-    if hdop is None:
+    if hdop is None or not cfg.vel_sd_hdop:
         return sd
     h = np.asarray(hdop, dtype=float)
     ok = np.isfinite(h) & (h > 0)

@@ -54,6 +54,8 @@ class EkfConfig:
     gnss_tau_s : correlation time per fix quality, s.
     default_sd_m : (horizontal, vertical) sigma per quality when a fix carries none.
     use_gnss_velocity, vel_sd_default_mps, vel_sd_vertical_factor : GNSS velocity updates.
+    vel_sd_hdop : the default velocity sd (fixes without one, NMEA VTG) scaled by the fix's HDOP
+        over the median HDOP (``ekf._default_vel_sd``).
     velocity_lag_s : latency of the receiver's velocities, s: a velocity averaged over the
         previous interval ``T`` describes the motion ``T / 2`` earlier (RTKLIB ``.pos``: 0.25 s,
         lag 0.125 s) and is observed at ``t - velocity_lag_s``.
@@ -88,6 +90,18 @@ class EkfConfig:
         (sd 0.13 deg) and 2.2 deg away from the smoothed velocity's own direction; attitude
         NEES 29 per dof there, 0.1 or 0.3 m/s still 22 and 7; without the row 1.35 (position
         3.91 -> 0.76), trailer seed 51 3.48 -> 2.85 (position 1.75 -> 0.47).
+    nhc_vertical_aid_s : the vertical row (when it is on) applies only while the last velocity
+        aiding (an RTK fix, a GNSS or HS velocity taken) is at most this old, s. In a
+        free-inertial gap the estimated velocity drifts by metres per second and the row would
+        pin the pitch to that drift: on boulevard seed 51 (no RTK, no HS for 40 s) with the row
+        at 0.02 m/s, smoothed pitch 1.48 deg off inside the outage for a 0.15 deg sd (pitch
+        NEES 84); gated at 2 s: 0.15 deg, NEES 0.28, vertical RMSE inside 0.26 -> 0.16 m (0.09
+        -> 0.02 m outside), boulevard 59 0.36 -> 0.13 m, trailer 51 0.23 -> 0.16 m. The row stays
+        off by default on AHRS output all the same: on the demo boulevard (seed 0) it brings the
+        vertical inside the outage from 0.29 to 0.04 m but moves the roll by -0.15 deg over the
+        whole survey (0.27 -> 0.40 deg outside the outage) and the cloud RMSE from 0.257 to
+        0.314 m (not understood yet). Each NHC row also carries the variance of its second-order
+        term (:func:`~mobilemap.trajectory.measurements.nhc.nhc`).
     static_max_s : longest initial static period used for alignment, s.
     heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
     mag_declination_rad : magnetic declination added to magnetic headings.
@@ -228,6 +242,7 @@ class EkfConfig:
     velocity_lag_s: float = 0.0
     vel_sd_default_mps: float = 0.03
     vel_sd_vertical_factor: float = 1.7
+    vel_sd_hdop: bool = True
     nhc: bool = True
     nhc_sd_mps: float = 0.02
     nhc_vertical_sd_mps: float | None = None
