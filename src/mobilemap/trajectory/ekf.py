@@ -424,7 +424,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         sd_rate=cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(dt_imu),
         ba_extra=flt.ba_rw_extra,
         ahrs_imu=bool(prep["ahrs_imu"]),
-        nhc_sd_v=nhc_vertical_sd(cfg, bool(prep["ahrs_imu"])),
+        nhc_sd_v=nhc_vertical_sd(cfg),
         ba_nav=bool(prep["ahrs_imu"]) and cfg.ahrs_imu_accel_bias_frame == "nav",
         yaw_q=(cfg.ahrs_imu_yaw_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
         tilt_q=(cfg.ahrs_imu_tilt_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
@@ -529,21 +529,21 @@ def _magimu_settings(mcfg: MagImuConfig, prep: dict[str, Any]) -> dict[str, floa
     }
 
 
-#: sd of a dropped vertical NHC row, m/s (no information on any platform's vertical speed)
+#: a vertical NHC row with this sd, m/s, carries no information (``nhc_vertical_sd_mps`` to
+#: drop the row on a platform that may leave the road plane)
 NHC_VERTICAL_OFF_SD_MPS = 1.0e3
 
 
-def nhc_vertical_sd(cfg: EkfConfig, ahrs_imu: bool) -> float:
+def nhc_vertical_sd(cfg: EkfConfig) -> float:
     """sd of the vertical row of the non-holonomic constraint, m/s.
 
-    ``cfg.nhc_vertical_sd_mps`` when given; else none (:data:`NHC_VERTICAL_OFF_SD_MPS`) on the
-    AHRS's own output (``ahrs_imu``: its accelerations follow the AHRS's tilt, and the row turns
-    the resulting vertical velocity error into pitch, see ``EkfConfig``), ``cfg.nhc_sd_mps``
-    on raw inertial data.
+    ``cfg.nhc_vertical_sd_mps`` when given, else ``cfg.nhc_sd_mps``, on raw inertial data and on
+    the AHRS's own output alike. The row applies only while the velocity is aided
+    (``EkfConfig.nhc_vertical_aid_s``); until that gate existed it was dropped on AHRS output.
     """
     if cfg.nhc_vertical_sd_mps is not None:
         return float(cfg.nhc_vertical_sd_mps)
-    return NHC_VERTICAL_OFF_SD_MPS if ahrs_imu else float(cfg.nhc_sd_mps)
+    return float(cfg.nhc_sd_mps)
 
 
 def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
@@ -574,7 +574,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "zupt_sd": cfg.zupt_sd_mps,
         "nhc": float(cfg.nhc),
         "nhc_sd": cfg.nhc_sd_mps,
-        "nhc_sd_v": nhc_vertical_sd(cfg, False),
+        "nhc_sd_v": nhc_vertical_sd(cfg),
         "nhc_min": cfg.nhc_min_speed_mps,
         "nhc_dt": cfg.nhc_interval_s,
         "ahrs_imu": 0.0,

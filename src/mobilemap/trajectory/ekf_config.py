@@ -77,31 +77,30 @@ class EkfConfig:
         veto and ``ahrs_imu_reaid_*``); 0.05 instead of 0.02 still lowers the smoothed
         attitude NEES of trailer seeds 3 and 5 from 1.8 / 1.5 to 1.5 / 1.3 per dof, left
         for a later look (it would also loosen the boulevard runs).
-    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s. None (default): the
-        row is dropped on the AHRS's own output (``ahrs_imu``, the simulated cart and trailer)
-        and is ``nhc_sd_mps`` on raw inertial data (the car drive). The simulated truth obeys
-        the row (0.3 mm/s rms vertical body velocity in the vibration-free axes, boulevard seed
-        51); the A1 inputs do not: their accelerations are corrected by the AHRS's nav-frame
-        bias, which follows the AHRS's own tilt (on that seed the A1 forward acceleration steps
-        from +2 to -16 mg when the AHRS re-aids after the 40 s outage and decays over 60 s: a
-        1 deg tilt-like error), so the levelling and the row disagree, and at 0.6 m/s the row
-        trades each 1 cm/s of vertical velocity error for 1 deg of pitch.
-        Smoothed on boulevard seed 51 with the row: pitch 1.4 deg off inside the 40 s outage
-        (sd 0.13 deg) and 2.2 deg away from the smoothed velocity's own direction; attitude
-        NEES 29 per dof there, 0.1 or 0.3 m/s still 22 and 7; without the row 1.35 (position
-        3.91 -> 0.76), trailer seed 51 3.48 -> 2.85 (position 1.75 -> 0.47).
-    nhc_vertical_aid_s : the vertical row (when it is on) applies only while the last velocity
-        aiding (an RTK fix, a GNSS or HS velocity taken) is at most this old, s. In a
-        free-inertial gap the estimated velocity drifts by metres per second and the row would
-        pin the pitch to that drift: on boulevard seed 51 (no RTK, no HS for 40 s) with the row
-        at 0.02 m/s, smoothed pitch 1.48 deg off inside the outage for a 0.15 deg sd (pitch
-        NEES 84); gated at 2 s: 0.15 deg, NEES 0.28, vertical RMSE inside 0.26 -> 0.16 m (0.09
-        -> 0.02 m outside), boulevard 59 0.36 -> 0.13 m, trailer 51 0.23 -> 0.16 m. The row stays
-        off by default on AHRS output all the same: on the demo boulevard (seed 0) it brings the
-        vertical inside the outage from 0.29 to 0.04 m but moves the roll by -0.15 deg over the
-        whole survey (0.27 -> 0.40 deg outside the outage) and the cloud RMSE from 0.257 to
-        0.314 m (not understood yet). Each NHC row also carries the variance of its second-order
-        term (:func:`~mobilemap.trajectory.measurements.nhc.nhc`).
+    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s; None (default):
+        ``nhc_sd_mps``, on raw inertial data and on the AHRS's own output alike. The simulated
+        truth obeys the row (1.5 mm/s rms vertical body velocity on boulevard seeds 54-57).
+        The row was dropped on A1 data while it also applied in free-inertial gaps: there the
+        A1 accelerations, corrected by the AHRS's nav-frame bias that follows its own tilt
+        (a -16 mg forward step when the AHRS re-aids after the 40 s outage of boulevard seed
+        51), make the vertical velocity drift, and at 0.6 m/s the row trades each 1 cm/s of it
+        for 1 deg of pitch (seed 51: pitch 1.4 deg off inside the outage for a 0.13 deg sd).
+    nhc_vertical_aid_s : the vertical row applies only while the last velocity aiding (an RTK
+        fix, a GNSS or HS velocity taken) is at most this old, s. In a free-inertial gap the
+        estimated velocity drifts by metres per second and the row would pin the pitch to that
+        drift: on boulevard seed 51 (no RTK, no HS for 40 s) with the row at 0.02 m/s, smoothed
+        pitch 1.48 deg off inside the outage for a 0.15 deg sd (pitch NEES 84); gated at 2 s:
+        0.15 deg, NEES 0.28, vertical RMSE inside 0.26 -> 0.16 m (0.09 -> 0.02 m outside),
+        boulevard 59 0.36 -> 0.13 m, trailer 51 0.23 -> 0.16 m. With the gate the row is on by
+        default on AHRS output too. Tuning pool boulevard 54-61 (240 s, the pipeline's inputs),
+        without / with the row: cloud 3D RMSE (the trajectory's share, at the true shot points)
+        0.432 / 0.283 m (every seed better), roll RMSE outside the outages 0.677 / 0.556 deg,
+        yaw 0.291 / 0.276 deg; the 16 surveys of the calibration test (seeds 1-16, 150 s, by the
+        same proxy) 0.348 / 0.270 m, mean squared Mahalanobis 2.41 / 2.33, 95 % coverage 0.956 /
+        0.964. The demo boulevard (seed 0) is the exception: cloud 0.256 / 0.313 m, its roll
+        moved by -0.15 deg over the whole survey (0.27 -> 0.39 deg outside the outage; not
+        understood). Each NHC row also carries the variance of its second-order term
+        (:func:`~mobilemap.trajectory.measurements.nhc.nhc`).
     static_max_s : longest initial static period used for alignment, s.
     heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
     mag_declination_rad : magnetic declination added to magnetic headings.
