@@ -47,6 +47,13 @@ deg through the position-yaw covariance of that drifted state (a linearisation f
 range), and the 40 s stop that follows freezes the 1.2 deg yaw error. Next: re-linearise (or
 inflate the heading) when a fix corrects a drift many times larger than the lever arm and the
 speed can explain.
+
+Issue 11 (traj helper, third pass): the NMEA velocity sd scaled by HDOP (``vel_sd_hdop``) and
+the vertical NHC row on A1 data (gated on velocity aiding), both chosen on boulevard seeds 54-61
+(240 s) and 1-16 (the calibration test, measured only). Test seeds, measured only: with the HDOP
+scaling alone boulevard 52 1.19 / 6.82, boulevard 53 1.06 / 1.23, trailer 52 0.26 / 0.45,
+trailer 53 1.08 / 0.65, pooled 0.89 / 2.20; with the vertical row as well 0.86 / 8.26, 0.96 /
+0.64, 0.55 / 0.82, 1.57 / 0.54, pooled 0.98 / 2.45. Boulevard 52 (its yaw) still fails.
 """
 
 from __future__ import annotations
