@@ -155,6 +155,11 @@ class EkfConfig:
         this random walk (0.13). Without it the smoother's heading inside RTK outages was 2-3
         times too confident (yaw NEES per axis inside the outages 7.0 on boulevard seed 51, 4.9
         on trailer seed 51; with it and the tilt walk below 3.4 and 1.2). Not applied at rest.
+        On boulevard seeds 54-61 (240 s) the A1 z-rate error against the truth fits a white
+        0.07 deg/sqrt(s) plus a Gauss-Markov wander of 0.05 deg/s over 5 s (0.16 deg/sqrt(s)
+        beyond a few seconds), outside the outages as much as inside; applying the walks
+        everywhere (``ahrs_imu_rw_after_s = -1``) or that wander as the gyro bias model did not
+        lower the yaw RMSE outside the outages (0.291 -> 0.296 and 0.332 deg, vertical row off).
     ahrs_imu_tilt_rw_dpsqrts : the same for roll and pitch, deg/sqrt(s) (the x and y rate
         errors over 10 s: 0.25-0.47 deg on the same streams, 0.03-0.13 deg/sqrt(s) in excess of
         the angle random walk, 0.08 on average). On boulevard seed 59, with no HS fix in a 30 s
@@ -189,8 +194,12 @@ class EkfConfig:
         Off by default: it reads the same velocity samples as the velocity update, so both
         together count their noise twice, and the velocity update with the NHC already ties the
         yaw to the track (on the demo boulevard, NMEA VTG, it changed the yaw outside the outage
-        from 0.21 to 0.19 deg RMS). It also ignores the lever-arm velocity (0.07 m/s rms of
-        roll vibration times a 1.1 m antenna height on the simulated cart).
+        from 0.21 to 0.19 deg RMS). The antenna velocity is moved to the navigation centre
+        first (0.07 m/s rms of roll vibration times a 1.1 m antenna height on the simulated
+        cart). With it on above 0.3 m/s (boulevard seeds 54-61, 240 s, vertical NHC row on):
+        yaw RMSE outside the outages 0.276 -> 0.264 deg, cloud 0.283 -> 0.282 m; seeds 1-16
+        (150 s) cloud 0.270 -> 0.268 m: a small gain that may be the double count, left off.
+        What limits the yaw is the A1 z rate (``benchmarks/traj_yaw_budget.py``).
     rest_attitude_hold, zaru_interval_s : at rest (the ZUPT's stationarity over a whole
         filter interval, no GNSS speed above ``zupt_veto_speed_mps``) the attitude is held
         instead of integrating the gyros, and its error does not grow: the platform does not
