@@ -410,7 +410,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         ev_vec[:, 25:28] = prep["mi_m"][i_now]
     # per-fix arrays
     sd_fix = prep["sd_fix"]
-    s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, cfg.vel_sd_default_mps)
+    s_v = np.where(np.isfinite(g.sd_vel_mps), g.sd_vel_mps, _default_vel_sd(g, cfg))
     tau = np.array([cfg.gnss_tau_s.get(int(q), 30.0) for q in g.quality], dtype=float)
     hs_sel: Any = prep.get("hs_sel")
     if hs_sel is not None and len(hs_sel):
@@ -424,7 +424,7 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
         sd_rate=cfg.gyro_arw_dpsh / 60.0 * _DEG / np.sqrt(dt_imu),
         ba_extra=flt.ba_rw_extra,
         ahrs_imu=bool(prep["ahrs_imu"]),
-        nhc_sd_v=nhc_vertical_sd(cfg, bool(prep["ahrs_imu"])),
+        nhc_sd_v=nhc_vertical_sd(cfg),
         ba_nav=bool(prep["ahrs_imu"]) and cfg.ahrs_imu_accel_bias_frame == "nav",
         yaw_q=(cfg.ahrs_imu_yaw_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
         tilt_q=(cfg.ahrs_imu_tilt_rw_dpsqrts * _DEG) ** 2 if prep["ahrs_imu"] else 0.0,
@@ -489,6 +489,27 @@ def _ekf_forward_compiled(prep: dict[str, Any], kernel: Any = run_forward) -> Fo
     )
 
 
+def _default_vel_sd(g: GnssFixes, cfg: EkfConfig) -> np.ndarray:
+    """sd (F,) of the fixes' velocities that carry none (NMEA VTG), m/s.
+
+    ``cfg.vel_sd_default_mps`` under the survey's usual sky, scaled by the fix's HDOP over the
+    median HDOP when the fixes carry one: a Doppler velocity degrades with the geometry as the
+    position does. Near a mask the simulated HDOP rises from 1.2 to 3.3 (boulevard seed 59) and
+    the velocity noise with it; a fixed sd there made the velocities and the course count three
+    times what they are worth, right where the heading enters an outage.
+    """
+    sd = np.full(len(g), cfg.vel_sd_default_mps)
+    hdop = g.hdop
+    if hdop is None or not cfg.vel_sd_hdop:
+        return sd
+    h = np.asarray(hdop, dtype=float)
+    ok = np.isfinite(h) & (h > 0)
+    if ok.sum() < 10:
+        return sd
+    ratio = np.where(ok, h / np.median(h[ok]), 1.0)
+    return sd * np.maximum(ratio, 1.0)
+
+
 def _magimu_settings(mcfg: MagImuConfig, prep: dict[str, Any]) -> dict[str, float]:
     """The Mag/IMU entries of :func:`config_vector` (its reference field from the alignment)."""
     return {
@@ -508,21 +529,21 @@ def _magimu_settings(mcfg: MagImuConfig, prep: dict[str, Any]) -> dict[str, floa
     }
 
 
-#: sd of a dropped vertical NHC row, m/s (no information on any platform's vertical speed)
+#: a vertical NHC row with this sd, m/s, carries no information (``nhc_vertical_sd_mps`` to
+#: drop the row on a platform that may leave the road plane)
 NHC_VERTICAL_OFF_SD_MPS = 1.0e3
 
 
-def nhc_vertical_sd(cfg: EkfConfig, ahrs_imu: bool) -> float:
+def nhc_vertical_sd(cfg: EkfConfig) -> float:
     """sd of the vertical row of the non-holonomic constraint, m/s.
 
-    ``cfg.nhc_vertical_sd_mps`` when given; else none (:data:`NHC_VERTICAL_OFF_SD_MPS`) on the
-    AHRS's own output (``ahrs_imu``: its accelerations follow the AHRS's tilt, and the row turns
-    the resulting vertical velocity error into pitch, see ``EkfConfig``), ``cfg.nhc_sd_mps``
-    on raw inertial data.
+    ``cfg.nhc_vertical_sd_mps`` when given, else ``cfg.nhc_sd_mps``, on raw inertial data and on
+    the AHRS's own output alike. The row applies only while the velocity is aided
+    (``EkfConfig.nhc_vertical_aid_s``); until that gate existed it was dropped on AHRS output.
     """
     if cfg.nhc_vertical_sd_mps is not None:
         return float(cfg.nhc_vertical_sd_mps)
-    return NHC_VERTICAL_OFF_SD_MPS if ahrs_imu else float(cfg.nhc_sd_mps)
+    return float(cfg.nhc_sd_mps)
 
 
 def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
@@ -553,7 +574,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "zupt_sd": cfg.zupt_sd_mps,
         "nhc": float(cfg.nhc),
         "nhc_sd": cfg.nhc_sd_mps,
-        "nhc_sd_v": nhc_vertical_sd(cfg, False),
+        "nhc_sd_v": nhc_vertical_sd(cfg),
         "nhc_min": cfg.nhc_min_speed_mps,
         "nhc_dt": cfg.nhc_interval_s,
         "ahrs_imu": 0.0,
@@ -594,6 +615,7 @@ def config_vector(cfg: EkfConfig, **run: float) -> np.ndarray:
         "yaw_q": 0.0,
         "tilt_q": 0.0,
         "rw_gap": cfg.ahrs_imu_rw_after_s,
+        "nhc_v_aid": cfg.nhc_vertical_aid_s,
     }
     v.update({k: float(x) for k, x in run.items()})
     return np.array([float(v[k]) for k in CFG_NAMES])

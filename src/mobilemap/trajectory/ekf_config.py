@@ -54,6 +54,8 @@ class EkfConfig:
     gnss_tau_s : correlation time per fix quality, s.
     default_sd_m : (horizontal, vertical) sigma per quality when a fix carries none.
     use_gnss_velocity, vel_sd_default_mps, vel_sd_vertical_factor : GNSS velocity updates.
+    vel_sd_hdop : the default velocity sd (fixes without one, NMEA VTG) scaled by the fix's HDOP
+        over the median HDOP (``ekf._default_vel_sd``).
     velocity_lag_s : latency of the receiver's velocities, s: a velocity averaged over the
         previous interval ``T`` describes the motion ``T / 2`` earlier (RTKLIB ``.pos``: 0.25 s,
         lag 0.125 s) and is observed at ``t - velocity_lag_s``.
@@ -75,19 +77,30 @@ class EkfConfig:
         veto and ``ahrs_imu_reaid_*``); 0.05 instead of 0.02 still lowers the smoothed
         attitude NEES of trailer seeds 3 and 5 from 1.8 / 1.5 to 1.5 / 1.3 per dof, left
         for a later look (it would also loosen the boulevard runs).
-    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s. None (default): the
-        row is dropped on the AHRS's own output (``ahrs_imu``, the simulated cart and trailer)
-        and is ``nhc_sd_mps`` on raw inertial data (the car drive). The simulated truth obeys
-        the row (0.3 mm/s rms vertical body velocity in the vibration-free axes, boulevard seed
-        51); the A1 inputs do not: their accelerations are corrected by the AHRS's nav-frame
-        bias, which follows the AHRS's own tilt (on that seed the A1 forward acceleration steps
-        from +2 to -16 mg when the AHRS re-aids after the 40 s outage and decays over 60 s: a
-        1 deg tilt-like error), so the levelling and the row disagree, and at 0.6 m/s the row
-        trades each 1 cm/s of vertical velocity error for 1 deg of pitch.
-        Smoothed on boulevard seed 51 with the row: pitch 1.4 deg off inside the 40 s outage
-        (sd 0.13 deg) and 2.2 deg away from the smoothed velocity's own direction; attitude
-        NEES 29 per dof there, 0.1 or 0.3 m/s still 22 and 7; without the row 1.35 (position
-        3.91 -> 0.76), trailer seed 51 3.48 -> 2.85 (position 1.75 -> 0.47).
+    nhc_vertical_sd_mps : sd of the vertical row of the constraint, m/s; None (default):
+        ``nhc_sd_mps``, on raw inertial data and on the AHRS's own output alike. The simulated
+        truth obeys the row (1.5 mm/s rms vertical body velocity on boulevard seeds 54-57).
+        The row was dropped on A1 data while it also applied in free-inertial gaps: there the
+        A1 accelerations, corrected by the AHRS's nav-frame bias that follows its own tilt
+        (a -16 mg forward step when the AHRS re-aids after the 40 s outage of boulevard seed
+        51), make the vertical velocity drift, and at 0.6 m/s the row trades each 1 cm/s of it
+        for 1 deg of pitch (seed 51: pitch 1.4 deg off inside the outage for a 0.13 deg sd).
+    nhc_vertical_aid_s : the vertical row applies only while the last velocity aiding (an RTK
+        fix, a GNSS or HS velocity taken) is at most this old, s. In a free-inertial gap the
+        estimated velocity drifts by metres per second and the row would pin the pitch to that
+        drift: on boulevard seed 51 (no RTK, no HS for 40 s) with the row at 0.02 m/s, smoothed
+        pitch 1.48 deg off inside the outage for a 0.15 deg sd (pitch NEES 84); gated at 2 s:
+        0.15 deg, NEES 0.28, vertical RMSE inside 0.26 -> 0.16 m (0.09 -> 0.02 m outside),
+        boulevard 59 0.36 -> 0.13 m, trailer 51 0.23 -> 0.16 m. With the gate the row is on by
+        default on AHRS output too. Tuning pool boulevard 54-61 (240 s, the pipeline's inputs),
+        without / with the row: cloud 3D RMSE (the trajectory's share, at the true shot points)
+        0.432 / 0.283 m (every seed better), roll RMSE outside the outages 0.677 / 0.556 deg,
+        yaw 0.291 / 0.276 deg; the 16 surveys of the calibration test (seeds 1-16, 150 s, by the
+        same proxy) 0.348 / 0.270 m, mean squared Mahalanobis 2.41 / 2.33, 95 % coverage 0.956 /
+        0.964. The demo boulevard (seed 0) is the exception: cloud 0.256 / 0.313 m, its roll
+        moved by -0.15 deg over the whole survey (0.27 -> 0.39 deg outside the outage; not
+        understood). Each NHC row also carries the variance of its second-order term
+        (:func:`~mobilemap.trajectory.measurements.nhc.nhc`).
     static_max_s : longest initial static period used for alignment, s.
     heading_source : "auto" (magnetometer, then GNSS course at the first motion), "mag", "gnss".
     mag_declination_rad : magnetic declination added to magnetic headings.
@@ -142,6 +155,11 @@ class EkfConfig:
         this random walk (0.13). Without it the smoother's heading inside RTK outages was 2-3
         times too confident (yaw NEES per axis inside the outages 7.0 on boulevard seed 51, 4.9
         on trailer seed 51; with it and the tilt walk below 3.4 and 1.2). Not applied at rest.
+        On boulevard seeds 54-61 (240 s) the A1 z-rate error against the truth fits a white
+        0.07 deg/sqrt(s) plus a Gauss-Markov wander of 0.05 deg/s over 5 s (0.16 deg/sqrt(s)
+        beyond a few seconds), outside the outages as much as inside; applying the walks
+        everywhere (``ahrs_imu_rw_after_s = -1``) or that wander as the gyro bias model did not
+        lower the yaw RMSE outside the outages (0.291 -> 0.296 and 0.332 deg, vertical row off).
     ahrs_imu_tilt_rw_dpsqrts : the same for roll and pitch, deg/sqrt(s) (the x and y rate
         errors over 10 s: 0.25-0.47 deg on the same streams, 0.03-0.13 deg/sqrt(s) in excess of
         the angle random walk, 0.08 on average). On boulevard seed 59, with no HS fix in a 30 s
@@ -176,8 +194,12 @@ class EkfConfig:
         Off by default: it reads the same velocity samples as the velocity update, so both
         together count their noise twice, and the velocity update with the NHC already ties the
         yaw to the track (on the demo boulevard, NMEA VTG, it changed the yaw outside the outage
-        from 0.21 to 0.19 deg RMS). It also ignores the lever-arm velocity (0.07 m/s rms of
-        roll vibration times a 1.1 m antenna height on the simulated cart).
+        from 0.21 to 0.19 deg RMS). The antenna velocity is moved to the navigation centre
+        first (0.07 m/s rms of roll vibration times a 1.1 m antenna height on the simulated
+        cart). With it on above 0.3 m/s (boulevard seeds 54-61, 240 s, vertical NHC row on):
+        yaw RMSE outside the outages 0.276 -> 0.264 deg, cloud 0.283 -> 0.282 m; seeds 1-16
+        (150 s) cloud 0.270 -> 0.268 m: a small gain that may be the double count, left off.
+        What limits the yaw is the A1 z rate (``benchmarks/traj_yaw_budget.py``).
     rest_attitude_hold, zaru_interval_s : at rest (the ZUPT's stationarity over a whole
         filter interval, no GNSS speed above ``zupt_veto_speed_mps``) the attitude is held
         instead of integrating the gyros, and its error does not grow: the platform does not
@@ -228,9 +250,11 @@ class EkfConfig:
     velocity_lag_s: float = 0.0
     vel_sd_default_mps: float = 0.03
     vel_sd_vertical_factor: float = 1.7
+    vel_sd_hdop: bool = True
     nhc: bool = True
     nhc_sd_mps: float = 0.02
     nhc_vertical_sd_mps: float | None = None
+    nhc_vertical_aid_s: float = 2.0
     nhc_min_speed_mps: float = 0.2
     nhc_interval_s: float = 0.1
     zupt: bool = True
