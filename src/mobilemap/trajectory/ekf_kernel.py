@@ -885,9 +885,7 @@ def run_forward(  # noqa: PLR0913, PLR0915 - the loop takes every prepared array
                 and speed > cf[_CSPEED]
                 and te - last_course_t >= cf[_CDT] - 1e-6
             ):
-                y, hm, rm = gnss_course(
-                    vm[:2].copy(), r, s_v, cf[_CCRAB], rate_b, lever, sd_rate
-                )
+                y, hm, rm = gnss_course(vm[:2].copy(), r, s_v, cf[_CCRAB], rate_b, lever, sd_rate)
                 ok, nis, dx, p = kalman_update(p, y, hm, rm, cf[_GATE], True)
                 if ok:
                     pos, v, r, ba, bg, ge, mb = apply_correction(pos, v, r, ba, bg, ge, mb, dx)
