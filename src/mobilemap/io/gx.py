@@ -93,6 +93,7 @@ __all__ = [
     "GxColumn",
     "GxFile",
     "GxLayout",
+    "encode_gx_records",
     "read_gx",
     "write_gx",
 ]
@@ -620,6 +621,43 @@ def _shots(
     )
 
 
+def encode_gx_records(shots: ScanShots, layout: GxLayout | None = None) -> np.ndarray:
+    """The shots as GX point records: a structured array (N,) of the layout's record table.
+
+    Parameters
+    ----------
+    shots : ScanShots
+    layout : GxLayout, optional
+        Default ``GxLayout()``; its ``record_size`` (default 36) picks the record table.
+
+    Returns
+    -------
+    ndarray of the record table's dtype, shape (N,): ``.tobytes()`` is what :func:`write_gx`
+    writes between a column's markers.
+    """
+    layout = GxLayout() if layout is None else layout
+    rs = layout.record_size if layout.record_size is not None else layout.record_sizes[0]
+    table = layout.record_table(rs)
+    if "rgb" not in table and np.any(shots.rgb):
+        raise ValidationError(
+            f"encode_gx_records: shots have colours but {rs}-byte records hold none; use a"
+            " layout with record_size=39"
+        )
+    values: dict[str, Any] = {
+        "x": shots.xyz_s_m[:, 0],
+        "y": shots.xyz_s_m[:, 1],
+        "z": shots.xyz_s_m[:, 2],
+        "h_angle": shots.h_angle_rad,
+        "v_angle": shots.v_angle_rad,
+        "range": shots.range_m,
+        "flag": shots.flag,
+        "intensity": shots.intensity,
+        "rgb": shots.rgb,
+    }
+    recs, _ = table.encode({k: v for k, v in values.items() if k in table}, len(shots))
+    return recs
+
+
 def write_gx(
     dest: str | Path | None,
     shots: ScanShots,
@@ -628,6 +666,7 @@ def write_gx(
     scan_datetime: _dt.datetime | Sequence[_dt.datetime] | None = None,
     file_index: int | None = None,
     text: str = "",
+    records: np.ndarray | None = None,
 ) -> bytes:
     """Write shots as one GX file, one column per run of equal ``column_id``.
 
@@ -649,6 +688,9 @@ def write_gx(
         Written in the file header; default ``shots.file_index[0]`` (0 when empty).
     text : str
         ASCII text for the file header's free area.
+    records : ndarray, optional
+        The shots' records already encoded (:func:`encode_gx_records` of ``shots``, or a slice
+        of it for a larger set of shots: one encoding for many files); default: encoded here.
 
     Returns
     -------
@@ -685,19 +727,14 @@ def write_gx(
             raise ValidationError(
                 f"write_gx: {len(dts)} scan datetimes for {ncol} columns; expected one per column"
             )
-    values: dict[str, Any] = {
-        "x": shots.xyz_s_m[:, 0],
-        "y": shots.xyz_s_m[:, 1],
-        "z": shots.xyz_s_m[:, 2],
-        "h_angle": shots.h_angle_rad,
-        "v_angle": shots.v_angle_rad,
-        "range": shots.range_m,
-        "flag": shots.flag,
-        "intensity": shots.intensity,
-        "rgb": shots.rgb,
-    }
-    recs, _ = table.encode({k: v for k, v in values.items() if k in table}, n)
-    rec_bytes = recs.tobytes()
+    if records is None:
+        records = encode_gx_records(shots, layout)
+    elif records.dtype != table.dtype or records.shape != (n,):
+        raise ValidationError(
+            f"write_gx: {records.shape} records of {records.dtype} given for {n} shots of"
+            f" {table.dtype}"
+        )
+    rec_bytes = records.tobytes()
 
     def date_vals(d: _dt.datetime) -> dict[str, int]:
         return {
@@ -731,20 +768,24 @@ def write_gx(
             head[: len(layout.magic)] = layout.magic
         out.append(bytes(head))
     ch = layout.column_header_table
+    col_heads: list[bytes] = [bytes(layout.column_header_size)] * ncol
+    if ch is not None and ncol:
+        # every column header in one encoding (record by record, the same bytes)
+        cv: dict[str, Any] = {
+            "column_index": cid[bounds[:-1]],
+            "n_records": np.diff(bounds),
+            "h_angle": [
+                float(np.median(shots.h_angle_rad[int(bounds[k]) : int(bounds[k + 1])]))
+                for k in range(ncol)
+            ],
+            **{f: [date_vals(d)[f] for d in dts] for f in date_vals(DEFAULT_DATETIME)},
+        }
+        crecs, _ = ch.encode({kk: v for kk, v in cv.items() if kk in ch}, ncol)
+        col_heads = [crecs[k : k + 1].tobytes() for k in range(ncol)]
     for k in range(ncol):
         a, b = int(bounds[k]), int(bounds[k + 1])
         out.append(layout.begin_marker)
-        if ch is not None:
-            cv: dict[str, Any] = {
-                "column_index": int(cid[a]),
-                "n_records": b - a,
-                "h_angle": float(np.median(shots.h_angle_rad[a:b])),
-                **date_vals(dts[k]),
-            }
-            crec, _ = ch.encode({kk: [v] for kk, v in cv.items() if kk in ch}, 1)
-            out.append(crec.tobytes())
-        else:
-            out.append(bytes(layout.column_header_size))
+        out.append(col_heads[k])
         out.append(rec_bytes[a * rs : b * rs])
         out.append(layout.end_marker)
     blob = b"".join(out)

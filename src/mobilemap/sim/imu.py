@@ -27,8 +27,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from scipy.signal import lfilter
 
 from mobilemap.errors import ConfigError, ValidationError
 from mobilemap.frames import rpy2dcm, slerp_rpy
@@ -248,8 +248,26 @@ def gauss_markov(
         drive[0] = 0.0
     else:
         raise ValueError(f"start: expected 'stationary' or 'zero', found {start!r}")
-    x = lfilter([1.0], [1.0, -phi], drive, axis=0)
+    x = _ar1(np.ascontiguousarray(drive), phi)
     return np.asarray(x * sig, dtype=np.float64)
+
+
+@numba.njit(cache=True)
+def _ar1(drive: np.ndarray, phi: float) -> np.ndarray:  # pragma: no cover - compiled
+    """``x_k = phi x_{k-1} + drive_k`` down the rows of ``drive`` (n, dims), ``x_0 = drive_0``.
+
+    The recursion ``scipy.signal.lfilter([1], [1, -phi], drive, axis=0)`` computes, with its
+    operations in the same order (``phi * x_{k-1}`` then plus ``drive_k``: the same bits), without
+    importing scipy.signal (seconds of a simulation's start-up).
+    """
+    x = np.empty_like(drive)
+    n, m = drive.shape
+    for j in range(m):
+        acc = 0.0
+        for k in range(n):
+            acc = acc * phi + drive[k, j]
+            x[k, j] = acc
+    return x
 
 
 def _interp_rows(tq: np.ndarray, t: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -236,7 +236,7 @@ def _write_capture(
     progress: ProgressFn | None,
 ) -> dict[str, Any]:
     """raw/scanner.pcap: login, then per file a PSH announcement and its FTP-DATA transfer."""
-    from mobilemap.io.gx import write_gx
+    from mobilemap.io.gx import encode_gx_records, write_gx
     from mobilemap.io.scannerlink_writer import ScannerLinkWriter
     from mobilemap.timebase import gps2datetime
 
@@ -249,6 +249,7 @@ def _write_capture(
     if rec is None:
         raise ValueError("the recorded shots were already released")
     col_start = scan.col_start_gps_s
+    records = encode_gx_records(rec)  # once for every file (the per-file encoding cost seconds)
     link = ScannerLinkWriter(path, fmt="pcap", rng_seed=int(rng.integers(0, 2**31)))
     link.login(float(clock.gps2pc(np.array([scan.first_shot_gps_s - 2.0]))[0]))
     for j, f in enumerate(scan.files):
@@ -257,7 +258,9 @@ def _write_capture(
             gps2datetime(float(t)).replace(microsecond=0, tzinfo=None)
             for t in col_start[2 * j : 2 * j + 2]
         ]
-        data = write_gx(None, rec.select(sl), file_index=j, scan_datetime=dts)
+        data = write_gx(
+            None, rec.select(sl), file_index=j, scan_datetime=dts, records=records[sl]
+        )
         link.announce(float(t_ann_pc[j]), f.name)
         link.transfer(float(t_xfer_pc[j]), f.name, data, rate_bytes_per_s=cfg.link_rate_bytes_per_s)
         if progress is not None and j % 50 == 0:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from mobilemap import frames
@@ -72,8 +73,83 @@ def true_pose(motion: Motion, t_gps_s: np.ndarray) -> tuple[np.ndarray, ...]:
     lat = np.interp(t, tm[s], motion.lat_rad[s])
     lon = np.interp(t, tm[s], motion.lon_rad[s])
     h = np.interp(t, tm[s], motion.h_m[s])
-    r_b_n = frames.interp_dcm(t, tm[s], frames.rpy2dcm(motion.rpy_rad[s]))
+    r_b_n = _slerp_dcm(t, tm[s], frames.rpy2dcm(motion.rpy_rad[s]))
     return lat, lon, h, r_b_n
+
+
+def _slerp_dcm(t_query: np.ndarray, t: np.ndarray, dcm: np.ndarray) -> np.ndarray:
+    """:func:`frames.interp_dcm` (scipy's ``Slerp``) to the last bit, the per-query part compiled.
+
+    scipy gives the epochs' quaternions and the rotation vectors of the intervals (a few hundred
+    epochs a block); :func:`_slerp_kernel` does per query what ``Slerp.__call__`` does, with the
+    same operations in the same order (scipy's per-rotation Python-level composition made this
+    a quarter of a simulation).
+    """
+    from scipy.spatial.transform import Rotation
+
+    tq = np.ascontiguousarray(t_query, dtype=np.float64)
+    tt = np.ascontiguousarray(t, dtype=np.float64)
+    if tq.size and (tt.size < 2 or tq.min() < tt[0] or tq.max() > tt[-1] or np.isnan(tq).any()):
+        return frames.interp_dcm(tq, tt, dcm)  # its checks and messages
+    rot = Rotation.from_matrix(dcm)
+    quat = np.ascontiguousarray(rot.as_quat()[:-1])
+    rotvec = np.ascontiguousarray((rot[:-1].inv() * rot[1:]).as_rotvec())
+    out = np.empty((tq.size, 3, 3))
+    _slerp_kernel(tq.ravel(), tt, np.diff(tt), quat, rotvec, out)
+    return out.reshape(tq.shape + (3, 3))
+
+
+@numba.njit(cache=True, nogil=True)
+def _slerp_kernel(tq, tt, dt, quat, rotvec, out):  # type: ignore[no-untyped-def]  # noqa: ANN001
+    """Per query: ``rotations[i] * from_rotvec(alpha rotvec[i])``, normalised, as a matrix
+    (scipy.spatial.transform's Cython formulas: the same bits; no FMA contraction here)."""
+    idx = np.searchsorted(tt, tq) - 1  # side "left", as Slerp
+    for k in range(tq.size):
+        i = idx[k]
+        if tq[k] == tt[0]:
+            i = 0
+        a = (tq[k] - tt[i]) / dt[i]
+        r0 = rotvec[i, 0] * a
+        r1 = rotvec[i, 1] * a
+        r2 = rotvec[i, 2] * a
+        # from_rotvec
+        ang = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        if ang <= 1e-3:
+            a2 = ang * ang
+            sc = 0.5 - a2 / 48 + a2 * a2 / 3840
+        else:
+            sc = np.sin(ang / 2) / ang
+        q0 = sc * r0
+        q1 = sc * r1
+        q2 = sc * r2
+        q3 = np.cos(ang / 2)
+        # compose p * q
+        p0, p1, p2, p3 = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
+        c0 = p1 * q2 - p2 * q1
+        c1 = p2 * q0 - p0 * q2
+        c2 = p0 * q1 - p1 * q0
+        x = p3 * q0 + q3 * p0 + c0
+        y = p3 * q1 + q3 * p1 + c1
+        z = p3 * q2 + q3 * p2 + c2
+        w = p3 * q3 - p0 * q0 - p1 * q1 - p2 * q2
+        # normalise (Rotation(quat, normalize=True))
+        nrm = np.sqrt(x * x + y * y + z * z + w * w)
+        x /= nrm
+        y /= nrm
+        z /= nrm
+        w /= nrm
+        # as_matrix
+        x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+        xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+        out[k, 0, 0] = x2 - y2 - z2 + w2
+        out[k, 1, 0] = 2 * (xy + zw)
+        out[k, 2, 0] = 2 * (xz - yw)
+        out[k, 0, 1] = 2 * (xy - zw)
+        out[k, 1, 1] = -x2 + y2 - z2 + w2
+        out[k, 2, 1] = 2 * (yz + xw)
+        out[k, 0, 2] = 2 * (xz + yw)
+        out[k, 1, 2] = 2 * (yz - xw)
+        out[k, 2, 2] = -x2 - y2 + z2 + w2
 
 
 def range_sd_m(cfg: ScannerConfig, range_m: np.ndarray) -> np.ndarray:
