@@ -302,7 +302,10 @@ class ScannerLinkWriter:
                 continue
             if g < 2:
                 ln = int(seg_len[idx[0]])
-                pay = buf[(val[idx] * mss)[:, None] + np.arange(ln)]
+                if g == 0:  # full segments: rows of the data cut at every mss bytes
+                    pay = buf[: (n // mss) * mss].reshape(-1, mss)[val[idx]]
+                else:
+                    pay = buf[(val[idx] * mss)[:, None] + np.arange(ln)]
                 rows = _tcp_frames(
                     snd_end, rcv_end, isn_snd + val[idx] * mss,
                     np.full(idx.size, ack_rcv), PSH | ACK, ipid[idx], pay,

@@ -588,20 +588,41 @@ class PhotoRenderer:
         """The photo taken from ``origin_ned_m`` (3,) m with attitude ``r_c_n0`` (3, 3), camera
         to scene frame: (H, W, 3) uint8 RGB."""
         io = self.io
-        r = np.asarray(r_c_n0, dtype=float)
+        r = np.ascontiguousarray(r_c_n0, dtype=np.float64)
         rc = self.rays_c
-        # d = R r_c written out: a (N, 3) x (3, 3) product through BLAS is slow to start
-        d = rc[:, 0:1] * r[:, 0] + rc[:, 1:2] * r[:, 1] + rc[:, 2:3] * r[:, 2]
-        o3 = np.asarray(origin_ned_m, dtype=float)
-        n = d.shape[0]
-        hits = self.scene.cast(
-            np.broadcast_to(o3, (n, 3)), d, opaque=True, max_range_m=self.max_range_m
-        )
+        n = rc.shape[0]
+        # d = R r_c written out (a (N, 3) x (3, 3) product through BLAS is slow to start),
+        # compiled: the numpy form's operations in its order, without its temporaries
+        d = np.empty((n, 3))
+        o3 = np.asarray(origin_ned_m, dtype=np.float64)
+        orig = np.empty((n, 3))
+        _ray_dirs(rc, r, o3, d, orig)
+        hits = self.scene.cast(orig, d, opaque=True, max_range_m=self.max_range_m)
         # the texture where a ray hits, else the sky: from the horizon colour to the zenith
         # colour with the elevation (z is down)
         img = self.texture.shade_rays(o3, d, hits.range_m, hits.material, hits.cos_incidence)
-        out = np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8)
+        out = np.empty((n, 3), dtype=np.uint8)
+        _to_u8(img, out)
         return out.reshape(io.height_px, io.width_px, 3)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ray_dirs(rc, r, o3, d, orig):  # type: ignore[no-untyped-def]  # noqa: ANN001
+    """``d = rc[:, 0:1] * r[:, 0] + rc[:, 1:2] * r[:, 1] + rc[:, 2:3] * r[:, 2]`` and every
+    ray's origin ``o3`` (the same bits as the numpy forms)."""
+    for i in range(rc.shape[0]):
+        for j in range(3):
+            d[i, j] = rc[i, 0] * r[j, 0] + rc[i, 1] * r[j, 1] + rc[i, 2] * r[j, 2]
+            orig[i, j] = o3[j]
+
+
+@numba.njit(cache=True, nogil=True)
+def _to_u8(img, out):  # type: ignore[no-untyped-def]  # noqa: ANN001
+    """``np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8)`` in one pass."""
+    for i in range(img.shape[0]):
+        for j in range(img.shape[1]):
+            v = np.rint(img[i, j] * 255.0)
+            out[i, j] = np.uint8(min(max(v, 0.0), 255.0))
 
 
 def render_photo(
