@@ -318,3 +318,19 @@ def test_corrupted_files(edits, cut):
         read_gx(bytes(data))
     except MobilemapError:
         pass
+
+
+def test_records_encoded_once_for_many_files_give_the_same_bytes():
+    from mobilemap.io.gx import encode_gx_records
+
+    sh = shots([4, 3, 5, 2, 6], seed=9)
+    recs = encode_gx_records(sh)
+    bounds = [0, 7, 14, 20]  # files of two or three columns
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        part = sh.select(slice(a, b))
+        want = write_gx(None, part, scan_datetime=WHEN, file_index=a)
+        assert write_gx(None, part, scan_datetime=WHEN, file_index=a, records=recs[a:b]) == want
+    with pytest.raises(MobilemapError, match="records"):
+        write_gx(None, sh.select(slice(0, 7)), records=recs[:6])
+    with pytest.raises(MobilemapError, match="record_size=39"):
+        encode_gx_records(shots([2], rgb=True))

@@ -238,3 +238,54 @@ def test_culled_ray_walk_equals_brute_force(world):
     np.testing.assert_array_equal(np.isfinite(hits.range_m), fin)
     np.testing.assert_allclose(hits.range_m[fin], t_ref[fin], rtol=1e-9, atol=1e-9)
     assert np.mean(hits.material == m_ref) > 0.999  # equal-range ties may pick either
+
+
+# ------------------------------------------------------------- compiled forms of scipy/numpy
+def test_photo_render_equals_numpy_forms(world):
+    sc, motion, scene, cal = world
+    io, _ = draw_interior(sc.camera, np.random.default_rng(7))
+    io = replace(io, width_px=90, height_px=60, pixel_mm=io.pixel_mm * 546 / 90)
+    poses = camera_poses(motion, photo_times(motion, 5.0)[:1], cal)
+    tex = FacadeTexture(seed=21)
+    r = PhotoRenderer(scene, io, tex)
+    o3, rot = poses.origin_ned_m[0], poses.r_c_n0[0]
+    rc = r.rays_c
+    d = rc[:, 0:1] * rot[:, 0] + rc[:, 1:2] * rot[:, 1] + rc[:, 2:3] * rot[:, 2]
+    hits = scene.cast(np.broadcast_to(o3, d.shape), d, opaque=True, max_range_m=300.0)
+    img = tex.shade_rays(o3, d, hits.range_m, hits.material, hits.cos_incidence)
+    want = np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8).reshape(60, 90, 3)
+    got = r.render(o3, rot)
+    assert np.array_equal(got, want) and 10 < got.std()  # not a blank image
+
+
+def test_slerp_kernel_equals_scipy_slerp_bits():
+    from mobilemap import frames
+    from mobilemap.sim.scanner import _slerp_dcm
+
+    rng = np.random.default_rng(8)  # test seed
+    for trial in range(8):
+        n = int(rng.integers(2, 200))
+        tt = 1.4e9 + np.cumsum(rng.uniform(0.005, 0.02, n))
+        # small steps (the Taylor branch) and turns of up to a radian a step (sin/cos branch)
+        rate = [0.002, 0.002, 0.01 if trial % 2 else 1.0]
+        dcm = frames.rpy2dcm(np.cumsum(rng.normal(0.0, rate, (n, 3)), axis=0))
+        tq = np.sort(rng.uniform(tt[0], tt[-1], 3000))
+        tq[:2], tq[-2:], tq[5:7] = tt[0], tt[-1], tt[1:3]  # ends and epochs exactly
+        want = frames.interp_dcm(tq, tt, dcm)
+        got = _slerp_dcm(tq, tt, dcm)
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    with pytest.raises(Exception, match="outside"):
+        _slerp_dcm(np.array([tt[-1] + 1.0]), tt, dcm)
+
+
+def test_gauss_markov_recursion_equals_lfilter_bits():
+    from scipy.signal import lfilter
+
+    from mobilemap.sim.imu import _ar1
+
+    rng = np.random.default_rng(9)  # test seed
+    for n, phi in [(1, 0.5), (7, 0.999), (5000, float(np.exp(-0.01 / 300.0)))]:
+        drive = rng.standard_normal((n, 3))
+        drive[0, 1] = 0.0
+        want = lfilter([1.0], [1.0, -phi], drive, axis=0)
+        assert np.array_equal(_ar1(drive, phi).view(np.uint64), want.view(np.uint64))

@@ -258,9 +258,7 @@ def _write_capture(
             gps2datetime(float(t)).replace(microsecond=0, tzinfo=None)
             for t in col_start[2 * j : 2 * j + 2]
         ]
-        data = write_gx(
-            None, rec.select(sl), file_index=j, scan_datetime=dts, records=records[sl]
-        )
+        data = write_gx(None, rec.select(sl), file_index=j, scan_datetime=dts, records=records[sl])
         link.announce(float(t_ann_pc[j]), f.name)
         link.transfer(float(t_xfer_pc[j]), f.name, data, rate_bytes_per_s=cfg.link_rate_bytes_per_s)
         if progress is not None and j % 50 == 0:
