@@ -99,15 +99,32 @@ def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
         *np.rad2deg(_diag_sd(traj.cov_rpy_rad2)).T,
         traj.cov_pos_ned_m2[:, 0, 1],
     ]
-    text_cols = []
-    for fmt, c in zip(_FORMATS, cols, strict=True):
-        c = np.asarray(c, dtype=np.float64)
-        s = np.char.mod(fmt, c)
-        text_cols.append(np.where(np.isfinite(c), s, ""))
     lines = [",".join(TRAJECTORY_COLUMNS)]
     if len(traj):
-        lines.extend(",".join(row) for row in zip(*text_cols, strict=True))
+        lines.extend(_rows(np.column_stack([np.asarray(c, dtype=np.float64) for c in cols])))
     atomic_write_text(path, "\n".join(lines) + "\n", encoding="ascii")
+
+
+def _rows(a: np.ndarray) -> list[str]:
+    """The CSV rows of the values ``a`` (N, len(_FORMATS)): each value ``fmt % value``, empty
+    when not finite. One ``%`` per row (a column never finite has no field in the row's format);
+    the rows with another non-finite value, field by field."""
+    fin = np.isfinite(a)
+    never = ~fin.any(axis=0)
+    row_fmt = ",".join("" if bad else f for f, bad in zip(_FORMATS, never, strict=True))
+    sub = a[:, ~never]
+    whole = fin[:, ~never].all(axis=1)
+    if whole.all():
+        return [row_fmt % tuple(r) for r in sub.tolist()]
+    out = []
+    for r, ok, f in zip(a.tolist(), whole.tolist(), fin.tolist(), strict=True):
+        if ok:
+            out.append(row_fmt % tuple(v for v, nb in zip(r, never, strict=True) if not nb))
+        else:
+            out.append(
+                ",".join(fm % v if g else "" for fm, v, g in zip(_FORMATS, r, f, strict=True))
+            )
+    return out
 
 
 def read_trajectory_csv(path: str | Path, *, on_error: OnError = "raise") -> ReadResult[Trajectory]:

@@ -180,10 +180,12 @@ def write_rtk_arrival(
         + rng.exponential(LOGGER_JITTER_S, offset.size)
     )
     t_pc = np.maximum.accumulate(clock.gps2pc(t_arr, rng))  # a log is written in arrival order
-    n = offset.size
-    rows = np.char.add(
-        np.char.add(np.char.add(np.char.mod("%d", np.arange(n)), ","), np.char.mod("%d", offset)),
-        np.char.add(",", np.char.mod("%.6f", t_pc)),
+    n = offset.size  # > 0 here
+    from mobilemap.io.csvfast import format_csv
+
+    # compiled formatting: the bytes of Python's "%d" / "%.6f", one row a line
+    body = format_csv(
+        {"i": (np.arange(n), "%d"), "offset": (np.asarray(offset), "%d"), "t": (t_pc, "%.6f")}
     )
-    path.write_bytes(header + ("\n".join(rows.tolist()) + "\n").encode("ascii"))
+    path.write_bytes(header + body)
     return t_pc, link
