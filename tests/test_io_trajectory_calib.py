@@ -171,3 +171,23 @@ def test_calibration_missing_key_and_section(tmp_path: Path) -> None:
     (tmp_path / "n.toml").write_text(text.replace("sd_x_m = 0.005", "sd_x_m = -1.0"))
     with pytest.raises(ConfigError, match="negative"):
         read_calibration_toml(tmp_path / "n.toml")
+
+
+def test_trajectory_csv_rows_are_percent_per_value(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from mobilemap.io.trajectory_csv import _FORMATS
+
+    tr = _traj(60)
+    cov = tr.cov_pos_ned_m2.copy()
+    cov[::7, 2, 2] = np.nan  # some rows with an empty field
+    cov[5, 0, 1] = np.inf
+    tr = replace(tr, cov_pos_ned_m2=cov)
+    p = tmp_path / "t.csv"
+    write_trajectory_csv(p, tr)
+    rows = p.read_text().splitlines()[1:]
+    assert len(rows) == 60 and rows[7].split(",")[12] == "" and rows[5].split(",")[16] == ""
+    vals = [tr.t_gps_s, np.rad2deg(tr.lat_rad), tr.h_m, np.sqrt(cov[:, 0, 0])]
+    for j, (col, v) in enumerate(zip((0, 1, 3, 10), vals, strict=True)):
+        want = [_FORMATS[col] % x for x in v.tolist()]
+        assert [r.split(",")[col] for r in rows] == want, j
