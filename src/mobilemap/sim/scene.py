@@ -93,10 +93,19 @@ class Hits:
 
 
 @numba.njit(cache=True)
-def _ray_rects(o, d, ids, p0, u, v, nrm, uu, vv, mat, kind, tbest, u_fol, opaque, out):  # noqa: ANN001
-    """Test the rectangles ``ids`` against one ray; update the best hit in ``out``."""
+def _ray_rects(o, d, ids, p0, u, v, nrm, uu, vv, mat, kind, tbest, u_fol, opaque, out, mbox, ray):  # noqa: ANN001
+    """Test the rectangles ``ids`` against one ray; update the best hit in ``out``.
+
+    ``mbox[k] == ray``: rectangle k was tested against this ray in an earlier cell (a big
+    rectangle is registered in every cell it touches); its test cannot change the best hit
+    now (its distance was then rejected or became the best, and the best only decreases), so
+    it is skipped: the same hits, fewer tests.
+    """
     best = tbest
     for k in ids:
+        if mbox[k] == ray:
+            continue
+        mbox[k] = ray
         dn = d[0] * nrm[k, 0] + d[1] * nrm[k, 1] + d[2] * nrm[k, 2]
         if abs(dn) < 1e-12:
             continue
@@ -210,6 +219,7 @@ def _cast_block(  # noqa: ANN001
     out_t, out_m, out_c, out_r,
 ):  # fmt: skip
     res = np.empty(4)
+    mbox = np.full(p0.shape[0], -1, dtype=np.int64)  # the last ray each rectangle was tested on
     for i in range(a0, a1):
         o = orig[i]
         d = dirs[i]
@@ -267,7 +277,7 @@ def _cast_block(  # noqa: ANN001
                 cid = ix * ny + iy
                 ids = ritems[rstart[cid] : rstart[cid + 1]]
                 best = _ray_rects(o, d, ids, p0, u, v, nrm, uu, vv, mat, kind, best, uni[i, 0],
-                                  opaque, res)  # fmt: skip
+                                  opaque, res, mbox, i)  # fmt: skip
                 sids = sitems[sstart[cid] : sstart[cid + 1]]
                 if sids.size:
                     best = _ray_spheres(o, d, sids, sc, srad, smat, sdens, best, uni[i, 0],
