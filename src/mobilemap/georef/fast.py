@@ -5,9 +5,12 @@ Within one trajectory interval every smooth function of the time the shots need 
 polynomial of degree :data:`.kernel.DEG` in ``x = 2 w - 1`` through its exact values at the
 Chebyshev nodes (:func:`.kernel._interval_coeffs`; error below 1e-11 m for rotations up to
 :data:`.kernel.MAX_ROT` per interval). Its coefficients are passed to the per-point loop as
-tuples (registers, no aliasing with the outputs) and the points as separate rows (structure of
-arrays), so that LLVM vectorises the loop (4 points per AVX2 instruction), with fused
-multiply-adds (``fastmath={"contract"}`` only: no reassociation, NaN and inf kept).
+tuples (registers, no aliasing with the outputs); the points are read and written in the
+caller's (M, k) arrays, flattened (interleaved groups of stride k: no transposed copies), and the
+covariance's intermediate rows in one flat scratch array, so that LLVM vectorises every loop (4
+points per AVX2 instruction: a loop that needs too many runtime alias checks between separate
+arrays is left scalar), with fused multiply-adds (``fastmath={"contract"}`` only: no
+reassociation, NaN and inf kept).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ from mobilemap.georef.kernel import (
 Float = NDArray[np.float64]
 _FM = {"contract"}
 _SUB = 512  # points per pass of the covariance (its scratch rows stay in the L2 cache)
+#: rows of the covariance scratch, one flat array (row r at r * _SUB): 0 w, 1-3 the offset u,
+#: 4-12 R_b^n, 13-21 R_n^e, 22-27 the NED covariance, 28-35 the traces
+_NSC = 36
 
 
 # Coefficients travel as tuples indexed by literals (a tuple indexed by a variable is spilled
@@ -39,7 +45,7 @@ _SUB = 512  # points per pass of the covariance (its scratch rows stay in the L2
 
 @njit(cache=True, inline="always")
 def _t7(a: Float, f: int) -> tuple[float, ...]:
-    return (a[f, 0], a[f, 1], a[f, 2], a[f, 3], a[f, 4], a[f, 5], a[f, 6])
+    return (a[0, f], a[1, f], a[2, f], a[3, f], a[4, f], a[5, f], a[6, f])
 
 
 @njit(cache=True, inline="always")
@@ -118,18 +124,19 @@ def _rank1(
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _run_xyz(
-    t: Float, t_lo: float, dti: float, x0: Float, x1: Float, x2: Float,
+    t: Float, t_lo: float, dti: float, xs: Float,
     c: tuple[tuple[float, ...], ...], px: tuple[tuple[float, ...], ...], ob: tuple[float, ...],
-    o0: Float, o1: Float, o2: Float,
+    o: Float,
 ) -> None:  # fmt: skip
-    """Coordinates of one interval's run: the arrays are that run's slices, rows of 1-D arrays
-    indexed from 0 (no negative-index handling), so that LLVM vectorises."""
+    """Coordinates of one interval's run: ``t`` that run's slice, ``xs`` and ``o`` its rows of
+    the (M, 3) arrays flattened, all 1-D and indexed from 0 (no negative-index handling), so
+    that LLVM vectorises (the three coordinates of a point: an interleaved group of stride 3)."""
     for q in range(t.size):
         x = 2.0 * ((t[q] - t_lo) / dti) - 1.0
-        p0, p1, p2, _, _, _ = _coords(c, px, ob, x, x0[q], x1[q], x2[q])
-        o0[q] = p0
-        o1[q] = p1
-        o2[q] = p2
+        p0, p1, p2, _, _, _ = _coords(c, px, ob, x, xs[3 * q], xs[3 * q + 1], xs[3 * q + 2])
+        o[3 * q] = p0
+        o[3 * q + 1] = p1
+        o[3 * q + 2] = p2
 
 
 @njit(cache=True, inline="always", fastmath=_FM, error_model="numpy")
@@ -141,20 +148,21 @@ def _m10(p: tuple[float, ...], mo: tuple[float, ...]) -> float:
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _run_cov(
-    t: Float, t_lo: float, dti: float, xs0: Float, xs1: Float, xs2: Float, rng: Float,
+    t: Float, t_lo: float, dti: float, xs: Float, rng: Float,
     hang: Float, vang: Float, sd_t: Float, c: tuple[tuple[float, ...], ...],
     px: tuple[tuple[float, ...], ...], ob: tuple[float, ...], pm: tuple[tuple[float, ...], ...],
     kc: tuple[float, ...], ca: tuple[float, ...],
-    ox0: Float, ox1: Float, ox2: Float, oc0: Float, oc1: Float, oc2: Float, oc3: Float,
-    oc4: Float, oc5: Float, os0: Float, os1: Float, os2: Float, os3: Float, os4: Float,
-    os5: Float, os6: Float, os7: Float, sc: Float,
+    ox: Float, oc: Float, sc: Float,
 ) -> None:  # fmt: skip
     """Coordinates, covariance (model: :mod:`.uncertainty`) and shares of one interval's run
-    (the arrays: the run's slices, indexed from 0; at most ``sc.shape[1]`` points).
+    (the arrays: the run's slices, indexed from 0; at most :data:`_SUB` points).
 
-    Four passes through the scratch rows ``sc`` (28, >= n), each with few enough loop
-    invariants to stay in registers: coordinates and offsets, the rotations, the NED covariance,
-    the output axes. ``kc``: cov_pos (xx, xy, xz, yy, yz, zz) at both epochs (12), cov_rpy
+    Five passes through the scratch rows of ``sc`` (flat, :data:`_NSC` rows of :data:`_SUB`),
+    each with few enough loop invariants to stay in registers: coordinates and offsets, the
+    rotations (two), the NED covariance and the traces, the output axes. The rows of one flat
+    array at constant offsets: LLVM sees their distances, and a loop needs runtime alias checks
+    only against the other arrays (the NED pass through separate rows needed too many of them
+    and was not vectorised). ``kc``: cov_pos (xx, xy, xz, yy, yz, zz) at both epochs (12), cov_rpy
     row-major at both (18), velocity at both (6), body rate (3). ``ca``: R_s^b (9), lever (3),
     boresight sigmas (3), cos/sin omega (2), lever variances (3), scanner error model (4).
     """
@@ -162,41 +170,41 @@ def _run_cov(
     for q in range(n):
         wm = (t[q] - t_lo) / dti
         x = 2.0 * wm - 1.0
-        p0, p1, p2, u0, u1, u2 = _coords(c, px, ob, x, xs0[q], xs1[q], xs2[q])
-        ox0[q] = p0
-        ox1[q] = p1
-        ox2[q] = p2
-        sc[0, q] = wm
-        sc[1, q] = u0
-        sc[2, q] = u1
-        sc[3, q] = u2
+        p0, p1, p2, u0, u1, u2 = _coords(c, px, ob, x, xs[3 * q], xs[3 * q + 1], xs[3 * q + 2])
+        ox[3 * q] = p0
+        ox[3 * q + 1] = p1
+        ox[3 * q + 2] = p2
+        sc[0 * _SUB + q] = wm
+        sc[1 * _SUB + q] = u0
+        sc[2 * _SUB + q] = u1
+        sc[3 * _SUB + q] = u2
     for q in range(n):
-        x = 2.0 * sc[0, q] - 1.0
-        sc[4, q] = _h(c[12], x)
-        sc[5, q] = _h(c[13], x)
-        sc[6, q] = _h(c[14], x)
-        sc[7, q] = _h(c[15], x)
-        sc[8, q] = _h(c[16], x)
-        sc[9, q] = _h(c[17], x)
-        sc[10, q] = _h(c[18], x)
-        sc[11, q] = _h(c[19], x)
-        sc[12, q] = _h(c[20], x)
+        x = 2.0 * sc[0 * _SUB + q] - 1.0
+        sc[4 * _SUB + q] = _h(c[12], x)
+        sc[5 * _SUB + q] = _h(c[13], x)
+        sc[6 * _SUB + q] = _h(c[14], x)
+        sc[7 * _SUB + q] = _h(c[15], x)
+        sc[8 * _SUB + q] = _h(c[16], x)
+        sc[9 * _SUB + q] = _h(c[17], x)
+        sc[10 * _SUB + q] = _h(c[18], x)
+        sc[11 * _SUB + q] = _h(c[19], x)
+        sc[12 * _SUB + q] = _h(c[20], x)
     for q in range(n):
-        sc[13, q] = _h(c[21], 2.0 * sc[0, q] - 1.0)
-        sc[14, q] = _h(c[22], 2.0 * sc[0, q] - 1.0)
-        sc[15, q] = _h(c[23], 2.0 * sc[0, q] - 1.0)
-        sc[16, q] = _h(c[24], 2.0 * sc[0, q] - 1.0)
-        sc[17, q] = _h(c[25], 2.0 * sc[0, q] - 1.0)
-        sc[18, q] = _h(c[26], 2.0 * sc[0, q] - 1.0)
-        sc[19, q] = _h(c[27], 2.0 * sc[0, q] - 1.0)
-        sc[20, q] = _h(c[28], 2.0 * sc[0, q] - 1.0)
-        sc[21, q] = _h(c[29], 2.0 * sc[0, q] - 1.0)
+        sc[13 * _SUB + q] = _h(c[21], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[14 * _SUB + q] = _h(c[22], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[15 * _SUB + q] = _h(c[23], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[16 * _SUB + q] = _h(c[24], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[17 * _SUB + q] = _h(c[25], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[18 * _SUB + q] = _h(c[26], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[19 * _SUB + q] = _h(c[27], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[20 * _SUB + q] = _h(c[28], 2.0 * sc[0 * _SUB + q] - 1.0)
+        sc[21 * _SUB + q] = _h(c[29], 2.0 * sc[0 * _SUB + q] - 1.0)
     for q in range(n):
-        wm = sc[0, q]
+        wm = sc[0 * _SUB + q]
         w1 = 1.0 - wm
-        r00, r01, r02 = sc[4, q], sc[5, q], sc[6, q]
-        r10, r11, r12 = sc[7, q], sc[8, q], sc[9, q]
-        r20, r21, r22 = sc[10, q], sc[11, q], sc[12, q]
+        r00, r01, r02 = sc[4 * _SUB + q], sc[5 * _SUB + q], sc[6 * _SUB + q]
+        r10, r11, r12 = sc[7 * _SUB + q], sc[8 * _SUB + q], sc[9 * _SUB + q]
+        r20, r21, r22 = sc[10 * _SUB + q], sc[11 * _SUB + q], sc[12 * _SUB + q]
         sh, ch = _sincos(hang[q])
         sg, cg = _sincos(vang[q])
         rho = rng[q]
@@ -330,28 +338,28 @@ def _run_cov(
         c2 = w1 * kc[32] + wm * kc[35] + (r20 * e0 + r21 * e1 + r22 * e2)
         var = sd_t[q] * sd_t[q]
         s00, s01, s02, s11, s12, s22, tr_t = _rank1(s00, s01, s02, s11, s12, s22, var, c0, c1, c2)
-        sc[22, q] = s00
-        sc[23, q] = s01
-        sc[24, q] = s02
-        sc[25, q] = s11
-        sc[26, q] = s12
-        sc[27, q] = s22
+        sc[22 * _SUB + q] = s00
+        sc[23 * _SUB + q] = s01
+        sc[24 * _SUB + q] = s02
+        sc[25 * _SUB + q] = s11
+        sc[26 * _SUB + q] = s12
+        sc[27 * _SUB + q] = s22
         # the traces, always (a conditional store keeps LLVM from vectorising)
-        os0[q] = tr_pos
-        os1[q] = tr_a0
-        os2[q] = tr_a1
-        os3[q] = tr_a2
-        os4[q] = tr_rng
-        os5[q] = tr_ang
-        os6[q] = tr_cal
-        os7[q] = tr_t
+        sc[28 * _SUB + q] = tr_pos
+        sc[29 * _SUB + q] = tr_a0
+        sc[30 * _SUB + q] = tr_a1
+        sc[31 * _SUB + q] = tr_a2
+        sc[32 * _SUB + q] = tr_rng
+        sc[33 * _SUB + q] = tr_ang
+        sc[34 * _SUB + q] = tr_cal
+        sc[35 * _SUB + q] = tr_t
     for q in range(n):
-        u0, u1, u2 = sc[1, q], sc[2, q], sc[3, q]
-        s00, s01, s02 = sc[22, q], sc[23, q], sc[24, q]
-        s11, s12, s22 = sc[25, q], sc[26, q], sc[27, q]
-        k00, k01, k02 = sc[13, q], sc[14, q], sc[15, q]
-        k10, k11, k12 = sc[16, q], sc[17, q], sc[18, q]
-        k20, k21, k22 = sc[19, q], sc[20, q], sc[21, q]
+        u0, u1, u2 = sc[1 * _SUB + q], sc[2 * _SUB + q], sc[3 * _SUB + q]
+        s00, s01, s02 = sc[22 * _SUB + q], sc[23 * _SUB + q], sc[24 * _SUB + q]
+        s11, s12, s22 = sc[25 * _SUB + q], sc[26 * _SUB + q], sc[27 * _SUB + q]
+        k00, k01, k02 = sc[13 * _SUB + q], sc[14 * _SUB + q], sc[15 * _SUB + q]
+        k10, k11, k12 = sc[16 * _SUB + q], sc[17 * _SUB + q], sc[18 * _SUB + q]
+        k20, k21, k22 = sc[19 * _SUB + q], sc[20 * _SUB + q], sc[21 * _SUB + q]
         mo = (u0, u1, u2, u0 * u0, u0 * u1, u0 * u2, u1 * u1, u1 * u2, u2 * u2)
         m00, m01, m02 = _m10(pm[0], mo), _m10(pm[1], mo), _m10(pm[2], mo)
         m10, m11, m12 = _m10(pm[3], mo), _m10(pm[4], mo), _m10(pm[5], mo)
@@ -375,12 +383,12 @@ def _run_cov(
         f20 = t20 * s00 + t21 * s01 + t22 * s02
         f21 = t20 * s01 + t21 * s11 + t22 * s12
         f22 = t20 * s02 + t21 * s12 + t22 * s22
-        oc0[q] = f00 * t00 + f01 * t01 + f02 * t02
-        oc1[q] = f10 * t10 + f11 * t11 + f12 * t12
-        oc2[q] = f20 * t20 + f21 * t21 + f22 * t22
-        oc3[q] = f00 * t10 + f01 * t11 + f02 * t12
-        oc4[q] = f00 * t20 + f01 * t21 + f02 * t22
-        oc5[q] = f10 * t20 + f11 * t21 + f12 * t22
+        oc[6 * q] = f00 * t00 + f01 * t01 + f02 * t02
+        oc[6 * q + 1] = f10 * t10 + f11 * t11 + f12 * t12
+        oc[6 * q + 2] = f20 * t20 + f21 * t21 + f22 * t22
+        oc[6 * q + 3] = f00 * t10 + f01 * t11 + f02 * t12
+        oc[6 * q + 4] = f00 * t20 + f01 * t21 + f02 * t22
+        oc[6 * q + 5] = f10 * t20 + f11 * t21 + f12 * t22
 
 
 @njit(cache=True, parallel=True)
@@ -421,11 +429,13 @@ def fast_kernel(
     osh: Float,
     done: NDArray[np.uint8],
 ) -> None:
-    """:func:`.kernel.cloud_kernel` (coordinates from ``xs``, (3, M) rows) by interval runs.
+    """:func:`.kernel.cloud_kernel` (coordinates from ``xs``) by interval runs.
 
-    Outputs as rows: ``oxyz`` (3, M), ``ocov`` (6, M), ``osh`` (9, M). Intervals that turn by
-    more than :data:`.kernel.MAX_ROT`, step by more than :data:`.kernel.MAX_STEP` or (for the
-    covariance) lack a velocity are left to :func:`.kernel.cloud_kernel`: ``done[m]`` 0.
+    ``xs`` and the outputs are the (M, k) arrays flattened (C order, no copy): ``xs`` and
+    ``oxyz`` (3 M,), ``ocov`` (6 M,), ``osh`` (9 M,) (or a row when not asked). Intervals that
+    turn by more than :data:`.kernel.MAX_ROT`, step by more than :data:`.kernel.MAX_STEP` or
+    (for the covariance) lack a velocity are left to :func:`.kernel.cloud_kernel`: ``done[m]``
+    0.
     """
     n = t.size
     nb = (n + BLOCK - 1) // BLOCK
@@ -436,11 +446,9 @@ def fast_kernel(
         a0 = blk * BLOCK
         a1 = min(n, a0 + BLOCK)
         val = np.empty((xn.size, 30))
-        coef = np.zeros((30, xn.size))
-        sc = np.empty((5, 3, 3))
+        coef = np.zeros((xn.size, 30))
         kca = np.empty(39)
-        trs = np.empty((8, BLOCK))
-        scr = np.empty((28, _SUB))
+        scr = np.empty(_NSC * _SUB)
         i = _bsearch(tt, t[a0]) if a1 > a0 else 0
         m = a0
         while m < a1:
@@ -465,7 +473,7 @@ def fast_kernel(
             k = seg[i] if project else 0
             _interval_coeffs(
                 i, nf, tt, pos, cpos, trig, dcm, phi, rsb, lever, project, k, xb, cenb, inv_d,
-                vinv, xn, val, coef, sc,
+                vinv, xn, val, coef,
             )  # fmt: skip
             c = (
                 _t7(coef, 0), _t7(coef, 1), _t7(coef, 2), _t7(coef, 3), _t7(coef, 4),
@@ -480,10 +488,7 @@ def fast_kernel(
             ob = (outb[k, 0], outb[k, 1], outb[k, 2])
             dti = t_hi - t_lo
             if not want_cov:
-                _run_xyz(
-                    t[m:e], t_lo, dti, xs[0, m:e], xs[1, m:e], xs[2, m:e], c, px, ob,
-                    oxyz[0, m:e], oxyz[1, m:e], oxyz[2, m:e],
-                )  # fmt: skip
+                _run_xyz(t[m:e], t_lo, dti, xs[3 * m : 3 * e], c, px, ob, oxyz[3 * m : 3 * e])
                 m = e
                 continue
             j = 0
@@ -522,25 +527,21 @@ def fast_kernel(
             )  # fmt: skip
             for j0 in range(m, e, _SUB):
                 j1 = min(e, j0 + _SUB)
-                b0, b1 = j0 - m, j1 - m
                 _run_cov(
-                    t[j0:j1], t_lo, dti, xs[0, j0:j1], xs[1, j0:j1], xs[2, j0:j1], rng[j0:j1],
-                    hang[j0:j1], vang[j0:j1], sd_t[j0:j1], c, px, ob, pm, kc, ca,
-                    oxyz[0, j0:j1], oxyz[1, j0:j1], oxyz[2, j0:j1], ocov[0, j0:j1],
-                    ocov[1, j0:j1], ocov[2, j0:j1], ocov[3, j0:j1], ocov[4, j0:j1],
-                    ocov[5, j0:j1], trs[0, b0:b1], trs[1, b0:b1], trs[2, b0:b1], trs[3, b0:b1],
-                    trs[4, b0:b1], trs[5, b0:b1], trs[6, b0:b1], trs[7, b0:b1], scr,
+                    t[j0:j1], t_lo, dti, xs[3 * j0 : 3 * j1], rng[j0:j1], hang[j0:j1],
+                    vang[j0:j1], sd_t[j0:j1], c, px, ob, pm, kc, ca, oxyz[3 * j0 : 3 * j1],
+                    ocov[6 * j0 : 6 * j1], scr,
                 )  # fmt: skip
-            if want_share:
-                for j in range(e - m):
-                    q = m + j
-                    osh[0, q] = np.sqrt(trs[0, j])
-                    osh[1, q] = np.sqrt(trs[1, j])
-                    osh[2, q] = np.sqrt(trs[2, j])
-                    osh[3, q] = np.sqrt(trs[3, j])
-                    osh[4, q] = np.sqrt(trs[4, j] + trs[5, j])
-                    osh[5, q] = np.sqrt(trs[6, j])
-                    osh[6, q] = np.sqrt(trs[7, j])
-                    osh[7, q] = np.sqrt(trs[4, j])
-                    osh[8, q] = np.sqrt(trs[5, j])
+                if want_share:  # from the traces (scratch rows 28-35)
+                    for j in range(j1 - j0):
+                        q = j0 + j
+                        osh[9 * q + 0] = np.sqrt(scr[28 * _SUB + j])
+                        osh[9 * q + 1] = np.sqrt(scr[29 * _SUB + j])
+                        osh[9 * q + 2] = np.sqrt(scr[30 * _SUB + j])
+                        osh[9 * q + 3] = np.sqrt(scr[31 * _SUB + j])
+                        osh[9 * q + 4] = np.sqrt(scr[32 * _SUB + j] + scr[33 * _SUB + j])
+                        osh[9 * q + 5] = np.sqrt(scr[34 * _SUB + j])
+                        osh[9 * q + 6] = np.sqrt(scr[35 * _SUB + j])
+                        osh[9 * q + 7] = np.sqrt(scr[32 * _SUB + j])
+                        osh[9 * q + 8] = np.sqrt(scr[33 * _SUB + j])
             m = e

@@ -573,14 +573,24 @@ def _interval_coeffs(
     xn: Float,
     val: Float,
     coef: Float,
-    sc: Float,
 ) -> None:
     """Polynomials in x = 2 w - 1 (degree :data:`DEG`) of the interval's smooth functions.
 
-    ``coef[f, q]`` for f in: 0-2 ``o`` and 3-11 ``G`` with ``u = o + G x^s`` (``u`` the base
-    NED offset over ``half_m`` when ``project``, else ECEF), 12-20 ``R_b^n``, 21-29 ``R_n^e``.
+    ``coef[q, f]`` (the power q of function f) for f in: 0-2 ``o`` and 3-11 ``G`` with
+    ``u = o + G x^s`` (``u`` the base NED offset over ``half_m`` when ``project``, else ECEF),
+    12-20 ``R_b^n``, 21-29 ``R_n^e`` (only the first ``nf`` written). ``val`` (nodes, 30):
+    scratch. The nodes' values in scalars (no scratch matrices to store and reload), the
+    inverse Vandermonde product over the functions (contiguous, vectorised); every value is the
+    same sequence of operations as before, so the same bits.
     """
     nk = xn.size
+    r00, r01, r02 = rsb[0, 0], rsb[0, 1], rsb[0, 2]
+    r10, r11, r12 = rsb[1, 0], rsb[1, 1], rsb[1, 2]
+    r20, r21, r22 = rsb[2, 0], rsb[2, 1], rsb[2, 2]
+    m00, m01, m02 = dcm[i, 0, 0], dcm[i, 0, 1], dcm[i, 0, 2]
+    m10, m11, m12 = dcm[i, 1, 0], dcm[i, 1, 1], dcm[i, 1, 2]
+    m20, m21, m22 = dcm[i, 2, 0], dcm[i, 2, 1], dcm[i, 2, 2]
+    la0, la1, la2 = lever[0], lever[1], lever[2]
     for q in range(nk):
         wm = 0.5 * (xn[q] + 1.0)
         dla = ((cpos[i, 6] * wm + cpos[i, 3]) * wm + cpos[i, 0]) * wm
@@ -595,35 +605,48 @@ def _interval_coeffs(
         vx, vy, vz = wm * phi[i, 0], wm * phi[i, 1], wm * phi[i, 2]
         th2 = vx * vx + vy * vy + vz * vz
         ka, kb = _exp_coeffs(th2)
-        e = sc[0]
-        r = sc[1]
-        cne = sc[2]
-        rs = sc[3]
-        g = sc[4]
-        e[0, 0] = 1.0 + kb * (vx * vx - th2)
-        e[1, 1] = 1.0 + kb * (vy * vy - th2)
-        e[2, 2] = 1.0 + kb * (vz * vz - th2)
-        e[0, 1] = -ka * vz + kb * vx * vy
-        e[1, 0] = ka * vz + kb * vx * vy
-        e[0, 2] = ka * vy + kb * vx * vz
-        e[2, 0] = -ka * vy + kb * vx * vz
-        e[1, 2] = -ka * vx + kb * vy * vz
-        e[2, 1] = ka * vx + kb * vy * vz
-        for a in range(3):
-            for b in range(3):
-                r[a, b] = dcm[i, a, 0] * e[0, b] + dcm[i, a, 1] * e[1, b] + dcm[i, a, 2] * e[2, b]
-        cne[0, 0], cne[0, 1], cne[0, 2] = c00, c01, c02
-        cne[1, 0], cne[1, 1], cne[1, 2] = c10, c11, c12
-        cne[2, 0], cne[2, 1], cne[2, 2] = c20, c21, c22
-        for a in range(3):
-            for b in range(3):
-                rs[a, b] = r[a, 0] * rsb[0, b] + r[a, 1] * rsb[1, b] + r[a, 2] * rsb[2, b]
-        for a in range(3):
-            for b in range(3):
-                g[a, b] = cne[a, 0] * rs[0, b] + cne[a, 1] * rs[1, b] + cne[a, 2] * rs[2, b]
-        lb0 = r[0, 0] * lever[0] + r[0, 1] * lever[1] + r[0, 2] * lever[2]
-        lb1 = r[1, 0] * lever[0] + r[1, 1] * lever[1] + r[1, 2] * lever[2]
-        lb2 = r[2, 0] * lever[0] + r[2, 1] * lever[1] + r[2, 2] * lever[2]
+        e00 = 1.0 + kb * (vx * vx - th2)
+        e11 = 1.0 + kb * (vy * vy - th2)
+        e22 = 1.0 + kb * (vz * vz - th2)
+        e01 = -ka * vz + kb * vx * vy
+        e10 = ka * vz + kb * vx * vy
+        e02 = ka * vy + kb * vx * vz
+        e20 = -ka * vy + kb * vx * vz
+        e12 = -ka * vx + kb * vy * vz
+        e21 = ka * vx + kb * vy * vz
+        # r = R_i exp(w phi): R_b^n at the node
+        a00 = m00 * e00 + m01 * e10 + m02 * e20
+        a01 = m00 * e01 + m01 * e11 + m02 * e21
+        a02 = m00 * e02 + m01 * e12 + m02 * e22
+        a10 = m10 * e00 + m11 * e10 + m12 * e20
+        a11 = m10 * e01 + m11 * e11 + m12 * e21
+        a12 = m10 * e02 + m11 * e12 + m12 * e22
+        a20 = m20 * e00 + m21 * e10 + m22 * e20
+        a21 = m20 * e01 + m21 * e11 + m22 * e21
+        a22 = m20 * e02 + m21 * e12 + m22 * e22
+        # rs = r R_s^b
+        s00 = a00 * r00 + a01 * r10 + a02 * r20
+        s01 = a00 * r01 + a01 * r11 + a02 * r21
+        s02 = a00 * r02 + a01 * r12 + a02 * r22
+        s10 = a10 * r00 + a11 * r10 + a12 * r20
+        s11 = a10 * r01 + a11 * r11 + a12 * r21
+        s12 = a10 * r02 + a11 * r12 + a12 * r22
+        s20 = a20 * r00 + a21 * r10 + a22 * r20
+        s21 = a20 * r01 + a21 * r11 + a22 * r21
+        s22 = a20 * r02 + a21 * r12 + a22 * r22
+        # g = R_n^e rs: scanner -> ECEF
+        g00 = c00 * s00 + c01 * s10 + c02 * s20
+        g01 = c00 * s01 + c01 * s11 + c02 * s21
+        g02 = c00 * s02 + c01 * s12 + c02 * s22
+        g10 = c10 * s00 + c11 * s10 + c12 * s20
+        g11 = c10 * s01 + c11 * s11 + c12 * s21
+        g12 = c10 * s02 + c11 * s12 + c12 * s22
+        g20 = c20 * s00 + c21 * s10 + c22 * s20
+        g21 = c20 * s01 + c21 * s11 + c22 * s21
+        g22 = c20 * s02 + c21 * s12 + c22 * s22
+        lb0 = a00 * la0 + a01 * la1 + a02 * la2
+        lb1 = a10 * la0 + a11 * la1 + a12 * la2
+        lb2 = a20 * la0 + a21 * la1 + a22 * la2
         nn = _A / np.sqrt(1.0 - _E2 * sl * sl)
         xe0 = (nn + h) * cl * co + (c00 * lb0 + c01 * lb1 + c02 * lb2)
         xe1 = (nn + h) * cl * so + (c10 * lb0 + c11 * lb1 + c12 * lb2)
@@ -631,35 +654,30 @@ def _interval_coeffs(
         if project:
             d0, d1, d2 = xe0 - xb[k, 0], xe1 - xb[k, 1], xe2 - xb[k, 2]
             for a in range(3):
-                val[q, a] = (cenb[k, a, 0] * d0 + cenb[k, a, 1] * d1 + cenb[k, a, 2] * d2) * inv_d
-            for a in range(3):
-                for b in range(3):
-                    val[q, 3 + 3 * a + b] = (
-                        cenb[k, a, 0] * g[0, b] + cenb[k, a, 1] * g[1, b] + cenb[k, a, 2] * g[2, b]
-                    ) * inv_d
+                b0, b1, b2 = cenb[k, a, 0], cenb[k, a, 1], cenb[k, a, 2]
+                val[q, a] = (b0 * d0 + b1 * d1 + b2 * d2) * inv_d
+                val[q, 3 + 3 * a] = (b0 * g00 + b1 * g10 + b2 * g20) * inv_d
+                val[q, 4 + 3 * a] = (b0 * g01 + b1 * g11 + b2 * g21) * inv_d
+                val[q, 5 + 3 * a] = (b0 * g02 + b1 * g12 + b2 * g22) * inv_d
         else:
             val[q, 0], val[q, 1], val[q, 2] = xe0, xe1, xe2
-            for a in range(3):
-                for b in range(3):
-                    val[q, 3 + 3 * a + b] = g[a, b]
+            val[q, 3], val[q, 4], val[q, 5] = g00, g01, g02
+            val[q, 6], val[q, 7], val[q, 8] = g10, g11, g12
+            val[q, 9], val[q, 10], val[q, 11] = g20, g21, g22
         if nf > 12:
-            for a in range(3):
-                for b in range(3):
-                    val[q, 12 + 3 * a + b] = r[a, b]
-                    val[q, 21 + 3 * a + b] = cne[a, b]
+            val[q, 12], val[q, 13], val[q, 14] = a00, a01, a02
+            val[q, 15], val[q, 16], val[q, 17] = a10, a11, a12
+            val[q, 18], val[q, 19], val[q, 20] = a20, a21, a22
+            val[q, 21], val[q, 22], val[q, 23] = c00, c01, c02
+            val[q, 24], val[q, 25], val[q, 26] = c10, c11, c12
+            val[q, 27], val[q, 28], val[q, 29] = c20, c21, c22
     mid = nk // 2
+    for p in range(nk):
+        for f in range(nf):
+            coef[p, f] = 0.0
+        for q in range(nk):
+            vpq = vinv[p, q]
+            for f in range(nf):
+                coef[p, f] += vpq * (val[q, f] - val[mid, f])
     for f in range(nf):
-        for p in range(nk):
-            acc = 0.0
-            for q in range(nk):
-                acc += vinv[p, q] * (val[q, f] - val[mid, f])
-            coef[f, p] = acc
-        coef[f, 0] = val[mid, f]
-
-
-@njit(cache=True, inline="always")
-def _horner(coef: Float, f: int, x: float) -> float:
-    acc = coef[f, DEG]
-    for p in range(DEG - 1, -1, -1):
-        acc = acc * x + coef[f, p]
-    return acc
+        coef[0, f] = val[mid, f]

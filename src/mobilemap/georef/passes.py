@@ -110,23 +110,16 @@ def run(
         return out_xyz, out_cov, out_sh
 
     done = np.empty(n, dtype=np.uint8)
-    xs = np.ascontiguousarray(xyz.T)
-    oxyz = np.empty((3, n))
-    ocov = np.empty((6, n) if want_cov else (6, 1))
-    osh = np.empty((9, n) if want_share else (9, 1))
     rsb, lever, bore, sd_bore, cov_lever, se = cal_args
     ca = np.concatenate(
         [rsb.ravel(), lever, sd_bore, [np.cos(bore[0]), np.sin(bore[0])], np.diag(cov_lever), se]
     )
+    # the (M, k) arrays flattened, no copies: the kernel reads and writes them interleaved
     fast_kernel(  # type: ignore[call-arg]
-        t, xs, rng_a, h_a, v_a, sd_a, *traj_args, rsb, lever, ca, *frame_args,
-        want_cov, want_share, nan_as_zero, _VINV, _XN, oxyz, ocov, osh, done,
+        t, xyz.reshape(-1), rng_a, h_a, v_a, sd_a, *traj_args, rsb, lever, ca, *frame_args,
+        want_cov, want_share, nan_as_zero, _VINV, _XN, out_xyz.reshape(-1),
+        out_cov.reshape(-1), out_sh.reshape(-1), done,
     )  # fmt: skip
-    out_xyz = np.ascontiguousarray(oxyz.T)
-    if want_cov:
-        out_cov = np.ascontiguousarray(ocov.T)
-    if want_share:
-        out_sh = np.ascontiguousarray(osh.T)
     rest = np.flatnonzero(done == 0)
     if rest.size:  # sharp turns, long steps, unknown velocities: the per-point pass
         sub: list[Any] = [a[rest] if a.shape[0] == n else a for a in (xyz, rng_a, h_a, v_a, sd_a)]
