@@ -116,6 +116,21 @@ def _strip(seed: int, k: int = 10, n_pts: int = 500, blunder: float = 0.0, noise
     return inp, centre, r_true, bad
 
 
+def _true_points(seed: int, k: int = 10, n_pts: int = 500) -> np.ndarray:
+    """The object points of ``_strip(seed, k, n_pts)`` (the same draws)."""
+    rng = np.random.default_rng(seed)
+    rng.normal(size=k)
+    for _ in range(k):
+        rng.normal(0, 0.01, 3)
+    return np.column_stack(
+        [
+            rng.uniform(-8, 2.5 * k + 8, n_pts),
+            14.0 + rng.normal(0, 0.3, n_pts),
+            rng.uniform(-12.0, 1.5, n_pts),
+        ]
+    )
+
+
 def _errors(res, centre, r_true):
     rv = Rotation.from_matrix(r_true @ np.transpose(res.r_c_o, (0, 2, 1))).as_rotvec()
     e = np.column_stack([centre - res.centre, rv])
@@ -165,6 +180,46 @@ def test_strip_adjustment_within_its_sigmas_and_better_than_priors():
     nees = np.mean(z2) / 6
     assert 0.5 < nees < 1.6, nees
     assert np.sqrt(np.mean(np.square(adj_yaw))) < 0.3 * np.sqrt(np.mean(np.square(prior_yaw)))
+
+
+def test_laser_ranges_hold_the_strips_yaw_drift():
+    """Without the depth of the points the strip's yaw can drift along it (a uniform change of
+    the points' inverse depth); laser ranges hold it: the yaw error along the strip and its
+    posterior sd are smaller, and the result stays within its sigmas (seeds 5-8)."""
+    from dataclasses import replace
+
+    rms_free, rms_rng, z2, sd_free, sd_rng = [], [], [], [], []
+    for seed in (5, 6, 7, 8):
+        inp, centre, r_true, _ = _strip(seed, k=16)
+        pts = _true_points(seed, k=16)
+        dist = np.linalg.norm(inp.obs_px - [CAM.width_px / 2, CAM.height_px / 2], axis=1)
+        order = np.lexsort((dist, inp.obs_point))
+        first = order[np.r_[True, np.diff(inp.obs_point[order]) != 0]]
+        photo = np.full(inp.n_points, -1)
+        photo[inp.obs_point[first]] = inp.obs_photo[first]
+        seen = photo >= 0
+        rng = np.random.default_rng(seed + 100)
+        rho = np.full(inp.n_points, np.nan)
+        rho[seen] = np.linalg.norm(pts[seen] - centre[photo[seen]], axis=1)
+        rho[seen] += rng.normal(0.0, 0.02, int(seen.sum()))
+        with_r = replace(inp, range_photo=photo, range_m=rho, range_sd=np.where(seen, 0.02, np.nan))
+        free, held = adjust_strip(inp), adjust_strip(with_r)
+        twice = np.bincount(inp.obs_point, minlength=inp.n_points) >= 2
+        assert held.n_ranges == int((seen & twice).sum())
+        e0, _ = _errors(free, centre, r_true)
+        e1, z = _errors(held, centre, r_true)
+        # the drift: the yaw error less its mean over the strip
+        rms_free.append(np.std(e0[:, 5]))
+        rms_rng.append(np.std(e1[:, 5]))
+        sd_free.append(np.sqrt(free.cov6[:, 5, 5]).mean())
+        sd_rng.append(np.sqrt(held.cov6[:, 5, 5]).mean())
+        z2 += list(z)
+    assert np.mean(sd_rng) < 0.85 * np.mean(sd_free), (sd_rng, sd_free)
+    assert np.sqrt(np.mean(np.square(rms_rng))) < 0.7 * np.sqrt(np.mean(np.square(rms_free))), (
+        rms_rng,
+        rms_free,
+    )
+    assert 0.5 < np.mean(z2) / 6 < 1.6
 
 
 def test_blunders_found_and_result_within_sigmas():

@@ -564,6 +564,14 @@ class PhotoOptions(_Model):
     laser_sd_m: _NonNeg = 0.15
     #: laser coordinates as weighted observations of the adjustment (else start values only)
     laser_observations: bool = False
+    #: the distance of each tie point's laser coordinates from the photo they were found in as
+    #: an observation (the facade's depth: it holds the strip's yaw drift, which the images
+    #: alone cannot tell from the points' depth; the trajectory's errors mostly cancel in it),
+    #: with this sd besides the laser points' spread and the trajectory's share
+    #: (mobilemap.photo.laser_ranges); on simulated boulevard surveys 41-48 the yaw at the photo
+    #: epochs came to 0.045 deg RMS from 0.062 without them
+    laser_ranges: bool = True
+    laser_range_sd_m: _Positive = 0.03
     #: the trajectory's errors between photos (priors and fusion, mobilemap.photo.priors): a
     #: part that stays (this fraction of the smaller variance; attitude, position) plus a
     #: Gauss-Markov part of this correlation time (a GNSS outage's drift is not its ends' error);

@@ -25,7 +25,7 @@ import numpy as np
 from scipy import stats
 
 from mobilemap.errors import EstimationError
-from mobilemap.photo.bundle_solve import gauss_newton
+from mobilemap.photo.bundle_solve import gauss_newton, range_residuals
 from mobilemap.photo.collinearity import pixel2image, project
 from mobilemap.photo.laser_seed import triangulate
 from mobilemap.records import CameraInterior
@@ -47,6 +47,8 @@ class BundleInput:
     n_points : int
     xyz0 : (M, 3) starting coordinates of the points (NaN: none).
     laser_xyz, laser_sd : (M, 3), (M,) laser observations (NaN: none).
+    range_photo, range_m, range_sd : (M,) laser ranges: the distance of point ``j`` from the
+        centre of photo ``range_photo[j]`` (-1: none), its sd (m); None: none.
     """
 
     cam: CameraInterior
@@ -60,6 +62,16 @@ class BundleInput:
     xyz0: np.ndarray
     laser_xyz: np.ndarray
     laser_sd: np.ndarray
+    range_photo: np.ndarray | None = None
+    range_m: np.ndarray | None = None
+    range_sd: np.ndarray | None = None
+
+    def range_mask(self) -> np.ndarray:
+        """(M,) bool: the points with a laser range."""
+        if self.range_photo is None or self.range_m is None or self.range_sd is None:
+            return np.zeros(self.n_points, bool)
+        sd = np.asarray(self.range_sd, float)
+        return (np.asarray(self.range_photo) >= 0) & np.isfinite(self.range_m) & (sd > 0)
 
     @property
     def cov6(self) -> np.ndarray:
@@ -94,6 +106,8 @@ class BundleResult:
     kept: np.ndarray  # (N,) bool
     rejected: list[str] = field(default_factory=list)
     laser_rejected: int = 0
+    n_ranges: int = 0
+    ranges_rejected: int = 0
     warnings: list[str] = field(default_factory=list)
 
 
@@ -118,6 +132,8 @@ def adjust_strip(
     good_pt = np.isfinite(inp.xyz0[:, 0])
     obs = good_pt[inp.obs_point].copy()
     laser = np.isfinite(inp.laser_xyz[:, 0]) & np.isfinite(inp.laser_sd) & (inp.laser_sd > 0)
+    ranges = inp.range_mask()
+    rng_rej = 0
     rejected: list[str] = []
     notes: list[str] = []
     laser_rej = 0
@@ -140,11 +156,12 @@ def adjust_strip(
         if not obs.any():
             raise EstimationError("strip adjustment: no tie point seen in two photos (no overlap)")
         use_l = laser & (cnt >= 2)
+        use_r = ranges & (cnt >= 2)
         final = rnd >= len(limits)
         # the robust rounds need not converge fully: the next one starts where they stop
         centre, r_c_o, io, xyz, s_inv, info = gauss_newton(
             inp, centre, r_c_o, io, xyz, obs, use_l, sigma_mm, None if final else huber_sigma,
-            max_iter=15 if final else 6, damping=1e-9 if final else 1e-6,
+            max_iter=15 if final else 6, damping=1e-9 if final else 1e-6, ranges=use_r,
         )  # fmt: skip
         iters += int(info["iterations"])
         if final:
@@ -177,6 +194,7 @@ def adjust_strip(
         bad &= nr >= worst[inp.obs_point]
         lres = np.linalg.norm(np.where(use_l[:, None], inp.laser_xyz - xyz, 0.0), axis=1)
         lbad = use_l & (lres / np.where(use_l, inp.laser_sd, 1.0) > limits[rnd])
+        rbad = use_r & (np.abs(range_residuals(inp, centre, xyz, use_r)) > limits[rnd])
         for i in np.flatnonzero(bad):
             rejected.append(
                 f"tie point {int(inp.obs_point[i])} in photo {int(inp.obs_photo[i])}:"
@@ -185,23 +203,26 @@ def adjust_strip(
         obs &= ~bad
         laser &= ~lbad
         laser_rej += int(lbad.sum())
-        if limits[rnd] <= reject_sigma and not bad.any() and not lbad.any():
+        ranges &= ~rbad
+        rng_rej += int(rbad.sum())
+        if limits[rnd] <= reject_sigma and not bad.any() and not lbad.any() and not rbad.any():
             rnd = len(limits)  # nothing left to reject: the final, unweighted solution
         else:
             rnd += 1
         if rnd >= len(limits):
-            if bad.any() or lbad.any():
+            if bad.any() or lbad.any() or rbad.any():
                 notes.append(f"blunders still found after {len(limits)} rounds")
             keep = obs & (cnt[inp.obs_point] >= 2)
             sigma_mm = float(np.sqrt(np.sum(res[keep] ** 2) / red))
     cnt = np.bincount(inp.obs_point[obs], minlength=inp.n_points)
     use_l = laser & (cnt >= 2)
+    use_r = ranges & (cnt >= 2)
     free = np.flatnonzero(np.asarray(cam.sd) > 0)
     n_pts = int((cnt >= 2).sum())
-    n_e = 2 * int(obs.sum()) + 6 * k_ph + 3 * int(use_l.sum()) + len(free)
+    n_e = 2 * int(obs.sum()) + 6 * k_ph + 3 * int(use_l.sum()) + int(use_r.sum()) + len(free)
     n_u = 6 * k_ph + 3 * n_pts + len(free)
     dof = n_e - n_u
-    vwv = info["vwv_img"] + info["vwv_eo"] + info["vwv_laser"] + info["vwv_io"]
+    vwv = info["vwv_img"] + info["vwv_eo"] + info["vwv_laser"] + info["vwv_range"] + info["vwv_io"]
     sigma0 = float(np.sqrt(vwv / max(dof, 1)))
     scale = max(sigma0, 1.0) ** 2
     cov6 = np.zeros((k_ph, 6, 6))
@@ -235,5 +256,7 @@ def adjust_strip(
         kept=obs,
         rejected=rejected,
         laser_rejected=laser_rej,
+        n_ranges=int(use_r.sum()),
+        ranges_rejected=rng_rej,
         warnings=notes,
     )

@@ -19,12 +19,26 @@ from mobilemap.photo.collinearity import pixel2image, project, project_jacobian
 if TYPE_CHECKING:
     from mobilemap.photo.bundle import BundleInput
 
-__all__ = ["attitude_difference", "gauss_newton"]
+__all__ = ["attitude_difference", "gauss_newton", "range_residuals"]
 
 
 def attitude_difference(r: np.ndarray, r0: np.ndarray) -> np.ndarray:
     """(K, 3) left small rotations ``d`` with ``r = exp([d]x) r0``."""
     return np.asarray(Rotation.from_matrix(r @ np.transpose(r0, (0, 2, 1))).as_rotvec())
+
+
+def range_residuals(
+    inp: BundleInput, centre: np.ndarray, xyz: np.ndarray, use: np.ndarray
+) -> np.ndarray:
+    """(M,) normalised residuals of the laser ranges ``use`` (observed minus computed over the
+    sd; 0 elsewhere)."""
+    out = np.zeros(len(xyz))
+    j = np.flatnonzero(use)
+    if j.size and inp.range_photo is not None and inp.range_m is not None:
+        k = np.asarray(inp.range_photo)[j]
+        rho = np.linalg.norm(xyz[j] - centre[k], axis=1)
+        out[j] = (np.asarray(inp.range_m)[j] - rho) / np.asarray(inp.range_sd)[j]
+    return out
 
 
 def _expm(v: np.ndarray) -> np.ndarray:
@@ -43,11 +57,14 @@ def gauss_newton(
     huber: float | None,
     max_iter: int = 15,
     damping: float = 1e-9,
+    ranges: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
     """Gauss-Newton from the given state with image observations ``obs`` (bool mask, image sd
     ``sigma_mm``, Huber weights beyond ``huber`` sds when given) and laser observations
-    ``laser`` (bool mask of points); at most ``max_iter`` iterations; ``damping`` (relative to
-    each point block's trace) keeps the blocks of badly intersected points invertible.
+    ``laser`` (bool mask of points) and laser ranges ``ranges`` (bool mask of points: the
+    distance from the centre of photo ``inp.range_photo``); at most ``max_iter`` iterations;
+    ``damping`` (relative to each point block's trace) keeps the blocks of badly intersected
+    points invertible.
 
     Returns
     -------
@@ -72,6 +89,10 @@ def gauss_newton(
     xy_obs = pixel2image(cam, inp.obs_px[:, 0], inp.obs_px[:, 1])
     ph, pt = inp.obs_photo[obs], inp.obs_point[obs]
     m = len(xyz)
+    rj = np.flatnonzero(ranges) if ranges is not None else np.zeros(0, int)
+    rk = np.asarray(inp.range_photo)[rj] if rj.size else np.zeros(0, int)
+    r_obs = np.asarray(inp.range_m)[rj] if rj.size else np.zeros(0)
+    r_w = 1.0 / np.asarray(inp.range_sd)[rj] ** 2 if rj.size else np.zeros(0)
     info: dict[str, float] = {}
     s_inv = np.zeros((n_e, n_e))
     for it in range(max_iter):
@@ -126,6 +147,19 @@ def gauss_newton(
         dl = np.where(laser[:, None], inp.laser_xyz - xyz, 0.0)
         g_x += w_l[:, None] * dl
         b = (wje.T @ jxs).toarray().reshape(n_e, m, 3).transpose(1, 0, 2)  # (m, n_e, 3)
+        if rj.size:
+            # laser ranges: rho = |X_j - C_k|, d rho / d X_j = n, d rho / d C_k = -n
+            kk = rk[:, None] * 6 + np.arange(3)[None, :]
+            dv = xyz[rj] - centre[rk]
+            rho = np.linalg.norm(dv, axis=1)
+            nn = dv / rho[:, None]
+            vr = r_obs - rho
+            nnt = np.einsum("ni,nj->nij", nn, nn) * r_w[:, None, None]
+            d[rj] += nnt
+            g_x[rj] += (r_w * vr)[:, None] * nn
+            np.add.at(a, (kk[:, :, None], kk[:, None, :]), nnt)
+            np.add.at(g_e, kk, -(r_w * vr)[:, None] * nn)
+            b[rj[:, None], kk, :] -= nnt
         # a point whose rays nearly agree (or a blunder's point thrown far off) has a nearly
         # singular block: held by a relative damping, never a singular inverse
         tr3 = np.trace(d, axis1=1, axis2=2)
@@ -170,5 +204,10 @@ def gauss_newton(
     dl = np.where(laser[:, None], inp.laser_xyz - xyz, 0.0)
     w_l = np.where(laser, 1.0 / np.where(laser, inp.laser_sd, 1.0) ** 2, 0.0)
     info["vwv_laser"] = float(np.sum(w_l[:, None] * dl**2))
+    info["vwv_range"] = (
+        float(np.sum(range_residuals(inp, centre, xyz, np.asarray(ranges)) ** 2))
+        if rj.size
+        else 0.0
+    )
     info["vwv_io"] = float(np.sum(((io - io0)[free] / io_sd[free]) ** 2))
     return centre, r_c_o, io, xyz, s_inv, info

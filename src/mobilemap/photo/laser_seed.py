@@ -23,11 +23,16 @@ __all__ = ["LaserSeeds", "seed_points", "triangulate"]
 
 @dataclass(frozen=True, eq=False)
 class LaserSeeds:
-    """Per tie point: ``xyz`` (M, 3) the laser coordinate (NaN: none found), ``sd_m`` (M,)."""
+    """Per tie point: ``xyz`` (M, 3) the laser coordinate (NaN: none found), ``sd_m`` (M,);
+    ``photo`` (M,) the photo it was looked up in (-1: none), ``spread_m`` (M,) the spread of the
+    laser points along that photo's ray, ``t_s`` (M,) their mean shot time (NaN: unknown)."""
 
     xyz: np.ndarray
     sd_m: np.ndarray
     n_laser: np.ndarray
+    photo: np.ndarray
+    spread_m: np.ndarray
+    t_s: np.ndarray
 
     @property
     def found(self) -> np.ndarray:
@@ -45,6 +50,7 @@ def seed_points(
     cloud_xyz: np.ndarray,
     cloud_sigma_m: np.ndarray,
     *,
+    cloud_t_s: np.ndarray | None = None,
     footprint_px: float = 4.0,
     depth_tol_m: float = 0.3,
     max_range_m: float = 80.0,
@@ -55,6 +61,9 @@ def seed_points(
     out = np.full((n_points, 3), np.nan)
     sd = np.full(n_points, np.nan)
     cnt = np.zeros(n_points, int)
+    seed_photo = np.full(n_points, -1)
+    spread_ray = np.full(n_points, np.nan)
+    t_shot = np.full(n_points, np.nan)
     centre_px = np.array([(cam.width_px - 1) / 2.0, (cam.height_px - 1) / 2.0])
     dist = np.linalg.norm(obs_px - centre_px, axis=1)
     order = np.lexsort((dist, obs_point))
@@ -94,10 +103,16 @@ def seed_points(
             spread = (
                 float(np.sqrt(np.mean(np.sum((p - out[j]) ** 2, axis=1)))) if len(h) > 1 else 0.0
             )
+            ray = (out[j] - centre[k]) / max(float(np.linalg.norm(out[j] - centre[k])), 1e-9)
+            along = (p - out[j]) @ ray
+            spread_ray[j] = float(np.sqrt(np.mean(along**2))) if len(h) > 1 else 0.0
+            seed_photo[j] = k
+            if cloud_t_s is not None:
+                t_shot[j] = float(np.mean(cloud_t_s[h]))
             foot = footprint_px * cam.pixel_mm / cam.focal_mm * float(d.min())
             sd[j] = float(np.sqrt(np.mean(cloud_sigma_m[h] ** 2) + spread**2 + (foot / 2) ** 2))
             cnt[j] = len(h)
-    return LaserSeeds(out, sd, cnt)
+    return LaserSeeds(out, sd, cnt, seed_photo, spread_ray, t_shot)
 
 
 def triangulate(

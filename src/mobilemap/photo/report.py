@@ -51,11 +51,12 @@ def report_markdown(res: StripResult, *, method: str, figures: list[str] | None 
             "## Strip adjustment",
             "",
             f"- observations: {b.n_obs} image points of {b.n_points} tie points, {b.n_laser} laser"
-            f" coordinates, {len(b.centre)} exterior orientations (priors)",
+            f" coordinates, {b.n_ranges} laser ranges, {len(b.centre)} exterior orientations"
+            " (priors)",
             f"- degrees of freedom {b.dof}, sigma0 {b.sigma0:.3f}, chi-square {b.chi2:.1f}"
             f" (p = {b.chi2_p:.3f}), image sd {b.sigma_px:.3f} px, {b.iterations} iterations",
             f"- blunders rejected: {len(b.rejected)} image observations, {b.laser_rejected} laser"
-            " coordinates",
+            f" coordinates, {b.ranges_rejected} laser ranges",
             "- interior orientation (f, x0, y0 mm; k1, k2): "
             + ", ".join(f"{v:.6g}" for v in b.io_params)
             + " (sd "

@@ -21,6 +21,7 @@ from mobilemap.photo.bundle_solve import attitude_difference
 from mobilemap.photo.direct import DirectEO, direct_orientations
 from mobilemap.photo.frame import StripFrame
 from mobilemap.photo.fusion import fuse_trajectory
+from mobilemap.photo.laser_ranges import range_sd
 from mobilemap.photo.matching import Tracks
 from mobilemap.photo.orientations import (
     concat_orientations,
@@ -167,15 +168,16 @@ def photo_strip(
     res.tracks, res.strip_index = tr, np.asarray(strip, int)
     sc, sr = centre[strip], r_c_o[strip]
     sp = priors.select(np.asarray(strip))
-    pts = sig = None
+    pts = sig = ts = None
     if cloud is not None and len(cloud):
-        pts, sig = frame.crs2frame(cloud.xyz_m), cloud.sigma_3d_m
-    ap = approximate_points(cam, sc, sr, tr, pts, sig, opts)
+        pts, sig, ts = frame.crs2frame(cloud.xyz_m), cloud.sigma_3d_m, cloud.t_gps_s
+    ap = approximate_points(cam, sc, sr, tr, pts, sig, opts, ts)
+    r_sd = range_sd(ap, traj, t[strip], sc, frame, sp.model)
     res.n_laser_found = ap.n_laser
     say("adjustment", 0.0)
     inp = BundleInput(
         cam, sc, sr, sp.cov(), tr.photo, tr.point, tr.px, tr.n_points, ap.xyz0, ap.laser_xyz,
-        ap.laser_sd,
+        ap.laser_sd, ap.range_photo, ap.range_m, r_sd,
     )  # fmt: skip
     b = adjust_strip(
         inp, sigma_px=float(opts["sigma_px"]), reject_sigma=float(opts["reject_sigma"])

@@ -60,12 +60,20 @@ def manual_tracks(
 @dataclass(frozen=True, eq=False)
 class ApproxPoints:
     """Per tie point (M,): starting coordinates ``xyz0`` (M, 3), laser observations
-    ``laser_xyz`` (M, 3) and ``laser_sd`` (M,) m (NaN: none), ``n_laser`` of them found."""
+    ``laser_xyz`` (M, 3) and ``laser_sd`` (M,) m (NaN: none), ``n_laser`` of them found; laser
+    ranges: ``range_m`` (M,) from the centre of photo ``range_photo`` (M,; -1: none) with
+    ``range_sd`` (M,) m (the laser's own part: see :func:`range_sd`), ``range_t_s`` (M,) the
+    laser points' shot time; ``seed_xyz`` (M, 3) the laser coordinates (NaN: none)."""
 
     xyz0: np.ndarray
     laser_xyz: np.ndarray
     laser_sd: np.ndarray
     n_laser: int
+    range_photo: np.ndarray
+    range_m: np.ndarray
+    range_sd: np.ndarray
+    range_t_s: np.ndarray
+    seed_xyz: np.ndarray
 
 
 def approximate_points(
@@ -76,16 +84,25 @@ def approximate_points(
     cloud_xyz: np.ndarray | None,
     cloud_sigma_m: np.ndarray | None,
     opts: dict[str, Any],
+    cloud_t_s: np.ndarray | None = None,
 ) -> ApproxPoints:
     """Starting coordinates: the rays' intersection, replaced by the laser point when none or
     when they are more than 2 m apart (a ray grazing the facade); the laser coordinates are
     observations of the adjustment only with ``laser_observations`` (their errors are the
-    trajectory's, already in the priors)."""
+    trajectory's, already in the priors).
+
+    With ``laser_ranges``, the distance of each laser point from the direct centre of the photo
+    it was found in is an observation (sd: ``laser_range_sd_m`` and the points' spread along the
+    ray). The trajectory's errors move that photo and the laser points it scanned about the same
+    time together, so the distance keeps little of them (unlike the coordinates), while it holds
+    the depth of the facade: the only measure of the strip's yaw drift, which the images alone
+    cannot tell from a uniform change of the points' inverse depth (:mod:`.bundle`)."""
     m = tracks.n_points
     xyz0 = triangulate(cam, centre, r_c_o, tracks.photo, tracks.point, tracks.px, m)
     lx, lsd = np.full((m, 3), np.nan), np.full(m, np.nan)
+    rp, rm, rsd = np.full(m, -1), np.full(m, np.nan), np.full(m, np.nan)
     if cloud_xyz is None or not len(cloud_xyz):
-        return ApproxPoints(xyz0, lx, lsd, 0)
+        return ApproxPoints(xyz0, lx, lsd, 0, rp, rm, rsd, np.full(m, np.nan), lx.copy())
     sig = np.nan_to_num(np.asarray(cloud_sigma_m, float), nan=0.05)
     seeds = seed_points(
         cam,
@@ -97,6 +114,7 @@ def approximate_points(
         m,
         cloud_xyz,
         sig,
+        cloud_t_s=cloud_t_s,
         footprint_px=float(opts["footprint_px"]),
     )
     far = np.linalg.norm(xyz0 - np.where(seeds.found[:, None], seeds.xyz, xyz0), axis=1) > 2.0
@@ -105,4 +123,11 @@ def approximate_points(
     if opts["laser_observations"]:
         lx = seeds.xyz
         lsd = np.maximum(seeds.sd_m, float(opts["laser_sd_m"]))
-    return ApproxPoints(xyz0, lx, lsd, int(seeds.found.sum()))
+    if opts["laser_ranges"]:
+        ok = seeds.found & (seeds.photo >= 0)
+        k = np.where(ok, seeds.photo, 0)
+        rp = np.where(ok, seeds.photo, -1)
+        rm = np.where(ok, np.linalg.norm(seeds.xyz - centre[k], axis=1), np.nan)
+        floor = float(opts["laser_range_sd_m"])
+        rsd = np.where(ok, np.sqrt(floor**2 + np.nan_to_num(seeds.spread_m) ** 2), np.nan)
+    return ApproxPoints(xyz0, lx, lsd, int(seeds.found.sum()), rp, rm, rsd, seeds.t_s, seeds.xyz)
