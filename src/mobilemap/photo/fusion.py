@@ -6,9 +6,10 @@ the direct orientations' errors ``y_K`` are jointly Gaussian under the model of
 corrections ``d_K`` (adjusted minus direct) with their posterior covariance ``P_K`` estimate
 ``y_K``; the trajectory's correction at any epoch is then the conditional mean
 ``E[s(t)] = C_tK C_KK^-1 d_K``, with the covariance
-``C_tt - C_tK C_KK^-1 C_Kt + C_tK C_KK^-1 P_K C_KK^-1 C_Kt``. This is the decentralised fusion
-of eq. 11.29 without its double count: the GNSS/AHRS solution enters once, as the prior of the
-adjustment, and the photos once, through the collinearity. At a photo epoch the trajectory
+``C_tt - C_tK C_KK^-1 C_Kt + C_tK C_KK^-1 P_K C_KK^-1 C_Kt`` (``C_tt`` with the attitude's
+variances only, the model of the priors, so that it is a covariance). This is the decentralised
+fusion of eq. 11.29 without its double count: the GNSS/AHRS solution enters once, as the prior of
+the adjustment, and the photos once, through the collinearity. At a photo epoch the trajectory
 takes the adjusted orientation (through the camera's mounting), between photos the correction
 follows the error's correlation, far from them the trajectory keeps its own covariance.
 """
@@ -61,9 +62,12 @@ def fuse_trajectory(
         sl = slice(s, min(s + chunk, n))
         c_tk = priors.cross_traj(traj.t_gps_s[sl], cov_p[sl], var_a[sl])
         d[sl] = c_tk @ alpha
+        # the attitude's variances only, as in the priors (:mod:`.direct`): with the filter's
+        # correlations kept the conditional covariance is not one (a photo's yaw taken out of a
+        # roll-yaw covariance left it indefinite: a NaN sd in the re-georeferenced cloud)
         c_tt = np.zeros((len(c_tk), 6, 6))
         c_tt[:, :3, :3] = cov_p[sl]
-        c_tt[:, 3:, 3:] = np.nan_to_num(traj.cov_rpy_rad2[sl])
+        c_tt[:, 3:, 3:] = var_a[sl, :, None] * np.eye(3)
         cov[sl] = c_tt + c_tk @ mid @ np.transpose(c_tk, (0, 2, 1))
     cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
     # roll, pitch, yaw corrected through the rotation they make (exact for large corrections)
