@@ -279,3 +279,30 @@ def test_tie_list_reader(tmp_path: Path):
         p.write_text(text)
         with pytest.raises(ParseError, match=what):
             read_ties_csv(p)
+
+
+def test_fused_attitude_covariance_is_one_with_correlated_filter_attitude():
+    """A filter's roll-yaw correlation with the yaw then taken from the photos: the fused
+    attitude covariance stays positive semi-definite (it went indefinite when the filter's
+    correlations were kept beside the photos' yaw: NaN sds in the cloud)."""
+    from dataclasses import replace
+
+    from mobilemap.photo.fusion import fuse_trajectory
+
+    truth, meas, times, _, _, _ = _survey(21)
+    n = len(meas)
+    sd = np.sqrt(np.diagonal(meas.cov_rpy_rad2, axis1=1, axis2=2))
+    corr = np.array([[1.0, 0.0, 0.9], [0.0, 1.0, 0.0], [0.9, 0.0, 1.0]])
+    cov = sd[:, :, None] * corr[None] * sd[:, None, :]
+    meas = replace(meas, cov_rpy_rad2=cov)
+    model = ErrorModel(10.0, (0.0, 0.0, 0.0, 0.3, 0.3, 0.3))
+    d = direct_orientations(meas, times.t_gps_s, np.zeros(len(times)), CAL, model)
+    k = len(times)
+    # photos far better than the trajectory: their orientations to 0.01 deg, 1 mm
+    p_k = np.kron(np.eye(k), np.diag([1e-6] * 3 + [np.radians(0.01) ** 2] * 3))
+    fused = fuse_trajectory(meas, d.priors, np.zeros((k, 6)), p_k)
+    w = np.linalg.eigvalsh(fused.cov_rpy_rad2)
+    assert w.min() > -1e-12 * w.max(), w.min()
+    at = np.searchsorted(meas.t_gps_s, times.t_gps_s)
+    assert np.all(fused.cov_rpy_rad2[at, 2, 2] < 0.1 * cov[at, 2, 2])
+    assert n == len(fused)
