@@ -569,7 +569,7 @@ class PhotoOptions(_Model):
     #: alone cannot tell from the points' depth; the trajectory's errors mostly cancel in it),
     #: with this sd besides the laser points' spread and the trajectory's share
     #: (mobilemap.photo.laser_ranges); on simulated boulevard surveys 41-48 the yaw at the photo
-    #: epochs came to 0.045 deg RMS from 0.062 without them
+    #: epochs came to 0.045 deg RMS from 0.063 without them (the 3 cm floor was set, not tuned)
     laser_ranges: bool = True
     laser_range_sd_m: _Positive = 0.03
     #: the trajectory's errors between photos (priors and fusion, mobilemap.photo.priors): a
