@@ -185,3 +185,66 @@ def test_swapped_pos_epochs_rejected_alone(tmp_path: Path, shift: int) -> None:
     np.testing.assert_array_equal(res.data.lat_rad, ref.lat_rad[j])
     with pytest.raises(ParseError, match="out of time order"):
         read_rtklib_pos(p)
+
+
+def _imu_files(tmp_path: Path, lines: list[str], crlf: bool) -> Path:
+    """An IMU CSV and its tag (8-byte records: one write per line, 10 ms apart)."""
+    from mobilemap.io.rtklib import TAG_HEADER_DTYPE, TAG_RECORD4_DTYPE
+
+    end = "\r\n" if crlf else "\n"
+    data = "".join(s + end for s in lines).encode("ascii")
+    csv = tmp_path / "imu.csv"
+    csv.write_bytes(data)
+    h = np.zeros(1, TAG_HEADER_DTYPE)
+    h["text"] = b"TIMETAG RTKLIB demo5"
+    h["time"] = 1_700_000_000
+    rec = np.zeros(len(lines), TAG_RECORD4_DTYPE)
+    rec["tick"] = 10 * np.arange(1, len(lines) + 1)
+    rec["fpos"] = np.cumsum([len(s) + len(end) for s in lines])
+    (tmp_path / "imu.csv.tag").write_bytes(h.tobytes() + rec.tobytes())
+    return csv
+
+
+@pytest.mark.parametrize("crlf", [False, True])
+def test_imu_csv_whole_file_reading_equals_line_by_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, crlf: bool
+) -> None:
+    """The vectorised reading of a clean file gives the bytes of the line-by-line one."""
+    import mobilemap.io.rtklib as rtk
+
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(400, 6)) * [0.3, 0.3, 1.0, 50.0, 50.0, 50.0]
+    lines = [
+        ",".join(f"{x:.{3 + i % 4}f}" for x in row) + f", {1000 + 10 * i}"
+        for i, row in enumerate(v)
+    ]
+    lines[7] = " " + lines[7] + " "  # blanks around a line, as float() reads them
+    csv = _imu_files(tmp_path, lines, crlf)
+    fast = read_imu_csv_rtklib(csv)
+    assert rtk._imu_lines_fast(csv.read_bytes(), csv.read_text(), *_nl_starts(csv)) is not None
+    monkeypatch.setattr(rtk, "_imu_lines_fast", lambda *a: None)
+    slow = read_imu_csv_rtklib(csv)
+    for f in ("t_gps_s", "accel_mps2", "gyro_radps"):
+        assert getattr(fast.data, f).tobytes() == getattr(slow.data, f).tobytes()
+    assert fast.report.records == slow.report.records == 400
+    assert fast.report.extra.keys() == slow.report.extra.keys()
+    for k, x in fast.report.extra.items():
+        assert x == slow.report.extra[k]
+
+
+def _nl_starts(csv: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    buf = csv.read_bytes()
+    nl = np.flatnonzero(np.frombuffer(buf, np.uint8) == 10)
+    return nl, np.r_[0, nl[:-1] + 1], np.zeros(nl.size + 1, dtype=np.int64)
+
+
+@pytest.mark.parametrize("bad", ["1,2,3,4,5,6", "1,2,x,4,5,6,1040", "1,2,,4,5,6,1040", "   "])
+def test_imu_csv_bad_line_read_line_by_line(tmp_path: Path, bad: str) -> None:
+    """A line with another field count, a non-numeric or empty field, or a blank line: the
+    whole-file reading gives way to the line-by-line one, which rejects (or skips) it alone."""
+    lines = [f"0.1,0.2,1.0,0.5,0.6,0.7,{1000 + 10 * i}" for i in range(20)]
+    lines[4] = bad
+    res = read_imu_csv_rtklib(_imu_files(tmp_path, lines, False), on_error="skip")
+    assert len(res.data) == 19
+    expected = {} if not bad.strip() else {"malformed" if bad.count(",") != 6 else "non_numeric": 1}
+    assert res.report.rejected_by_reason == expected

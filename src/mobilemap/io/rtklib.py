@@ -445,37 +445,11 @@ def read_imu_csv_rtklib(
             source=name,
         )
     starts = np.r_[0, nl[:-1] + 1] if n_lines else np.zeros(0, dtype=np.int64)
-    vals: list[list[float]] = []
-    ends: list[int] = []
-    lines: list[int] = []
-    offsets: list[int] = []
     text = buf.decode("ascii", errors="replace")
-    for i in range(n_lines):
-        s, e = int(starts[i]), int(nl[i])
-        fields = text[s:e].strip().split(",")
-        if fields == [""]:
-            continue
-        if len(fields) != 7:
-            report.bytes_skipped += e + 1 - s
-            report.reject(
-                "malformed",
-                ParseError(f"{len(fields)} fields, expected 7", source=name, line=i + 1, offset=s),
-            )
-            continue
-        try:
-            vals.append([float(f) for f in fields])
-        except ValueError:
-            report.bytes_skipped += e + 1 - s
-            report.reject(
-                "non_numeric",
-                ParseError(
-                    f"non-numeric field in {text[s:e]!r}", source=name, line=i + 1, offset=s
-                ),
-            )
-            continue
-        ends.append(e + 1 + int(shift[i]))
-        lines.append(i + 1)
-        offsets.append(s)
+    parsed = _imu_lines_fast(buf, text, nl, starts, shift)
+    if parsed is None:
+        parsed = _imu_lines(text, nl, starts, shift, report, name)
+    a, end_arr, lines, offsets = parsed
     tail = nl[-1] + 1 if n_lines else 0
     if tail < len(buf) and buf[tail:].strip():
         report.bytes_skipped += len(buf) - int(tail)
@@ -488,14 +462,14 @@ def read_imu_csv_rtklib(
                 offset=int(tail),
             ),
         )
-    a = np.array(vals, dtype=np.float64).reshape(len(vals), 7)
-    end_arr = np.asarray(ends, dtype=np.int64)
     k = np.searchsorted(tag.fpos.astype(np.int64), end_arr, side="left")
     timed = k < len(tag.fpos)
     for j in np.flatnonzero(~timed):
         report.reject(
             "untimed",
-            ParseError("line written after the last time tag record", source=name, line=lines[j]),
+            ParseError(
+                "line written after the last time tag record", source=name, line=int(lines[j])
+            ),
         )
     tick = a[:, 6]
     back = ~in_time_order(tick, strict=True)
@@ -505,8 +479,8 @@ def read_imu_csv_rtklib(
             ParseError(
                 f"IMU tick {int(tick[j])} ms out of order (the ticks around it are kept)",
                 source=name,
-                line=lines[j],
-                offset=offsets[j],
+                line=int(lines[j]),
+                offset=int(offsets[j]),
             ),
         )
     keep = timed & ~back
@@ -535,6 +509,86 @@ def read_imu_csv_rtklib(
         source=name,
     )
     return ReadResult(imu, report)
+
+
+def _imu_lines(
+    text: str,
+    nl: np.ndarray,
+    starts: np.ndarray,
+    shift: np.ndarray,
+    report: ReadReport,
+    name: str,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The lines of an RTKLIB IMU CSV one by one (blank ones skipped, bad ones rejected).
+
+    Returns the values (L, 7), the tag position each line ends at, its line number (from 1) and
+    its byte offset, (L,) each.
+    """
+    vals: list[list[float]] = []
+    ends: list[int] = []
+    lines: list[int] = []
+    offsets: list[int] = []
+    for i in range(len(nl)):
+        s, e = int(starts[i]), int(nl[i])
+        fields = text[s:e].strip().split(",")
+        if fields == [""]:
+            continue
+        if len(fields) != 7:
+            report.bytes_skipped += e + 1 - s
+            report.reject(
+                "malformed",
+                ParseError(f"{len(fields)} fields, expected 7", source=name, line=i + 1, offset=s),
+            )
+            continue
+        try:
+            vals.append([float(f) for f in fields])
+        except ValueError:
+            report.bytes_skipped += e + 1 - s
+            report.reject(
+                "non_numeric",
+                ParseError(
+                    f"non-numeric field in {text[s:e]!r}", source=name, line=i + 1, offset=s
+                ),
+            )
+            continue
+        ends.append(e + 1 + int(shift[i]))
+        lines.append(i + 1)
+        offsets.append(s)
+    return (
+        np.array(vals, dtype=np.float64).reshape(len(vals), 7),
+        np.asarray(ends, dtype=np.int64),
+        np.asarray(lines, dtype=np.int64),
+        np.asarray(offsets, dtype=np.int64),
+    )
+
+
+def _imu_lines_fast(
+    buf: bytes, text: str, nl: np.ndarray, starts: np.ndarray, shift: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`_imu_lines` at once for a file whose every line has 7 numeric fields, or None
+    (then the line-by-line reading says which lines are bad).
+
+    The same values: each field is parsed by ``float`` as there, the line ends (``\\r``,
+    blanks) included, which ``float`` ignores.
+    """
+    n_lines = len(nl)
+    if n_lines == 0:
+        return None
+    commas = np.flatnonzero(np.frombuffer(buf, np.uint8, int(nl[-1])) == 44)
+    per_line = np.bincount(np.searchsorted(nl, commas), minlength=n_lines)
+    if per_line.size != n_lines or np.any(per_line != 6):
+        return None
+    fields = text[: int(nl[-1])].replace("\n", ",").split(",")
+    try:
+        vals = np.fromiter(map(float, fields), dtype=np.float64, count=7 * n_lines)
+    except ValueError:  # a non-numeric or empty field
+        return None
+    return (
+        vals.reshape(n_lines, 7),
+        nl.astype(np.int64) + 1 + shift[:n_lines],
+        np.arange(1, n_lines + 1, dtype=np.int64),
+        starts.astype(np.int64),
+    )
 
 
 __all__ = [
