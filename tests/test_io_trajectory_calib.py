@@ -111,6 +111,42 @@ def test_trajectory_csv_horizontal_ellipse(tmp_path: Path) -> None:
     assert np.isnan(hole.cov_pos_ned_m2[0]).all() and np.isfinite(hole.cov_pos_ned_m2[1]).all()
 
 
+@pytest.mark.parametrize("with_cov", [True, False])
+def test_trajectory_csv_fields_as_formatted_one_by_one(tmp_path: Path, with_cov: bool) -> None:
+    """Each field is its column's ``%`` format of the value alone (``np.char.mod``, the writer's
+    earlier way), empty where the value is not finite: NaN, infinities, -0.0 mixed in."""
+    from mobilemap.io import trajectory_csv as tc
+
+    tr = _traj(30, with_cov=with_cov)
+    tr.vel_ned_mps[3] = [np.nan, np.inf, -np.inf]
+    tr.vel_ned_mps[4, 0] = -0.0
+    tr.h_m[5] = -1e-9  # rounds to -0.000000
+    p = tmp_path / "t.csv"
+    write_trajectory_csv(p, tr)
+    rows = p.read_text(encoding="ascii").splitlines()[1:]
+    cols = [
+        tr.t_gps_s,
+        np.rad2deg(tr.lat_rad),
+        np.rad2deg(tr.lon_rad),
+        tr.h_m,
+        *tr.vel_ned_mps.T,
+        np.rad2deg(tr.rpy_rad[:, 0]),
+        np.rad2deg(tr.rpy_rad[:, 1]),
+        tc._yaw_deg(tr.rpy_rad[:, 2]),
+        *tc._diag_sd(tr.cov_pos_ned_m2).T,
+        *np.rad2deg(tc._diag_sd(tr.cov_rpy_rad2)).T,
+        tr.cov_pos_ned_m2[:, 0, 1],
+    ]
+    expected = [
+        np.where(np.isfinite(c), np.char.mod(f, np.asarray(c, dtype=float)), "")
+        for f, c in zip(tc._FORMATS, cols, strict=True)
+    ]
+    assert rows == [",".join(r) for r in zip(*expected, strict=True)]
+    assert rows[3].split(",")[4:7] == ["", "", ""]
+    assert rows[4].split(",")[4].startswith("-0.0")
+    assert rows[5].split(",")[3] == "-0.000000"
+
+
 def test_trajectory_csv_missing_column(tmp_path: Path) -> None:
     p = tmp_path / "bad.csv"
     p.write_text(HEADER.replace(",sd_yaw_deg", "") + "\n")

@@ -99,14 +99,18 @@ def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
         *np.rad2deg(_diag_sd(traj.cov_rpy_rad2)).T,
         traj.cov_pos_ned_m2[:, 0, 1],
     ]
-    text_cols = []
-    for fmt, c in zip(_FORMATS, cols, strict=True):
-        c = np.asarray(c, dtype=np.float64)
-        s = np.char.mod(fmt, c)
-        text_cols.append(np.where(np.isfinite(c), s, ""))
+    table = np.column_stack([np.asarray(c, dtype=np.float64) for c in cols])
     lines = [",".join(TRAJECTORY_COLUMNS)]
     if len(traj):
-        lines.extend(",".join(row) for row in zip(*text_cols, strict=True))
+        # one ``%`` per row (each field as ``fmt % value``, as one ``%`` per value gives it);
+        # the rows with a non-finite value then have those fields emptied
+        row_fmt = ",".join(_FORMATS)
+        body = [row_fmt % row for row in map(tuple, table.tolist())]
+        finite = np.isfinite(table)
+        for i in np.flatnonzero(~finite.all(axis=1)):
+            fields = body[i].split(",")
+            body[i] = ",".join(f if ok else "" for f, ok in zip(fields, finite[i], strict=True))
+        lines.extend(body)
     atomic_write_text(path, "\n".join(lines) + "\n", encoding="ascii")
 
 
