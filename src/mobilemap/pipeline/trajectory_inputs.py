@@ -69,7 +69,6 @@ def read_trajectory_inputs(
     velocity_lag_s: float | str,
     on_error: OnError = "warn",
 ) -> TrajectoryInputs:
-    from mobilemap.io.ahrs440 import read_ahrs440
     from mobilemap.project import ImuSensor
     from mobilemap.trajectory.mounting import imu2body, level_at_rest
     from mobilemap.trajectory.time_align import (
@@ -121,6 +120,8 @@ def read_trajectory_inputs(
         if not src.exists():
             key = "[raw] imu" if imu_rel else "[raw] ahrs"
             raise ConfigError(f"{src}: AHRS440 log of {key} not found (the inertial data)")
+        from mobilemap.io.ahrs440 import read_ahrs440
+
         data = read_ahrs440(src, week=week, on_error=on_error).data
         imu, ahrs = data.imu, data.solution
         if given:
@@ -138,6 +139,8 @@ def read_trajectory_inputs(
         imu = read_imu_log(root / imu_rel, tag, imu_sensor, fmt, given, week, on_error)
         imu_source = f"{Path(imu_rel).name} ({fmt}, {len(imu)} samples)"
     if ahrs is None and ahrs_path.exists():
+        from mobilemap.io.ahrs440 import read_ahrs440
+
         ahrs = read_ahrs440(ahrs_path, week=week, on_error=on_error).data.solution
     if method in NEED_AHRS and ahrs is None:
         raise ConfigError(

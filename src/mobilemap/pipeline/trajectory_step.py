@@ -61,12 +61,10 @@ def compute_trajectory(
     EstimationError
         ``time_offset_s = "auto"`` on data that cannot date the IMU.
     """
+    # each method's modules imported in its branch: a run pays for its own only
     from mobilemap.io.trajectory_csv import write_trajectory_csv
     from mobilemap.project import load_project, trajectory_options
-    from mobilemap.trajectory.ahrs import ahrs_trajectory
-    from mobilemap.trajectory.ekf import EkfConfig, ekf_trajectory
     from mobilemap.trajectory.platform import platform_preset
-    from mobilemap.trajectory.polynomial import PolynomialSettings, polynomial_trajectory
 
     root = Path(project_dir)
     cfg = load_project(root / "project.toml") if (root / "project.toml").exists() else None
@@ -80,6 +78,8 @@ def compute_trajectory(
     tilt_max = topts.max_rest_tilt_deg or preset.max_rest_tilt_deg
     inp = read_trajectory_inputs(root, cfg, chosen, tilt_max, topts.velocity_lag_s, on_error)
     if chosen == "ahrs":
+        from mobilemap.trajectory.ahrs import ahrs_trajectory
+
         assert inp.ahrs is not None
         traj = ahrs_trajectory(
             inp.gnss,
@@ -91,6 +91,8 @@ def compute_trajectory(
             attitude_cov=topts.attitude_cov,
         )
     elif chosen == "polynomial":
+        from mobilemap.trajectory.polynomial import PolynomialSettings, polynomial_trajectory
+
         assert inp.ahrs is not None
         traj = polynomial_trajectory(
             inp.gnss,
@@ -101,6 +103,8 @@ def compute_trajectory(
             imu=inp.imu,
         )
     else:
+        from mobilemap.trajectory.ekf import EkfConfig, ekf_trajectory
+
         imu_sensor = cfg.sensors.imu if cfg is not None else None
         noise = imu_sensor.noise() if imu_sensor is not None else {}
         kw = {
