@@ -484,10 +484,11 @@ def estimate_velocity_lag(
             f" {min_speed_mps:g} m/s, no gap); at least 20 are needed"
         )
     lags = np.arange(0.0, max_lag_s + 0.5 * step_s, step_s)
-    d2 = np.empty((lags.size, cols.size))
-    for i, lag in enumerate(lags):
-        pred = _cumulative(t, v, t[b[cols]] + lag) - _cumulative(t, v, t[a[cols]] + lag)
-        d2[i] = np.sum((disp[cols] - pred) ** 2, axis=1)
+    # every trial lag at once (the same values as one lag at a time: elementwise)
+    tb = (t[b[cols]][None, :] + lags[:, None]).ravel()
+    ta = (t[a[cols]][None, :] + lags[:, None]).ravel()
+    pred = (_cumulative(t, v, tb) - _cumulative(t, v, ta)).reshape(lags.size, cols.size, 2)
+    d2 = np.sum((disp[cols][None] - pred) ** 2, axis=2)
 
     def best(sel: np.ndarray) -> float:
         return _argmin_parabola(d2[:, sel].mean(axis=1), lags)
@@ -496,10 +497,11 @@ def estimate_velocity_lag(
     blocks = np.floor((t[a[cols]] - t[a[cols[0]]]) / block_s).astype(int)
     ids = np.unique(blocks)
     rng = np.random.default_rng(seed)
+    members = {int(q): np.flatnonzero(blocks == q) for q in ids}
     boot = []
     for _ in range(n_boot):
         pick = rng.choice(ids, size=ids.size, replace=True)
-        boot.append(best(np.concatenate([np.flatnonzero(blocks == q) for q in pick])))
+        boot.append(best(np.concatenate([members[int(q)] for q in pick])))
     i_best = int(np.clip(np.round(lag / step_s), 0, lags.size - 1))
     return VelocityLagEstimate(
         lag_s=float(lag),
