@@ -111,6 +111,42 @@ def test_trajectory_csv_horizontal_ellipse(tmp_path: Path) -> None:
     assert np.isnan(hole.cov_pos_ned_m2[0]).all() and np.isfinite(hole.cov_pos_ned_m2[1]).all()
 
 
+@pytest.mark.parametrize("with_cov", [True, False])
+def test_trajectory_csv_fields_as_formatted_one_by_one(tmp_path: Path, with_cov: bool) -> None:
+    """Each field is its column's ``%`` format of the value alone (``np.char.mod``, the writer's
+    earlier way), empty where the value is not finite: NaN, infinities, -0.0 mixed in."""
+    from mobilemap.io import trajectory_csv as tc
+
+    tr = _traj(30, with_cov=with_cov)
+    tr.vel_ned_mps[3] = [np.nan, np.inf, -np.inf]
+    tr.vel_ned_mps[4, 0] = -0.0
+    tr.h_m[5] = -1e-9  # rounds to -0.000000
+    p = tmp_path / "t.csv"
+    write_trajectory_csv(p, tr)
+    rows = p.read_text(encoding="ascii").splitlines()[1:]
+    cols = [
+        tr.t_gps_s,
+        np.rad2deg(tr.lat_rad),
+        np.rad2deg(tr.lon_rad),
+        tr.h_m,
+        *tr.vel_ned_mps.T,
+        np.rad2deg(tr.rpy_rad[:, 0]),
+        np.rad2deg(tr.rpy_rad[:, 1]),
+        tc._yaw_deg(tr.rpy_rad[:, 2]),
+        *tc._diag_sd(tr.cov_pos_ned_m2).T,
+        *np.rad2deg(tc._diag_sd(tr.cov_rpy_rad2)).T,
+        tr.cov_pos_ned_m2[:, 0, 1],
+    ]
+    expected = [
+        np.where(np.isfinite(c), np.char.mod(f, np.asarray(c, dtype=float)), "")
+        for f, c in zip(tc._FORMATS, cols, strict=True)
+    ]
+    assert rows == [",".join(r) for r in zip(*expected, strict=True)]
+    assert rows[3].split(",")[4:7] == ["", "", ""]
+    assert rows[4].split(",")[4].startswith("-0.0")
+    assert rows[5].split(",")[3] == "-0.000000"
+
+
 def test_trajectory_csv_missing_column(tmp_path: Path) -> None:
     p = tmp_path / "bad.csv"
     p.write_text(HEADER.replace(",sd_yaw_deg", "") + "\n")
@@ -171,23 +207,3 @@ def test_calibration_missing_key_and_section(tmp_path: Path) -> None:
     (tmp_path / "n.toml").write_text(text.replace("sd_x_m = 0.005", "sd_x_m = -1.0"))
     with pytest.raises(ConfigError, match="negative"):
         read_calibration_toml(tmp_path / "n.toml")
-
-
-def test_trajectory_csv_rows_are_percent_per_value(tmp_path: Path) -> None:
-    from dataclasses import replace
-
-    from mobilemap.io.trajectory_csv import _FORMATS
-
-    tr = _traj(60)
-    cov = tr.cov_pos_ned_m2.copy()
-    cov[::7, 2, 2] = np.nan  # some rows with an empty field
-    cov[5, 0, 1] = np.inf
-    tr = replace(tr, cov_pos_ned_m2=cov)
-    p = tmp_path / "t.csv"
-    write_trajectory_csv(p, tr)
-    rows = p.read_text().splitlines()[1:]
-    assert len(rows) == 60 and rows[7].split(",")[12] == "" and rows[5].split(",")[16] == ""
-    vals = [tr.t_gps_s, np.rad2deg(tr.lat_rad), tr.h_m, np.sqrt(cov[:, 0, 0])]
-    for j, (col, v) in enumerate(zip((0, 1, 3, 10), vals, strict=True)):
-        want = [_FORMATS[col] % x for x in v.tolist()]
-        assert [r.split(",")[col] for r in rows] == want, j
