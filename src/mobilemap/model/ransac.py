@@ -67,6 +67,9 @@ class RansacSettings:
     relaxed_cap_m: float = 0.3
     relaxed_kappa: float = 1.0
     relaxed_normal_deg: float = 40.0
+    #: least points of a plane of the second pass: a balcony's slab seen from below at 20-45 m
+    #: gives 250-300 returns, a third of them with a local normal off by over 40 deg
+    relaxed_min_points: int = 100
     seed: int = 0
 
 
@@ -261,6 +264,7 @@ def segment_planes(
             max_threshold_cap_m=s.relaxed_cap_m,
             max_threshold_floor_m=s.relaxed_cap_m,
             kappa=s.relaxed_kappa,
+            min_points=min(s.relaxed_min_points, s.min_points),
         )
         passes.append((s2, math.cos(math.radians(s.relaxed_normal_deg))))
     for sp, cos_p in passes:
@@ -286,10 +290,10 @@ def segment_planes(
                               float(cd[best]), sp, res0, cos_p, column_id)  # fmt: skip
                 if (
                     found is not None
-                    and found.inliers.size >= s.min_points
+                    and found.inliers.size >= sp.min_points
                     and (found.area_m2 >= s.min_area_m2)
                 ):
-                    got = found
+                    got = replace(found, min_points=sp.min_points)
                     break
                 b_ = block[seeds[best]]
                 seedable[border[bstart[b_] : bstart[b_ + 1]]] = False
@@ -341,8 +345,9 @@ def _merge(
                 n, d = f.normal, float(f.normal @ f.centre_m)
                 cell = max(a.cell, b.cell)
                 patch = _dilated(np.unique(_cells(p[idx] @ _plane_axes(n).T, cell)))
+                least = min(a.min_points or s.min_points, b.min_points or s.min_points)
                 out[i] = _Found(n, d, patch, cell, max(a.tmax, b.tmax), idx,
-                                a.area_m2 + b.area_m2, f.rms_m)  # fmt: skip
+                                a.area_m2 + b.area_m2, f.rms_m, least)  # fmt: skip
                 del out[j]
                 changed = True
                 break
@@ -368,6 +373,7 @@ class _Found:
     inliers: np.ndarray
     area_m2: float
     rms_m: float = 0.0
+    min_points: int = 0  # least points it keeps after the final assignment (its pass')
 
 
 def _select(
@@ -469,14 +475,19 @@ def _assign(
     n_all = p.shape[0]
     owner = np.full(n_all, -1, np.int64)
     best = np.full(n_all, np.inf)
+    # whether the owner's normal agrees with the point's local one: an edge point (a mixed local
+    # normal) goes to the nearest plane, but never away from a plane whose normal it shares (the
+    # foot of a facade is nearer the wall than the warped road's plane, yet it is road)
+    shared = np.zeros(n_all, bool)
     for k, f in enumerate(planes):
         owner[f.inliers] = k
         best[f.inliers] = np.abs(p[f.inliers] @ f.normal - f.offset)
+        shared[f.inliers] = np.abs(nrm[f.inliers] @ f.normal) >= cosmin
     thr = np.zeros(len(planes))
     for k, f in enumerate(planes):
         n, d, patch, tmax = f.normal, f.offset, f.patch, f.tmax
         dist = np.abs(p @ n - d)
-        cand = np.flatnonzero((dist < np.minimum(tmax, best)) & (owner != k))
+        cand = np.flatnonzero((dist < tmax) & (owner != k))
         if cov is not None and cand.size:
             tau = np.clip(s.kappa * sigma_along(cov[cand], n), tmin, tmax)
             thr[k] = float(np.median(tau)) if tau.size else tmax
@@ -486,19 +497,25 @@ def _assign(
         if cand.size == 0:
             continue
         agree = np.abs(nrm[cand] @ n) >= cosmin
-        cand = cand[agree | (dist[cand] < max(s.edge_rms * f.rms_m, tmin))]
+        edge = dist[cand] < max(s.edge_rms * f.rms_m, tmin)
+        take = (agree | edge) & (
+            (agree & ~shared[cand]) | ((agree == shared[cand]) & (dist[cand] < best[cand]))
+        )
+        cand, agree = cand[take], agree[take]
         keys = _cells(p[cand] @ _plane_axes(n).T, f.cell)
         pos = np.clip(np.searchsorted(patch, keys), 0, patch.size - 1)
-        cand = cand[patch[pos] == keys]
+        inside = patch[pos] == keys
+        cand, agree = cand[inside], agree[inside]
         owner[cand] = k
         best[cand] = dist[cand]
+        shared[cand] = agree
     normals: list[np.ndarray] = []
     offsets: list[float] = []
     keep_thr: list[float] = []
     labels = np.full(n_all, -1, np.int64)
     for k in range(len(planes)):
         idx = np.flatnonzero(owner == k)
-        if idx.size < s.min_points:
+        if idx.size < (planes[k].min_points or s.min_points):
             continue
         labels[idx] = len(normals)
         normals.append(planes[k].normal)
