@@ -51,14 +51,6 @@ class ModelSettings:
     horizontal_deg: float = 15.0
     max_plane_scatter: float = 0.05
     screen_min_points: int = 2000
-    #: the final fit of a plane leaves out its points whose local normal is over fit_normal_deg
-    #: off (the edge shared with a slab or a wall: 16 slab points within 5 cm of a balcony's
-    #: 1 m front tilt it 0.2 deg) when they are at most fit_edge_share of them and the plane's
-    #: RMS is under fit_max_rms_m: the local normals of a noisier surface (a far roof, 8 cm) are
-    #: too scattered to tell an edge (tuned on boulevard seeds 51, 53; the check's 41-45 test)
-    fit_normal_deg: float = 20.0
-    fit_edge_share: float = 0.2
-    fit_max_rms_m: float = 0.04
     #: the scanner's independent error at range R (sd const + per_m * R along the beam, angle
     #: sd * R across): the weights of the final fits when the viewpoints are known
     range_sd_const_m: float = 0.002
@@ -141,22 +133,6 @@ def _ground_height(p: np.ndarray, mask: np.ndarray, cell: float) -> np.ndarray:
     fi = np.column_stack([filled // shape[1], filled % shape[1]])
     _, near = cKDTree(fi).query(ij)
     return np.asarray(g[filled[near]])
-
-
-def _fit_points(p: np.ndarray, idx: np.ndarray, normal: np.ndarray, s: ModelSettings) -> np.ndarray:
-    """The points of a segment its final fit uses: those whose local normal agrees with the
-    segment's plane, unless the others are more than ``fit_edge_share`` of it."""
-    if idx.size < 10:
-        return idx
-    q = p[idx] - p[idx].mean(axis=0)
-    val, vec = np.linalg.eigh(q.T @ q)
-    n = vec[:, 0]
-    if math.sqrt(max(float(val[0]), 0.0) / idx.size) > s.fit_max_rms_m:
-        return idx
-    agree = np.abs(normal[idx] @ n) >= math.cos(math.radians(s.fit_normal_deg))
-    if agree.sum() < 3 or agree.mean() < 1.0 - s.fit_edge_share:
-        return idx
-    return idx[agree]
 
 
 def model_cloud(
@@ -251,13 +227,12 @@ def model_cloud(
         if idx.size == 0:
             continue
         try:
-            fi = _fit_points(p, idx, shape.normal, s)
             f = fit_weighted_plane(
-                p[fi],
-                None if cov is None else cov[fi],
-                None if t is None else t[fi],
+                p[idx],
+                None if cov is None else cov[idx],
+                None if t is None else t[idx],
                 correlation_time_s=s.correlation_time_s,
-                weights=None if w_ind is None else w_ind[fi],
+                weights=None if w_ind is None else w_ind[idx],
             )
         except EstimationError as exc:
             notes.append(f"a segment of {idx.size} points dropped: {exc}")
