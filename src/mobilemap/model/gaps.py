@@ -36,8 +36,8 @@ class GapSettings:
     Tuned on simulated boulevard seed 51 (300 s); the acceptance check's seeds 41, 43, 45 test.
     """
 
-    max_gap_m: float = 4.0
-    angle_deg: float = 1.5
+    max_gap_m: float = 8.0
+    angle_deg: float = 2.5
     local_m: float = 2.0
     rms_factor: float = 1.5
     rms_add_m: float = 0.002

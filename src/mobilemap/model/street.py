@@ -214,6 +214,10 @@ def model_cloud(
     seg_labels, attached = attach_free_patches(p, seg_labels, shape.normal, view, s.gaps)
     if attached:
         notes.append(f"{attached} points of small patches beyond an occlusion given to their plane")
+        # the patches given can close the gap between two pieces of a plane: join again
+        seg_labels, joined2 = merge_across_gaps(p, seg_labels, view, s.gaps)
+        if joined2:
+            notes.append(f"{joined2} plane pieces joined through the patches given")
     w_ind = None
     if view is not None and cov is not None:
         rng_m = np.linalg.norm(p - view, axis=1)
