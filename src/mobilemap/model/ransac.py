@@ -459,6 +459,40 @@ def _grow(
     return _Found(n, d, _dilated(keys), cell, tmax, new, ncell * cell * cell, f.rms_m)
 
 
+def _local_surface(p: np.ndarray, f: _Found) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plane's points' mean residual over each 3x3 block of its patch cells: (sorted cell
+    keys, sum of residuals, count), the local surface of a plane warped by the trajectory."""
+    r = p[f.inliers] @ f.normal - f.offset
+    keys = _cells(p[f.inliers] @ _plane_axes(f.normal).T, f.cell)
+    uniq, inv = np.unique(keys, return_inverse=True)
+    return uniq, np.bincount(inv, r), np.bincount(inv).astype(float)
+
+
+def _local_dist(
+    p: np.ndarray, idx: np.ndarray, f: _Found, surf: tuple[np.ndarray, np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Distance of the points ``idx`` to the plane's local surface (its mean residual over the
+    3x3 cells about each point, the plane itself where none): the foot of a facade shifted a few
+    cm by the trajectory is nearer the facade there than the slab above it, though not its plane.
+    """
+    uniq, rsum, cnt = surf
+    r = p[idx] @ f.normal - f.offset
+    if uniq.size == 0 or idx.size == 0:
+        return np.abs(r)
+    keys = _cells(p[idx] @ _plane_axes(f.normal).T, f.cell)
+    s_r = np.zeros(idx.size)
+    s_n = np.zeros(idx.size)
+    for a in (-1, 0, 1):
+        for b in (-1, 0, 1):
+            k2 = keys + (a << 32) + b
+            pos = np.clip(np.searchsorted(uniq, k2), 0, uniq.size - 1)
+            hit = uniq[pos] == k2
+            s_r[hit] += rsum[pos[hit]]
+            s_n[hit] += cnt[pos[hit]]
+    off = np.where(s_n > 0, s_r / np.maximum(s_n, 1.0), 0.0)
+    return np.abs(r - off)
+
+
 def _assign(
     p: np.ndarray,
     cov: np.ndarray | None,
@@ -479,9 +513,10 @@ def _assign(
     # normal) goes to the nearest plane, but never away from a plane whose normal it shares (the
     # foot of a facade is nearer the wall than the warped road's plane, yet it is road)
     shared = np.zeros(n_all, bool)
+    surfs = [_local_surface(p, f) for f in planes]
     for k, f in enumerate(planes):
         owner[f.inliers] = k
-        best[f.inliers] = np.abs(p[f.inliers] @ f.normal - f.offset)
+        best[f.inliers] = _local_dist(p, f.inliers, f, surfs[k])
         shared[f.inliers] = np.abs(nrm[f.inliers] @ f.normal) >= cosmin
     thr = np.zeros(len(planes))
     for k, f in enumerate(planes):
@@ -497,17 +532,18 @@ def _assign(
         if cand.size == 0:
             continue
         agree = np.abs(nrm[cand] @ n) >= cosmin
-        edge = dist[cand] < max(s.edge_rms * f.rms_m, tmin)
+        loc = _local_dist(p, cand, f, surfs[k])
+        edge = loc < max(s.edge_rms * f.rms_m, tmin)
         take = (agree | edge) & (
-            (agree & ~shared[cand]) | ((agree == shared[cand]) & (dist[cand] < best[cand]))
+            (agree & ~shared[cand]) | ((agree == shared[cand]) & (loc < best[cand]))
         )
-        cand, agree = cand[take], agree[take]
+        cand, agree, loc = cand[take], agree[take], loc[take]
         keys = _cells(p[cand] @ _plane_axes(n).T, f.cell)
         pos = np.clip(np.searchsorted(patch, keys), 0, patch.size - 1)
         inside = patch[pos] == keys
-        cand, agree = cand[inside], agree[inside]
+        cand, agree, loc = cand[inside], agree[inside], loc[inside]
         owner[cand] = k
-        best[cand] = dist[cand]
+        best[cand] = loc
         shared[cand] = agree
     normals: list[np.ndarray] = []
     offsets: list[float] = []
