@@ -165,6 +165,58 @@ def test_gaps_joined_when_occluded_not_when_a_hole() -> None:
     assert merge_across_gaps(p, lab, None)[1] == 0
 
 
+def test_gaps_join_a_warped_wall_across_a_wide_occlusion() -> None:
+    """A wall bowed by the trajectory (its two pieces' normals 2 deg apart, continuous across the
+    gap) hidden over 5 m by a post: one plane (the old 1.5 deg / 4 m left it in two)."""
+    from mobilemap.model.gaps import GapSettings, merge_across_gaps
+
+    rng = np.random.default_rng(8)  # test seed
+    k = math.radians(2.0) / (2 * 13.0)  # y = 10 + k (x - 10.5)^2: slopes 2 deg apart at x 4, 17
+    pieces = []
+    for u0, u1 in ((0.0, 8.0), (13.0, 21.0)):
+        u, z = np.meshgrid(np.arange(u0, u1, 0.05), np.arange(0.0, 6.0, 0.05), indexing="ij")
+        uu = u.ravel()
+        y = 10.0 + k * (uu - 10.5) ** 2 + rng.normal(0.0, 0.005, uu.size)
+        pieces.append(np.c_[uu, y, z.ravel()])
+    a, b = pieces
+    u, z = np.meshgrid(np.arange(8.0, 13.0, 0.05), np.arange(0.0, 6.0, 0.05), indexing="ij")
+    post = np.c_[u.ravel(), np.full(u.size, 5.0), 2.0 + (z.ravel() - 2.0) * 0.5]
+    p = np.vstack([a, b, post])
+    view = np.c_[p[:, 0], np.zeros(len(p)), np.full(len(p), 2.0)]
+    lab = np.r_[np.zeros(len(a), np.int64), np.ones(len(b), np.int64), np.full(len(post), -1)]
+    out, joined = merge_across_gaps(p, lab, view)
+    n_wall = len(a) + len(b)
+    assert joined == 1 and np.all(out[:n_wall] == 0) and np.all(out[n_wall:] < 0)
+    old = GapSettings(max_gap_m=4.0, angle_deg=1.5)
+    assert merge_across_gaps(p, lab, view, old)[1] == 0
+
+
+def test_assignment_follows_the_local_surface() -> None:
+    """A road and a wall whose foot (x 0-6, 1 m high) the trajectory moved 5 cm off the wall's
+    plane: the foot's points stay on the wall's plane, the nearest to them of its local surface
+    (its points' mean residual about them), rather than going to the strips along the corner that
+    are nearer than the wall's plane itself (81 % of them on the wall before, 91 % now)."""
+    from mobilemap.model.normals import local_shape
+    from mobilemap.model.ransac import segment_planes
+
+    rng = np.random.default_rng(9)  # test seed
+    gx, gy = np.meshgrid(np.arange(-5.0, 25.0, 0.05), np.arange(0.0, 9.95, 0.05), indexing="ij")
+    road = np.c_[gx.ravel(), gy.ravel(), rng.normal(0.0, 0.003, gx.size)]
+    wx, wz = np.meshgrid(np.arange(-5.0, 25.0, 0.05), np.arange(0.0, 8.0, 0.025), indexing="ij")
+    wx, wz = wx.ravel(), wz.ravel()
+    foot = (wx >= 0.0) & (wx < 6.0) & (wz < 1.0)
+    wall = np.c_[wx, 10.0 - 0.05 * foot + rng.normal(0.0, 0.003, wx.size), wz]
+    p = np.vstack([road, wall])
+    cov = np.tile([1e-4, 1e-4, 1e-4, 0.0, 0.0, 0.0], (len(p), 1))
+    seg = segment_planes(p, cov, local_shape(p), 0.05)
+    lw, lr = seg.labels[len(road) :], seg.labels[: len(road)]
+    wall_id = np.bincount(lw[lw >= 0]).argmax()
+    assert np.mean(lw[foot & (wz > 0.05)] == wall_id) > 0.88
+    assert np.mean(lw[~foot] == wall_id) > 0.98
+    # the road keeps its own points
+    assert np.mean(lr == np.bincount(lr[lr >= 0]).argmax()) > 0.98
+
+
 def test_profiles_every_interval() -> None:
     col = np.repeat(np.arange(100), 20)
     t = np.repeat(np.arange(100) * 0.3, 20)
