@@ -217,6 +217,40 @@ def test_assignment_follows_the_local_surface() -> None:
     assert np.mean(lr == np.bincount(lr[lr >= 0]).argmax()) > 0.98
 
 
+def test_small_plane_amid_foliage_is_a_crown_face() -> None:
+    """A 150-point flat patch inside a crown (the relaxed pass' plane on a dense crown's face, no
+    zero-point neighbour) is left out as foliage; the same patch beside a facade stays a plane."""
+    from mobilemap.model.plane_fit import fit_weighted_plane
+    from mobilemap.model.street import ModelSettings, _drop_crown_faces
+
+    rng = np.random.default_rng(10)  # test seed
+    patch = np.c_[rng.uniform(0, 1.5, 150), rng.normal(0, 0.01, 150), rng.uniform(0, 1.5, 150)]
+    crown = rng.normal(0.0, 1.0, (3000, 3)) * [1.5, 1.5, 1.5] + [0.75, 1.0, 0.75]
+    gx, gz = np.meshgrid(np.arange(-3.0, 5.0, 0.05), np.arange(-2.0, 4.0, 0.05), indexing="ij")
+    facade = np.c_[gx.ravel(), np.full(gx.size, 0.8), gz.ravel()]
+    s = ModelSettings()
+    for around, is_veg, dropped in ((crown, True, True), (facade, False, False)):
+        p = np.vstack([patch, around])
+        idx_p = np.arange(150)
+        idx_a = np.arange(150, len(p))
+        fits = [(0, fit_weighted_plane(p[idx_p]), idx_p)]
+        labels = np.full(len(p), -1, np.int64)
+        labels[idx_p] = 0
+        veg = np.zeros(len(p), bool)
+        if is_veg:
+            veg[idx_a] = True
+        else:  # the facade a large plane
+            fits.append((1, fit_weighted_plane(p[idx_a]), idx_a))
+            labels[idx_a] = 1
+        notes: list[str] = []
+        out, cls, por = _drop_crown_faces(
+            p, fits, [6] * len(fits), np.zeros(0, np.int64), veg, labels, s, notes
+        )
+        assert (len(out) == len(fits) - 1) == dropped
+        assert np.all(labels[idx_p] == -1) == dropped and np.all(veg[idx_p]) == dropped
+        assert bool(notes) == dropped
+
+
 def test_profiles_every_interval() -> None:
     col = np.repeat(np.arange(100), 20)
     t = np.repeat(np.arange(100) * 0.3, 20)

@@ -51,6 +51,10 @@ class ModelSettings:
     horizontal_deg: float = 15.0
     max_plane_scatter: float = 0.05
     screen_min_points: int = 2000
+    #: a small plane amid foliage (most points within the radius vegetation) is a crown's face
+    crown_radius_m: float = 1.0
+    crown_share: float = 0.5
+    crown_max_points_factor: float = 2.0
     #: the scanner's independent error at range R (sd const + per_m * R along the beam, angle
     #: sd * R across): the weights of the final fits when the viewpoints are known
     range_sd_const_m: float = 0.002
@@ -133,6 +137,54 @@ def _ground_height(p: np.ndarray, mask: np.ndarray, cell: float) -> np.ndarray:
     fi = np.column_stack([filled // shape[1], filled % shape[1]])
     _, near = cKDTree(fi).query(ij)
     return np.asarray(g[filled[near]])
+
+
+def _drop_crown_faces(
+    p: np.ndarray,
+    fits: list[tuple[int, PlaneFit, np.ndarray]],
+    plane_cls: list[int],
+    porous: np.ndarray,
+    veg: np.ndarray,
+    labels: np.ndarray,
+    s: ModelSettings,
+    notes: list[str],
+) -> tuple[list[tuple[int, PlaneFit, np.ndarray]], list[int], np.ndarray]:
+    """The small planes (under ``crown_max_points_factor`` times a plane's least points) amid
+    foliage, faces of a dense crown the relaxed pass took for a plane (no zero-point neighbour
+    gives them away), left out: their points become foliage. Amid foliage: at least
+    ``crown_share`` of the points within ``crown_radius_m`` of the plane's points (those of the
+    small planes left out) are vegetation. ``veg``, ``labels`` updated in place."""
+    least = s.crown_max_points_factor * s.ransac.min_points
+    small = [j for j, (_, _, idx) in enumerate(fits) if idx.size < least]
+    if not small or not veg.any():
+        return fits, plane_cls, porous
+    from scipy.spatial import cKDTree
+
+    # the points that can tell: foliage, free points, the larger planes' (the other small
+    # planes, faces of the same crown, left out)
+    in_small = np.zeros(p.shape[0], bool)
+    for j in small:
+        in_small[fits[j][2]] = True
+    tree_all, tree_veg = cKDTree(p[~in_small]), cKDTree(p[veg & ~in_small])
+    drop = set()
+    for j in small:
+        q = p[fits[j][2]]
+        n_all = np.sum(tree_all.query_ball_point(q, s.crown_radius_m, return_length=True))
+        n_veg = np.sum(tree_veg.query_ball_point(q, s.crown_radius_m, return_length=True))
+        if n_all > 0 and n_veg >= s.crown_share * n_all:
+            drop.add(j)
+    if not drop:
+        return fits, plane_cls, porous
+    notes.append(f"{len(drop)} small planes amid foliage taken as faces of a crown")
+    keep = [j for j in range(len(fits)) if j not in drop]
+    new_of = {j: k for k, j in enumerate(keep)}
+    labels[:] = -1
+    for j in drop:
+        veg[fits[j][2]] = True
+    for k, j in enumerate(keep):
+        labels[fits[j][2]] = k
+    por = np.array([new_of[int(x)] for x in porous if int(x) in new_of], np.int64)
+    return [fits[j] for j in keep], [plane_cls[j] for j in keep], por
 
 
 def model_cloud(
@@ -286,6 +338,7 @@ def model_cloud(
         cls[idx] = plane_cls[j]
     veg, porous = vegetation_mask(p, labels, zero_neighbour, shape.scatter, building, s.vegetation)
     veg |= porous_pts
+    fits, plane_cls, porous = _drop_crown_faces(p, fits, plane_cls, porous, veg, labels, s, notes)
     if zero_neighbour is None:
         notes.append("no zero_neighbour flags: vegetation from the points' scatter alone")
     vcls = np.where(above < 0.5, LOW_VEG, np.where(above < 2.0, MEDIUM_VEG, HIGH_VEG))
