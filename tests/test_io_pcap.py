@@ -520,3 +520,27 @@ def test_fallback_by_order_without_data_port_replies(tmp_path: Path) -> None:
     assert [f.data for f in cap.files] == list(files.values())
     assert [f.announcement_index for f in cap.files] == list(range(6))
     assert res.report.rejected == 0
+
+
+def test_bin_names_equal_the_single_pattern_in_linear_time() -> None:
+    """The announcement finder gives ``re.finditer``'s matches of the one pattern it replaces
+    (names, ends, order) on random bytes rich in name characters, and reads a 2 MB run of
+    letters with no end, for which the backtracking pattern needed hours (34 s for 40 kB)."""
+    import re
+
+    from mobilemap.io.pcap import bin_names
+
+    pattern = re.compile(rb"[A-Za-z0-9_\-.~+/\\:]*[A-Za-z0-9_\-~+]\.bin(?![A-Za-z0-9_\-])", re.I)
+    rng = np.random.default_rng(5)
+    tokens = [b"a", b"Z", b"9", b".", b"/", b"\\", b":", b"~", b"+", b"-", b"_", b" ", b"\x00"]
+    tokens += [b"\xff", b".bin", b".BIN", b".bIn", b"x.bin", b"n"]
+    n_found = 0
+    for _ in range(3000):
+        data = b"".join(tokens[i] for i in rng.integers(0, len(tokens), rng.integers(0, 40)))
+        want = [(m.end(), m.group()) for m in pattern.finditer(data)]
+        assert bin_names(data) == want, data
+        n_found += len(want)
+    assert n_found > 500  # the alphabet makes names often: the cases are exercised
+    assert bin_names(b"x" * 2_000_000) == []
+    long_name = b"d/" * 1_000_000 + b"scan_7.bin"
+    assert bin_names(b"\x00" + long_name + b"\x00") == [(len(long_name) + 1, long_name)]

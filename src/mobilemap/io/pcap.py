@@ -81,7 +81,20 @@ _EPSV = re.compile(rb"\((.)\1\1(\d{1,5})\1\)")
 _REPLY = re.compile(rb"^(\d{3})[ -]")
 _GREETING = re.compile(rb"^220[ -]")
 _COMMAND = re.compile(rb"^([A-Za-z]{3,4})(?: +(.*))?$")
-_BIN_NAME = re.compile(rb"[A-Za-z0-9_\-.~+/\\:]*[A-Za-z0-9_\-~+]\.bin(?![A-Za-z0-9_\-])", re.I)
+# A name is a run of path characters ending in ``<c>.bin`` (``<c>`` not a separator or dot) not
+# followed by a name character; in a run with several such ends the name goes to the last one.
+# Found from the ``.bin`` ends (a literal: a fast scan) and the runs about them, in linear time:
+# the single pattern ``[path]*[c]\.bin(?!...)`` backtracks from every start of a run without
+# an end (quadratic: 34 s for 40 kB of letters) and tries every byte of a stream, 0.45 s for a
+# 16 MB zero-filled gap (fuzz input 180737 of seed 23, 7 kB, over 1 s of CPU in all).
+_NAME_CHARS = np.zeros(256, dtype=bool)
+_NAME_CHARS[
+    np.frombuffer(
+        b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.~+/\\:", np.uint8
+    )
+] = True
+_NAME_END = re.compile(rb"\.bin(?![A-Za-z0-9_\-])", re.I)  # a literal first: a fast scan
+_NAME_LAST = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-~+")
 _PRINTABLE = bytes(range(0x20, 0x7F)) + b"\r\n\t"
 
 #: Segments longer than this must be mostly printable to count as a generic announcement, bytes.
@@ -323,14 +336,36 @@ def _parse_eprt(arg: bytes) -> tuple[str | None, int] | None:
     return parts[2].decode("ascii", "replace"), int(parts[3])
 
 
+def bin_names(data: bytes) -> list[tuple[int, bytes]]:
+    r"""Every ``.bin`` file name in ``data``: (offset just past the name, the name's bytes).
+
+    The same matches, in the same order, as ``re.finditer`` of
+    ``[A-Za-z0-9_\-.~+/\\:]*[A-Za-z0-9_\-~+]\.bin(?![A-Za-z0-9_\-])`` (case-insensitive),
+    in time linear in ``len(data)``.
+    """
+    ends = np.asarray(
+        [m.end() for m in _NAME_END.finditer(data, 1) if data[m.start() - 1] in _NAME_LAST],
+        dtype=np.int64,
+    )
+    if not len(ends):
+        return []
+    in_run = _NAME_CHARS[np.frombuffer(data, dtype=np.uint8)].view(np.int8)
+    starts = np.flatnonzero(np.diff(in_run, prepend=np.int8(0)) == 1)
+    run = np.searchsorted(starts, ends - 5, side="right") - 1  # an end's 5 bytes lie in one run
+    last = np.r_[run[1:] != run[:-1], True]  # greedy: the name goes to its run's last end
+    return [
+        (int(e), data[int(starts[r]) : int(e)]) for e, r in zip(ends[last], run[last], strict=True)
+    ]
+
+
 def _generic_candidates(stream: TcpStream) -> list[_Candidate]:
     data = stream.data
     out: list[_Candidate] = []
-    matches = list(_BIN_NAME.finditer(data))
+    matches = bin_names(data)
     if not matches:
         return out
-    segs = stream.first_arrivals(np.asarray([m.end() - 1 for m in matches], dtype=np.int64))
-    for m, k in zip(matches, segs.tolist(), strict=True):
+    segs = stream.first_arrivals(np.asarray([end - 1 for end, _ in matches], dtype=np.int64))
+    for (_, raw_name), k in zip(matches, segs.tolist(), strict=True):
         if k < 0:
             continue
         s = stream.segments[k]
@@ -342,7 +377,7 @@ def _generic_candidates(stream: TcpStream) -> list[_Candidate]:
             chunk = data[a : a + ln]
             if len(chunk.translate(None, _PRINTABLE)) > ln // 4:
                 continue
-        name = _basename(m.group().decode("ascii"))
+        name = _basename(raw_name.decode("ascii"))
         if len(name) <= 4:
             continue
         out.append(
