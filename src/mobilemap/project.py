@@ -569,7 +569,9 @@ class PhotoOptions(_Model):
     #: alone cannot tell from the points' depth; the trajectory's errors mostly cancel in it),
     #: with this sd besides the laser points' spread and the trajectory's share
     #: (mobilemap.photo.laser_ranges); on simulated boulevard surveys 41-48 the yaw at the photo
-    #: epochs came to 0.045 deg RMS from 0.063 without them (the 3 cm floor was set, not tuned)
+    #: epochs came to 0.045 deg RMS from 0.063 without them. The 3 cm floor, tried later on 42-48
+    #: (41 has no photo times): fused yaw 0.0320 deg RMS at 0.75 cm, 0.0326 at 1.5, 0.0307 at 3,
+    #: 0.0336 at 6 (NEES/dof 1.25, 1.22, 1.19, 1.14): flat, 3 cm kept
     laser_ranges: bool = True
     laser_range_sd_m: _Positive = 0.03
     #: the trajectory's errors between photos (priors and fusion, mobilemap.photo.priors): a
