@@ -87,14 +87,10 @@ _COMMAND = re.compile(rb"^([A-Za-z]{3,4})(?: +(.*))?$")
 # the single pattern ``[path]*[c]\.bin(?!...)`` backtracks from every start of a run without
 # an end (quadratic: 34 s for 40 kB of letters) and tries every byte of a stream, 0.45 s for a
 # 16 MB zero-filled gap (fuzz input 180737 of seed 23, 7 kB, over 1 s of CPU in all).
-_NAME_CHARS = np.zeros(256, dtype=bool)
-_NAME_CHARS[
-    np.frombuffer(
-        b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.~+/\\:", np.uint8
-    )
-] = True
-_NAME_END = re.compile(rb"\.bin(?![A-Za-z0-9_\-])", re.I)  # a literal first: a fast scan
 _NAME_LAST = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-~+")
+_NAME_CHARS = np.zeros(256, dtype=bool)
+_NAME_CHARS[list(_NAME_LAST | frozenset(b"./\\:"))] = True  # a name's run: separators, dots too
+_NAME_END = re.compile(rb"\.bin(?![A-Za-z0-9_\-])", re.I)  # a literal first: a fast scan
 _PRINTABLE = bytes(range(0x20, 0x7F)) + b"\r\n\t"
 
 #: Segments longer than this must be mostly printable to count as a generic announcement, bytes.
