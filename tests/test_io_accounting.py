@@ -380,3 +380,54 @@ def test_laz_items_that_do_not_make_the_point_record_are_refused(tmp_path):
     p.write_bytes(bytes(b))
     with pytest.raises(MobilemapError, match="items describe 0-byte points, the header 67"):
         read_las(p, on_error="skip")
+
+
+def test_laz_chunk_table_claiming_more_bytes_than_the_file_is_refused_fast(tmp_path):
+    """Found by benchmarks/fuzz.py: a chunk table whose one chunk claims 1.9 GB (garbage after
+    the table's header) made lazrs' parallel decoder allocate it for 25 points (9 s, 2 GB)."""
+    import io
+    import struct
+    import time
+
+    import laspy
+    import lazrs
+
+    from mobilemap.io.las import read_las
+
+    p, b = _small_las(tmp_path, ".laz")
+    start = struct.unpack_from("<I", b, 96)[0]
+    table = struct.unpack_from("<q", b, start)[0]
+    with laspy.open(p) as r:
+        vlr = next(v for v in r.header.vlrs if v.user_id == "laszip encoded")
+    lv = lazrs.LazVlr(bytes(vlr.record_data))
+    with open(p, "rb") as fh:
+        fh.seek(start)
+        (entry,) = lazrs.read_chunk_table(fh, lv)
+    assert entry[1] <= table - start - 8  # what laspy writes fits
+    fake = io.BytesIO()
+    lazrs.write_chunk_table(fake, [(entry[0], 1_913_911_105)], lv)
+    p.write_bytes(bytes(b[:table]) + fake.getvalue())
+    t0 = time.perf_counter()
+    for policy in ("raise", "skip"):
+        with pytest.raises(MobilemapError, match="1 chunks claim 1913911105 bytes"):
+            read_las(p, on_error=policy)
+    assert time.perf_counter() - t0 < 0.5
+
+
+def test_laz_item_of_the_wrong_size_for_its_type_is_refused(tmp_path):
+    """Found by benchmarks/fuzz.py: the extra-bytes item (BYTE14, 37 bytes) retyped RGBNIR14 (8
+    bytes) still made a 67-byte record, but lazrs read the layer sizes 29 bytes early and
+    allocated 2 GB, an abort under a memory limit."""
+    import struct
+
+    from mobilemap.io.las import read_las
+
+    p, b = _small_las(tmp_path, ".laz")
+    data = b.index(b"laszip encoded") + 16 + 2 + 2 + 32
+    n_items = struct.unpack_from("<H", b, data + 32)[0]
+    last = data + 34 + 6 * (n_items - 1)
+    assert struct.unpack_from("<HH", b, last) == (14, 37)
+    struct.pack_into("<H", b, last, 12)
+    p.write_bytes(bytes(b))
+    with pytest.raises(MobilemapError, match="item type 12 of 37 bytes .expected 8."):
+        read_las(p, on_error="skip")

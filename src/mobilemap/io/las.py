@@ -28,6 +28,7 @@ from types import TracebackType
 from typing import Any
 
 import laspy
+import lazrs
 import numpy as np
 
 from mobilemap.crs_text import crs_from_text
@@ -215,6 +216,8 @@ def iter_las_chunks(
         header = reader.header
         names = set(header.point_format.dimension_names)
         wkt = _header_crs_wkt(header, report)
+        if header.are_points_compressed:
+            _check_laz_chunk_table(path, header)
         kind: str | None = None
         for pts in reader.chunk_iterator(chunk_size):
             if kind is None and "gps_time" in names:
@@ -334,15 +337,42 @@ def _check_laz_chunk_table(path: Path, header: Any) -> None:
             return  # no table in the file (cut short): lazrs reads the chunks in sequence
         fh.seek(table)
         version, n_chunks = struct.unpack("<II", fh.read(8))
-    most = max(int(header.point_count), 1)
+    # every chunk holds at least one point and one byte
+    most = max(min(int(header.point_count), table - start - 8), 1)
     if version != 0 or n_chunks > most:
         raise ParseError(
             f"damaged LAZ chunk table: version {version}, {n_chunks} chunks for"
-            f" {header.point_count} points (expected version 0, at most one chunk a point)",
+            f" {header.point_count} points in {table - start - 8} bytes (expected version 0,"
+            " at most one chunk a point and a byte)",
             source=path,
             offset=table,
         )
+    _check_laz_chunk_bytes(path, header, start, table)
     _check_laz_layers(path, header, start + 8, table, n_chunks)
+
+
+def _check_laz_chunk_bytes(path: Path, header: Any, start: int, table: int) -> None:
+    """The chunks' compressed sizes in the table must add up to the bytes before it (the
+    parallel decoder allocates each chunk's claimed size before reading it)."""
+    try:
+        vlr = lazrs.LazVlr(_laszip_vlr(header))
+        with open(path, "rb") as fh:
+            fh.seek(start)
+            entries = lazrs.read_chunk_table(fh, vlr)
+    except BaseException as exc:  # noqa: BLE001 - a Rust panic is pyo3's PanicException
+        if not isinstance(exc, Exception) and type(exc).__name__ != "PanicException":
+            raise
+        raise ParseError(
+            f"damaged LAZ chunk table ({type(exc).__name__}: {exc})", source=path, offset=table
+        ) from exc
+    claimed = sum(int(n_bytes) for _, n_bytes in entries)
+    if claimed > table - start - 8:
+        raise ParseError(
+            f"damaged LAZ chunk table: its {len(entries)} chunks claim {claimed} bytes, the"
+            f" file holds {table - start - 8} bytes of chunks",
+            source=path,
+            offset=table,
+        )
 
 
 #: Bytes a chunk of decoded points may take beyond the file's own points (lazrs allocates a chunk).
@@ -373,6 +403,13 @@ def _check_laz_chunk_size(path: Path, header: Any) -> None:
         return
     raw = max(int(header.point_format.size), 1)
     if len(data) >= 34:  # the items' sizes add up to a point record (lazrs allocates by them)
+        for typ, size, _ in _laszip_items(data):
+            if _ITEM_BYTES.get(typ, size) != size:  # lazrs reads its own size: a shifted stream
+                raise ParseError(
+                    f"damaged LAZ header: laszip item type {typ} of {size} bytes (expected"
+                    f" {_ITEM_BYTES[typ]})",
+                    source=path,
+                )
         described = sum(size for _, size, _ in _laszip_items(data))
         if described != raw:  # no item at all: lazrs divides by zero (a Rust panic)
             raise ParseError(
@@ -393,6 +430,10 @@ def _check_laz_chunk_size(path: Path, header: Any) -> None:
             source=path,
         )
 
+
+#: Bytes of the fixed-size laszip items: POINT10, GPSTIME11, RGB12, WAVEPACKET13, POINT14,
+#: RGB14, RGBNIR14, WAVEPACKET14 (BYTE and BYTE14 have the extra bytes' size).
+_ITEM_BYTES = {6: 20, 7: 8, 8: 6, 9: 29, 10: 30, 11: 6, 12: 8, 13: 29}
 
 #: Layers of the LAZ 1.4 (item version 3) items: POINT14, RGB14, RGBNIR14, WAVEPACKET14.
 _LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
