@@ -407,3 +407,82 @@ def test_run_with_model_option(tmp_path: Path) -> None:
     assert (out / "products" / "cloud-model.laz") in st[0].outputs
     lines = (out / "products" / "planes.csv").read_text().splitlines()
     assert len(lines) == st[0].accounting["planes"] + 1
+
+
+def test_facade_set_back_from_its_neighbour_is_its_own_plane() -> None:
+    """Two touching facades 5 cm apart (a setback the cloud's 1 cm noise and thresholds of a few
+    cm hide) are two planes; the same wall without the setback is one. Before, one candidate
+    took both (neighbouring cells' distances within 8 cm) and the merge of touching planes
+    joined them again (centroids within 6 cm): with those settings they are one plane."""
+    from mobilemap.model.normals import local_shape
+    from mobilemap.model.ransac import RansacSettings, segment_planes
+
+    rng = np.random.default_rng(12)  # test seed
+    u, z = np.meshgrid(np.arange(0.0, 16.0, 0.17), np.arange(0.0, 6.0, 0.03), indexing="ij")
+    uu, zz = u.ravel(), z.ravel()
+    right = uu >= 7.0
+    road = np.c_[rng.uniform(-1, 17, 8000), rng.uniform(0, 9.9, 8000), rng.normal(0, 0.01, 8000)]
+    for setback in (0.05, 0.0):
+        wall = np.c_[uu, 10.0 + setback * right + rng.normal(0.0, 0.01, uu.size), zz]
+        p = np.vstack([wall, road])
+        cov = np.tile([9e-4, 9e-4, 9e-4, 0.0, 0.0, 0.0], (len(p), 1))
+        lab = segment_planes(p, cov, local_shape(p), 0.17).labels[: len(wall)]
+        main_l = np.bincount(lab[~right & (lab >= 0)]).argmax()
+        main_r = np.bincount(lab[right & (lab >= 0)]).argmax()
+        assert (main_l != main_r) == (setback > 0)
+        assert np.mean(lab[~right] == main_l) > 0.95 and np.mean(lab[right] == main_r) > 0.95
+    old = RansacSettings(step_m=0.08, step_sd=0.0, merge_step_m=9.0)
+    wall = np.c_[uu, 10.0 + 0.05 * right + rng.normal(0.0, 0.01, uu.size), zz]
+    p = np.vstack([wall, road])
+    cov = np.tile([9e-4, 9e-4, 9e-4, 0.0, 0.0, 0.0], (len(p), 1))
+    lab = segment_planes(p, cov, local_shape(p), 0.17, old).labels[: len(wall)]
+    assert (
+        np.bincount(lab[~right & (lab >= 0)]).argmax()
+        == np.bincount(lab[right & (lab >= 0)]).argmax()
+    )
+
+
+def test_merge_of_a_noisy_slab_piece_tilted_a_few_degrees() -> None:
+    """A 1 m slab in two touching pieces, one noisy (6 cm, seen from far below) and tilted 3 deg
+    by the trajectory about the slab's axis: one plane (the old 2 deg limit kept two); the same
+    pieces 15 cm apart where they meet (a step) stay two."""
+    from mobilemap.model.ransac import (
+        RansacSettings,
+        _cells,
+        _dilated,
+        _Found,
+        _merge,
+        _plane_axes,
+    )
+
+    rng = np.random.default_rng(13)  # test seed
+    x, y = np.meshgrid(np.arange(0.0, 20.0, 0.1), np.arange(0.0, 1.0, 0.05), indexing="ij")
+    x, y = x.ravel(), y.ravel()
+    in_a = x < 12.0
+    tilt = math.tan(math.radians(3.0))
+    s = RansacSettings()
+    for step, merged in ((0.0, True), (0.15, False)):
+        z = np.where(in_a, (y - 0.5) * tilt + rng.normal(0, 0.06, x.size), step)
+        z = z + np.where(in_a, 0.0, rng.normal(0, 0.01, x.size))
+        p = np.c_[x, y, z]
+        planes = []
+        for m in (in_a, ~in_a):
+            idx = np.flatnonzero(m)
+            f = fit_weighted_plane(p[idx])
+            keys = np.unique(_cells(p[idx] @ _plane_axes(f.normal).T, 0.3))
+            planes.append(
+                _Found(
+                    f.normal,
+                    float(f.normal @ f.centre_m),
+                    _dilated(keys),
+                    0.3,
+                    0.3,
+                    idx,
+                    float(idx.size) * 0.005,
+                    f.rms_m,
+                )  # fmt: skip
+            )
+        ang = math.degrees(math.acos(abs(float(planes[0].normal @ planes[1].normal))))
+        assert ang > s.merge_angle_deg
+        assert (len(_merge(p, None, planes, s)) == 1) == merged
+        assert len(_merge(p, None, planes, RansacSettings(merge_wide_deg=2.0))) == 2

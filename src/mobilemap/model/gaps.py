@@ -53,6 +53,12 @@ class GapSettings:
     patch_normal_deg: float = 20.0
     patch_step_m: float = 0.5
     patch_min_points: int = 20
+    #: pieces closer than step_gap_m whose local planes meet at a step (their heights at the
+    #: closest approach more than step_m and step_sd sds apart) are two surfaces: a facade set
+    #: back a few cm from its neighbour's, a sidewalk above the road
+    step_gap_m: float = 1.0
+    step_m: float = 0.025
+    step_sd: float = 4.0
     seed: int = 0
 
 
@@ -144,6 +150,8 @@ def merge_across_gaps(
             c, n, rj = _svd(np.vstack([p[la], p[lb]]))
             if rj > s.rms_factor * max(ra, rb) + s.rms_add_m:
                 continue
+            if gap <= s.step_gap_m and _step(p[la], p[lb], 0.5 * (pa + pb), n, s):
+                continue
             if gap > s.touch_m:
                 if viewpoint_m is None:
                     continue
@@ -155,6 +163,22 @@ def merge_across_gaps(
     _, new = np.unique(roots, return_inverse=True)
     out = np.where(lab >= 0, new[np.clip(lab, 0, None)], -1).astype(np.int64)
     return out, joined
+
+
+def _step(qa: np.ndarray, qb: np.ndarray, mid: np.ndarray, n: np.ndarray, s: GapSettings) -> bool:
+    """Whether the local planes of ``qa`` and ``qb`` lie at a step where they meet: their
+    heights along ``n`` at ``mid`` more than ``step_m`` and ``step_sd`` sds apart (a plane warped
+    by the trajectory is continuous where its pieces touch: scanned in the same seconds)."""
+    h, var = [], 0.0
+    for q in (qa, qb):
+        c, nq, rms = _svd(q)
+        cos = float(nq @ n)
+        if abs(cos) < 0.5:
+            return False
+        h.append(float(nq @ (c - mid)) / cos)
+        var += rms * rms / q.shape[0]
+    step = abs(h[0] - h[1])
+    return step > s.step_m and step > s.step_sd * math.sqrt(var)
 
 
 def _occluded(

@@ -44,7 +44,10 @@ class RansacSettings:
     max_threshold_resolution: float = 1.0
     max_threshold_floor_m: float = 0.08
     max_threshold_cap_m: float = 0.1
-    step_m: float = 0.08
+    #: neighbouring patch cells whose median distances to the plane differ by more than step_m
+    #: and step_sd sds are not connected (a curb, a facade set back from its neighbour's)
+    step_m: float = 0.015
+    step_sd: float = 4.0
     normal_tolerance_deg: float = 20.0
     seed_planarity: float = 0.2
     candidates: int = 64
@@ -56,6 +59,13 @@ class RansacSettings:
     merge_angle_deg: float = 2.0
     merge_rms: float = 3.0
     merge_min_m: float = 0.06
+    #: two touching planes whose points meet at a step (medians along the normal apart by this
+    #: or by merge_step_sd of its sd) are two surfaces: a facade set back 5 cm from its
+    #: neighbour's, a sidewalk a curb above the road
+    merge_step_m: float = 0.025
+    merge_wide_deg: float = 6.0
+    merge_joint_rms: float = 1.25
+    merge_step_sd: float = 4.0
     edge_rms: float = 2.5
     tries: int = 10
     refit_sample: int = 150_000
@@ -161,36 +171,66 @@ def _cells(uv: np.ndarray, cell: float) -> np.ndarray:
 
 
 def _largest_patch(
-    uv: np.ndarray, cell: float, r: np.ndarray | None = None, step_m: float = np.inf
+    uv: np.ndarray,
+    cell: float,
+    r: np.ndarray | None = None,
+    step_m: float = np.inf,
+    step_sd: float = 4.0,
 ) -> tuple[np.ndarray, int]:
     """Points of the largest 8-connected patch of occupied cells, and its cell count.
 
-    With ``r`` (the points' signed distances to the plane), neighbouring cells whose mean
-    distances differ by ``step_m`` or more are not connected: a step (a curb between a sidewalk
-    and the road) parts two parallel surfaces that a thick threshold would join.
+    With ``r`` (the points' signed distances to the plane), neighbouring cells whose median
+    distances differ by more than ``step_m`` and ``step_sd`` sds of that difference are not
+    connected: a step (a curb between a sidewalk and the road, a facade set back a few cm from
+    its neighbour's) parts two parallel surfaces that a thick threshold would join. Medians, not
+    means; a cell astride a step (the spread of two levels: twice the plane's and over 2 cm)
+    connects to nothing, nor do cells of few points (under 0.3 times the median count): these
+    join a neighbour's patch afterwards, bridging none.
     """
     keys = _cells(uv, cell)
     uniq, inv = np.unique(keys, return_inverse=True)
     nc = uniq.size
     if nc <= 1:
         return np.ones(uv.shape[0], bool), nc
-    mean_r = (
-        np.zeros(nc)
-        if r is None
-        else np.bincount(inv, r, minlength=nc) / np.bincount(inv, minlength=nc)
-    )
-    rows, cols = [], []
-    for a, b in ((1, -1), (1, 0), (1, 1), (0, 1)):
+    cnt = np.bincount(inv, minlength=nc).astype(float)
+    med = np.zeros(nc)
+    sd2 = np.zeros(nc)
+    if r is not None and math.isfinite(step_m):
+        o = np.lexsort((r, inv))
+        start = np.r_[0, np.cumsum(cnt.astype(np.int64))[:-1]]
+        med = r[o[start + (cnt.astype(np.int64) // 2)]]
+        dev = np.abs(r - med[inv])
+        sd_all = 1.2533 * float(np.mean(dev))
+        sd_c = np.maximum(1.2533 * np.bincount(inv, dev, minlength=nc) / cnt, sd_all)
+        sd2 = (1.25 * sd_c) ** 2 / cnt  # variance of each cell's median
+        # a cell astride the step (two levels, its median anywhere between) has the spread of
+        # both: it connects to nothing
+        astride = (cnt >= 6) & (sd_c > max(2.0 * sd_all, 0.02))
+        sd2[astride] = -np.inf
+    # cells of few points (a patch's border, partial cells) cannot tell a step: they bridge
+    # nothing and join the patch of a neighbour afterwards
+    strong = cnt >= max(2.0, 0.3 * float(np.median(cnt))) if math.isfinite(step_m) else cnt > 0
+    rows, cols, weak_i, weak_j = [], [], [], []
+    for a, b in ((1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1)):
         k2 = uniq + (a << 32) + b
         pos = np.clip(np.searchsorted(uniq, k2), 0, nc - 1)
         hit = uniq[pos] == k2
         i, j = np.flatnonzero(hit), pos[hit]
-        ok = np.abs(mean_r[i] - mean_r[j]) < step_m
+        both = strong[i] & strong[j]
+        weak_i.append(i[~strong[i] & strong[j]])
+        weak_j.append(j[~strong[i] & strong[j]])
+        i, j = i[both], j[both]
+        jump = np.abs(med[i] - med[j])
+        with np.errstate(invalid="ignore"):
+            ok = (jump <= step_m) | (jump <= step_sd * np.sqrt(sd2[i] + sd2[j]))
+        ok &= np.isfinite(sd2[i]) & np.isfinite(sd2[j])
         rows.append(i[ok])
         cols.append(j[ok])
     ri, ci = np.concatenate(rows), np.concatenate(cols)
     g = coo_matrix((np.ones(ri.size), (ri, ci)), shape=(nc, nc))
     _, lab = connected_components(g, directed=False)
+    wi, wj = np.concatenate(weak_i), np.concatenate(weak_j)
+    lab[wi] = lab[wj]  # a weak cell joins (one of) its strong neighbours' patch
     counts = np.bincount(lab[inv], minlength=int(lab.max()) + 1)
     best = int(np.argmax(counts))
     return lab[inv] == best, int((lab == best).sum())
@@ -312,10 +352,14 @@ def segment_planes(
 def _merge(
     p: np.ndarray, cov: np.ndarray | None, planes: list[_Found], s: RansacSettings
 ) -> list[_Found]:
-    """Merge planes that are one surface: normals within ``merge_angle_deg``, each centroid
-    within ``merge_rms`` RMS of the other plane, and patches that touch (a warped facade found in
-    pieces)."""
+    """Merge planes that are one surface (a warped facade found in pieces): patches that touch
+    without a step where they meet (:func:`_junction_step`), and either normals within
+    ``merge_angle_deg`` and each centroid within ``merge_rms`` RMS of the other plane, or normals
+    within ``merge_wide_deg``, a junction with enough points to show no step, and a joint fit
+    hardly worse than the worse piece's (``merge_joint_rms``): a narrow slab's pieces, whose
+    normals the noise and the trajectory tilt several degrees apart."""
     cos_m = math.cos(math.radians(s.merge_angle_deg))
+    cos_w = math.cos(math.radians(s.merge_wide_deg))
     out = list(planes)
     changed = True
     while changed:
@@ -324,23 +368,30 @@ def _merge(
         for i in range(len(out)):
             for j in range(i + 1, len(out)):
                 a, b = out[i], out[j]
-                if abs(float(a.normal @ b.normal)) < cos_m:
+                cos_ab = abs(float(a.normal @ b.normal))
+                if cos_ab < cos_w:
                     continue
+                wide = cos_ab < cos_m
                 # offsets within a few RMS: a parallel surface a curb's height away stays apart
                 rms = max(a.rms_m, b.rms_m, s.min_threshold_m / 2)
                 tol = min(max(s.merge_rms * rms, s.merge_min_m), a.tmax, b.tmax)
-                if abs(float(a.normal @ cen[j]) - a.offset) > tol:
+                if not wide and (
+                    abs(float(a.normal @ cen[j]) - a.offset) > tol
+                    or abs(float(b.normal @ cen[i]) - b.offset) > tol
+                ):
                     continue
-                if abs(float(b.normal @ cen[i]) - b.offset) > tol:
+                near_b = _in_patch(p, b.inliers, a)
+                if not near_b.any():
                     continue
-                keys = _cells(p[b.inliers] @ _plane_axes(a.normal).T, a.cell)
-                pos = np.clip(np.searchsorted(a.patch, keys), 0, a.patch.size - 1)
-                if not np.any(a.patch[pos] == keys):
+                step = _junction_step(p, a, b, near_b, s)
+                if step or (wide and step is None):
                     continue
                 idx = np.concatenate([a.inliers, b.inliers])
                 try:
                     f = fit_weighted_plane(p[idx], None if cov is None else cov[idx])
                 except Exception:  # noqa: BLE001 - cannot be: two planes' points
+                    continue
+                if wide and f.rms_m > s.merge_joint_rms * max(a.rms_m, b.rms_m) + 0.002:
                     continue
                 n, d = f.normal, float(f.normal @ f.centre_m)
                 cell = max(a.cell, b.cell)
@@ -354,6 +405,36 @@ def _merge(
             if changed:
                 break
     return out
+
+
+def _in_patch(p: np.ndarray, idx: np.ndarray, f: _Found) -> np.ndarray:
+    """(len(idx),) bool: the points ``idx`` whose cell in ``f``'s plane is in its (dilated)
+    patch."""
+    keys = _cells(p[idx] @ _plane_axes(f.normal).T, f.cell)
+    pos = np.clip(np.searchsorted(f.patch, keys), 0, f.patch.size - 1)
+    return np.asarray(f.patch[pos] == keys)
+
+
+def _junction_step(
+    p: np.ndarray, a: _Found, b: _Found, near_b: np.ndarray, s: RansacSettings
+) -> bool | None:
+    """Whether the points of ``a`` and ``b`` where they meet (each one's points within a cell of
+    the other's patch) lie at a step along ``a``'s normal: their medians more than
+    ``merge_step_m`` apart and ``merge_step_sd`` sds of that difference. A plane warped by the
+    trajectory is continuous where its pieces meet (scanned in the same seconds); a facade set
+    back from its neighbour, or a sidewalk above the road, is not. Too few points to tell: None."""
+    ib = b.inliers[near_b]
+    ia = a.inliers[_in_patch(p, a.inliers, b)]
+    if ia.size < 10 or ib.size < 10:
+        return None
+    ra, rb = p[ia] @ a.normal - a.offset, p[ib] @ a.normal - a.offset
+    ma, mb = float(np.median(ra)), float(np.median(rb))
+    # sd of a median: 1.25 sd / sqrt(n), the sd from the median absolute deviation
+    sa = 1.4826 * float(np.median(np.abs(ra - ma)))
+    sb = 1.4826 * float(np.median(np.abs(rb - mb)))
+    sd = 1.25 * math.sqrt(sa * sa / ia.size + sb * sb / ib.size)
+    step = abs(mb - ma)
+    return step > s.merge_step_m and step > s.merge_step_sd * sd
 
 
 def _tmax(s: RansacSettings, res: float) -> float:
@@ -406,7 +487,7 @@ def _select(
     cell = max(s.patch_cell_resolution * spacing, s.min_patch_cell_m)
     # the step test on the full cloud only: the sample's sparse cells are too noisy for it
     step = s.step_m if full else math.inf
-    keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell, p[sel] @ n - d, step)
+    keep, ncell = _largest_patch(p[sel] @ _plane_axes(n).T, cell, p[sel] @ n - d, step, s.step_sd)
     return sel[keep], ncell, cell, tmax
 
 
