@@ -195,7 +195,9 @@ def test_assignment_follows_the_local_surface() -> None:
     """A road and a wall whose foot (x 0-6, 1 m high) the trajectory moved 5 cm off the wall's
     plane: the foot's points stay on the wall's plane, the nearest to them of its local surface
     (its points' mean residual about them), rather than going to the strips along the corner that
-    are nearer than the wall's plane itself (81 % of them on the wall before, 91 % now)."""
+    are nearer than the wall's plane itself. The trajectory moves the points smoothly: the shift
+    fades out over 1.5 m about the foot (a 5 cm discontinuity inside a wall reads as a plinth,
+    its own surface, since patches part at steps)."""
     from mobilemap.model.normals import local_shape
     from mobilemap.model.ransac import segment_planes
 
@@ -205,7 +207,9 @@ def test_assignment_follows_the_local_surface() -> None:
     wx, wz = np.meshgrid(np.arange(-5.0, 25.0, 0.05), np.arange(0.0, 8.0, 0.025), indexing="ij")
     wx, wz = wx.ravel(), wz.ravel()
     foot = (wx >= 0.0) & (wx < 6.0) & (wz < 1.0)
-    wall = np.c_[wx, 10.0 - 0.05 * foot + rng.normal(0.0, 0.003, wx.size), wz]
+    out = np.maximum.reduce([np.zeros(wx.size), -wx, wx - 6.0, wz - 1.0])
+    shift = 0.05 * np.clip(1.0 - out / 1.5, 0.0, 1.0)
+    wall = np.c_[wx, 10.0 - shift + rng.normal(0.0, 0.003, wx.size), wz]
     p = np.vstack([road, wall])
     cov = np.tile([1e-4, 1e-4, 1e-4, 0.0, 0.0, 0.0], (len(p), 1))
     seg = segment_planes(p, cov, local_shape(p), 0.05)
