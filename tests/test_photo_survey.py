@@ -10,6 +10,7 @@ none of these).
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -306,3 +307,79 @@ def test_fused_attitude_covariance_is_one_with_correlated_filter_attitude():
     at = np.searchsorted(meas.t_gps_s, times.t_gps_s)
     assert np.all(fused.cov_rpy_rad2[at, 2, 2] < 0.1 * cov[at, 2, 2])
     assert n == len(fused)
+
+
+def _project(root: Path, seed: int) -> tuple[PhotoTimes, TieObservations]:
+    """A project folder that `mobilemap photo` reads: the synthetic survey's measured trajectory,
+    calibration and photo times as products, the camera file, a manual tie list, no cloud."""
+    from mobilemap.pipeline import products
+
+    _, meas, times, ties, _, _ = _survey(seed, n_pts=300)
+    (root / "raw" / "photos").mkdir(parents=True)
+    (root / "products").mkdir()
+    c = CAM
+    (root / "raw" / "camera.toml").write_text(
+        f"[interior]\nwidth_px = {c.width_px}\nheight_px = {c.height_px}\npixel_mm = {c.pixel_mm}\n"
+        f"focal_mm = {c.focal_mm}\nx0_mm = {c.x0_mm}\ny0_mm = {c.y0_mm}\n"
+        f"k1_per_mm2 = {c.k1_per_mm2}\nk2_per_mm4 = {c.k2_per_mm4}\n"
+    )
+    obs = zip(ties.points, ties.files, ties.px, strict=True)
+    rows = [f"{p},{f},{x:.3f},{y:.3f}" for p, f, (x, y) in obs]
+    (root / "raw" / "ties.csv").write_text("point,file,col_px,row_px\n" + "\n".join(rows) + "\n")
+    (root / "project.toml").write_text(
+        'version = 1\ngps_week = 1580\nleap_seconds = 15\n[crs]\noutput = "EPSG:2154"\n'
+        '[raw]\nphotos = "raw/photos"\ncamera = "raw/camera.toml"\n'
+        '[options.photo]\nties = "raw/ties.csv"\ncloud = false\n'
+    )
+    products.write_trajectory(root / "products", replace(meas, method="ekf-rts"), "ekf-rts")
+    products.write_calibration(root / "products" / products.CALIBRATION, CAL, "test")
+    return times, ties
+
+
+def test_photo_step_names_the_photos_it_cannot_orient(tmp_path: Path):
+    """`mobilemap photo` on a project: a photo of the folder that the sync step gave no time
+    (not in products/photos.csv), a camera file without [interior] - each named, no row."""
+    from mobilemap.errors import ConfigError
+    from mobilemap.pipeline import products
+    from mobilemap.pipeline.photo_adjust_step import PHOTO_EO, PHOTO_REPORT, run_photo
+
+    root = tmp_path / "p"
+    times, _ = _project(root, 24)
+    keep = np.arange(len(times)) != 4
+    products.write_photos(
+        root / "products" / products.PHOTOS,
+        PhotoTimes(
+            tuple(np.array(times.names)[keep]),
+            times.t_gps_s[keep],
+            times.sd_t_s[keep],
+            tuple(np.array(times.source)[keep]),
+            times.resolution_s[keep],
+        ),
+    )
+    for n in times.names:
+        (root / "raw" / "photos" / n).write_bytes(b"\x89PNG\r\n\x1a\n not really")
+    run = run_photo(root)
+    gone, why = times.names[4], "no time in photos.csv: not oriented"
+    assert f"skipped {gone}: {why}" in run.summary_lines()
+    assert f"- {gone}: skipped, {why}" in (root / "products" / PHOTO_REPORT).read_text()
+    assert gone not in (root / "products" / PHOTO_EO).read_text()
+    assert sum(s == "adjusted" for s in run.result.eo.source) == len(times) - 1
+    (root / "raw" / "camera.toml").write_text('[camera]\nmodel = "Canon EOS 5D, 28 mm"\n')
+    with pytest.raises(ConfigError, match=r"camera\.toml: no interior orientation"):
+        run_photo(root)
+
+
+def test_detected_ties_without_overlap_reported():
+    """SIFT on photos that share nothing (independent textures): every consecutive pair named
+    as without overlap, direct orientations only, no fused trajectory."""
+    pytest.importorskip("cv2")
+    _, meas, times, _, _, _ = _survey(24, n_pts=50)
+    rng = np.random.default_rng(5)
+    images = {n: rng.integers(0, 256, (CAM.height_px, CAM.width_px), np.uint8) for n in times.names}
+    res = photo_strip(meas, times, CAL, CAM, images, None, "EPSG:2154", OPTS)
+    n_pairs = len(times) - 1
+    first = f"{times.names[0]}/{times.names[1]}"
+    assert f"{n_pairs} consecutive pairs without overlap (first: {first})" in res.warnings
+    assert any("no overlap between the photos" in w for w in res.warnings)
+    assert set(res.eo.source) == {"direct"} and len(res.eo) == len(times)
+    assert res.fused is None and res.bundle is None

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mobilemap.errors import ConfigError, MissingInputError, ParseError
 from mobilemap.io.camera_toml import read_camera_toml
+from mobilemap.io.exif import list_photos
 from mobilemap.io.images import read_grey
 from mobilemap.io.photo_eo_csv import write_photo_eo_csv
 from mobilemap.io.photo_ties_csv import read_ties_csv
@@ -129,6 +130,14 @@ def run_photo(
     )
     if cloud is None:
         res.warnings.append(f"{cloud_path} not found: tie points without laser coordinates")
+    if folder is not None and folder.is_dir():
+        # photos of the folder the sync step gave no time (no file time row, no EXIF time)
+        listed = set(times.names)
+        res.skipped += [
+            (p.name, f"no time in {products.PHOTOS}: not oriented")
+            for p in list_photos(folder)[0]
+            if p.name not in listed
+        ]
     run = PhotoRun(res, chosen)
     eo_path = out / PHOTO_EO
     with products.atomic(eo_path) as tmp:
