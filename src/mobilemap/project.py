@@ -582,6 +582,16 @@ class PhotoOptions(_Model):
     correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.3
     position_correlated_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0
     correlation_time_s: _Positive = 10.0
+    #: the fusion's model of the position errors between photos (the adjustment's priors keep
+    #: the one above): a Gauss-Markov part of this order (2: (1 + x) exp(-x), x = dt / tau, a
+    #: smooth error) and correlation time (None: correlation_time_s). A smoother's position
+    #: error is the integral of its velocity error: on simulated boulevard surveys 42-48 its
+    #: change over 1 / 2.5 / 5 s came to 0.05-0.08 / 0.12-0.19 / 0.21-0.37 of its sd (0.5 at 5 s
+    #: on the worst), the first-order model of 10 s says 0.44 / 0.67 / 0.89: between photos the
+    #: fused position's sd grew to 11-15 cm north for errors of 2 cm (photo cloud Mahalanobis^2
+    #: 1.89, pessimistic); order 2 of 10 s says 0.10 / 0.22 / 0.42
+    fusion_position_order: Literal[1, 2] = 2
+    fusion_position_correlation_time_s: _Positive | None = None
     #: keep the centre's error that an attitude error makes through the camera lever arm
     prior_cross_covariance: bool = True
     #: a manual tie list (point, file, col_px, row_px; relative to the project) used instead of

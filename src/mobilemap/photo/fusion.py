@@ -12,6 +12,12 @@ fusion of eq. 11.29 without its double count: the GNSS/AHRS solution enters once
 the adjustment, and the photos once, through the collinearity. At a photo epoch the trajectory
 takes the adjusted orientation (through the camera's mounting), between photos the correction
 follows the error's correlation, far from them the trajectory keeps its own covariance.
+
+``priors`` may model the position between photos otherwise than the adjustment's priors did
+(``[options.photo] fusion_position_order``: a smooth second-order error): the formula needs only
+that the adjusted orientations' errors (``P_K``, from the images and the direct orientations) are
+independent of the part of ``s(t)`` that ``y_K`` does not predict, which holds whatever prior the
+adjustment weighted them with.
 """
 
 from __future__ import annotations

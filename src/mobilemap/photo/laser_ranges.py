@@ -54,7 +54,7 @@ def range_sd(
     # the position errors at t_s and at the photo: their difference along the ray
     cs, ck = _interp(ts, tt, traj.cov_pos_ned_m2), _interp(tk, tt, traj.cov_pos_ned_m2)
     f = float(np.asarray(model.fraction, float)[0])
-    gm = np.exp(-np.abs(ts - tk) / model.tau_s) if model.tau_s > 0 else (ts == tk).astype(float)
+    gm = model.position_correlation(ts - tk)
     ls = np.linalg.cholesky(cs + 1e-16 * np.eye(3))
     lk = np.linalg.cholesky(ck + 1e-16 * np.eye(3))
     cross = (1.0 - f) * gm[:, None, None] * (ls @ np.transpose(lk, (0, 2, 1)))

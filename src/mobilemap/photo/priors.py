@@ -8,6 +8,10 @@ survey. Between two epochs a and b each component of ``s`` is correlated as
 ``cov(s_a, s_b) = f min(P_a, P_b) + (1 - f) sqrt(P_a) exp(-|t_a - t_b| / tau) sqrt(P_b)``
 
 (per component; the Gauss-Markov part keeps the position's north-east-down correlation). The
+position's Gauss-Markov part may have its own time and be of second order, ``(1 + x) exp(-x)``
+with ``x = |t_a - t_b| / tau``: a smoother's position error is the integral of its velocity
+error, smooth over seconds (its change over ``dt`` grows as ``dt``, not as ``sqrt(dt)``), and a
+first-order model would let it wander between photos a few seconds apart. The
 first part is the error that stays (an AHRS's roll that a filter cannot see wanders little while
 its reported sd grows): the smaller of the two variances is shared. A part proportional to each
 epoch's sd instead (``sqrt(P_a) f sqrt(P_b)``) would read a growing sd as a growing error and
@@ -36,13 +40,35 @@ def error_correlation(
     return np.asarray(f + (1.0 - f) * gm[..., None])
 
 
+def _gauss_markov(dt: np.ndarray, tau_s: float, order: int) -> np.ndarray:
+    """Correlation of a Gauss-Markov error ``dt`` apart: ``exp(-x)`` (order 1) or
+    ``(1 + x) exp(-x)`` (order 2), ``x = |dt| / tau_s``; ``tau_s <= 0``: white."""
+    dt = np.abs(np.asarray(dt, float))
+    if tau_s <= 0:
+        return (dt == 0).astype(float)
+    x = dt / tau_s
+    return np.exp(-x) * (1.0 + x) if order == 2 else np.exp(-x)
+
+
 @dataclass(frozen=True)
 class ErrorModel:
     """The trajectory's error correlation (module docstring): ``fraction`` (6,) the staying part
-    per component (position N, E, D; roll, pitch, yaw), ``tau_s`` the Gauss-Markov time."""
+    per component (position N, E, D; roll, pitch, yaw), ``tau_s`` the Gauss-Markov time,
+    ``position_tau_s`` the position's (None: ``tau_s``) and ``position_order`` its order (1, 2)."""
 
     tau_s: float
     fraction: tuple[float, ...]
+    position_tau_s: float | None = None
+    position_order: int = 1
+
+    def position_correlation(self, dt_s: np.ndarray) -> np.ndarray:
+        """The Gauss-Markov part's correlation of the position errors ``dt_s`` apart."""
+        tau = self.tau_s if self.position_tau_s is None else self.position_tau_s
+        return _gauss_markov(dt_s, tau, self.position_order)
+
+    def attitude_correlation(self, dt_s: np.ndarray) -> np.ndarray:
+        """The Gauss-Markov part's correlation of the attitude errors ``dt_s`` apart."""
+        return _gauss_markov(dt_s, self.tau_s, 1)
 
     def kernel(
         self,
@@ -57,8 +83,8 @@ class ErrorModel:
         pitch, yaw, rad) at epochs ``t_a`` (A,) and ``t_b`` (B,); ``cov_pos`` (., 3, 3) m^2,
         ``var_rpy`` (., 3) rad^2."""
         f = np.broadcast_to(np.asarray(self.fraction, float), (6,))
-        dt = np.abs(np.asarray(t_a, float)[:, None] - np.asarray(t_b, float)[None, :])
-        gm = np.exp(-dt / self.tau_s) if self.tau_s > 0 else (dt == 0).astype(float)
+        dt = np.asarray(t_a, float)[:, None] - np.asarray(t_b, float)[None, :]
+        gm_p, gm = self.position_correlation(dt), self.attitude_correlation(dt)
         va = np.concatenate([np.diagonal(cov_pos_a, axis1=1, axis2=2), var_rpy_a], axis=1)
         vb = np.concatenate([np.diagonal(cov_pos_b, axis1=1, axis2=2), var_rpy_b], axis=1)
         stay = np.minimum(va[:, None, :], vb[None, :, :]) * f  # (A, B, 6)
@@ -69,7 +95,7 @@ class ErrorModel:
         la = np.linalg.cholesky(np.nan_to_num(cov_pos_a) + 1e-16 * np.eye(3))
         lb = np.linalg.cholesky(np.nan_to_num(cov_pos_b) + 1e-16 * np.eye(3))
         g = (1.0 - f[:3]) ** 0.5  # the position's share, the same for N, E, D when equal
-        k[:, :3, :, :3] += np.einsum("aij,ab,bkj->aibk", la * g, gm, lb * g)
+        k[:, :3, :, :3] += np.einsum("aij,ab,bkj->aibk", la * g, gm_p, lb * g)
         sa, sb = np.sqrt(np.clip(var_rpy_a, 0.0, None)), np.sqrt(np.clip(var_rpy_b, 0.0, None))
         for c in range(3):
             k[:, 3 + c, :, 3 + c] += (1.0 - f[3 + c]) * gm * sa[:, None, c] * sb[None, :, c]

@@ -11,7 +11,7 @@ direct orientation only.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -62,10 +62,16 @@ class StripResult:
     manual_ties: bool = False
 
 
-def error_model(opts: dict[str, Any]) -> ErrorModel:
-    """The trajectory's error correlation of ``[options.photo]``: position (3), attitude (3)."""
+def error_model(opts: dict[str, Any], *, fusion: bool = False) -> ErrorModel:
+    """The trajectory's error correlation of ``[options.photo]``: position (3), attitude (3);
+    ``fusion``: with the fusion's model of the position between photos."""
     fp, fa = float(opts["position_correlated_fraction"]), float(opts["correlated_fraction"])
-    return ErrorModel(float(opts["correlation_time_s"]), (fp, fp, fp, fa, fa, fa))
+    m = ErrorModel(float(opts["correlation_time_s"]), (fp, fp, fp, fa, fa, fa))
+    if not fusion:
+        return m
+    tau_p = opts.get("fusion_position_correlation_time_s")
+    order = int(opts.get("fusion_position_order", 1))
+    return replace(m, position_tau_s=None if tau_p is None else float(tau_p), position_order=order)
 
 
 def _usable(times: PhotoTimes, traj: Trajectory, skipped: list[tuple[str, str]]) -> np.ndarray:
@@ -200,5 +206,7 @@ def photo_strip(
     if adj.size:
         # every photo of the strip: those without ties moved with their neighbours' errors
         corr = np.column_stack([b.centre - sc, attitude_difference(b.r_c_o, sr)])
-        res.fused = fuse_trajectory(traj, sp, corr, b.cov_full)
+        # the fusion's own model of the position between photos (see PhotoOptions)
+        sf = replace(sp, model=error_model(opts, fusion=True))
+        res.fused = fuse_trajectory(traj, sf, corr, b.cov_full)
     return res
