@@ -589,7 +589,11 @@ class PhotoOptions(_Model):
     #: change over 1 / 2.5 / 5 s came to 0.05-0.08 / 0.12-0.19 / 0.21-0.37 of its sd (0.5 at 5 s
     #: on the worst), the first-order model of 10 s says 0.44 / 0.67 / 0.89: between photos the
     #: fused position's sd grew to 11-15 cm north for errors of 2 cm (photo cloud Mahalanobis^2
-    #: 1.89, pessimistic); order 2 of 10 s says 0.10 / 0.22 / 0.42
+    #: 1.89, pessimistic); order 2 of 10 s says 0.10 / 0.22 / 0.42. On 42-48, the same
+    #: adjustment: photo cloud Mahalanobis^2 1.89 -> 2.57 (order 1 of 60 s: 2.27), fused yaw at
+    #: the photo epochs (0.0295 deg RMS) and cloud RMSE (13.6 cm) unchanged; the fused position's
+    #: normalised squared error flat between photos (north 0.98 at them, 1.52 1.5-2.5 s away;
+    #: was 0.71, 0.45). In the adjustment's priors too it cost yaw (see photo/fusion.py's commit)
     fusion_position_order: Literal[1, 2] = 2
     fusion_position_correlation_time_s: _Positive | None = None
     #: keep the centre's error that an attitude error makes through the camera lever arm
