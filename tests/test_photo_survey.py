@@ -383,3 +383,30 @@ def test_detected_ties_without_overlap_reported():
     assert any("no overlap between the photos" in w for w in res.warnings)
     assert set(res.eo.source) == {"direct"} and len(res.eo) == len(times)
     assert res.fused is None and res.bundle is None
+
+
+def test_fused_position_between_photos_follows_the_fusions_position_model():
+    """Photos far better than the trajectory: a smooth (second-order) position error keeps the
+    fused position's sd near the photos' between them, a first-order one of the same time lets it
+    grow back towards the trajectory's; both covariances positive definite."""
+    from mobilemap.photo.fusion import fuse_trajectory
+
+    _, meas, times, _, _, _ = _survey(21, n_pts=50)
+    k = len(times)
+    p_k = np.kron(np.eye(k), np.diag([1e-6] * 3 + [np.radians(0.01) ** 2] * 3))
+    mid = np.searchsorted(meas.t_gps_s, 0.5 * (times.t_gps_s[:-1] + times.t_gps_s[1:]))
+    ratio = {}
+    for order in (1, 2):
+        model = ErrorModel(10.0, (0.0,) * 6, position_order=order)
+        d = direct_orientations(meas, times.t_gps_s, np.zeros(k), CAL, model)
+        fused = fuse_trajectory(meas, d.priors, np.zeros((k, 6)), p_k)
+        w = np.linalg.eigvalsh(fused.cov_pos_ned_m2)
+        assert w.min() > 0, w.min()
+        sd = np.sqrt(np.diagonal(fused.cov_pos_ned_m2, axis1=1, axis2=2))
+        sd0 = np.sqrt(np.diagonal(meas.cov_pos_ned_m2, axis1=1, axis2=2))
+        ratio[order] = float(np.median(sd[mid] / sd0[mid]))
+    np.testing.assert_allclose(
+        ErrorModel(10.0, (0.0,) * 6, position_order=2).position_correlation(np.array([5.0])),
+        1.5 * np.exp(-0.5),
+    )
+    assert ratio[2] < 0.25 < 0.4 < ratio[1], ratio  # theory for two photos: 0.09, 0.49
