@@ -27,7 +27,7 @@ __all__ = ["decode_and_time"]
 
 def decode_and_time(
     inputs: ProjectInputs,
-    cap: Any,
+    caps: list[Any],
     scan_name: str,
     timing_kw: dict[str, Any],
     res_rad: float | None,
@@ -37,6 +37,9 @@ def decode_and_time(
 
     Parameters
     ----------
+    caps : list
+        The capture, alone in a list that this function empties (so that the caller holds no
+        reference to it: its bytes are freed once every file is decoded).
     by_parts : path, optional
         Write the shots there by parts (``products/shots.npz``); None: in memory.
 
@@ -47,7 +50,7 @@ def decode_and_time(
         the column check by blocks has seen every file; in memory the last two are None.
     """
     if by_parts is None:
-        stream = decode_capture_files(cap, inputs.on_error, scan_name)
+        stream = decode_capture_files(caps.pop(), inputs.on_error, scan_name)
         timing = estimate_shot_times(
             stream.shots, stream.t_ann_pc_s, file_last_shot_id=stream.file_last_shot_id,
             file_last_column_id=stream.file_last_column_id, **timing_kw,
@@ -56,7 +59,7 @@ def decode_and_time(
     # the angle split can put a change one or two shots off where the noise is large
     col_check = ColumnCheckByBlocks(resolution_rad=res_rad, tolerance=2)
     with ShotsWriter(by_parts) as sw:
-        stream, timing, stats = _stream_shots(inputs, cap, scan_name, sw, timing_kw, col_check)
+        stream, timing, stats = _stream_shots(inputs, caps, scan_name, sw, timing_kw, col_check)
     return stream, timing, stats, col_check
 
 
@@ -66,7 +69,7 @@ _BLOCK_ROWS = 1 << 18
 
 def _stream_shots(
     inputs: ProjectInputs,
-    cap: Any,
+    caps: list[Any],
     scan_name: str,
     sw: ShotsWriter,
     timing_kw: dict[str, Any],
@@ -90,9 +93,10 @@ def _stream_shots(
         n_zero += int(zero.sum())
         col_check.add(part.h_angle_rad, zero, part.column_id)
 
+    cap = caps.pop()  # the last reference but the inputs' memo
     stream = decode_capture_files(cap, inputs.on_error, scan_name, sink=sink)
     inputs.forget("scanner")  # the capture's bytes: every file is decoded
-    del cap
+    del cap  # now freed (the caller handed its reference over in ``caps``)
     timing, sclock = fit_shot_clock(
         slots.summary(), stream.t_ann_pc_s, file_last_shot_id=stream.file_last_shot_id,
         file_last_column_id=stream.file_last_column_id, **timing_kw,

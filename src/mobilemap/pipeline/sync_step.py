@@ -181,10 +181,11 @@ def run_sync(
     res_rad = abs(np.deg2rad(sc.h_step_deg)) if sc is not None and sc.h_step_deg else None
     by_parts = write and not keep_shots and not plot  # bounded memory: through the file
     shots_path = root / "products" / products.SHOTS
-    stream, timing, stats, col_check = decode_and_time(
-        inputs, cap, scan_name, timing_kw, res_rad, shots_path if by_parts else None
-    )
+    caps = [cap]  # handed over: decode_and_time drops the last reference once decoded
     del cap
+    stream, timing, stats, col_check = decode_and_time(
+        inputs, caps, scan_name, timing_kw, res_rad, shots_path if by_parts else None
+    )
     if by_parts:
         written["shots"] = shots_path
     warnings.extend(stream.warnings)
