@@ -30,8 +30,6 @@ Run: ``python benchmarks/cloud_error_budget.py --seeds 0 [--duration 240] [--set
 
 from __future__ import annotations
 
-import argparse
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -144,16 +142,7 @@ def _unit(name: str) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="0")
-    ap.add_argument("--duration", type=float, default=240.0)
-    ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "yaw-budget")
-    ap.add_argument("--oracle", default="", help="comma list of gyro, gyroz, acc, gnss")
-    ap.add_argument("--set", action="append", default=[], help="EkfConfig override key=value")
-    ap.add_argument("--shot-step", type=int, default=10, help="every n-th true point")
-    a = ap.parse_args()
-    over = {k: eval(v, {}) for k, _, v in (s.partition("=") for s in a.set)}  # noqa: S307
-    modes = {x for x in a.oracle.split(",") if x}
+    a, over, modes = tb.budget_args(__doc__, "0")
     rows = []
     for seed in tb._seeds(a.seeds):
         r = run_seed(a.cache, seed, a.duration, over, modes, a.shot_step)

@@ -191,9 +191,12 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="54-61")
+def budget_args(
+    description: str, default_seeds: str
+) -> tuple[argparse.Namespace, dict[str, object], set[str]]:
+    """The command line of the budget scripts: (arguments, EkfConfig overrides, oracle modes)."""
+    ap = argparse.ArgumentParser(description=description.split("\n\n")[0])
+    ap.add_argument("--seeds", default=default_seeds)
     ap.add_argument("--duration", type=float, default=240.0)
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "yaw-budget")
     ap.add_argument("--oracle", default="", help="comma list of gyro, gyroz, acc, gnss")
@@ -201,7 +204,11 @@ def main() -> None:
     ap.add_argument("--shot-step", type=int, default=10, help="every n-th true point")
     a = ap.parse_args()
     over = {k: eval(v, {}) for k, _, v in (s.partition("=") for s in a.set)}  # noqa: S307
-    modes = {x for x in a.oracle.split(",") if x}
+    return a, over, {x for x in a.oracle.split(",") if x}
+
+
+def main() -> None:
+    a, over, modes = budget_args(__doc__, "54-61")
     rows = []
     for seed in _seeds(a.seeds):
         r = run_seed(a.cache, seed, a.duration, over, modes, a.shot_step)
