@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 
 import traj_yaw_budget as tb
-from mobilemap import frames
 from mobilemap.io.truth import truth_outages
 from mobilemap.project import load_project
 from mobilemap.records import Motion
@@ -56,17 +55,7 @@ def point_terms(
 
     ``r`` (M, 3): NED vectors from the true navigation centre to the true points at ``t``.
     """
-    e = errors_vs_truth(traj, truth)
-    ok = (t >= e.t_gps_s[0]) & (t <= e.t_gps_s[-1])
-    t, r = t[ok], r[ok]
-    dp = np.column_stack([np.interp(t, e.t_gps_s, e.pos_ned_m[:, k]) for k in range(3)])
-    rpy_t = frames.slerp_rpy(t, truth.t_gps_s, truth.rpy_rad)
-    drpy = np.column_stack([np.interp(t, e.t_gps_s, e.rpy_rad[:, k]) for k in range(3)])
-    r_true = frames.rpy2dcm(rpy_t)
-    d = np.einsum("nij,nkj->nik", frames.rpy2dcm(rpy_t + drpy), r_true)
-    dth = 0.5 * np.column_stack(
-        [d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0], d[:, 1, 0] - d[:, 0, 1]]
-    )
+    t, r, dp, dth, r_true = tb.trajectory_point_errors(traj, truth, t, r)
     dth_b = np.einsum("nji,nj->ni", r_true, dth)  # attitude error about the body axes
     r_b = np.einsum("nji,nj->ni", r_true, r)
     terms = {

@@ -133,17 +133,32 @@ def _shot_offsets(root: Path, m: Motion, crs: str, step: int) -> tuple[np.ndarra
     return t, np.column_stack([n_true, e_true, -(xyz[:, 2] - z)])
 
 
-def _cloud_rmse(traj: Trajectory, truth: Trajectory, t: np.ndarray, r: np.ndarray) -> float:
+def trajectory_point_errors(
+    traj: Trajectory, truth: Trajectory, t: np.ndarray, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The shots inside the estimate and what the trajectory alone moves them by.
+
+    ``r`` (M, 3): NED vectors from the true navigation centre to the true points at ``t``.
+    Returns ``t``, ``r`` kept, the position error ``dp`` (NED m), the small attitude error
+    ``dth`` (NED rad) and the true body-to-NED rotations (M, 3, 3); the point error is
+    ``dp + dth x r``.
+    """
     e = errors_vs_truth(traj, truth)
     ok = (t >= e.t_gps_s[0]) & (t <= e.t_gps_s[-1])
     t, r = t[ok], r[ok]
     dp = np.column_stack([np.interp(t, e.t_gps_s, e.pos_ned_m[:, k]) for k in range(3)])
     rpy_t = frames.slerp_rpy(t, truth.t_gps_s, truth.rpy_rad)
     drpy = np.column_stack([np.interp(t, e.t_gps_s, e.rpy_rad[:, k]) for k in range(3)])
-    d = np.einsum("nij,nkj->nik", frames.rpy2dcm(rpy_t + drpy), frames.rpy2dcm(rpy_t))
+    r_true = frames.rpy2dcm(rpy_t)
+    d = np.einsum("nij,nkj->nik", frames.rpy2dcm(rpy_t + drpy), r_true)
     dth = 0.5 * np.column_stack(
         [d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0], d[:, 1, 0] - d[:, 0, 1]]
     )
+    return t, r, dp, dth, r_true
+
+
+def _cloud_rmse(traj: Trajectory, truth: Trajectory, t: np.ndarray, r: np.ndarray) -> float:
+    _, r, dp, dth, _ = trajectory_point_errors(traj, truth, t, r)
     return float(np.sqrt(np.mean(np.sum((dp + np.cross(dth, r)) ** 2, axis=1))))
 
 
